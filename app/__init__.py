@@ -1,0 +1,1 @@
+"""ExoGlove app layer."""

@@ -1,0 +1,168 @@
+"""The `GloveDevice` interface every backend implements, with its messages in SI units.
+
+The simulated glove (MuJoCo), the emulator (firmware core behind a pseudo-terminal) and the
+real glove (Teensy over USB serial) all speak this interface, so the grasp runner, the policy
+and the app never know which one they drive.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum, IntFlag
+from typing import Literal, Protocol, runtime_checkable
+
+from glove.params import DIGITS
+
+# Actuator order everywhere (observation vectors, commands, wire protocol, database columns):
+# the five linear digit actuators, then the thumb CMC rotary actuator.
+ACTUATORS: tuple[str, ...] = (*DIGITS, "thumb_cmc")
+N_ACTUATORS = len(ACTUATORS)
+LINEAR = tuple(range(len(DIGITS)))
+ROTARY = len(DIGITS)
+FINGERTIP_SENSORS: tuple[str, ...] = ("thumb", "index")
+
+DeviceKind = Literal["sim", "emulator", "hardware"]
+
+
+class Mode(IntEnum):
+    """Per-actuator control mode (the firmware runs the matching loop)."""
+
+    OFF = 0        # motor driver disabled
+    FORCE = 1      # PID current loop to a force (N) or torque (N·m) setpoint
+    POSITION = 2   # PID position loop to a stroke (m) or angle (rad) setpoint
+    RELEASE = 3    # open at the constant safe release speed, then OFF
+
+
+class Fault(IntFlag):
+    """Fault flags reported with every observation (bit values are part of the wire protocol)."""
+
+    NONE = 0
+    HEARTBEAT_TIMEOUT = 1 << 0   # no valid command for 300 ms: firmware released
+    OVER_FORCE = 1 << 1          # a force above the limit was measured or requested
+    OVER_POSITION = 1 << 2       # an actuator left its position range
+    STALL = 1 << 3               # motor driven but not moving
+    SENSOR_RANGE = 1 << 4        # a sensor reading outside its physical range
+    NOT_ARMED = 1 << 5           # after power-up or reconnect: no motion until armed
+    LINK_LOST = 1 << 6           # host side: serial link closed or silent
+    RESET = 1 << 7               # the firmware restarted since the last hello
+    BAD_COMMAND = 1 << 8         # host side: a command was refused (NaN, out of range)
+
+
+@dataclass(frozen=True)
+class ActuatorSetpoint:
+    """Mode and setpoint of one actuator. Units: FORCE in N (linear) or N·m (thumb CMC);
+    POSITION in m of stroke (linear) or rad (thumb CMC); ignored for OFF and RELEASE."""
+
+    mode: Mode
+    value: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.mode, Mode):
+            raise ValueError(f"mode must be a Mode, got {self.mode!r}")
+        if not math.isfinite(self.value):
+            raise ValueError(f"setpoint value must be finite, got {self.value!r}")
+
+
+@dataclass(frozen=True)
+class Command:
+    """One control period's command: a setpoint per actuator, in ACTUATORS order."""
+
+    setpoints: tuple[ActuatorSetpoint, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.setpoints) != N_ACTUATORS:
+            raise ValueError(f"setpoints must have {N_ACTUATORS} entries ({', '.join(ACTUATORS)}),"
+                             f" got {len(self.setpoints)}")
+
+    @staticmethod
+    def all(mode: Mode, value: float = 0.0) -> Command:
+        return Command(tuple(ActuatorSetpoint(mode, value) for _ in ACTUATORS))
+
+    @staticmethod
+    def release() -> Command:
+        return Command.all(Mode.RELEASE)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the device measured, in SI units. Vectors follow ACTUATORS order.
+
+    position: m of stroke for the linear actuators, rad for the thumb CMC.
+    force: N for linear, N·m for the thumb CMC (from current through the calibration).
+    speed: m/s for linear, rad/s for the thumb CMC.
+    fingertip_force_n: FSR forces of the thumb and index fingertips.
+    """
+
+    time_s: float
+    position: tuple[float, ...]
+    force: tuple[float, ...]
+    speed: tuple[float, ...]
+    fingertip_force_n: tuple[float, float]
+    faults: Fault = Fault.NONE
+    commanded: Command | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("position", "force", "speed"):
+            v = getattr(self, name)
+            if len(v) != N_ACTUATORS:
+                raise ValueError(f"observation {name} must have {N_ACTUATORS} entries, got {len(v)}")
+            if not all(math.isfinite(x) for x in v):
+                raise ValueError(f"observation {name} has a non-finite value: {v}")
+        if len(self.fingertip_force_n) != 2 or not all(
+                math.isfinite(x) for x in self.fingertip_force_n):
+            raise ValueError(f"fingertip_force_n must be 2 finite values, got "
+                             f"{self.fingertip_force_n}")
+
+
+@dataclass(frozen=True)
+class GraspTask:
+    """What to grasp: a grasp type, an object name and (simulation only) a seed."""
+
+    grasp: str
+    object_name: str
+    seed: int | None = None
+    options: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    kind: DeviceKind
+    identity: str           # glove serial number or "sim"
+    firmware_version: str   # "n/a" for the simulation
+    port: str | None = None
+
+
+class DeviceError(RuntimeError):
+    """The device cannot do what was asked: not connected, link lost, refused."""
+
+
+class LinkLostError(DeviceError):
+    """The serial link closed or went silent."""
+
+
+@runtime_checkable
+class GloveDevice(Protocol):
+    """A glove the runner can drive: simulated, emulated or real."""
+
+    @property
+    def info(self) -> DeviceInfo: ...
+
+    @property
+    def control_period_s(self) -> float:
+        """The period at which `step` returns observations (0.1 s: the paper's 10 Hz)."""
+        ...
+
+    def reset(self, task: GraspTask) -> Observation:
+        """Prepare for a grasp (sim: new episode; hardware: arm, fingers open, no motion)."""
+        ...
+
+    def step(self, command: Command) -> Observation:
+        """Apply a command and return the observation one control period later."""
+        ...
+
+    def stop(self) -> Observation:
+        """Safe stop: release every actuator at the constant safe speed."""
+        ...
+
+    def close(self) -> None: ...

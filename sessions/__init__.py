@@ -1,0 +1,1 @@
+"""ExoGlove sessions layer."""
