@@ -1,1 +1,1 @@
-"""ExoGlove bench layer."""
+"""Benchmarks that print ratios against a baseline measured in the same run."""

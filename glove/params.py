@@ -125,6 +125,7 @@ class GloveParams:
     actuators: ActuatorParams
     sensors: SensorParams
     mounts: dict[str, DigitMount]
+    thumb_c0_rpy_rad: tuple[float, float, float]
     glove_mass_g: float
 
     def digit(self, name: str) -> LinkageParams:
@@ -311,11 +312,12 @@ def _parse(raw: dict[str, Any], source: str) -> GloveParams:
             mcp_mm=r.vector(m, "mcp_mm", f"hand_layout.{name}", 3),  # type: ignore[arg-type]
             abduction_rad=r.range_deg(m, "abduction_deg", f"hand_layout.{name}", -45.0, 45.0),
         )
+    thumb_c0 = tuple(math.radians(x) for x in r.vector(lay, "thumb_c0_rpy_deg", "hand_layout", 3))
     mass = r.table(raw, "mass")
     return GloveParams(
         name=meta["name"], version=meta["version"], source=source, digits=digits,
         thumb_cmc=thumb_cmc, joint_limits=limits, actuators=actuators, sensors=sensors,
-        mounts=mounts,
+        mounts=mounts, thumb_c0_rpy_rad=thumb_c0,  # type: ignore[arg-type]
         glove_mass_g=r.number(mass, "glove_without_electronics_g", "mass", positive=True),
     )
 

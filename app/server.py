@@ -1,0 +1,32 @@
+"""The Viser server with ExoGlove's safe defaults: loopback only, no share link."""
+
+from __future__ import annotations
+
+import logging
+
+import viser
+
+log = logging.getLogger(__name__)
+
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+def start_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
+    """Start Viser bound to `host`; the port may move up if taken: read `server.get_port()`."""
+    server = viser.ViserServer(host=host, port=port, label="ExoGlove", verbose=False)
+    server.gui.configure_theme(show_share_button=False, control_width="large",
+                               show_logo=False, brand_color=(36, 110, 185))
+    _disable_share_links(server)
+    return server
+
+
+def _disable_share_links(server: viser.ViserServer) -> None:
+    """Refuse share-tunnel requests even from a client that sends one without the button."""
+
+    def refuse(*_args: object, **_kwargs: object) -> None:
+        log.warning("share link requested and refused: ExoGlove never opens external links")
+        return None
+
+    # viser dispatches ShareUrlRequest to `self.request_share_url` looked up per call.
+    server.request_share_url = refuse  # type: ignore[method-assign]
+    server.disconnect_share_url = refuse  # type: ignore[method-assign]

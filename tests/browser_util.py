@@ -1,0 +1,34 @@
+"""Helpers for driving a viser page in Chromium."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+
+def open_app(browser, port: int, width: int = 1400, height: int = 900):
+    page = browser.new_page(viewport={"width": width, "height": height})
+    page.goto(f"http://127.0.0.1:{port}/", wait_until="domcontentloaded")
+    page.wait_for_selector("text=Glove model", timeout=30_000)
+    dismiss_webgl_toast(page)
+    return page
+
+
+def dismiss_webgl_toast(page) -> None:
+    """Headless WebGL is software-rendered and viser shows a dismissable toast saying so."""
+    toasts = page.locator(".mantine-Notification-root").filter(has_text="WebGL")
+    for button in toasts.locator("button").all():
+        try:
+            button.click(timeout=1000)
+        except Exception:  # noqa: BLE001 - a toast may vanish on its own
+            pass
+
+
+def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0,
+               what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
