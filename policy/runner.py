@@ -1,0 +1,281 @@
+"""GraspRunner: drives any GloveDevice with a controller at a fixed rate, safely.
+
+One thread owns the device. Requests (start a trial, stop) arrive through methods that only
+set events or enqueue; the loop checks the stop event before every command, so a stop takes
+effect within one control period. Every sample and event goes to the listeners (the app,
+the recorder); listeners must be quick and must not block.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from glove.device import (
+    N_ACTUATORS,
+    Command,
+    DeviceError,
+    GloveDevice,
+    GraspTask,
+    Mode,
+    Observation,
+)
+from policy.safety import SafetyLimits, Violation, check_command, check_observation
+
+log = logging.getLogger(__name__)
+
+
+class Controller(Protocol):
+    """Maps observations to commands: the DDPG policy, the scripted baseline, a hold."""
+
+    name: str
+    version: str
+
+    def reset(self, task: GraspTask) -> None: ...
+
+    def __call__(self, obs: Observation) -> Command: ...
+
+
+@dataclass(frozen=True)
+class RunnerSample:
+    trial: int
+    t_s: float                 # since trial start
+    observation: Observation
+    command: Command           # what was sent this period (planned forces)
+
+
+@dataclass(frozen=True)
+class RunnerEvent:
+    trial: int | None
+    t_s: float
+    kind: str                  # trial_started, trial_ended, safety_stop, operator_stop, fault
+    detail: str = ""
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    trial: int
+    task: GraspTask
+    status: str                # completed, stopped, safety_stopped, failed
+    success: bool | None       # None where the device cannot judge (hardware)
+    peak_force: float          # largest linear actuator force measured, N
+    slip_m: float | None
+    duration_s: float
+    stop_reason: str = ""
+
+
+@dataclass(frozen=True)
+class TrialRequest:
+    task: GraspTask
+    duration_s: float = 4.0
+    trial: int = 0
+
+
+@dataclass
+class _Counters:
+    periods: int = 0
+    deadline_misses: int = 0
+    max_lateness_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class RunnerCfg:
+    period_s: float = 0.1          # paper: 10 Hz
+    realtime: bool = True          # pace the loop to wall time (False: as fast as possible)
+    release_timeout_s: float = 3.0
+
+
+Listener = Callable[[object], None]
+
+
+class GraspRunner:
+    """Runs one trial at a time on `device` in its own thread."""
+
+    def __init__(self, device: GloveDevice, controller: Controller, limits: SafetyLimits,
+                 cfg: RunnerCfg | None = None, listeners: list[Listener] | None = None) -> None:
+        cfg = cfg or RunnerCfg()
+        if not (math.isfinite(cfg.period_s) and 0.001 <= cfg.period_s <= 1.0):
+            raise ValueError(f"period_s must be in [0.001, 1.0], got {cfg.period_s}")
+        self.device = device
+        self.controller = controller
+        self.limits = limits
+        self.cfg = cfg
+        self._listeners: list[Listener] = list(listeners or [])
+        self._requests: queue.Queue[TrialRequest | None] = queue.Queue()
+        self._stop_trial = threading.Event()
+        self._shutdown = threading.Event()
+        self._busy = threading.Event()
+        self.counters = _Counters()
+        self.last_result: TrialResult | None = None
+        self.last_stop_command_at: float | None = None   # monotonic time of the last stop
+        self._thread = threading.Thread(target=self._loop, name="grasp-runner", daemon=True)
+        self._thread.start()
+
+    # --- requests (any thread) ---------------------------------------------------------
+    def add_listener(self, listener: Listener) -> None:
+        self._listeners.append(listener)
+
+    def request_trial(self, request: TrialRequest) -> None:
+        self._stop_trial.clear()
+        self._requests.put(request)
+
+    def request_stop(self) -> None:
+        """Stop the running trial: the next period commands release instead of the policy."""
+        self._stop_trial.set()
+
+    @property
+    def busy(self) -> bool:
+        return self._busy.is_set() or not self._requests.empty()
+
+    def wait_idle(self, timeout_s: float = 30.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if not self.busy:
+                return True
+            time.sleep(0.01)
+        return False
+
+    def close(self) -> None:
+        self._stop_trial.set()
+        self._shutdown.set()
+        self._requests.put(None)
+        self._thread.join(timeout=5.0)
+
+    # --- the loop (runner thread only) ---------------------------------------------------
+    def _emit(self, item: object) -> None:
+        for listener in self._listeners:
+            try:
+                listener(item)
+            except Exception:  # a broken listener must never stop the glove's control
+                log.exception("runner listener failed")
+
+    def _loop(self) -> None:
+        while not self._shutdown.is_set():
+            req = self._requests.get()
+            if req is None:
+                continue
+            self._busy.set()
+            try:
+                self.last_result = self._run_trial(req)
+                self._emit(self.last_result)
+            finally:
+                self._busy.clear()
+
+    def _safe_stop(self, trial: int, t: float, kind: str, detail: str) -> Observation | None:
+        self.last_stop_command_at = time.monotonic()
+        self._emit(RunnerEvent(trial, t, kind, detail))
+        try:
+            return self.device.stop()
+        except DeviceError as exc:
+            self._emit(RunnerEvent(trial, t, "fault", f"stop failed: {exc}"))
+            return None
+
+    def _run_trial(self, req: TrialRequest) -> TrialResult:
+        trial, task = req.trial, req.task
+        period = self.cfg.period_s
+        peak = 0.0
+        t = 0.0
+        self._emit(RunnerEvent(trial, 0.0, "trial_started", f"{task.grasp} / {task.object_name}"))
+        try:
+            obs = self.device.reset(task)
+            self.controller.reset(task)
+        except DeviceError as exc:
+            self._safe_stop(trial, 0.0, "fault", f"reset failed: {exc}")
+            return TrialResult(trial, task, "failed", None, 0.0, None, 0.0, str(exc))
+        status, reason = "completed", ""
+        start = time.monotonic()
+        next_tick = start
+        steps = max(1, int(round(req.duration_s / period)))
+        for _k in range(steps):
+            if self._stop_trial.is_set():
+                status, reason = "stopped", "operator stop"
+                self._safe_stop(trial, t, "operator_stop", "stop requested")
+                break
+            violation = check_observation(obs, self.limits)
+            cmd: Command | None = None
+            if violation is None:
+                try:
+                    cmd = self.controller(obs)
+                except Exception as exc:  # noqa: BLE001 - a failing policy is a safety event
+                    violation = Violation("bad_command", f"controller failed: {exc}")
+                if cmd is not None and violation is None:
+                    violation = check_command(cmd, self.limits)
+            if violation is not None:
+                status, reason = "safety_stopped", f"{violation.kind}: {violation.detail}"
+                self._safe_stop(trial, t, "safety_stop", reason)
+                break
+            assert cmd is not None
+            try:
+                obs = self.device.step(cmd)
+            except DeviceError as exc:
+                status, reason = "safety_stopped", f"device: {exc}"
+                self._safe_stop(trial, t, "fault", reason)
+                break
+            t += period
+            peak = max(peak, max(obs.force[:N_ACTUATORS - 1]))
+            self._emit(RunnerSample(trial, t, obs, cmd))
+            self.counters.periods += 1
+            if self.cfg.realtime:
+                next_tick += period
+                lateness = time.monotonic() - next_tick
+                if lateness > 0:
+                    if lateness > 0.5 * period:
+                        self.counters.deadline_misses += 1
+                    self.counters.max_lateness_s = max(self.counters.max_lateness_s, lateness)
+                    next_tick = time.monotonic()
+                else:
+                    # Sleep in slices so a stop request is seen promptly.
+                    while not self._stop_trial.is_set():
+                        left = next_tick - time.monotonic()
+                        if left <= 0:
+                            break
+                        time.sleep(min(left, 0.005))
+        else:
+            self._safe_stop(trial, t, "trial_ended", "time limit reached: releasing")
+        outcome = getattr(self.device, "grasp_outcome", None)
+        success, slip = (None, None)
+        if callable(outcome):
+            res = outcome()
+            if res is not None:
+                success, slip = res
+        if status != "completed":
+            success = False if success is not None else None
+        self._emit(RunnerEvent(trial, t, "trial_ended", status))
+        return TrialResult(trial, task, status, success, peak, slip,
+                           time.monotonic() - start, reason)
+
+
+class HoldController:
+    """Holds every actuator at a constant mode and setpoint (bring-up and tests)."""
+
+    name = "hold"
+    version = "1"
+
+    def __init__(self, command: Command | None = None) -> None:
+        self.command = command or Command.all(Mode.OFF)
+
+    def reset(self, task: GraspTask) -> None:
+        del task
+
+    def __call__(self, obs: Observation) -> Command:
+        del obs
+        return self.command
+
+
+@dataclass
+class Collector:
+    """A listener that keeps everything it hears (tests, short runs)."""
+
+    items: list[object] = field(default_factory=list)
+
+    def __call__(self, item: object) -> None:
+        self.items.append(item)
+
+    def of(self, kind: type) -> list:
+        return [i for i in self.items if isinstance(i, kind)]

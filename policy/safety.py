@@ -1,0 +1,89 @@
+"""Safety limits the grasp runner enforces on every command and observation.
+
+The firmware enforces its own limits too (DESIGN.md: safety twice); these are the host's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from glove.device import ACTUATORS, ROTARY, Command, Fault, Mode, Observation
+from glove.kinematics import stroke_range
+from glove.params import DIGITS, GloveParams
+
+# Faults after which the runner must not go on commanding motion.
+STOP_FAULTS = (Fault.HEARTBEAT_TIMEOUT | Fault.OVER_FORCE | Fault.OVER_POSITION | Fault.STALL
+               | Fault.SENSOR_RANGE | Fault.LINK_LOST | Fault.RESET)
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Per-actuator limits in ACTUATORS order (N or N·m; m or rad)."""
+
+    force_max: tuple[float, ...]
+    position_min: tuple[float, ...]
+    position_max: tuple[float, ...]
+    measured_force_margin: float = 1.25   # stop if a measured force exceeds limit x this
+
+    @staticmethod
+    def for_device(params: GloveParams, patient_force_max: tuple[float, ...] | None = None
+                   ) -> SafetyLimits:
+        """The device's limits, lowered (never raised) by a patient's force limits."""
+        dev = tuple([params.actuators.linear_force_max_n] * len(DIGITS)
+                    + [params.actuators.rotary_torque_max_nm])
+        if patient_force_max is not None:
+            if len(patient_force_max) != len(ACTUATORS):
+                raise ValueError(f"patient force limits must have {len(ACTUATORS)} entries")
+            for name, p, d in zip(ACTUATORS, patient_force_max, dev, strict=True):
+                if not math.isfinite(p) or p < 0:
+                    raise ValueError(f"patient force limit for {name} must be >= 0, got {p}")
+                if p > d:
+                    raise ValueError(f"patient force limit for {name} ({p}) exceeds the "
+                                     f"device's {d}")
+            dev = tuple(patient_force_max)
+        hi = [stroke_range(params.digit(d), params.joint_limits).max_mm * 1e-3 for d in DIGITS]
+        lo_c, hi_c = params.thumb_cmc.c1_range_rad
+        return SafetyLimits(force_max=dev, position_min=tuple([0.0] * len(DIGITS) + [lo_c]),
+                            position_max=tuple(hi + [hi_c]))
+
+
+@dataclass(frozen=True)
+class Violation:
+    kind: str      # "bad_command", "over_force", "over_position", "device_fault"
+    detail: str
+
+
+def check_command(cmd: Command, limits: SafetyLimits) -> Violation | None:
+    """A command the runner refuses: NaN or out-of-range force or position setpoints."""
+    for i, sp in enumerate(cmd.setpoints):
+        name = ACTUATORS[i]
+        if not math.isfinite(sp.value):
+            return Violation("bad_command", f"{name}: non-finite setpoint {sp.value}")
+        if sp.mode == Mode.FORCE and not 0.0 <= sp.value <= limits.force_max[i] + 1e-9:
+            unit = "N·m" if i == ROTARY else "N"
+            return Violation("bad_command", f"{name}: force {sp.value:.4g} {unit} outside "
+                                            f"[0, {limits.force_max[i]:.4g}]")
+        if sp.mode == Mode.POSITION and not (
+                limits.position_min[i] - 1e-9 <= sp.value <= limits.position_max[i] + 1e-9):
+            return Violation("bad_command", f"{name}: position {sp.value:.4g} outside "
+                                            f"[{limits.position_min[i]:.4g}, "
+                                            f"{limits.position_max[i]:.4g}]")
+    return None
+
+
+def check_observation(obs: Observation, limits: SafetyLimits) -> Violation | None:
+    """Measured state that calls for a safe stop."""
+    if obs.faults & STOP_FAULTS:
+        return Violation("device_fault", f"device reports {Fault(obs.faults & STOP_FAULTS)!r}")
+    for i, (f, p) in enumerate(zip(obs.force, obs.position, strict=True)):
+        name = ACTUATORS[i]
+        if f > limits.force_max[i] * limits.measured_force_margin:
+            return Violation("over_force", f"{name}: measured {f:.4g} above limit "
+                                           f"{limits.force_max[i]:.4g}")
+        span = limits.position_max[i] - limits.position_min[i]
+        if not (limits.position_min[i] - 0.05 * span <= p <= limits.position_max[i] + 0.05 * span):
+            return Violation("over_position", f"{name}: position {p:.4g} outside "
+                                              f"[{limits.position_min[i]:.4g}, "
+                                              f"{limits.position_max[i]:.4g}]")
+    return None
