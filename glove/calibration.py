@@ -116,15 +116,19 @@ def _fit_scaled_linear(current: FloatArray, scale: FloatArray, measured: FloatAr
         raise CalibrationError("currents are all the same: a fit needs a spread of currents")
     if np.any(scale <= 0):
         raise CalibrationError("the load cell must face the link (angle below 90 degrees)")
+    # Relative residuals (each row divided by its reading, floored): load-cell noise grows
+    # with force, and MAPE, the reported error, is relative too.
+    w = 1.0 / np.maximum(np.abs(measured), 0.02 * np.max(np.abs(measured)))
     a = np.stack([current * scale, scale], axis=1)
     if np.linalg.matrix_rank(a) < 2:
         raise CalibrationError("degenerate points: current and geometry are collinear")
-    sol, *_ = np.linalg.lstsq(a, measured, rcond=None)
-    out = _robust_outliers(measured - a @ sol)
+    sol, *_ = np.linalg.lstsq(a * w[:, None], measured * w, rcond=None)
+    out = _robust_outliers((measured - a @ sol) * w)
     if np.count_nonzero(~out) < MIN_POINTS:
         raise CalibrationError("too many outliers: fewer than the minimum points remain")
     if np.any(out):
-        sol, *_ = np.linalg.lstsq(a[~out], measured[~out], rcond=None)
+        keep = ~out
+        sol, *_ = np.linalg.lstsq(a[keep] * w[keep, None], measured[keep] * w[keep], rcond=None)
     if sol[0] <= 0:
         raise CalibrationError("force does not rise with current: check the wiring and load cell")
     return float(sol[0]), float(sol[1]), out

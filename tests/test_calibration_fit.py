@@ -28,7 +28,8 @@ def _force_set(params, n, rng, outliers=0):
     angle = np.radians(rng.choice([0.0, 20.0, 40.0], n))   # three angles, as in the paper
     truth = np.maximum(TRUE_GAIN * current + TRUE_OFFSET, 0) * force_ratio(link, lim, stroke) \
         * np.cos(angle)
-    meas = truth * (1 + rng.normal(0, 0.05, n)) + rng.normal(0, 0.02, n)
+    # 5 % proportional noise plus a 5 mN load-cell floor.
+    meas = truth * (1 + rng.normal(0, 0.05, n)) + rng.normal(0, 0.005, n)
     meas[:outliers] += 5.0
     return ForceSamples.of(current, stroke, angle, meas), truth
 
