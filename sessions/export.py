@@ -1,0 +1,187 @@
+"""Export a session or a patient to CSV (or Parquet, with pyarrow) for review and research.
+
+One file per table (patients, gloves, calibrations, sessions, session_calibrations, trials,
+samples, events), with the database's column names, which carry their units
+(`index_force_n`, `thumb_cmc_torque_nm`, `t_s`, ...). `columns.csv` lists every column's
+unit and `export.json` the scope, schema version and row counts. Samples also get
+`fault_names`, the decoded fault flags.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import sqlite_utils
+
+from glove.device import Fault
+from sessions import validate as v
+from sessions.schema import SCHEMA_VERSION
+from sessions.store import SessionStore, utc_now
+
+ExportFormat = Literal["csv", "parquet"]
+TABLES: tuple[str, ...] = ("patients", "gloves", "calibrations", "sessions",
+                           "session_calibrations", "trials", "samples", "events")
+BATCH_ROWS = 50_000
+
+# Column-name suffix to unit, longest suffix first.
+_UNITS: tuple[tuple[str, str], ...] = (
+    ("_torque_max_nm", "N·m"), ("_force_max_n", "N"), ("_rad_s", "rad/s"), ("_m_s", "m/s"),
+    ("_nm", "N·m"), ("_n", "N"), ("_rad", "rad"), ("_frac", "fraction (0-1)"),
+    ("_pct", "%"), ("_s", "s"), ("_m", "m"), ("_at", "ISO 8601 UTC"),
+    ("_mode", "glove.device.Mode (0 off, 1 force, 2 position, 3 release)"),
+)
+_SPECIAL_UNITS = {"faults": "glove.device.Fault bit flags", "max_error": "see error_unit",
+                  "fault_names": "glove.device.Fault names, '|'-separated"}
+
+
+def column_unit(column: str) -> str:
+    if column in _SPECIAL_UNITS:
+        return _SPECIAL_UNITS[column]
+    return next((u for suffix, u in _UNITS if column.endswith(suffix)), "")
+
+
+def fault_names(bits: int | None) -> str:
+    if not bits:
+        return ""
+    return "|".join(f.name or "" for f in Fault if f and f & bits)
+
+
+def have_parquet() -> bool:
+    return importlib.util.find_spec("pyarrow") is not None
+
+
+@dataclass(frozen=True)
+class Scope:
+    """Which rows to export: one session, or all sessions of one patient."""
+
+    kind: Literal["session", "patient"]
+    session_sql: str          # a subquery of the session ids in scope
+    patient_sql: str          # a subquery of the patient ids in scope
+    params: tuple[Any, ...]   # one parameter, used by both subqueries
+    label: str
+
+
+def session_scope(store: SessionStore, session_id: int) -> Scope:
+    session = store.get_session(session_id)
+    return Scope("session", "SELECT id FROM sessions WHERE id = ?",
+                 "SELECT patient_id FROM sessions WHERE id = ?", (session.id,),
+                 f"session {session.id}")
+
+
+def patient_scope(store: SessionStore, patient_code: str) -> Scope:
+    patient = store.get_patient(patient_code)
+    return Scope("patient", "SELECT id FROM sessions WHERE patient_id = ?",
+                 "SELECT id FROM patients WHERE id = ?", (patient.id,),
+                 f"patient {patient.code}")
+
+
+def _where(table: str, scope: Scope) -> str:
+    s, p = scope.session_sql, scope.patient_sql
+    return {
+        "patients": f"id IN ({p})",
+        "gloves": f"id IN (SELECT glove_id FROM sessions WHERE id IN ({s}))",
+        "calibrations": "id IN (SELECT calibration_id FROM session_calibrations"
+                        f" WHERE session_id IN ({s}))",
+        "sessions": f"id IN ({s})",
+        "session_calibrations": f"session_id IN ({s})",
+        "trials": f"session_id IN ({s})",
+        "samples": f"trial_id IN (SELECT id FROM trials WHERE session_id IN ({s}))",
+        "events": f"session_id IN ({s})",
+    }[table]
+
+
+def _columns(db: sqlite_utils.Database, table: str) -> list[tuple[str, str]]:
+    """(name, declared type) of a table's columns, plus the derived ones export adds."""
+    cols = [(r["name"], r["type"]) for r in db.query(f"PRAGMA table_info({table})")]
+    if table == "samples":
+        cols.append(("fault_names", "TEXT"))
+    return cols
+
+
+def _rows(db: sqlite_utils.Database, table: str, scope: Scope) -> Iterator[list[Any]]:
+    order = "trial_id, t_s, id" if table == "samples" else (
+        "session_id, calibration_id" if table == "session_calibrations" else "id")
+    cur = db.conn.execute(f"SELECT * FROM {table} WHERE {_where(table, scope)} ORDER BY {order}",
+                          scope.params)
+    faults_at = [d[0] for d in cur.description].index("faults") if table == "samples" else -1
+    while batch := cur.fetchmany(BATCH_ROWS):
+        for row in batch:
+            out = list(row)
+            if faults_at >= 0:
+                out.append(fault_names(row[faults_at]))
+            yield out
+
+
+def _write_csv(path: Path, header: Sequence[str], rows: Iterator[list[Any]]) -> int:
+    n = 0
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        for row in rows:  # floats are written with repr: they read back exactly
+            w.writerow(row)
+            n += 1
+    return n
+
+
+def _write_parquet(path: Path, columns: Sequence[tuple[str, str]],
+                   rows: Iterator[list[Any]]) -> int:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    types = {"INTEGER": pa.int64(), "REAL": pa.float64(), "TEXT": pa.string()}
+    schema = pa.schema([pa.field(name, types.get(t.upper(), pa.string()),
+                                 metadata={"unit": column_unit(name)})
+                        for name, t in columns])
+    n = 0
+    with pq.ParquetWriter(path, schema) as writer:
+        batch: list[list[Any]] = []
+        for row in rows:
+            batch.append(row)
+            if len(batch) >= BATCH_ROWS:
+                writer.write_table(pa.Table.from_pylist(
+                    [dict(zip(schema.names, r, strict=True)) for r in batch], schema=schema))
+                n, batch = n + len(batch), []
+        writer.write_table(pa.Table.from_pylist(
+            [dict(zip(schema.names, r, strict=True)) for r in batch], schema=schema))
+        n += len(batch)
+    return n
+
+
+def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None = None,
+           patient_code: str | None = None, fmt: ExportFormat = "csv") -> dict[str, Path]:
+    """Write one file per table for a session or a patient into out_dir; returns the files
+    by table (plus "columns" and "manifest"). Exactly one of session_id, patient_code."""
+    if (session_id is None) == (patient_code is None):
+        raise v.fail("export scope", "give exactly one of a session id or a patient code")
+    fmt = v.choice("format", fmt, ("csv", "parquet"))  # type: ignore[assignment]
+    if fmt == "parquet" and not have_parquet():
+        raise v.fail("format", "parquet export needs pyarrow: pip install 'exoglove[parquet]'")
+    scope = (session_scope(store, session_id) if session_id is not None
+             else patient_scope(store, patient_code))  # type: ignore[arg-type]
+    out = Path(out_dir).expanduser()
+    out.mkdir(parents=True, exist_ok=True)
+    files: dict[str, Path] = {}
+    counts: dict[str, int] = {}
+    units: list[tuple[str, str, str]] = []
+    with store.reading() as db:  # one snapshot: tables agree with each other
+        for table in TABLES:
+            cols = _columns(db, table)
+            units += [(table, name, column_unit(name)) for name, _ in cols]
+            path = out / f"{table}.{fmt}"
+            rows = _rows(db, table, scope)
+            counts[table] = (_write_csv(path, [c for c, _ in cols], rows) if fmt == "csv"
+                             else _write_parquet(path, cols, rows))
+            files[table] = path
+    files["columns"] = out / "columns.csv"
+    _write_csv(files["columns"], ["table", "column", "unit"], iter(map(list, units)))
+    files["manifest"] = out / "export.json"
+    files["manifest"].write_text(json.dumps({
+        "scope": scope.label, "format": fmt, "exported_at": utc_now(),
+        "schema_version": SCHEMA_VERSION, "rows": counts}, indent=2) + "\n", encoding="utf-8")
+    return files

@@ -1,0 +1,380 @@
+"""The crash-safe recorder: one writer thread, fed by a queue, batches samples into SQLite.
+
+    store = SessionStore(path)
+    with Recorder(store) as rec:
+        trial = rec.start_trial(session.id, "cylinder", "water bottle",
+                                policy_name="ddpg", policy_version="1.0")
+        for obs in ...:                       # the 10-100 Hz control thread
+            rec.record(trial.id, obs)         # never blocks
+        rec.end_trial(trial.id, status="completed", success=True).result()
+
+Durability: the writer commits at least every `flush_interval_s` (0.25 s by default) and at
+every trial end, so a crash or `kill -9` loses at most the samples of the last interval
+(WAL with synchronous=NORMAL keeps every commit through a process kill; pass
+synchronous="FULL" to keep them through power loss too). The next `SessionStore` opened on
+the file marks the trial `interrupted`.
+
+Queue policy: `record` only appends to an unbounded queue, but at most `max_pending`
+samples may wait (20,000 by default: 200 s at 100 Hz). Past that the writer is stalled and
+`record` drops the sample and returns False; nothing is lost silently: drops are counted
+(`stats`), logged (first drop, then at most once a second) and written to the trial's
+`samples_dropped` column and a `samples_dropped` event when it ends. Events and trial ends
+are never dropped.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import queue
+import threading
+import time
+from collections import defaultdict
+from concurrent.futures import Future
+from dataclasses import dataclass
+from typing import Any
+
+import sqlite_utils
+
+from glove.device import Mode, Observation
+from sessions import validate as v
+from sessions.errors import SessionStoreError
+from sessions.records import Trial
+from sessions.schema import SAMPLE_COLUMNS
+from sessions.store import (
+    SessionStore,
+    check_event,
+    check_trial_result,
+    connect,
+    finish_trial,
+    insert_event,
+    write_txn,
+)
+
+log = logging.getLogger(__name__)
+
+INSERT_SAMPLE_SQL = (f"INSERT INTO samples (trial_id, {', '.join(SAMPLE_COLUMNS)}) "
+                     f"VALUES ({', '.join('?' * (len(SAMPLE_COLUMNS) + 1))})")
+_NO_COMMAND: tuple[None, ...] = (None,) * 12
+_FORCE = Mode.FORCE
+
+
+def sample_row(trial_id: int, obs: Observation) -> tuple[Any, ...]:
+    """One samples row in SAMPLE_COLUMNS order; planned force is NULL unless FORCE mode."""
+    cmd = obs.commanded
+    if cmd is None:
+        planned_modes: tuple[Any, ...] = _NO_COMMAND
+    else:
+        sps = cmd.setpoints
+        planned_modes = (tuple(sp.value if sp.mode is _FORCE else None for sp in sps)
+                         + tuple(int(sp.mode) for sp in sps))
+    return (trial_id, obs.time_s, *obs.position, *planned_modes[:6], *obs.force, *obs.speed,
+            *planned_modes[6:], *obs.fingertip_force_n, int(obs.faults))
+
+
+@dataclass(frozen=True)
+class RecorderStats:
+    """recorded = written + dropped + failed + pending, always."""
+
+    recorded: int   # samples handed to `record`
+    written: int    # committed to the database
+    dropped: int    # refused because max_pending samples were waiting
+    failed: int     # the database refused them (logged with the error)
+    pending: int    # queued, not yet committed
+    commits: int
+
+
+@dataclass(frozen=True)
+class _Event:
+    args: tuple[int, str, str, dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class _EndTrial:
+    trial_id: int
+    result: dict[str, Any]
+    future: Future[Trial]
+
+
+@dataclass(frozen=True)
+class _Flush:
+    done: threading.Event
+
+
+_STOP = object()
+
+
+class Recorder:
+    """Single writer of samples (and control-thread events) to a store's database file."""
+
+    def __init__(self, store: SessionStore, *, flush_interval_s: float = 0.25,
+                 max_pending: int = 20_000, max_batch: int = 10_000,
+                 synchronous: str = "NORMAL") -> None:
+        if store.readonly:
+            raise SessionStoreError("recorder: the store was opened read-only")
+        self.store = store
+        self.flush_interval_s = v.number("flush_interval_s", flush_interval_s, lo=0.0,
+                                         hi=0.5, lo_open=True)
+        self.max_pending = v.integer("max_pending", max_pending, lo=1)
+        self.max_batch = v.integer("max_batch", max_batch, lo=1)
+        self._synchronous = v.choice("synchronous", synchronous, ("NORMAL", "FULL"))
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._open_trials: set[int] = set()
+        self._count = itertools.count(1)
+        self._recorded = 0
+        self._taken = 0       # written by the writer thread only
+        self._written = 0
+        self._failed = 0
+        self._commits = 0
+        self._drop_lock = threading.Lock()
+        self._dropped: defaultdict[int, int] = defaultdict(int)
+        self._dropped_total = 0
+        self._last_drop_log = 0.0
+        self._thread = threading.Thread(target=self._run, name="exoglove-recorder", daemon=True)
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._closed = False
+        self._thread.start()
+        self._ready.wait()
+        if self._error is not None:
+            raise self._error
+
+    # --- caller side (any thread) ------------------------------------------------------
+
+    def start_trial(self, session_id: int, grasp_type: str, object_name: str, *,
+                    policy_name: str, policy_version: str, seed: int | None = None) -> Trial:
+        """Open a trial (see `SessionStore.start_trial`) that `record` accepts samples for."""
+        trial = self.store.start_trial(session_id, grasp_type, object_name,
+                                       policy_name=policy_name, policy_version=policy_version,
+                                       seed=seed)
+        self._open_trials.add(trial.id)
+        return trial
+
+    def record(self, trial_id: int, obs: Observation) -> bool:
+        """Queue one observation of an open trial. Never blocks; False if it was dropped."""
+        if trial_id not in self._open_trials:
+            raise SessionStoreError(f"trial id: {trial_id!r} is not open in this recorder "
+                                    "(start it with Recorder.start_trial)")
+        if not isinstance(obs, Observation):
+            raise v.fail("obs", f"must be an Observation, got {type(obs).__name__}")
+        if self._closed:
+            raise SessionStoreError("recorder: closed")
+        n = next(self._count)
+        self._recorded = n
+        if n - self._taken - self._dropped_total > self.max_pending:
+            self._drop(trial_id)
+            return False
+        self._queue.put((trial_id, obs))
+        return True
+
+    def log_event(self, session_id: int, kind: str, detail: str = "", *,
+                  trial_id: int | None = None, t_s: float | None = None,
+                  faults: int | None = None) -> None:
+        """Queue an event (safety stop, fault, ...); written with the next commit. Never
+        blocks and is never dropped."""
+        self._queue.put(_Event(check_event(session_id, kind, detail, trial_id=trial_id,
+                                           t_s=t_s, faults=faults)))
+
+    def end_trial(self, trial_id: int, *, status: str, success: bool | None = None,
+                  peak_force_n: float | None = None, peak_torque_nm: float | None = None,
+                  slip_m: float | None = None, duration_s: float | None = None,
+                  stop_reason: str = "") -> Future[Trial]:
+        """Close a trial after all its queued samples are committed. Returns a future of the
+        closed trial (call `.result()` to wait). Peak force and duration not given are taken
+        from the samples."""
+        result = check_trial_result(status=status, success=success, peak_force_n=peak_force_n,
+                                    peak_torque_nm=peak_torque_nm, slip_m=slip_m,
+                                    duration_s=duration_s, stop_reason=stop_reason)
+        if trial_id not in self._open_trials:
+            raise SessionStoreError(f"trial id: {trial_id!r} is not open in this recorder")
+        self._open_trials.discard(trial_id)
+        future: Future[Trial] = Future()
+        self._queue.put(_EndTrial(trial_id, result, future))
+        return future
+
+    def flush(self, timeout_s: float | None = 10.0) -> None:
+        """Block until everything queued before this call is committed."""
+        done = threading.Event()
+        self._queue.put(_Flush(done))
+        if not done.wait(timeout_s):
+            raise TimeoutError(f"recorder did not flush within {timeout_s} s")
+
+    @property
+    def stats(self) -> RecorderStats:
+        recorded, written, dropped, failed = (self._recorded, self._written,
+                                              self._dropped_total, self._failed)
+        return RecorderStats(recorded=recorded, written=written, dropped=dropped, failed=failed,
+                             pending=recorded - written - dropped - failed,
+                             commits=self._commits)
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Commit what is queued and stop the writer. Trials still open stay `running`
+        (the next store opened after this process ends marks them interrupted)."""
+        self._closed = True
+        if self._thread.is_alive():
+            self._queue.put(_STOP)
+            self._thread.join(timeout_s)
+        if self._open_trials:
+            log.warning("recorder closed with trial(s) %s still open", sorted(self._open_trials))
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _drop(self, trial_id: int) -> None:
+        with self._drop_lock:
+            self._dropped[trial_id] += 1
+            self._dropped_total += 1
+            now = time.monotonic()
+            if self._dropped_total == 1 or now - self._last_drop_log >= 1.0:
+                self._last_drop_log = now
+                log.warning("recorder queue full (%d samples waiting): dropped sample of trial "
+                            "%d (%d dropped in all)", self.max_pending, trial_id,
+                            self._dropped_total)
+
+    def _take_drops(self, trial_id: int) -> int:
+        with self._drop_lock:
+            return self._dropped.pop(trial_id, 0)
+
+    # --- writer thread -----------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            db = connect(self.store.path, synchronous=self._synchronous)
+        except BaseException as exc:  # reported to the constructor
+            self._error = exc
+            self._ready.set()
+            return
+        self._ready.set()
+        try:
+            self._loop(db)
+        except BaseException:
+            log.exception("recorder writer thread failed; recording stopped")
+            self._closed = True
+            raise
+        finally:
+            db.conn.close()
+
+    def _loop(self, db: sqlite_utils.Database) -> None:
+        rows: list[tuple[Any, ...]] = []
+        controls: list[Any] = []
+        get = self._queue.get
+        next_flush = time.monotonic() + self.flush_interval_s
+        stop = False
+        while not stop:
+            wait = next_flush - time.monotonic()
+            try:
+                item = get(timeout=wait) if wait > 0 else get(block=False)
+                while True:  # drain what is there without waiting
+                    if type(item) is tuple:
+                        rows.append(sample_row(*item))
+                        if len(rows) >= self.max_batch:
+                            break
+                    elif item is _STOP:
+                        stop = True
+                        break
+                    else:
+                        controls.append(item)
+                        if not isinstance(item, _Event):
+                            break  # trial ends and flushes commit at once
+                    item = get(block=False)
+            except queue.Empty:
+                pass
+            now = time.monotonic()
+            if stop or controls and not isinstance(controls[-1], _Event) or \
+                    len(rows) >= self.max_batch or now >= next_flush:
+                self._commit(db, rows, controls)
+                rows, controls = [], []
+                next_flush = time.monotonic() + self.flush_interval_s
+
+    def _commit(self, db: sqlite_utils.Database, rows: list[tuple[Any, ...]],
+                controls: list[Any]) -> None:
+        """One transaction: the samples, then events and trial ends in queue order."""
+        if not rows and not controls:
+            return
+        self._taken += len(rows)
+        ends: list[tuple[_EndTrial, int]] = []
+        try:
+            with write_txn(db):
+                written = self._insert_rows(db, rows)
+                for item in controls:
+                    if isinstance(item, _Event):
+                        self._insert_event(db, item)
+                    elif isinstance(item, _EndTrial):
+                        ends.append((item, self._end_trial(db, item)))
+                    # _Flush needs nothing but this commit.
+        except BaseException as exc:  # the batch as a whole failed: say so, keep running
+            log.exception("recorder commit failed; %d samples lost", len(rows))
+            self._failed += len(rows)
+            for item in controls:
+                if isinstance(item, _EndTrial) and not item.future.done():
+                    item.future.set_exception(exc)
+            written = 0
+        else:
+            self._commits += 1
+        self._written += written
+        for item, _ in ends:
+            if not item.future.done():
+                item.future.set_result(Trial.from_row(next(db.query(
+                    "SELECT * FROM trials WHERE id = ?", (item.trial_id,)))))
+        for item in controls:
+            if isinstance(item, _Flush):
+                item.done.set()
+
+    def _insert_rows(self, db: sqlite_utils.Database, rows: list[tuple[Any, ...]]) -> int:
+        if not rows:
+            return 0
+        db.conn.execute("SAVEPOINT samples")
+        try:
+            db.conn.executemany(INSERT_SAMPLE_SQL, rows)
+            db.conn.execute("RELEASE samples")
+            return len(rows)
+        except Exception as exc:
+            db.conn.execute("ROLLBACK TO samples")
+            db.conn.execute("RELEASE samples")
+            log.warning("recorder batch refused (%s); inserting row by row", exc)
+        written = 0
+        for row in rows:  # keep every row the database accepts
+            try:
+                db.conn.execute(INSERT_SAMPLE_SQL, row)
+                written += 1
+            except Exception as exc:
+                self._failed += 1
+                log.error("recorder: sample of trial %r refused: %s", row[0], exc)
+        return written
+
+    def _insert_event(self, db: sqlite_utils.Database, item: _Event) -> None:
+        session_id, kind, detail, kw = item.args
+        db.conn.execute("SAVEPOINT event")
+        try:
+            insert_event(db, session_id, kind, detail, **kw)
+            db.conn.execute("RELEASE event")
+        except Exception as exc:
+            db.conn.execute("ROLLBACK TO event")
+            db.conn.execute("RELEASE event")
+            log.error("recorder: event %s of session %s refused: %s (%s)", kind, session_id,
+                      exc, detail)
+
+    def _end_trial(self, db: sqlite_utils.Database, item: _EndTrial) -> int:
+        """Close the trial inside a savepoint: a refusal fails its future, not the batch."""
+        dropped = self._take_drops(item.trial_id)
+        db.conn.execute("SAVEPOINT end_trial")
+        try:
+            self._close_trial(db, item, dropped)
+            db.conn.execute("RELEASE end_trial")
+        except Exception as exc:
+            db.conn.execute("ROLLBACK TO end_trial")
+            db.conn.execute("RELEASE end_trial")
+            item.future.set_exception(exc)
+        return dropped
+
+    def _close_trial(self, db: sqlite_utils.Database, item: _EndTrial, dropped: int) -> None:
+        if dropped:
+            session_id = next(db.query("SELECT session_id FROM trials WHERE id = ?",
+                                       (item.trial_id,)))["session_id"]
+            insert_event(db, session_id, "samples_dropped",
+                         f"{dropped} samples dropped: recorder queue full "
+                         f"(max_pending={self.max_pending})", trial_id=item.trial_id)
+        finish_trial(db, item.trial_id, samples_dropped=dropped, **item.result)

@@ -1,0 +1,154 @@
+"""Frozen records the session store returns, one per table row."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from glove.device import ACTUATORS
+from sessions.schema import limit_col, range_col
+
+
+@dataclass(frozen=True)
+class Patient:
+    """A patient, known only by a pseudonymous code.
+
+    force_limits: per actuator (ACTUATORS order), N for the digits, N·m for the thumb CMC.
+    range_limits_frac: per actuator, the largest fraction of its stroke the glove may close.
+    """
+
+    id: int
+    code: str
+    hand_side: str
+    notes: str
+    force_limits: tuple[float, ...]
+    range_limits_frac: tuple[float, ...]
+    created_at: str
+    updated_at: str
+
+    def force_limit(self, actuator: str) -> float:
+        return self.force_limits[ACTUATORS.index(actuator)]
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> Patient:
+        return Patient(
+            id=row["id"], code=row["code"], hand_side=row["hand_side"], notes=row["notes"],
+            force_limits=tuple(row[limit_col(a)] for a in ACTUATORS),
+            range_limits_frac=tuple(row[range_col(a)] for a in ACTUATORS),
+            created_at=row["created_at"], updated_at=row["updated_at"])
+
+
+@dataclass(frozen=True)
+class Glove:
+    id: int
+    identity: str
+    firmware_version: str
+    created_at: str
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> Glove:
+        return Glove(row["id"], row["identity"], row["firmware_version"], row["created_at"])
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """One fitted calibration of a glove. Versions count up per (glove, kind).
+
+    max_error is in `error_unit` (N for current_force and fsr, N·m for current_torque).
+    """
+
+    id: int
+    glove_id: int
+    kind: str
+    version: int
+    coefficients: dict[str, Any]
+    mape_pct: float | None
+    max_error: float | None
+    error_unit: str
+    n_fit: int | None
+    n_validate: int | None
+    operator: str
+    active: bool
+    created_at: str
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> Calibration:
+        return Calibration(
+            id=row["id"], glove_id=row["glove_id"], kind=row["kind"], version=row["version"],
+            coefficients=json.loads(row["coefficients_json"]), mape_pct=row["mape_pct"],
+            max_error=row["max_error"], error_unit=row["error_unit"], n_fit=row["n_fit"],
+            n_validate=row["n_validate"], operator=row["operator"], active=bool(row["active"]),
+            created_at=row["created_at"])
+
+
+@dataclass(frozen=True)
+class Session:
+    id: int
+    patient_id: int
+    glove_id: int
+    operator: str
+    device_kind: str
+    firmware_version: str
+    notes: str
+    started_at: str
+    ended_at: str | None
+    end_reason: str | None
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> Session:
+        return Session(**{k: row[k] for k in Session.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One grasp attempt. status: running, completed, stopped (operator or safety) or
+    interrupted (the recording process ended without closing it)."""
+
+    id: int
+    session_id: int
+    grasp_type: str
+    object_name: str
+    policy_name: str
+    policy_version: str
+    seed: int | None
+    status: str
+    success: bool | None
+    peak_force_n: float | None
+    peak_torque_nm: float | None
+    slip_m: float | None
+    duration_s: float | None
+    samples_dropped: int
+    stop_reason: str
+    started_at: str
+    ended_at: str | None
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> Trial:
+        values = {k: row[k] for k in Trial.__dataclass_fields__}
+        values["success"] = None if row["success"] is None else bool(row["success"])
+        return Trial(**values)
+
+
+@dataclass(frozen=True)
+class Event:
+    """Something a reviewer must see: a safety stop, a fault, an operator action, a lost link,
+    dropped samples or an interrupted trial. t_s is device time where known."""
+
+    id: int
+    session_id: int
+    trial_id: int | None
+    t_s: float | None
+    kind: str
+    detail: str
+    faults: int | None
+    created_at: str
+    acknowledged: bool
+    acknowledged_by: str | None
+    acknowledged_at: str | None
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> Event:
+        values = {k: row[k] for k in Event.__dataclass_fields__}
+        values["acknowledged"] = bool(row["acknowledged"])
+        return Event(**values)

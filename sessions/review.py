@@ -1,0 +1,160 @@
+"""Review queries: a patient's sessions and trials, a trial's samples as arrays, trends."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from glove.device import ACTUATORS, FINGERTIP_SENSORS
+from sessions import validate as v
+from sessions.errors import NotFoundError
+from sessions.records import Session, Trial
+from sessions.schema import (
+    measured_col,
+    mode_col,
+    planned_col,
+    position_col,
+    speed_col,
+    tip_col,
+)
+from sessions.store import SessionStore
+
+# Units of the per-actuator arrays, in ACTUATORS order (digits linear, thumb CMC rotary).
+FORCE_UNITS: tuple[str, ...] = tuple("N·m" if a == "thumb_cmc" else "N" for a in ACTUATORS)
+POSITION_UNITS: tuple[str, ...] = tuple("rad" if a == "thumb_cmc" else "m" for a in ACTUATORS)
+SPEED_UNITS: tuple[str, ...] = tuple("rad/s" if a == "thumb_cmc" else "m/s" for a in ACTUATORS)
+
+
+@dataclass(frozen=True)
+class TrialSummary:
+    trial: Trial
+    n_samples: int
+    n_events: int
+
+
+@dataclass(frozen=True)
+class SessionSummary:
+    session: Session
+    glove_identity: str
+    trials: tuple[TrialSummary, ...]
+
+    @property
+    def n_success(self) -> int:
+        return sum(1 for t in self.trials if t.trial.success)
+
+
+@dataclass(frozen=True)
+class TrialSamples:
+    """A trial's samples as arrays, ready to plot planned against measured force (Fig. 10).
+
+    Per-actuator arrays have shape (n, 6) in ACTUATORS order; units in FORCE_UNITS etc.
+    planned is NaN where the actuator was not in FORCE mode (or no command was sent);
+    mode holds `glove.device.Mode` values, -1 where no command was sent.
+    """
+
+    trial_id: int
+    t_s: np.ndarray
+    position: np.ndarray
+    planned: np.ndarray
+    measured: np.ndarray
+    speed: np.ndarray
+    mode: np.ndarray
+    fingertip_force_n: np.ndarray
+    faults: np.ndarray
+    actuators: tuple[str, ...] = ACTUATORS
+    fingertip_sensors: tuple[str, ...] = FINGERTIP_SENSORS
+
+    @property
+    def t_rel_s(self) -> np.ndarray:
+        """Time since the trial's first sample."""
+        return self.t_s - self.t_s[0] if len(self.t_s) else self.t_s
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+@dataclass(frozen=True)
+class TrendPoint:
+    """One patient's results for one grasp type in one session.
+
+    n_trials counts the trials that ended (completed, stopped, interrupted); a stopped or
+    interrupted trial counts as not successful. Peak forces are means over those trials.
+    """
+
+    session_id: int
+    started_at: str
+    grasp_type: str
+    n_trials: int
+    n_success: int
+    mean_peak_force_n: float | None
+    max_peak_force_n: float | None
+    mean_peak_torque_nm: float | None
+
+    @property
+    def success_rate(self) -> float:
+        return self.n_success / self.n_trials if self.n_trials else float("nan")
+
+
+def patient_sessions(store: SessionStore, patient_code: str) -> list[SessionSummary]:
+    """A patient's sessions, oldest first, each with its trials and their results."""
+    patient = store.get_patient(patient_code)
+    with store.reading() as db:
+        sessions = [Session.from_row(r) for r in db.query(
+            "SELECT * FROM sessions WHERE patient_id = ? ORDER BY started_at, id", (patient.id,))]
+        gloves = {r["id"]: r["identity"] for r in db.query("SELECT id, identity FROM gloves")}
+        trials: dict[int, list[TrialSummary]] = {s.id: [] for s in sessions}
+        for r in db.query(
+                "SELECT t.*, (SELECT COUNT(*) FROM samples WHERE trial_id = t.id) AS n_samples,"
+                " (SELECT COUNT(*) FROM events WHERE trial_id = t.id) AS n_events"
+                " FROM trials t JOIN sessions s ON s.id = t.session_id"
+                " WHERE s.patient_id = ? ORDER BY t.started_at, t.id", (patient.id,)):
+            trials[r["session_id"]].append(
+                TrialSummary(Trial.from_row(r), r["n_samples"], r["n_events"]))
+    return [SessionSummary(s, gloves[s.glove_id], tuple(trials[s.id])) for s in sessions]
+
+
+_SAMPLE_SELECT = ", ".join([
+    "t_s", *map(position_col, ACTUATORS), *map(planned_col, ACTUATORS),
+    *map(measured_col, ACTUATORS), *map(speed_col, ACTUATORS),
+    *(f"COALESCE({mode_col(a)}, -1)" for a in ACTUATORS), *map(tip_col, FINGERTIP_SENSORS),
+    "faults"])
+
+
+def trial_samples(store: SessionStore, trial_id: int, *, after_t_s: float | None = None
+                  ) -> TrialSamples:
+    """A trial's samples in time order (only those after `after_t_s`, for a live plot)."""
+    trial_id = v.record_id("trial id", trial_id)
+    with store.reading() as db:
+        if next(db.query("SELECT 1 FROM trials WHERE id = ?", (trial_id,)), None) is None:
+            raise NotFoundError(f"trial {trial_id} not found")
+        sql = f"SELECT {_SAMPLE_SELECT} FROM samples WHERE trial_id = ?"
+        params: list[float] = [trial_id]
+        if after_t_s is not None:
+            sql += " AND t_s > ?"
+            params.append(v.number("after_t_s", after_t_s))
+        rows = db.conn.execute(sql + " ORDER BY t_s, id", params).fetchall()
+    n_act = len(ACTUATORS)
+    a = np.array(rows, dtype=np.float64).reshape(len(rows), 1 + 5 * n_act + 3)
+    block = [a[:, 1 + i * n_act: 1 + (i + 1) * n_act] for i in range(5)]
+    return TrialSamples(
+        trial_id=trial_id, t_s=a[:, 0].copy(), position=block[0].copy(),
+        planned=block[1].copy(), measured=block[2].copy(), speed=block[3].copy(),
+        mode=block[4].astype(np.int8), fingertip_force_n=a[:, -3:-1].copy(),
+        faults=a[:, -1].astype(np.int64))
+
+
+def patient_trends(store: SessionStore, patient_code: str) -> list[TrendPoint]:
+    """Success rate and peak force per grasp type per session, oldest session first."""
+    patient = store.get_patient(patient_code)
+    with store.reading() as db:
+        rows = list(db.query(
+            "SELECT s.id AS session_id, s.started_at, t.grasp_type, COUNT(*) AS n_trials,"
+            " SUM(COALESCE(t.success, 0)) AS n_success,"
+            " AVG(t.peak_force_n) AS mean_peak_force_n, MAX(t.peak_force_n) AS max_peak_force_n,"
+            " AVG(t.peak_torque_nm) AS mean_peak_torque_nm"
+            " FROM trials t JOIN sessions s ON s.id = t.session_id"
+            " WHERE s.patient_id = ? AND t.status != 'running'"
+            " GROUP BY s.id, t.grasp_type ORDER BY s.started_at, s.id, t.grasp_type",
+            (patient.id,)))
+    return [TrendPoint(**r) for r in rows]
