@@ -1,0 +1,131 @@
+"""Export: CSV (and Parquet) files per table read back to exactly what the database holds."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from app.cli import main
+from sessions import SessionStore, export
+from sessions.export import TABLES, column_unit
+from sessions.synthetic import demo_history
+
+
+@pytest.fixture(scope="module")
+def db_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("export") / "s.db"
+    with SessionStore(path) as s:
+        demo_history(s, "P-0001", n_sessions=2)
+        demo_history_other(s)
+        s.log_event(1, "safety_stop", 'over force, "little"', trial_id=1, t_s=0.3, faults=2)
+    return path
+
+
+def demo_history_other(store: SessionStore) -> None:
+    store.create_patient("P-0002", "left", notes="other patient")
+    s = store.start_session("P-0002", "demo-glove", operator="t", device_kind="sim")
+    t = store.start_trial(s.id, "tip", "pen", policy_name="p", policy_version="1")
+    store.end_trial(t.id, status="stopped")
+
+
+def _db_rows(store: SessionStore, table: str, where: str, params=()) -> list[dict]:
+    order = "session_id, calibration_id" if table == "session_calibrations" else "id"
+    return list(store.db.query(f"SELECT * FROM {table} WHERE {where} ORDER BY {order}", params))
+
+
+def _read_csv(path, store: SessionStore, table: str) -> list[dict]:
+    """Parse a CSV back with the column types and NULL rules of its table."""
+    info = {r["name"]: r for r in store.db.query(f"PRAGMA table_info({table})")}
+    cast = {"INTEGER": int, "REAL": float, "TEXT": str}
+    out = []
+    with path.open(newline="", encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            row.pop("fault_names", None)
+            out.append({k: None if val == "" and not info[k]["notnull"]
+                        else cast[info[k]["type"]](val)
+                        for k, val in row.items()})
+    return out
+
+
+def test_session_csv_round_trip(db_path, tmp_path) -> None:
+    with SessionStore(db_path, readonly=True) as store:
+        files = export(store, tmp_path, session_id=1)
+        assert set(TABLES) <= set(files)
+        for table in TABLES:
+            where = {"patients": "id = 1", "gloves": "id = 1", "sessions": "id = 1",
+                     "calibrations": "id = 1", "session_calibrations": "session_id = 1",
+                     "trials": "session_id = 1", "events": "session_id = 1",
+                     "samples": "trial_id IN (SELECT id FROM trials WHERE session_id = 1)"
+                     }[table]
+            expected = _db_rows(store, table, where)
+            if table == "samples":
+                expected.sort(key=lambda r: (r["trial_id"], r["t_s"], r["id"]))
+            assert _read_csv(files[table], store, table) == expected, table
+    manifest = json.loads(files["manifest"].read_text())
+    assert manifest["scope"] == "session 1" and manifest["rows"]["trials"] == 15
+
+
+def test_header_names_units(db_path, tmp_path) -> None:
+    with SessionStore(db_path, readonly=True) as store:
+        files = export(store, tmp_path, session_id=1)
+    header = files["samples"].read_text().splitlines()[0].split(",")
+    for col in ("t_s", "index_force_n", "index_planned_force_n", "thumb_cmc_torque_nm",
+                "index_position_m", "thumb_cmc_speed_rad_s", "index_tip_force_n", "faults",
+                "fault_names"):
+        assert col in header
+    assert column_unit("thumb_cmc_torque_nm") == "N·m" and column_unit("t_s") == "s"
+    units = {(r["table"], r["column"]): r["unit"]
+             for r in csv.DictReader(files["columns"].open(encoding="utf-8"))}
+    assert units[("samples", "index_speed_m_s")] == "m/s"
+    assert units[("trials", "peak_force_n")] == "N"
+    rows = list(csv.DictReader(files["events"].open(encoding="utf-8")))
+    assert rows[-1]["detail"] == 'over force, "little"'
+    samples = list(csv.DictReader(files["samples"].open(encoding="utf-8")))
+    assert {r["fault_names"] for r in samples} == {""}
+
+
+def test_patient_scope_holds_only_that_patient(db_path, tmp_path) -> None:
+    with SessionStore(db_path, readonly=True) as store:
+        files = export(store, tmp_path, patient_code="P-0002")
+        patients = _read_csv(files["patients"], store, "patients")
+        trials = _read_csv(files["trials"], store, "trials")
+        sessions = _read_csv(files["sessions"], store, "sessions")
+    assert [p["code"] for p in patients] == ["P-0002"]
+    assert [s["id"] for s in sessions] == [3]
+    assert [t["status"] for t in trials] == ["stopped"]
+    assert files["samples"].read_text().count("\n") == 1  # header only
+
+
+def test_parquet_round_trip(db_path, tmp_path) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    with SessionStore(db_path, readonly=True) as store:
+        files = export(store, tmp_path, patient_code="P-0001", fmt="parquet")
+        for table in ("trials", "samples", "patients"):
+            got = pq.read_table(files[table]).to_pylist()
+            for row in got:
+                row.pop("fault_names", None)
+            where = {"trials": "session_id IN (1, 2)", "patients": "code = 'P-0001'",
+                     "samples": "trial_id IN (SELECT id FROM trials WHERE session_id IN (1, 2))"
+                     }[table]
+            expected = _db_rows(store, table, where)
+            if table == "samples":
+                expected.sort(key=lambda r: (r["trial_id"], r["t_s"], r["id"]))
+            assert got == expected, table
+        field = pq.read_schema(files["samples"]).field("thumb_cmc_torque_nm")
+        assert field.metadata[b"unit"] == "N·m".encode()
+
+
+def test_cli_export(db_path, tmp_path, capsys) -> None:
+    assert main(["export", "--db", str(db_path), "--session", "1", "--out",
+                 str(tmp_path / "out")]) == 0
+    assert (tmp_path / "out" / "samples.csv").is_file()
+    assert "samples.csv" in capsys.readouterr().out
+    assert main(["export", "--db", str(db_path), "--patient", "P-0404", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "P-0404" in capsys.readouterr().err
+    assert main(["export", "--db", str(tmp_path / "missing.db"), "--session", "1", "--out",
+                 str(tmp_path / "y")]) == 2
+    with pytest.raises(SystemExit):
+        main(["export", "--db", str(db_path), "--out", str(tmp_path / "z")])  # no scope
