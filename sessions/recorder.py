@@ -55,21 +55,23 @@ log = logging.getLogger(__name__)
 
 INSERT_SAMPLE_SQL = (f"INSERT INTO samples (trial_id, {', '.join(SAMPLE_COLUMNS)}) "
                      f"VALUES ({', '.join('?' * (len(SAMPLE_COLUMNS) + 1))})")
-_NO_COMMAND: tuple[None, ...] = (None,) * 12
+_NONE6: tuple[None, ...] = (None,) * 6
 _FORCE = Mode.FORCE
 
 
 def sample_row(trial_id: int, obs: Observation) -> tuple[Any, ...]:
-    """One samples row in SAMPLE_COLUMNS order; planned force is NULL unless FORCE mode."""
+    """One samples row in SAMPLE_COLUMNS order; planned force is NULL unless FORCE mode.
+
+    Modes and faults stay IntEnum/IntFlag: sqlite3 binds them as integers.
+    """
     cmd = obs.commanded
     if cmd is None:
-        planned_modes: tuple[Any, ...] = _NO_COMMAND
-    else:
-        sps = cmd.setpoints
-        planned_modes = (tuple(sp.value if sp.mode is _FORCE else None for sp in sps)
-                         + tuple(int(sp.mode) for sp in sps))
-    return (trial_id, obs.time_s, *obs.position, *planned_modes[:6], *obs.force, *obs.speed,
-            *planned_modes[6:], *obs.fingertip_force_n, int(obs.faults))
+        return (trial_id, obs.time_s, *obs.position, *_NONE6, *obs.force, *obs.speed,
+                *_NONE6, *obs.fingertip_force_n, obs.faults)
+    sps = cmd.setpoints
+    return (trial_id, obs.time_s, *obs.position,
+            *[sp.value if sp.mode is _FORCE else None for sp in sps], *obs.force, *obs.speed,
+            *[sp.mode for sp in sps], *obs.fingertip_force_n, obs.faults)
 
 
 @dataclass(frozen=True)
