@@ -18,8 +18,9 @@ Queue policy: `record` only appends to an unbounded queue, but at most `max_pend
 samples may wait (20,000 by default: 200 s at 100 Hz). Past that the writer is stalled and
 `record` drops the sample and returns False; nothing is lost silently: drops are counted
 (`stats`), logged (first drop, then at most once a second) and written to the trial's
-`samples_dropped` column and a `samples_dropped` event when it ends. Events and trial ends
-are never dropped.
+`samples_dropped` column and a `samples_dropped` event when it ends. Should the writer
+thread itself fail, it logs the error and every later sample is dropped the same way (the
+control loop is never interrupted). Events and trial ends are never dropped.
 """
 
 from __future__ import annotations
@@ -122,6 +123,7 @@ class Recorder:
         self._synchronous = v.choice("synchronous", synchronous, ("NORMAL", "FULL"))
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._open_trials: set[int] = set()
+        self._known_sessions: set[int] = set()
         self._count = itertools.count(1)
         self._recorded = 0
         self._taken = 0       # written by the writer thread only
@@ -136,6 +138,7 @@ class Recorder:
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._closed = False
+        self._writer_failed = False
         self._thread.start()
         self._ready.wait()
         if self._error is not None:
@@ -150,6 +153,7 @@ class Recorder:
                                        policy_name=policy_name, policy_version=policy_version,
                                        seed=seed)
         self._open_trials.add(trial.id)
+        self._known_sessions.add(trial.session_id)
         return trial
 
     def record(self, trial_id: int, obs: Observation) -> bool:
@@ -163,7 +167,7 @@ class Recorder:
             raise SessionStoreError("recorder: closed")
         n = next(self._count)
         self._recorded = n
-        if n - self._taken - self._dropped_total > self.max_pending:
+        if self._writer_failed or n - self._taken - self._dropped_total > self.max_pending:
             self._drop(trial_id)
             return False
         self._queue.put((trial_id, obs))
@@ -173,9 +177,13 @@ class Recorder:
                   trial_id: int | None = None, t_s: float | None = None,
                   faults: int | None = None) -> None:
         """Queue an event (safety stop, fault, ...); written with the next commit. Never
-        blocks and is never dropped."""
-        self._queue.put(_Event(check_event(session_id, kind, detail, trial_id=trial_id,
-                                           t_s=t_s, faults=faults)))
+        dropped; blocks only the first time a session is named that no trial of this
+        recorder belongs to (one read, to refuse unknown sessions here, not in the writer)."""
+        args = check_event(session_id, kind, detail, trial_id=trial_id, t_s=t_s, faults=faults)
+        if args[0] not in self._known_sessions:
+            self.store.get_session(args[0])
+            self._known_sessions.add(args[0])
+        self._queue.put(_Event(args))
 
     def end_trial(self, trial_id: int, *, status: str, success: bool | None = None,
                   peak_force_n: float | None = None, peak_torque_nm: float | None = None,
@@ -253,8 +261,8 @@ class Recorder:
         try:
             self._loop(db)
         except BaseException:
-            log.exception("recorder writer thread failed; recording stopped")
-            self._closed = True
+            log.exception("recorder writer thread failed; samples are now dropped and counted")
+            self._writer_failed = True
             raise
         finally:
             db.conn.close()

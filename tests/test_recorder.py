@@ -88,6 +88,8 @@ def test_refuses_unknown_or_closed_trials_and_bad_input(store, session) -> None:
             rec.record(trial.id, observation(0.0))
         with pytest.raises(SessionStoreError, match="event kind"):
             rec.log_event(session.id, "bogus")
+        with pytest.raises(SessionStoreError, match="session 999 not found"):
+            rec.log_event(999, "note")
     with pytest.raises(SessionStoreError, match="read-only"):
         Recorder(SessionStore(store.path, readonly=True))
 

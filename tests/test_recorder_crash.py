@@ -76,4 +76,5 @@ def test_sigkill_mid_trial_keeps_all_but_the_last_half_second(tmp_path) -> None:
     assert trial.status == "interrupted" and trial.ended_at
     assert trial.peak_force_n is not None and trial.duration_s > 1.0
     assert store.recovered_trials == (trial_id,)
+    assert [e.kind for e in store.events(trial_id=trial_id)] == ["interrupted"]
     store.close()
