@@ -1,6 +1,6 @@
 """Export a session or a patient to CSV (or Parquet, with pyarrow) for review and research.
 
-One file per table (patients, gloves, calibrations, sessions, session_calibrations, trials,
+One file per table (patients, patient_changes, gloves, calibrations, sessions, session_calibrations, trials,
 samples, events), with the database's column names, which carry their units
 (`index_force_n`, `thumb_cmc_torque_nm`, `t_s`, ...). `columns.csv` lists every column's
 unit and `export.json` the scope, schema version and row counts. Samples also get
@@ -25,7 +25,7 @@ from sessions.schema import SCHEMA_VERSION
 from sessions.store import SessionStore, utc_now
 
 ExportFormat = Literal["csv", "parquet"]
-TABLES: tuple[str, ...] = ("patients", "gloves", "calibrations", "sessions",
+TABLES: tuple[str, ...] = ("patients", "patient_changes", "gloves", "calibrations", "sessions",
                            "session_calibrations", "trials", "samples", "events")
 BATCH_ROWS = 50_000
 
@@ -85,6 +85,7 @@ def _where(table: str, scope: Scope) -> str:
     s, p = scope.session_sql, scope.patient_sql
     return {
         "patients": f"id IN ({p})",
+        "patient_changes": f"patient_id IN ({p})",
         "gloves": f"id IN (SELECT glove_id FROM sessions WHERE id IN ({s}))",
         "calibrations": "id IN (SELECT calibration_id FROM session_calibrations"
                         f" WHERE session_id IN ({s}))",

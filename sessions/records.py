@@ -40,6 +40,23 @@ class Patient:
 
 
 @dataclass(frozen=True)
+class PatientChange:
+    """One changed field of a patient (limits as numbers, in their column's unit)."""
+
+    id: int
+    patient_id: int
+    field: str
+    old_value: str | None
+    new_value: str | None
+    changed_by: str
+    changed_at: str
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> PatientChange:
+        return PatientChange(**{k: row[k] for k in PatientChange.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
 class Glove:
     id: int
     identity: str

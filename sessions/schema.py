@@ -205,10 +205,26 @@ ALTER TABLE events ADD COLUMN acknowledged_at TEXT;
 """)
 
 
+def _v3_patient_audit(db: sqlite_utils.Database) -> None:
+    """Who changed a patient's limits, hand side or notes, when, from what to what."""
+    db.executescript("""
+CREATE TABLE patient_changes (
+  id INTEGER PRIMARY KEY,
+  patient_id INTEGER NOT NULL REFERENCES patients(id),
+  field TEXT NOT NULL,
+  old_value TEXT,
+  new_value TEXT,
+  changed_by TEXT NOT NULL,
+  changed_at TEXT NOT NULL
+);
+CREATE INDEX patient_changes_patient ON patient_changes(patient_id, changed_at);
+""")
+
+
 Migration = Callable[[sqlite_utils.Database], None]
 
 # MIGRATIONS[i] moves a database from version i to version i + 1.
-MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review)
+MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -30,7 +30,7 @@ from glove.grasps import GRASP_TYPES
 from glove.params import default_params
 from sessions import validate as v
 from sessions.errors import NotFoundError, SchemaError, SessionStoreError
-from sessions.records import Calibration, Event, Glove, Patient, Session, Trial
+from sessions.records import Calibration, Event, Glove, Patient, PatientChange, Session, Trial
 from sessions.schema import (
     CALIBRATION_KINDS,
     DEVICE_KINDS,
@@ -309,13 +309,15 @@ class SessionStore:
         return [Patient.from_row(r) for r in self.db.query("SELECT * FROM patients ORDER BY code")]
 
     @_locked
-    def update_patient(self, code: str, *, hand_side: str | None = None,
+    def update_patient(self, code: str, *, changed_by: str, hand_side: str | None = None,
                        notes: str | None = None,
                        force_limits: Mapping[str, float] | Sequence[float] | None = None,
                        range_limits_frac: Mapping[str, float] | Sequence[float] | None = None
                        ) -> Patient:
         """Change a patient's hand side, notes or limits (a mapping changes only the
-        actuators it names)."""
+        actuators it names). Each changed field is kept in `patient_changes` with who
+        changed it (`changed_by`, the operator)."""
+        changed_by = v.text("changed_by", changed_by)
         old = self._get_patient(code)
         merged_f = dict(zip(ACTUATORS, old.force_limits, strict=True))
         merged_r = dict(zip(ACTUATORS, old.range_limits_frac, strict=True))
@@ -336,9 +338,23 @@ class SessionStore:
             changes["hand_side"] = v.choice("hand_side", hand_side, HAND_SIDES)
         if notes is not None:
             changes["notes"] = v.text("notes", notes, max_len=v.MAX_NOTES_LEN, required=False)
-        with write_txn(self.db):
-            self.db["patients"].update(old.id, changes)
+        before = next(self.db.query("SELECT * FROM patients WHERE id = ?", (old.id,)))
+        audit = [{"patient_id": old.id, "field": k, "old_value": _audit_text(before[k]),
+                  "new_value": _audit_text(val), "changed_by": changed_by,
+                  "changed_at": changes["updated_at"]}
+                 for k, val in changes.items() if k != "updated_at" and before[k] != val]
+        if audit:
+            with write_txn(self.db):
+                self.db["patients"].update(old.id, changes)
+                self.db["patient_changes"].insert_all(audit)
         return self._get_patient(old.code)
+
+    @_locked
+    def patient_changes(self, code: str) -> list[PatientChange]:
+        """A patient's change history, oldest first."""
+        patient = self._get_patient(code)
+        return [PatientChange.from_row(r) for r in self.db.query(
+            "SELECT * FROM patient_changes WHERE patient_id = ? ORDER BY id", (patient.id,))]
 
     # --- gloves and calibrations -------------------------------------------------------------
 
@@ -592,6 +608,10 @@ class SessionStore:
             where.append("acknowledged = 0")
         return [Event.from_row(r) for r in self.db.query(
             f"SELECT * FROM events WHERE {' AND '.join(where)} ORDER BY id", params)]
+
+
+def _audit_text(value: Any) -> str | None:
+    return None if value is None else repr(value) if isinstance(value, float) else str(value)
 
 
 def check_trial_result(*, status: str, success: bool | None, peak_force_n: float | None,

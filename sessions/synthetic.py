@@ -54,6 +54,7 @@ def demo_history(store: SessionStore, patient_code: str = "P-0001", *, n_session
     session to session (trial k of session s succeeds when k < s + 1) and forces falling by
     10 % a session. Returns session ids."""
     store.create_patient(patient_code, "right", force_limits={"little": 8.0})
+    store.update_patient(patient_code, force_limits={"little": 7.0}, changed_by="demo")
     store.register_glove("demo-glove", "1.0.0")
     store.add_calibration("demo-glove", "current_force", {"r_poly": [0.1, 0.2]},
                           operator="demo", mape_pct=21.15, max_error=1.3, n_fit=135,

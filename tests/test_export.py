@@ -54,7 +54,7 @@ def test_session_csv_round_trip(db_path, tmp_path) -> None:
         files = export(store, tmp_path, session_id=1)
         assert set(TABLES) <= set(files)
         for table in TABLES:
-            where = {"patients": "id = 1", "gloves": "id = 1", "sessions": "id = 1",
+            where = {"patients": "id = 1", "patient_changes": "patient_id = 1", "gloves": "id = 1", "sessions": "id = 1",
                      "calibrations": "id = 1", "session_calibrations": "session_id = 1",
                      "trials": "session_id = 1", "events": "session_id = 1",
                      "samples": "trial_id IN (SELECT id FROM trials WHERE session_id = 1)"
@@ -65,6 +65,7 @@ def test_session_csv_round_trip(db_path, tmp_path) -> None:
             assert _read_csv(files[table], store, table) == expected, table
     manifest = json.loads(files["manifest"].read_text())
     assert manifest["scope"] == "session 1" and manifest["rows"]["trials"] == 15
+    assert manifest["rows"]["patient_changes"] == 1
 
 
 def test_header_names_units(db_path, tmp_path) -> None:

@@ -10,7 +10,7 @@ from sessions import SCHEMA_VERSION, SchemaError, SessionStore
 from sessions.schema import MIGRATIONS, migrate, schema_version
 from sessions.store import connect
 
-TABLES = {"patients", "gloves", "calibrations", "sessions", "session_calibrations", "trials",
+TABLES = {"patients", "patient_changes", "gloves", "calibrations", "sessions", "session_calibrations", "trials",
           "samples", "events"}
 
 

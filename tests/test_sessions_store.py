@@ -27,8 +27,18 @@ def test_patient_limits_default_to_device_and_validate(store) -> None:
     assert p.force_limits == (13.0, 9.5, 13.0, 13.0, 13.0, 0.35)
     assert p.force_limit("index") == 9.5 and p.range_limits_frac[4] == 0.6
     assert store.get_patient("P-0001") == p
-    q = store.update_patient("P-0001", force_limits={"thumb_cmc": 0.2}, notes="better")
+    q = store.update_patient("P-0001", force_limits={"thumb_cmc": 0.2}, notes="better",
+                             changed_by="therapist-a")
     assert q.force_limits == (13.0, 9.5, 13.0, 13.0, 13.0, 0.2) and q.notes == "better"
+    changes = store.patient_changes("P-0001")
+    assert [(c.field, c.old_value, c.new_value, c.changed_by) for c in changes] == [
+        ("thumb_cmc_torque_max_nm", "0.35", "0.2", "therapist-a"),
+        ("notes", "C6 injury", "better", "therapist-a")]
+    with pytest.raises(SessionStoreError, match="thumb_cmc"):
+        store.update_patient("P-0001", force_limits={"thumb_cmc": 1.0}, changed_by="x")
+    with pytest.raises(SessionStoreError, match="changed_by"):
+        store.update_patient("P-0001", notes="n", changed_by="")
+    assert store.get_patient("P-0001") == q and len(store.patient_changes("P-0001")) == 2
     assert [x.code for x in store.list_patients()] == ["P-0001"]
 
 
