@@ -37,7 +37,7 @@ from typing import Any
 
 import sqlite_utils
 
-from glove.device import Mode, Observation
+from glove.device import Command, Mode, Observation
 from sessions import validate as v
 from sessions.errors import SessionStoreError
 from sessions.records import Trial
@@ -60,12 +60,14 @@ _NONE6: tuple[None, ...] = (None,) * 6
 _FORCE = Mode.FORCE
 
 
-def sample_row(trial_id: int, obs: Observation) -> tuple[Any, ...]:
-    """One samples row in SAMPLE_COLUMNS order; planned force is NULL unless FORCE mode.
+def sample_row(trial_id: int, obs: Observation, command: Command | None = None
+               ) -> tuple[Any, ...]:
+    """One samples row in SAMPLE_COLUMNS order. Planned force and mode come from `command`,
+    else `obs.commanded`; planned force is NULL for actuators not in FORCE mode.
 
     Modes and faults stay IntEnum/IntFlag: sqlite3 binds them as integers.
     """
-    cmd = obs.commanded
+    cmd = obs.commanded if command is None else command
     if cmd is None:
         return (trial_id, obs.time_s, *obs.position, *_NONE6, *obs.force, *obs.speed,
                 *_NONE6, *obs.fingertip_force_n, obs.faults)
@@ -156,13 +158,19 @@ class Recorder:
         self._known_sessions.add(trial.session_id)
         return trial
 
-    def record(self, trial_id: int, obs: Observation) -> bool:
-        """Queue one observation of an open trial. Never blocks; False if it was dropped."""
+    def record(self, trial_id: int, obs: Observation, command: Command | None = None) -> bool:
+        """Queue one observation of an open trial. Never blocks; False if it was dropped.
+
+        command: the command planned for this observation (the policy's output after the
+        safety limits), stored as planned force and mode; defaults to `obs.commanded`.
+        """
         if trial_id not in self._open_trials:
             raise SessionStoreError(f"trial id: {trial_id!r} is not open in this recorder "
                                     "(start it with Recorder.start_trial)")
         if not isinstance(obs, Observation):
             raise v.fail("obs", f"must be an Observation, got {type(obs).__name__}")
+        if command is not None and not isinstance(command, Command):
+            raise v.fail("command", f"must be a Command, got {type(command).__name__}")
         if self._closed:
             raise SessionStoreError("recorder: closed")
         n = next(self._count)
@@ -170,7 +178,7 @@ class Recorder:
         if self._writer_failed or n - self._taken - self._dropped_total > self.max_pending:
             self._drop(trial_id)
             return False
-        self._queue.put((trial_id, obs))
+        self._queue.put((trial_id, obs, command))
         return True
 
     def log_event(self, session_id: int, kind: str, detail: str = "", *,

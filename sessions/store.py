@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as dt
+import functools
 import json
 import os
 import sqlite3
@@ -181,10 +182,10 @@ _R = TypeVar("_R")
 
 def _locked(fn: Callable[Concatenate[SessionStore, _P], _R]
             ) -> Callable[Concatenate[SessionStore, _P], _R]:
+    @functools.wraps(fn)
     def wrapper(self: SessionStore, *args: _P.args, **kwargs: _P.kwargs) -> _R:
         with self._lock:
             return fn(self, *args, **kwargs)
-    wrapper.__doc__, wrapper.__name__ = fn.__doc__, fn.__name__
     return wrapper
 
 
@@ -203,10 +204,16 @@ class SessionStore:
         self._lock_file: int | None = None
         self.db = connect(self.path, readonly=readonly)
         self.recovered_trials: tuple[int, ...] = ()
-        if readonly:
+        try:
+            self._open(recover)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, recover: bool) -> None:
+        if self.readonly:
             found = schema_version(self.db)
             if found != SCHEMA_VERSION:
-                self.db.conn.close()
                 raise SchemaError(f"{self.path}: schema version {found}, this software needs "
                                   f"{SCHEMA_VERSION}; open it read-write once to migrate")
             return

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sqlite3
 import threading
 import time
@@ -9,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from glove.device import Fault
+from glove.device import Command, Fault, Mode
 from sessions import Recorder, SessionStore, SessionStoreError, trial_samples
 from sessions.synthetic import observation
 
@@ -60,6 +61,20 @@ def test_records_every_sample_and_closes_trial(store, session) -> None:
     assert (samples.mode[:, 2] == 2).all()
     (event,) = store.events(trial_id=trial.id)
     assert (event.kind, event.faults) == ("fault", int(Fault.STALL))
+
+
+def test_planned_command_given_beside_the_observation(store, session) -> None:
+    with Recorder(store) as rec:
+        trial = rec.start_trial(session.id, "cylinder", "jar", policy_name="p",
+                                policy_version="1")
+        bare = dataclasses.replace(observation(0.0), commanded=None)
+        rec.record(trial.id, bare)
+        rec.record(trial.id, dataclasses.replace(bare, time_s=0.1),
+                   command=Command.all(Mode.FORCE, 4.5))
+        rec.end_trial(trial.id, status="completed").result(10)
+    s = trial_samples(store, trial.id)
+    assert np.isnan(s.planned[0]).all() and (s.mode[0] == -1).all()
+    assert (s.planned[1] == 4.5).all() and (s.mode[1] == int(Mode.FORCE)).all()
 
 
 def test_flushes_on_its_own_without_trial_end(store, session) -> None:
