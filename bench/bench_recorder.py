@@ -52,7 +52,8 @@ def bench_baseline(path: Path, observations: list, batch: int) -> float:
 
 
 def bench_recorder(path: Path, observations: list) -> tuple[float, float]:
-    """Samples/s from the first record() until all are committed; caller µs per record()."""
+    """Samples/s from the first record() until all are committed; caller µs per record()
+    (which includes turning the observation into a row)."""
     store, session_id = _store(path)
     with Recorder(store, max_pending=len(observations) + 1) as rec:
         trial = rec.start_trial(session_id, "cylinder", "bottle", policy_name="bench",
@@ -61,8 +62,9 @@ def bench_recorder(path: Path, observations: list) -> tuple[float, float]:
         for o in observations:
             rec.record(trial.id, o)
         t_caller = time.perf_counter() - t0
-        rec.end_trial(trial.id, status="completed").result(600)
+        rec.flush(600)
         elapsed = time.perf_counter() - t0
+        rec.end_trial(trial.id, status="completed").result(600)
         assert rec.stats.written == len(observations), rec.stats
     store.close()
     return len(observations) / elapsed, t_caller / len(observations) * 1e6

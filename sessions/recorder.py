@@ -54,8 +54,14 @@ from sessions.store import (
 
 log = logging.getLogger(__name__)
 
+_ROW_PLACEHOLDERS = f"({', '.join('?' * (len(SAMPLE_COLUMNS) + 1))})"
 INSERT_SAMPLE_SQL = (f"INSERT INTO samples (trial_id, {', '.join(SAMPLE_COLUMNS)}) "
-                     f"VALUES ({', '.join('?' * (len(SAMPLE_COLUMNS) + 1))})")
+                     f"VALUES {_ROW_PLACEHOLDERS}")
+# Rows per INSERT statement in batches: fewer statement steps (about 20 % faster here);
+# 16 x 36 parameters stays far below SQLite's limit of 32,766.
+ROWS_PER_STATEMENT = 16
+INSERT_SAMPLES_SQL = (f"INSERT INTO samples (trial_id, {', '.join(SAMPLE_COLUMNS)}) "
+                      f"VALUES {', '.join([_ROW_PLACEHOLDERS] * ROWS_PER_STATEMENT)}")
 _NONE6: tuple[None, ...] = (None,) * 6
 _FORCE = Mode.FORCE
 
@@ -178,7 +184,9 @@ class Recorder:
         if self._writer_failed or n - self._taken - self._dropped_total > self.max_pending:
             self._drop(trial_id)
             return False
-        self._queue.put((trial_id, obs, command))
+        # Converted here, not in the writer: 2 µs of the caller's 10-100 ms period, and the
+        # writer thread keeps its time for SQLite (which runs without the GIL).
+        self._queue.put(sample_row(trial_id, obs, command))
         return True
 
     def log_event(self, session_id: int, kind: str, detail: str = "", *,
@@ -287,7 +295,7 @@ class Recorder:
                 item = get(timeout=wait) if wait > 0 else get(block=False)
                 while True:  # drain what is there without waiting
                     if type(item) is tuple:
-                        rows.append(sample_row(*item))
+                        rows.append(item)
                         if len(rows) >= self.max_batch:
                             break
                     elif item is _STOP:
@@ -346,7 +354,11 @@ class Recorder:
             return 0
         db.conn.execute("SAVEPOINT samples")
         try:
-            db.conn.executemany(INSERT_SAMPLE_SQL, rows)
+            full = len(rows) - len(rows) % ROWS_PER_STATEMENT
+            k = ROWS_PER_STATEMENT
+            db.conn.executemany(INSERT_SAMPLES_SQL, (
+                tuple(itertools.chain.from_iterable(rows[i:i + k])) for i in range(0, full, k)))
+            db.conn.executemany(INSERT_SAMPLE_SQL, rows[full:])
             db.conn.execute("RELEASE samples")
             return len(rows)
         except Exception as exc:
