@@ -508,7 +508,8 @@ class SessionStore:
 
     @_locked
     def end_session(self, session_id: int) -> Session:
-        """Close a session. Trials still running in it must be ended first."""
+        """Close a session. Trials still running in it must be ended first (wait for
+        `Recorder.end_trial(...).result()`)."""
         session = self._get_session(session_id)
         if session.ended_at is not None:
             raise SessionStoreError(f"session {session.id}: already ended")

@@ -8,8 +8,9 @@ import json
 import pytest
 
 from app.cli import main
+from glove.device import Fault
 from sessions import SessionStore, export
-from sessions.export import TABLES, column_unit
+from sessions.export import TABLES, column_unit, fault_names
 from sessions.synthetic import demo_history
 
 
@@ -85,6 +86,7 @@ def test_header_names_units(db_path, tmp_path) -> None:
     assert rows[-1]["detail"] == 'over force, "little"'
     samples = list(csv.DictReader(files["samples"].open(encoding="utf-8")))
     assert {r["fault_names"] for r in samples} == {""}
+    assert fault_names(int(Fault.OVER_FORCE | Fault.STALL)) == "OVER_FORCE|STALL"
 
 
 def test_patient_scope_holds_only_that_patient(db_path, tmp_path) -> None:

@@ -71,10 +71,12 @@ def test_planned_command_given_beside_the_observation(store, session) -> None:
         rec.record(trial.id, bare)
         rec.record(trial.id, dataclasses.replace(bare, time_s=0.1),
                    command=Command.all(Mode.FORCE, 4.5))
+        rec.record(trial.id, observation(0.2, faults=Fault.OVER_FORCE | Fault.STALL))
         rec.end_trial(trial.id, status="completed").result(10)
     s = trial_samples(store, trial.id)
     assert np.isnan(s.planned[0]).all() and (s.mode[0] == -1).all()
     assert (s.planned[1] == 4.5).all() and (s.mode[1] == int(Mode.FORCE)).all()
+    assert s.faults.tolist() == [0, 0, int(Fault.OVER_FORCE | Fault.STALL)]
 
 
 def test_flushes_on_its_own_without_trial_end(store, session) -> None:
