@@ -28,6 +28,7 @@ ExportFormat = Literal["csv", "parquet"]
 TABLES: tuple[str, ...] = ("patients", "patient_changes", "gloves", "calibrations", "sessions",
                            "session_calibrations", "trials", "samples", "events")
 BATCH_ROWS = 50_000
+REDACTED = "(redacted)"
 
 # Column-name suffix to unit, longest suffix first.
 _UNITS: tuple[tuple[str, str], ...] = (
@@ -105,15 +106,27 @@ def _columns(db: sqlite_utils.Database, table: str) -> list[tuple[str, str]]:
     return cols
 
 
-def _rows(db: sqlite_utils.Database, table: str, scope: Scope) -> Iterator[list[Any]]:
+def _redact(table: str, columns: list[str], row: list[Any]) -> None:
+    """Blank free-text notes (which might name someone) for an export that leaves the clinic."""
+    if table in ("patients", "sessions"):
+        row[columns.index("notes")] = ""
+    elif table == "patient_changes" and row[columns.index("field")] == "notes":
+        row[columns.index("old_value")] = row[columns.index("new_value")] = REDACTED
+
+
+def _rows(db: sqlite_utils.Database, table: str, scope: Scope, *, include_notes: bool = True
+          ) -> Iterator[list[Any]]:
     order = "trial_id, t_s, id" if table == "samples" else (
         "session_id, calibration_id" if table == "session_calibrations" else "id")
     cur = db.conn.execute(f"SELECT * FROM {table} WHERE {_where(table, scope)} ORDER BY {order}",
                           scope.params)
-    faults_at = [d[0] for d in cur.description].index("faults") if table == "samples" else -1
+    columns = [d[0] for d in cur.description]
+    faults_at = columns.index("faults") if table == "samples" else -1
     while batch := cur.fetchmany(BATCH_ROWS):
         for row in batch:
             out = list(row)
+            if not include_notes:
+                _redact(table, columns, out)
             if faults_at >= 0:
                 out.append(fault_names(row[faults_at]))
             yield out
@@ -155,9 +168,12 @@ def _write_parquet(path: Path, columns: Sequence[tuple[str, str]],
 
 
 def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None = None,
-           patient_code: str | None = None, fmt: ExportFormat = "csv") -> dict[str, Path]:
+           patient_code: str | None = None, fmt: ExportFormat = "csv",
+           include_notes: bool = True) -> dict[str, Path]:
     """Write one file per table for a session or a patient into out_dir; returns the files
-    by table (plus "columns" and "manifest"). Exactly one of session_id, patient_code."""
+    by table (plus "columns" and "manifest"). Exactly one of session_id, patient_code.
+    include_notes=False blanks the free-text notes of patients and sessions (and their
+    change history), for data that leaves the clinic."""
     if (session_id is None) == (patient_code is None):
         raise v.fail("export scope", "give exactly one of a session id or a patient code")
     fmt = v.choice("format", fmt, ("csv", "parquet"))  # type: ignore[assignment]
@@ -175,7 +191,7 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
             cols = _columns(db, table)
             units += [(table, name, column_unit(name)) for name, _ in cols]
             path = out / f"{table}.{fmt}"
-            rows = _rows(db, table, scope)
+            rows = _rows(db, table, scope, include_notes=include_notes)
             counts[table] = (_write_csv(path, [c for c, _ in cols], rows) if fmt == "csv"
                              else _write_parquet(path, cols, rows))
             files[table] = path
@@ -184,5 +200,6 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
     files["manifest"] = out / "export.json"
     files["manifest"].write_text(json.dumps({
         "scope": scope.label, "format": fmt, "exported_at": utc_now(),
+        "notes_included": include_notes,
         "schema_version": SCHEMA_VERSION, "rows": counts}, indent=2) + "\n", encoding="utf-8")
     return files

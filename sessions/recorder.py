@@ -113,6 +113,7 @@ class _Flush:
 
 
 _STOP = object()
+CLOSED_REASON = "the recorder was closed while the trial was open"
 
 
 class Recorder:
@@ -234,14 +235,17 @@ class Recorder:
                              commits=self._commits)
 
     def close(self, timeout_s: float = 30.0) -> None:
-        """Commit what is queued and stop the writer. Trials still open stay `running`
-        (the next store opened after this process ends marks them interrupted)."""
+        """Commit what is queued, mark trials still open as `interrupted` and stop the
+        writer."""
+        if self._closed:
+            return
+        for trial_id in sorted(self._open_trials):
+            log.warning("recorder closed with trial %d open: marked interrupted", trial_id)
+            self.end_trial(trial_id, status="interrupted", stop_reason=CLOSED_REASON)
         self._closed = True
         if self._thread.is_alive():
             self._queue.put(_STOP)
             self._thread.join(timeout_s)
-        if self._open_trials:
-            log.warning("recorder closed with trial(s) %s still open", sorted(self._open_trials))
 
     def __enter__(self) -> Recorder:
         return self

@@ -101,6 +101,17 @@ def test_patient_scope_holds_only_that_patient(db_path, tmp_path) -> None:
     assert files["samples"].read_text().count("\n") == 1  # header only
 
 
+def test_no_notes_blanks_free_text(db_path, tmp_path) -> None:
+    with SessionStore(db_path) as store:
+        store.update_patient("P-0002", notes="seen by Dr Who", changed_by="t")
+    assert main(["export", "--db", str(db_path), "--patient", "P-0002", "--out",
+                 str(tmp_path), "--no-notes"]) == 0
+    for name in ("patients.csv", "patient_changes.csv", "sessions.csv"):
+        assert "Dr Who" not in (tmp_path / name).read_text() and "other patient" not in (
+            tmp_path / name).read_text()
+    assert json.loads((tmp_path / "export.json").read_text())["notes_included"] is False
+
+
 def test_parquet_round_trip(db_path, tmp_path) -> None:
     pq = pytest.importorskip("pyarrow.parquet")
     with SessionStore(db_path, readonly=True) as store:

@@ -79,6 +79,17 @@ def test_planned_command_given_beside_the_observation(store, session) -> None:
     assert s.faults.tolist() == [0, 0, int(Fault.OVER_FORCE | Fault.STALL)]
 
 
+def test_close_interrupts_open_trials(store, session) -> None:
+    rec = Recorder(store)
+    trial = rec.start_trial(session.id, "tip", "pen", policy_name="p", policy_version="1")
+    rec.record(trial.id, observation(0.0))
+    rec.close()
+    rec.close()  # twice is harmless
+    t = store.get_trial(trial.id)
+    assert t.status == "interrupted" and "closed" in t.stop_reason
+    assert len(trial_samples(store, trial.id)) == 1
+
+
 def test_flushes_on_its_own_without_trial_end(store, session) -> None:
     with Recorder(store, flush_interval_s=0.1) as rec:
         trial = rec.start_trial(session.id, "sphere", "orange", policy_name="p",

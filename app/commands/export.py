@@ -23,13 +23,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="file format (parquet needs pyarrow"
                         f"{'' if have_parquet() else ', not installed'})")
+    p.add_argument("--no-notes", action="store_true",
+                   help="blank free-text patient and session notes (for data leaving the clinic)")
     p.set_defaults(func=run_export)
 
 
 def run_export(args: argparse.Namespace) -> int:
     with SessionStore(args.db, readonly=True) as store:
         files = export(store, args.out, session_id=args.session, patient_code=args.patient,
-                       fmt=args.format)
+                       fmt=args.format, include_notes=not args.no_notes)
     rows = json.loads(files["manifest"].read_text(encoding="utf-8"))["rows"]
     for table, path in files.items():
         print(f"{path}" + (f"  ({rows[table]} rows)" if table in rows else ""))
