@@ -145,6 +145,7 @@ class Recorder:
         self._last_drop_log = 0.0
         self._thread = threading.Thread(target=self._run, name="exoglove-recorder", daemon=True)
         self._ready = threading.Event()
+        self._wake = threading.Event()
         self._error: BaseException | None = None
         self._closed = False
         self._writer_failed = False
@@ -217,12 +218,14 @@ class Recorder:
         self._open_trials.discard(trial_id)
         future: Future[Trial] = Future()
         self._queue.put(_EndTrial(trial_id, result, future))
+        self._wake.set()
         return future
 
     def flush(self, timeout_s: float | None = 10.0) -> None:
         """Block until everything queued before this call is committed."""
         done = threading.Event()
         self._queue.put(_Flush(done))
+        self._wake.set()
         if not done.wait(timeout_s):
             raise TimeoutError(f"recorder did not flush within {timeout_s} s")
 
@@ -245,6 +248,7 @@ class Recorder:
         self._closed = True
         if self._thread.is_alive():
             self._queue.put(_STOP)
+            self._wake.set()
             self._thread.join(timeout_s)
 
     def __enter__(self) -> Recorder:
@@ -288,6 +292,8 @@ class Recorder:
             db.conn.close()
 
     def _loop(self, db: sqlite_utils.Database) -> None:
+        """Sleep until the next flush (or a trial end, flush or stop wakes it), drain the
+        queue, commit. Samples alone never wake the writer: 4 wake-ups a second, not 100."""
         rows: list[tuple[Any, ...]] = []
         controls: list[Any] = []
         get = self._queue.get
@@ -295,26 +301,29 @@ class Recorder:
         stop = False
         while not stop:
             wait = next_flush - time.monotonic()
-            try:
-                item = get(timeout=wait) if wait > 0 else get(block=False)
-                while True:  # drain what is there without waiting
-                    if type(item) is tuple:
-                        rows.append(item)
-                        if len(rows) >= self.max_batch:
-                            break
-                    elif item is _STOP:
-                        stop = True
-                        break
-                    else:
-                        controls.append(item)
-                        if not isinstance(item, _Event):
-                            break  # trial ends and flushes commit at once
+            if wait > 0:
+                self._wake.wait(wait)
+                self._wake.clear()
+            while True:
+                try:
                     item = get(block=False)
-            except queue.Empty:
-                pass
-            now = time.monotonic()
-            if stop or controls and not isinstance(controls[-1], _Event) or \
-                    len(rows) >= self.max_batch or now >= next_flush:
+                except queue.Empty:
+                    break
+                if type(item) is tuple:
+                    rows.append(item)
+                    if len(rows) < self.max_batch:
+                        continue
+                elif item is _STOP:
+                    stop = True
+                    break
+                else:
+                    controls.append(item)
+                    if isinstance(item, _Event):
+                        continue
+                # A full batch, a trial end or a flush request: commit now.
+                self._commit(db, rows, controls)
+                rows, controls = [], []
+            if stop or time.monotonic() >= next_flush:
                 self._commit(db, rows, controls)
                 rows, controls = [], []
                 next_flush = time.monotonic() + self.flush_interval_s
