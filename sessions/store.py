@@ -140,9 +140,10 @@ def finish_trial(db: sqlite_utils.Database, trial_id: int, *, status: str,
                  success: bool | None = None, peak_force_n: float | None = None,
                  peak_torque_nm: float | None = None, slip_m: float | None = None,
                  duration_s: float | None = None, stop_reason: str = "",
-                 samples_dropped: int = 0) -> None:
-    """Close a running trial. Peak force, peak torque and duration not given are taken
-    from its samples (largest measured digit force, thumb CMC torque, time span)."""
+                 samples_dropped: int = 0, ended_at: str | None = None) -> None:
+    """Close a running trial (ended_at: now unless given). Peak force, peak torque and
+    duration not given are taken from its samples (largest measured digit force, thumb CMC
+    torque, time span)."""
     summary = _sample_summary(db, trial_id)
     cur = db.execute(
         "UPDATE trials SET status = ?, success = ?, peak_force_n = ?, peak_torque_nm = ?,"
@@ -152,7 +153,7 @@ def finish_trial(db: sqlite_utils.Database, trial_id: int, *, status: str,
          summary["peak_force_n"] if peak_force_n is None else peak_force_n,
          summary["peak_torque_nm"] if peak_torque_nm is None else peak_torque_nm,
          slip_m, summary["duration_s"] if duration_s is None else duration_s,
-         stop_reason, samples_dropped, utc_now(), trial_id))
+         stop_reason, samples_dropped, ended_at or utc_now(), trial_id))
     if cur.rowcount != 1:
         row = next(db.query("SELECT status FROM trials WHERE id = ?", (trial_id,)), None)
         if row is None:
@@ -164,13 +165,13 @@ def recover_interrupted(db: sqlite_utils.Database) -> list[int]:
     """Mark trials left running as interrupted (with an event each) and close open sessions
     at their last activity. Call only when no live process is recording. Returns trial ids."""
     with write_txn(db):
-        running = [r["id"] for r in db.query(
-            "SELECT id FROM trials WHERE status = 'running' ORDER BY id")]
-        for trial_id in running:
-            finish_trial(db, trial_id, status="interrupted", stop_reason=INTERRUPTED_REASON)
-            session_id = next(db.query("SELECT session_id FROM trials WHERE id = ?",
-                                       (trial_id,)))["session_id"]
-            insert_event(db, session_id, "interrupted", INTERRUPTED_REASON, trial_id=trial_id)
+        running = list(db.query(
+            "SELECT id, session_id, started_at FROM trials WHERE status = 'running' ORDER BY id"))
+        for trial in running:
+            # It ended about when its last sample was taken: started_at + the samples' span.
+            span_s = _sample_summary(db, trial["id"])["duration_s"] or 0.0
+            finish_trial(db, trial["id"], status="interrupted", stop_reason=INTERRUPTED_REASON,
+                         ended_at=_iso_plus(trial["started_at"], span_s))
         db.execute(
             "UPDATE sessions SET end_reason = 'interrupted', ended_at = MAX(started_at,"
             " COALESCE((SELECT MAX(COALESCE(ended_at, started_at)) FROM trials"
@@ -178,7 +179,19 @@ def recover_interrupted(db: sqlite_utils.Database) -> list[int]:
             " COALESCE((SELECT MAX(created_at) FROM events"
             "           WHERE events.session_id = sessions.id), ''))"
             " WHERE ended_at IS NULL")
-    return running
+        for trial in running:  # logged now, when the interruption was found
+            insert_event(db, trial["session_id"], "interrupted", INTERRUPTED_REASON,
+                         trial_id=trial["id"])
+    return [t["id"] for t in running]
+
+
+def _iso_plus(iso: str, seconds: float) -> str:
+    """An `utc_now()` timestamp plus some seconds, in the same format."""
+    try:
+        t = dt.datetime.strptime(iso, "%Y-%m-%dT%H:%M:%S.%fZ")
+    except ValueError:
+        return iso
+    return (t + dt.timedelta(seconds=seconds)).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
 _P = ParamSpec("_P")

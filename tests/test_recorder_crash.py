@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime
 import os
 import signal
 import subprocess
@@ -74,6 +75,12 @@ def test_sigkill_mid_trial_keeps_all_but_the_last_half_second(tmp_path) -> None:
           f"{kill_time - min(lost, default=kill_time):.3f} s before the kill")
     trial = store.get_trial(trial_id)
     assert trial.status == "interrupted" and trial.ended_at
+    # Ended when its last sample was taken, not when the interruption was found.
+    last_sample = datetime.datetime.fromtimestamp(max(stored), datetime.UTC)
+    ended = datetime.datetime.strptime(trial.ended_at, "%Y-%m-%dT%H:%M:%S.%fZ").replace(
+        tzinfo=datetime.UTC)
+    assert abs((ended - last_sample).total_seconds()) < 1.0
+    assert store.get_session(1).ended_at == trial.ended_at
     assert trial.peak_force_n is not None and trial.duration_s > 1.0
     assert store.recovered_trials == (trial_id,)
     assert [e.kind for e in store.events(trial_id=trial_id)] == ["interrupted"]
