@@ -5,7 +5,7 @@
         trial = rec.start_trial(session.id, "cylinder", "water bottle",
                                 policy_name="ddpg", policy_version="1.0")
         for obs in ...:                       # the 10-100 Hz control thread
-            rec.record(trial.id, obs)         # never blocks
+            rec.record(trial.id, obs, command=cmd)   # never blocks
         rec.end_trial(trial.id, status="completed", success=True).result()
 
 Durability: the writer commits at least every `flush_interval_s` (0.25 s by default) and at
