@@ -1,0 +1,41 @@
+# Host build of the firmware core: unit tests (ASan + UBSan), the frame-parser fuzz test, the
+# protocol tool used by the Python tests, and the emulator. The board build is teensy/.
+cmake_minimum_required(VERSION 3.16)
+project(exoglove_firmware CXX)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+set(WARN -Wall -Wextra -Wpedantic -Wshadow -Werror)
+set(SAN -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer)
+set(CORE_SOURCES core/framing.cpp core/control.cpp core/firmware.cpp)
+
+add_library(exo_core STATIC ${CORE_SOURCES})
+target_include_directories(exo_core PUBLIC core)
+target_compile_options(exo_core PRIVATE ${WARN})
+
+add_library(exo_core_san STATIC ${CORE_SOURCES})
+target_include_directories(exo_core_san PUBLIC core)
+target_compile_options(exo_core_san PUBLIC ${SAN} PRIVATE ${WARN})
+target_link_options(exo_core_san PUBLIC ${SAN})
+
+add_executable(exo_emulator emulator/emulator_main.cpp)
+target_link_libraries(exo_emulator PRIVATE exo_core)
+target_compile_options(exo_emulator PRIVATE ${WARN})
+
+add_executable(exo_proto_tool tests/proto_tool.cpp)
+target_link_libraries(exo_proto_tool PRIVATE exo_core_san)
+target_compile_definitions(exo_proto_tool PRIVATE EXO_PROTO_TEXT)
+
+enable_testing()
+foreach(t test_framing test_control test_firmware test_fuzz)
+  add_executable(${t} tests/${t}.cpp)
+  target_link_libraries(${t} PRIVATE exo_core_san)
+  target_compile_options(${t} PRIVATE ${WARN})
+  target_compile_definitions(${t} PRIVATE EXO_PROTO_TEXT
+    EXO_VECTORS="${CMAKE_CURRENT_SOURCE_DIR}/test_vectors.txt")
+  add_test(NAME ${t} COMMAND ${t})
+endforeach()

@@ -1,0 +1,55 @@
+"""Build the firmware's host targets (tests, protocol tool, emulator) into `firmware/build/`.
+
+`build_firmware()` runs CMake once per process and make incrementally (-j2: the build box is
+shared), under a file lock so parallel test runs do not collide. Needs cmake and a C++17
+compiler (`apt-get install cmake g++`).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import shutil
+import subprocess
+from functools import lru_cache
+from pathlib import Path
+
+FIRMWARE_DIR = Path(__file__).resolve().parent
+BUILD_DIR = FIRMWARE_DIR / "build"
+TARGETS = ("exo_emulator", "exo_proto_tool", "test_framing", "test_control", "test_firmware",
+           "test_fuzz")
+
+
+class FirmwareBuildError(RuntimeError):
+    """The host build of the firmware failed; the message holds the compiler's output tail."""
+
+
+def _run(cmd: list[str], cwd: Path) -> None:
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        tail = (proc.stdout + proc.stderr)[-4000:]
+        raise FirmwareBuildError(f"{' '.join(cmd)} failed (exit {proc.returncode}):\n{tail}")
+
+
+@lru_cache(maxsize=1)
+def build_firmware(jobs: int = 2) -> Path:
+    """Configure and build; returns the build directory holding the executables."""
+    for tool in ("cmake", "make"):
+        if shutil.which(tool) is None:
+            raise FirmwareBuildError(f"{tool} not found: install it (apt-get install cmake g++)")
+    BUILD_DIR.mkdir(exist_ok=True)
+    with open(BUILD_DIR / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (BUILD_DIR / "Makefile").exists():
+            _run(["cmake", "-S", str(FIRMWARE_DIR), "-B", str(BUILD_DIR),
+                  "-DCMAKE_BUILD_TYPE=RelWithDebInfo"], FIRMWARE_DIR)
+        _run(["cmake", "--build", str(BUILD_DIR), "--", f"-j{jobs}"], FIRMWARE_DIR)
+    return BUILD_DIR
+
+
+def emulator_path() -> Path:
+    """The emulator executable, built if needed."""
+    return build_firmware() / "exo_emulator"
+
+
+if __name__ == "__main__":
+    print(build_firmware())

@@ -1,0 +1,407 @@
+#include "firmware.hpp"
+
+#include <cmath>
+#include <cstring>
+
+namespace exo {
+
+namespace {
+
+using proto::AckStatus;
+using proto::MsgType;
+
+constexpr uint32_t kLatchable = proto::fault::HEARTBEAT_TIMEOUT | proto::fault::OVER_FORCE |
+                                proto::fault::OVER_POSITION | proto::fault::STALL |
+                                proto::fault::SENSOR_RANGE;
+constexpr float kCurrentAuthority = 0.15f;  // PID correction around the feed-forward duty
+constexpr float kForceModeMinDuty = -0.3f;
+constexpr float kSpeedSmoothing = 0.3f;
+
+// Gains: current loop error in A -> duty; position loop error in m (rad) -> duty.
+constexpr PidGains kCurrentGains{0.5f, 3.0f, 0.0f};
+constexpr PidGains kLinearPositionGains{400.0f, 200.0f, 1.0f};
+constexpr PidGains kRotaryPositionGains{3.0f, 1.5f, 0.05f};
+
+float clampf(float v, float lo, float hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+}  // namespace
+
+Firmware::Firmware(Hal& hal, const char* device_id, uint32_t boot_id)
+    : hal_(hal),
+      boot_id_(boot_id),
+      control_task_(uint64_t(1e6f / params::kControlHz)),
+      telemetry_task_(uint64_t(1e6f / params::kTelemetryHz)),
+      telemetry_hz_(uint16_t(params::kTelemetryHz)),
+      fsr_circuit_{params::kFsrSupplyV, params::kFsrPulldownOhm, params::kAdcRefV, params::kAdcBits} {
+  for (size_t k = 0; k < sizeof(device_id_) && device_id[k]; ++k) device_id_[k] = device_id[k];
+  for (int i = 0; i < kNAxes; ++i) {
+    filters_[i].design(params::kCurrentFilterOrder, params::kCurrentFilterCutoffHz, params::kControlHz);
+    current_pid_[i] = Pid(kCurrentGains);
+    position_pid_[i] = Pid(is_linear(i) ? kLinearPositionGains : kRotaryPositionGains);
+    tables_[i] = PiecewiseLinear::line(is_linear(i) ? kNominalNPerA : kNominalNmPerA);
+  }
+  // FSR-402 force-conductance guide: about 1 N per 80 uS below 1000 uS (until calibrated).
+  for (int j = 0; j < kNFsr; ++j) tables_[kNAxes + j] = PiecewiseLinear::line(1.0f / 80.0f);
+}
+
+uint32_t Firmware::faults() const {
+  uint32_t f = latched_;
+  for (const AxisState& a : axes_) f |= a.faults;
+  if (!armed_) f |= proto::fault::NOT_ARMED;
+  if (!hello_seen_) f |= proto::fault::RESET;
+  return f;
+}
+
+float Firmware::force_limit(int i) const {
+  return is_linear(i) ? params::kLinearForceMaxN : params::kRotaryTorqueMaxNm;
+}
+
+// The closing duty whose stall current gives limit x factor through the calibration table:
+// the motor cannot push harder than that even if the current reading is wrong.
+float Firmware::duty_cap(int i) const {
+  float amps = tables_[i].inverse(force_limit(i) * safety.duty_cap_force_factor);
+  return clampf(amps * kMotorResistanceOhm / params::kSupplyV, 0.0f, 1.0f);
+}
+
+struct Firmware::Handler {
+  Firmware& fw;
+  uint16_t seq;
+
+  void operator()(const proto::Hello& m) {
+    fw.hello_seen_ = true;
+    fw.session_ = m.protocol_version == proto::kProtocolVersion;
+    // A new session (host restart, reconnect) never inherits motion: disarm, release movers.
+    if (fw.armed_) fw.release_all(0);
+    fw.armed_ = false;
+    proto::HelloReply r;
+    r.protocol_version = proto::kProtocolVersion;
+    r.firmware_version[0] = 1; r.firmware_version[1] = 0; r.firmware_version[2] = 0;
+    std::memcpy(r.device_id, fw.device_id_, sizeof(r.device_id));
+    r.boot_id = fw.boot_id_;
+    r.n_actuators = kNAxes;
+    r.control_hz = uint16_t(params::kControlHz);
+    r.telemetry_hz = fw.telemetry_hz_;
+    r.max_frame_bytes = uint16_t(proto::kMaxFrameBytes);
+    fw.send(r);
+  }
+  void operator()(const proto::Arm&) {
+    if (!fw.session_) return fw.ack(MsgType::ARM, seq, AckStatus::BAD_STATE);
+    // Clear latched faults whose cause is gone.
+    fw.latched_ &= ~kLatchable;
+    bool blocked = false;
+    for (int i = 0; i < kNAxes; ++i) {
+      AxisState& a = fw.axes_[i];
+      uint32_t keep = 0;
+      if ((a.faults & proto::fault::OVER_FORCE) && a.force > fw.force_limit(i)) keep |= proto::fault::OVER_FORCE;
+      float margin = is_linear(i) ? fw.safety.position_margin_m : fw.safety.position_margin_rad;
+      if ((a.faults & proto::fault::OVER_POSITION) &&
+          (a.position > params::kPositionMax[i] + margin || a.position < params::kPositionMin[i] - margin))
+        keep |= proto::fault::OVER_POSITION;
+      a.faults = keep;
+      a.stall_s = 0;
+      blocked = blocked || keep != 0;
+    }
+    if (blocked) return fw.ack(MsgType::ARM, seq, AckStatus::BAD_STATE);
+    fw.armed_ = true;
+    fw.last_valid_us_ = fw.hal_.now_us();
+    fw.hal_.event("armed", -1, fw.last_valid_us_, 0);
+    fw.ack(MsgType::ARM, seq, AckStatus::OK);
+  }
+  void operator()(const proto::Command& m) {
+    if (!fw.armed_) return fw.ack(MsgType::COMMAND, seq, AckStatus::NOT_ARMED);
+    for (int i = 0; i < kNAxes; ++i)
+      if (m.mode[i] > uint8_t(Mode::RELEASE)) return fw.ack(MsgType::COMMAND, seq, AckStatus::BAD_VALUE);
+    bool clamped = false;
+    for (int i = 0; i < kNAxes; ++i) {
+      AxisState& a = fw.axes_[i];
+      Mode mode = Mode(m.mode[i]);
+      float v = m.setpoint[i];
+      float lo = 0, hi = 0;
+      if (mode == Mode::FORCE) { lo = 0; hi = fw.force_limit(i); }
+      if (mode == Mode::POSITION) { lo = params::kPositionMin[i]; hi = params::kPositionMax[i]; }
+      if (mode == Mode::FORCE || mode == Mode::POSITION) {
+        float c = clampf(v, lo, hi);
+        clamped = clamped || c != v;
+        v = c;
+      } else {
+        v = 0;
+      }
+      if (a.faults != 0 && mode != Mode::OFF) mode = Mode::RELEASE;  // a faulted axis only opens
+      if (mode == Mode::RELEASE) {
+        if (a.mode != Mode::RELEASE && a.mode != Mode::OFF) fw.start_release(i);
+        continue;
+      }
+      if (mode != a.mode) { fw.current_pid_[i].reset(); fw.position_pid_[i].reset(); }
+      a.mode = mode;
+      a.setpoint = v;
+    }
+    fw.last_valid_us_ = fw.hal_.now_us();
+    fw.last_cmd_seq_ = seq;
+    if (clamped) fw.ack(MsgType::COMMAND, seq, AckStatus::CLAMPED);
+  }
+  void operator()(const proto::Heartbeat&) {
+    if (fw.armed_) fw.last_valid_us_ = fw.hal_.now_us();
+  }
+  void operator()(const proto::Stop&) {
+    fw.release_all(0);
+    fw.armed_ = false;
+    fw.hal_.event("stop", -1, fw.hal_.now_us(), 0);
+    fw.ack(MsgType::STOP, seq, AckStatus::OK);
+  }
+  void operator()(const proto::SetTelemetry& m) {
+    if (m.rate_hz < 1 || m.rate_hz > proto::kTelemetryHzMax)
+      return fw.ack(MsgType::SET_TELEMETRY, seq, AckStatus::BAD_VALUE);
+    fw.telemetry_hz_ = m.rate_hz;
+    fw.telemetry_task_.set_period(1000000u / m.rate_hz);
+    fw.telemetry_task_.start(fw.hal_.now_us());
+    fw.ack(MsgType::SET_TELEMETRY, seq, AckStatus::OK);
+  }
+  void operator()(const proto::CalTable& m) {
+    if (m.target >= kNAxes + kNFsr || m.n_points > PiecewiseLinear::kMaxPoints)
+      return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_VALUE);
+    PiecewiseLinear t;
+    t.n = m.n_points;
+    for (int k = 0; k < t.n; ++k) { t.x[k] = m.x[k]; t.y[k] = m.y[k]; }
+    if (!t.valid()) return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_VALUE);
+    if (m.target < kNAxes && fw.axes_[m.target].mode != Mode::OFF)
+      return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_STATE);
+    fw.tables_[m.target] = t;
+    fw.ack(MsgType::CAL_TABLE, seq, AckStatus::OK);
+  }
+  void operator()(const proto::CalRequest& m) {
+    proto::CalData d;
+    d.kind = m.kind;
+    d.target = m.target;
+    switch (proto::CalKind(m.kind)) {
+      case proto::CalKind::TABLE_READ: {
+        if (m.target >= kNAxes + kNFsr) break;
+        const PiecewiseLinear& t = fw.tables_[m.target];
+        d.count = uint8_t(2 * t.n);
+        for (int k = 0; k < t.n; ++k) { d.values[k] = t.x[k]; d.values[t.n + k] = t.y[k]; }
+        return fw.send(d);
+      }
+      case proto::CalKind::LOAD_CELL_SAMPLE: {
+        float lc = 0;
+        if (m.target >= kNAxes) break;
+        if (!fw.hal_.load_cell_n(m.target, lc)) return fw.ack(MsgType::CAL_REQUEST, seq, AckStatus::UNSUPPORTED);
+        const AxisState& a = fw.axes_[m.target];
+        d.count = 3;
+        d.values[0] = a.position; d.values[1] = a.current_a; d.values[2] = lc;
+        return fw.send(d);
+      }
+      case proto::CalKind::FSR_SAMPLE: {
+        if (m.target >= kNFsr) break;
+        d.count = 3;
+        d.values[0] = float(fw.fsr_raw_[m.target]);
+        d.values[1] = fw.fsr_us_[m.target];
+        d.values[2] = fw.fsr_n_[m.target];
+        return fw.send(d);
+      }
+    }
+    fw.ack(MsgType::CAL_REQUEST, seq, AckStatus::BAD_VALUE);
+  }
+  void operator()(const proto::SimSet& m) {
+    bool ok = fw.hal_.sim_set(m.kind, m.target, m.value);
+    fw.ack(MsgType::SIM_SET, seq, ok ? AckStatus::OK : AckStatus::UNSUPPORTED);
+  }
+  void operator()(const proto::Ping& m) {
+    proto::Pong p;
+    p.nonce = m.nonce;
+    p.time_us = fw.hal_.now_us();
+    fw.send(p);
+  }
+  // Device-to-host messages never reach here (the receiver drops them as malformed).
+  template <class Other> void operator()(const Other&) {}
+};
+
+void Firmware::on_rx(const uint8_t* data, size_t n) {
+  rx_.feed(data, n, [this](uint16_t seq, const auto& msg) {
+    Handler h{*this, seq};
+    h(msg);
+  });
+}
+
+void Firmware::poll() {
+  uint64_t now = hal_.now_us();
+  if (!started_) {
+    started_ = true;
+    control_task_.start(now);
+    telemetry_task_.start(now);
+    last_valid_us_ = now;
+  }
+  if (control_task_.due(now)) control_tick(1.0f / params::kControlHz);
+  if (telemetry_task_.due(now)) send_telemetry();
+}
+
+void Firmware::release_all(uint32_t fault) {
+  latched_ |= fault;
+  for (int i = 0; i < kNAxes; ++i)
+    if (axes_[i].mode != Mode::OFF && axes_[i].mode != Mode::RELEASE) start_release(i);
+}
+
+void Firmware::start_release(int i) {
+  AxisState& a = axes_[i];
+  a.mode = Mode::RELEASE;
+  a.release_target = a.position;
+  a.stall_s = 0;
+  position_pid_[i].reset();
+}
+
+void Firmware::sense(int i, float dt_s) {
+  AxisState& a = axes_[i];
+  float scale = is_linear(i) ? kCountsPerM : kCountsPerRad;
+  float pos = float(hal_.encoder_counts(i)) / scale;
+  if (a.have_position) {
+    float v = (pos - a.position) / dt_s;
+    a.speed += kSpeedSmoothing * (v - a.speed);
+  }
+  a.position = pos;
+  a.have_position = true;
+  uint16_t raw = hal_.current_adc(i);
+  if (raw >= kAdcFullScale) a.faults |= proto::fault::SENSOR_RANGE;
+  float amps = float(raw) * kAmpsPerCount;
+  if (a.duty < 0) amps = -amps;  // VPROPI is unsigned: sign it by the drive direction
+  a.current_a = float(filters_[i].step(amps));
+  a.force = a.current_a >= 0 ? tables_[i].eval(a.current_a) : -tables_[i].eval(-a.current_a);
+}
+
+float Firmware::control(int i, float dt_s) {
+  AxisState& a = axes_[i];
+  switch (a.mode) {
+    case Mode::OFF:
+      return 0;
+    case Mode::FORCE: {
+      float amps = tables_[i].inverse(a.setpoint);
+      float ff = amps * kMotorResistanceOhm / params::kSupplyV;
+      float lo = ff - kCurrentAuthority, hi = ff + kCurrentAuthority;
+      if (lo < kForceModeMinDuty) lo = kForceModeMinDuty;
+      return current_pid_[i].update(amps, a.current_a, dt_s, ff, lo, hi);
+    }
+    case Mode::POSITION:
+      return position_pid_[i].update(a.setpoint, a.position, dt_s, 0, -1, 1);
+    case Mode::RELEASE: {
+      float speed = is_linear(i) ? params::kLinearReleaseSpeedMps : params::kRotaryReleaseSpeedRadps;
+      float lo = params::kPositionMin[i];
+      a.release_target = a.release_target - speed * dt_s;
+      if (a.release_target < lo) a.release_target = lo;
+      float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
+      if (a.release_target <= lo && a.position <= lo + done) {
+        a.mode = Mode::OFF;
+        hal_.event("released", i, hal_.now_us(), 0);
+        return 0;
+      }
+      return position_pid_[i].update(a.release_target, a.position, dt_s, 0, -1, 0);
+    }
+  }
+  return 0;
+}
+
+// The supervisor: applied to every duty after the controllers; the host cannot change it.
+float Firmware::supervise(int i, float duty, float dt_s) {
+  AxisState& a = axes_[i];
+  if (a.mode == Mode::OFF) { a.stall_s = 0; return 0; }
+  if (!armed_ && a.mode != Mode::RELEASE) { start_release(i); }
+  float lim = force_limit(i);
+  if (a.force > lim * safety.over_force_factor && !(a.faults & proto::fault::OVER_FORCE)) {
+    a.faults |= proto::fault::OVER_FORCE;
+    hal_.event("over_force", i, hal_.now_us(), 0);
+    start_release(i);
+  }
+  float margin = is_linear(i) ? safety.position_margin_m : safety.position_margin_rad;
+  if ((a.position > params::kPositionMax[i] + margin || a.position < params::kPositionMin[i] - margin) &&
+      !(a.faults & proto::fault::OVER_POSITION)) {
+    a.faults |= proto::fault::OVER_POSITION;
+    hal_.event("over_position", i, hal_.now_us(), 0);
+    if (a.mode != Mode::RELEASE) start_release(i);
+  }
+  if (a.mode == Mode::RELEASE) duty = clampf(duty, -1.0f, 0.0f);
+  duty = clampf(duty, -1.0f, duty_cap(i));
+  if (a.position >= params::kPositionMax[i] && duty > 0) duty = 0;
+  if (a.position <= params::kPositionMin[i] && duty < 0) duty = 0;
+  // Stall: driven hard, not moving, for stall_time_s (force mode holds a stall by design
+  // unless its current stays far below the target, i.e. the motor is not pushing).
+  float slow = is_linear(i) ? safety.stall_speed_mps : safety.stall_speed_radps;
+  bool driven = std::fabs(duty) >= safety.stall_duty && std::fabs(a.speed) < slow;
+  if (a.mode == Mode::FORCE) {
+    float want = tables_[i].inverse(a.setpoint);
+    driven = driven && a.current_a < 0.3f * want;
+  }
+  a.stall_s = driven ? a.stall_s + dt_s : 0;
+  if (a.stall_s >= safety.stall_time_s) {
+    a.faults |= proto::fault::STALL;
+    hal_.event("stall", i, hal_.now_us(), 0);
+    a.stall_s = 0;
+    if (a.mode == Mode::RELEASE) { a.mode = Mode::OFF; return 0; }
+    start_release(i);
+    return 0;
+  }
+  return duty;
+}
+
+void Firmware::control_tick(float dt_s) {
+  ++ticks_;
+  uint64_t now = hal_.now_us();
+  if (armed_ && now - last_valid_us_ > uint64_t(proto::kHeartbeatTimeoutMs) * 1000u) {
+    armed_ = false;
+    release_all(proto::fault::HEARTBEAT_TIMEOUT);
+    hal_.event("watchdog", -1, now, last_valid_us_);
+  }
+  for (int i = 0; i < kNAxes; ++i) sense(i, dt_s);
+  for (int j = 0; j < kNFsr; ++j) {
+    fsr_raw_[j] = hal_.fsr_adc(j);
+    fsr_us_[j] = fsr_circuit_.conductance_us(fsr_raw_[j]);
+    float f = tables_[kNAxes + j].eval(fsr_us_[j]);
+    fsr_n_[j] = f < 0 ? 0 : f;
+  }
+  for (int i = 0; i < kNAxes; ++i) {
+    AxisState& a = axes_[i];
+    float duty = supervise(i, control(i, dt_s), dt_s);
+    a.duty = duty;
+    hal_.drive(i, duty, a.mode != Mode::OFF);
+  }
+}
+
+void Firmware::send_telemetry() {
+  proto::Telemetry t;
+  t.time_us = hal_.now_us();
+  bool releasing = false;
+  for (const AxisState& a : axes_) releasing = releasing || a.mode == Mode::RELEASE;
+  t.state = uint8_t(armed_ ? proto::State::ARMED : (releasing ? proto::State::RELEASING : proto::State::DISARMED));
+  t.faults = faults();
+  t.last_cmd_seq = last_cmd_seq_;
+  for (int i = 0; i < kNAxes; ++i) {
+    const AxisState& a = axes_[i];
+    t.mode[i] = uint8_t(a.mode);
+    t.position[i] = a.position;
+    t.current_a[i] = a.current_a;
+    t.force[i] = a.force;
+    t.speed[i] = a.speed;
+  }
+  for (int j = 0; j < kNFsr; ++j) { t.fsr_raw[j] = fsr_raw_[j]; t.fsr_n[j] = fsr_n_[j]; }
+  const proto::LinkStats& s = rx_.stats();
+  t.rx_frames = s.rx_frames;
+  t.drop_crc = s.drop_crc;
+  t.drop_malformed = s.drop_malformed;
+  t.drop_oversized = s.drop_oversized;
+  t.drop_replayed = s.drop_replayed;
+  uint32_t over = control_task_.overruns();
+  t.overruns = uint16_t(over > 0xFFFF ? 0xFFFF : over);
+  send(t);
+}
+
+void Firmware::ack(MsgType type, uint16_t seq, AckStatus status) {
+  proto::Ack a;
+  a.acked_type = uint8_t(type);
+  a.acked_seq = seq;
+  a.status = uint8_t(status);
+  send(a);
+}
+
+template <class Msg>
+void Firmware::send(const Msg& m) {
+  uint8_t buf[proto::kMaxWireBytes];
+  size_t n = proto::build_frame(m, tx_seq_++, buf, sizeof(buf));
+  if (n) hal_.write(buf, n);
+}
+
+}  // namespace exo

@@ -1,0 +1,104 @@
+// The firmware core: fixed-rate control (PID current and position loops), sensing (filtered
+// current, force from calibration, FSRs), the protocol session and the safety supervisor.
+// Portable C++17: no Arduino headers; the board binds it through exo::Hal.
+#pragma once
+#include <cstddef>
+#include <cstdint>
+
+#include "board.hpp"
+#include "control.hpp"
+#include "framing.hpp"
+
+namespace exo {
+
+using proto::Mode;
+
+// Supervisor thresholds. Force and position limits come from glove_params (generated).
+struct SafetyConfig {
+  float over_force_factor = 1.2f;        // measured force above limit x this: OVER_FORCE
+  float duty_cap_force_factor = 1.0f;    // closing duty capped at the stall duty of limit x this
+  float position_margin_m = 0.0005f;     // beyond the stroke range by this: OVER_POSITION
+  float position_margin_rad = 0.03f;
+  float stall_duty = 0.25f;              // driven at least this hard ...
+  float stall_speed_mps = 0.0002f;       // ... and slower than this (rotary: rad/s below)
+  float stall_speed_radps = 0.01f;
+  float stall_time_s = 1.0f;             // ... for this long: STALL
+  float release_done_m = 0.0003f;        // release ends within this of the open end
+  float release_done_rad = 0.02f;
+};
+
+struct AxisState {
+  Mode mode = Mode::OFF;
+  float setpoint = 0;        // clamped, SI
+  float position = 0;        // m or rad
+  float speed = 0;           // m/s or rad/s
+  float current_a = 0;       // filtered, signed by drive direction
+  float force = 0;           // N or N*m from the calibration table
+  float duty = 0;
+  float release_target = 0;
+  float stall_s = 0;
+  uint32_t faults = 0;       // latched per axis
+  bool have_position = false;
+};
+
+class Firmware {
+ public:
+  Firmware(Hal& hal, const char* device_id, uint32_t boot_id);
+  // Bytes from the host (serial receive). Frames are handled at once.
+  void on_rx(const uint8_t* data, size_t n);
+  // Call as often as possible: runs the control tick and telemetry when due.
+  void poll();
+
+  bool armed() const { return armed_; }
+  const AxisState& axis(int i) const { return axes_[i]; }
+  uint32_t faults() const;
+  const proto::LinkStats& link_stats() const { return rx_.stats(); }
+  uint16_t telemetry_hz() const { return telemetry_hz_; }
+  const PiecewiseLinear& table(int target) const { return tables_[target]; }
+  uint32_t control_ticks() const { return ticks_; }
+  float fsr_force_n(int j) const { return fsr_n_[j]; }
+  SafetyConfig safety;
+
+ private:
+  struct Handler;
+  friend struct Handler;
+  void control_tick(float dt_s);
+  void sense(int i, float dt_s);
+  float control(int i, float dt_s);
+  float supervise(int i, float duty, float dt_s);
+  void release_all(uint32_t fault);
+  void start_release(int i);
+  void send_telemetry();
+  void ack(proto::MsgType type, uint16_t seq, proto::AckStatus status);
+  template <class Msg> void send(const Msg& m);
+  float force_limit(int i) const;
+  float duty_cap(int i) const;
+
+  Hal& hal_;
+  char device_id_[proto::kDeviceIdBytes] = {};
+  uint32_t boot_id_;
+  proto::Receiver rx_{true};
+  uint16_t tx_seq_ = 0;
+  PeriodicTask control_task_;
+  PeriodicTask telemetry_task_;
+  uint16_t telemetry_hz_;
+  bool started_ = false;
+  bool session_ = false;      // a HELLO with a matching version arrived since boot
+  bool hello_seen_ = false;
+  bool armed_ = false;
+  uint64_t last_valid_us_ = 0;
+  uint16_t last_cmd_seq_ = 0;
+  uint32_t latched_ = 0;      // device-wide latched faults
+  uint32_t ticks_ = 0;
+  AxisState axes_[kNAxes];
+  Butterworth filters_[kNAxes];
+  Pid current_pid_[kNAxes];
+  Pid position_pid_[kNAxes];
+  PiecewiseLinear tables_[kNAxes + kNFsr];
+  uint16_t fsr_raw_[kNFsr] = {};
+  float fsr_n_[kNFsr] = {};
+  float fsr_us_[kNFsr] = {};
+  FsrCircuit fsr_circuit_;
+};
+
+}  // namespace exo

@@ -1,0 +1,214 @@
+// exo_emulator: the firmware core against the plant model, behind a pseudo-terminal, at the
+// firmware's real rates. Prints one JSON line per event on stdout; the first is
+//   {"event": "ready", "port": "/dev/pts/N", ...}
+// Options: --seed N  --object-at F  --telemetry-hz N  --link PATH (symlink to the port)
+//          --device-id ID. Signals: SIGUSR1 unplugs the link (closes the pty), SIGUSR2 plugs a
+// new one in (new port, same link symlink), SIGINT/SIGTERM exit.
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <ctime>
+#include <string>
+
+#include "../core/firmware.hpp"
+#include "plant.hpp"
+
+namespace {
+
+volatile sig_atomic_t g_stop = 0;
+volatile sig_atomic_t g_unplug = 0;
+volatile sig_atomic_t g_plug = 0;
+
+uint64_t mono_us() {
+  timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return uint64_t(ts.tv_sec) * 1000000u + uint64_t(ts.tv_nsec) / 1000u;
+}
+
+struct Pty {
+  int master = -1;
+  int slave = -1;  // held open so the master never sees a hang-up while the host is away
+  std::string path;
+  bool open_new() {
+    master = posix_openpt(O_RDWR | O_NOCTTY | O_NONBLOCK);
+    if (master < 0 || grantpt(master) != 0 || unlockpt(master) != 0) return false;
+    const char* name = ptsname(master);
+    if (!name) return false;
+    path = name;
+    slave = ::open(name, O_RDWR | O_NOCTTY | O_NONBLOCK);
+    if (slave < 0) return false;
+    termios t;
+    if (tcgetattr(slave, &t) == 0) {
+      cfmakeraw(&t);
+      tcsetattr(slave, TCSANOW, &t);
+    }
+    return true;
+  }
+  void close_all() {
+    if (slave >= 0) ::close(slave);
+    if (master >= 0) ::close(master);
+    slave = master = -1;
+  }
+};
+
+class EmuHal : public exo::Hal {
+ public:
+  EmuHal(exo::emu::Plant& plant, Pty& pty) : plant_(plant), pty_(pty) {}
+  uint64_t now_us() override { return mono_us(); }
+  int32_t encoder_counts(int axis) override { return plant_.encoder(axis); }
+  uint16_t current_adc(int axis) override { return plant_.current_adc(axis); }
+  uint16_t fsr_adc(int sensor) override { return plant_.fsr_adc(sensor); }
+  void drive(int axis, float duty, bool enable) override { plant_.drive(axis, duty, enable); }
+  void write(const uint8_t* data, size_t n) override {
+    if (pty_.master < 0) return;  // unplugged
+    ssize_t w = ::write(pty_.master, data, n);
+    if (w != ssize_t(n)) ++tx_dropped;
+  }
+  bool load_cell_n(int axis, float& force_n) override {
+    force_n = float(plant_.load_cell_n(axis));
+    return true;
+  }
+  bool sim_set(uint8_t kind, uint8_t target, float value) override {
+    switch (exo::proto::SimKind(kind)) {
+      case exo::proto::SimKind::FSR_WEIGHT_G:
+        if (target >= exo::kNFsr || value < 0) return false;
+        plant_.set_weight_g(target, value);
+        return true;
+      case exo::proto::SimKind::LOAD_CELL_ANGLE_RAD:
+        if (target >= exo::kNAxes) return false;
+        plant_.set_load_cell_angle(target, value);
+        return true;
+      case exo::proto::SimKind::UNPLUG_S:
+        if (!(value > 0) || value > 60) return false;
+        unplug_for_s = value;
+        return true;
+    }
+    return false;
+  }
+  void event(const char* name, int axis, uint64_t t_us, uint64_t detail_us) override {
+    std::printf("{\"event\": \"%s\", \"axis\": %d, \"t_us\": %llu, \"detail_us\": %llu}\n", name, axis,
+                (unsigned long long)t_us, (unsigned long long)detail_us);
+    std::fflush(stdout);
+  }
+  uint32_t tx_dropped = 0;
+  float unplug_for_s = 0;
+
+ private:
+  exo::emu::Plant& plant_;
+  Pty& pty_;
+};
+
+void print_ready(const Pty& pty, const std::string& link, const char* id) {
+  std::printf("{\"event\": \"ready\", \"port\": \"%s\", \"link\": \"%s\", \"device_id\": \"%s\", "
+              "\"pid\": %d, \"t_us\": %llu}\n",
+              pty.path.c_str(), link.c_str(), id, int(getpid()), (unsigned long long)mono_us());
+  std::fflush(stdout);
+}
+
+bool update_link(const std::string& link, const std::string& target) {
+  if (link.empty()) return true;
+  std::string tmp = link + ".tmp";
+  ::unlink(tmp.c_str());
+  if (::symlink(target.c_str(), tmp.c_str()) != 0) return false;
+  return ::rename(tmp.c_str(), link.c_str()) == 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  exo::emu::PlantConfig cfg;
+  std::string link;
+  std::string device_id = "EXOGLOVE-EMU-001";
+  int telemetry_hz = 0;
+  for (int i = 1; i < argc; ++i) {
+    std::string a = argv[i];
+    auto next = [&]() -> const char* {
+      if (i + 1 >= argc) { std::fprintf(stderr, "exo_emulator: %s needs a value\n", a.c_str()); std::exit(2); }
+      return argv[++i];
+    };
+    if (a == "--seed") cfg.seed = uint32_t(std::strtoul(next(), nullptr, 10));
+    else if (a == "--object-at") cfg.object_at = std::strtod(next(), nullptr);
+    else if (a == "--telemetry-hz") telemetry_hz = std::atoi(next());
+    else if (a == "--link") link = next();
+    else if (a == "--device-id") device_id = next();
+    else { std::fprintf(stderr, "exo_emulator: unknown option %s\n", a.c_str()); return 2; }
+  }
+  if (!(cfg.object_at > 0.05 && cfg.object_at <= 1.5)) {
+    std::fprintf(stderr, "exo_emulator: --object-at must be in (0.05, 1.5], got %g\n", cfg.object_at);
+    return 2;
+  }
+  signal(SIGINT, [](int) { g_stop = 1; });
+  signal(SIGTERM, [](int) { g_stop = 1; });
+  signal(SIGUSR1, [](int) { g_unplug = 1; });
+  signal(SIGUSR2, [](int) { g_plug = 1; });
+  signal(SIGPIPE, SIG_IGN);
+
+  Pty pty;
+  if (!pty.open_new()) { std::perror("exo_emulator: pseudo-terminal"); return 1; }
+  if (!update_link(link, pty.path)) { std::perror("exo_emulator: --link"); return 1; }
+  exo::emu::Plant plant(cfg);
+  EmuHal hal(plant, pty);
+  uint32_t boot_id = uint32_t(mono_us() ^ (uint64_t(getpid()) << 16));
+  exo::Firmware fw(hal, device_id.c_str(), boot_id);
+  if (telemetry_hz > 0) {
+    // As if the host had sent SET_TELEMETRY: apply through the protocol itself.
+    exo::proto::SetTelemetry m;
+    m.rate_hz = uint16_t(telemetry_hz);
+    uint8_t buf[exo::proto::kMaxWireBytes];
+    size_t n = exo::proto::build_frame(m, 0, buf, sizeof(buf));
+    fw.on_rx(buf, n);
+    fw.poll();
+  }
+  print_ready(pty, link, device_id.c_str());
+
+  const uint64_t plant_dt_us = 1000;  // 1 kHz plant integration
+  uint64_t plant_t = mono_us();
+  uint64_t replug_at = 0;
+  uint8_t rx[512];
+  while (!g_stop) {
+    if (hal.unplug_for_s > 0) {
+      replug_at = mono_us() + uint64_t(hal.unplug_for_s * 1e6f);
+      hal.unplug_for_s = 0;
+      g_unplug = 1;
+    }
+    if (g_unplug) {
+      g_unplug = 0;
+      pty.close_all();
+      hal.event("unplugged", -1, mono_us(), 0);
+    }
+    if ((g_plug || (replug_at && mono_us() >= replug_at)) && pty.master < 0) {
+      g_plug = 0;
+      replug_at = 0;
+      if (!pty.open_new() || !update_link(link, pty.path)) { std::perror("exo_emulator: replug"); return 1; }
+      print_ready(pty, link, device_id.c_str());
+    }
+    uint64_t now = mono_us();
+    int timeout_ms = 1;
+    if (pty.master >= 0) {
+      pollfd p{pty.master, POLLIN, 0};
+      int r = ::poll(&p, 1, timeout_ms);
+      if (r > 0 && (p.revents & POLLIN)) {
+        ssize_t n = ::read(pty.master, rx, sizeof(rx));
+        if (n > 0) fw.on_rx(rx, size_t(n));
+      }
+    } else {
+      usleep(1000);
+    }
+    now = mono_us();
+    while (plant_t + plant_dt_us <= now) {
+      plant.step(plant_dt_us * 1e-6);
+      plant_t += plant_dt_us;
+    }
+    fw.poll();
+  }
+  pty.close_all();
+  if (!link.empty()) ::unlink(link.c_str());
+  return 0;
+}

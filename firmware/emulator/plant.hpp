@@ -1,0 +1,135 @@
+// Plant model for the emulator: per actuator a DC motor (back-EMF, winding resistance,
+// Coulomb friction) driving a lead screw (or the thenar gear) into the finger, a spring-damper
+// that engages after free travel, with hard end stops. Its current-to-force relation is the
+// hidden ground truth a calibration must recover; sensors add realistic noise.
+#pragma once
+#include <cmath>
+#include <cstdint>
+#include <random>
+
+#include "../core/board.hpp"
+
+namespace exo::emu {
+
+struct AxisPlant {
+  // Parameters (SI; linear axes in m, N; the CMC axis in rad, N*m).
+  double speed_noload = 0;     // at 12 V
+  double i_stall = kMotorStallCurrentA;
+  double force_per_amp = 0;    // true gain (hidden), differs from the firmware's nominal
+  double force_quadratic = 0;  // true nonlinearity, per A
+  double i_friction = 0.02;    // Coulomb friction, as a current
+  double mass = 0;             // reflected inertia (kg or kg m^2)
+  double contact_at = 0;       // finger/object engages here
+  double contact_k = 0;        // stiffness after contact
+  double contact_c = 0;        // damping after contact
+  double pos_max = 0;          // mechanical end stop (closing)
+  double stop_k = 0;
+  // State.
+  double x = 0, v = 0, amps = 0, load = 0;
+
+  double true_force(double i) const {
+    double a = std::fabs(i);
+    double f = force_per_amp * (a + force_quadratic * a * a);
+    return i < 0 ? -f : f;
+  }
+  void step(double duty, bool enable, double dt) {
+    double volts = enable ? duty * params::kSupplyV : 0.0;
+    double kv = params::kSupplyV / speed_noload;
+    double r = params::kSupplyV / i_stall;
+    amps = enable ? (volts - kv * v) / r : 0.0;
+    double drive = true_force(amps);
+    double fric = force_per_amp * i_friction * std::tanh(v / (0.02 * speed_noload));
+    load = 0;
+    if (x > contact_at) load = std::fmax(0.0, contact_k * (x - contact_at) + contact_c * v);
+    double stop = 0;
+    if (x > pos_max) stop = stop_k * (x - pos_max) + 50.0 * contact_c * v;
+    if (x < 0) stop = stop_k * x + 50.0 * contact_c * v;
+    // Unpowered, the 1000:1 gear and lead screw do not back-drive.
+    double a = (drive - fric - load - stop) / mass;
+    if (!enable) { v = 0; return; }
+    v += a * dt;
+    x += v * dt;
+  }
+};
+
+struct PlantConfig {
+  double object_at = 0.6;  // contact at this fraction of the stroke range
+  uint32_t seed = 1;
+  double current_noise_a = 0.004;
+  double fsr_noise = 0.01;  // relative
+};
+
+class Plant {
+ public:
+  explicit Plant(const PlantConfig& cfg) : cfg_(cfg), rng_(cfg.seed) {
+    std::normal_distribution<double> spread(0.0, 0.05);
+    for (int i = 0; i < kNAxes; ++i) {
+      AxisPlant& p = axes_[i];
+      bool lin = is_linear(i);
+      p.speed_noload = lin ? params::kLinearSpeedMaxMps : params::kRotarySpeedMaxRadps;
+      double nominal = lin ? kNominalNPerA : kNominalNmPerA;
+      p.force_per_amp = nominal * (1.0 + spread(rng_));
+      p.force_quadratic = 0.15 + spread(rng_);
+      p.pos_max = params::kPositionMax[i] + (lin ? 0.0008 : 0.05);
+      p.contact_at = cfg.object_at * params::kPositionMax[i];
+      p.contact_k = lin ? 4000.0 : 0.5;       // 4 N/mm; 0.5 N*m/rad
+      p.contact_c = lin ? 50.0 : 0.005;
+      p.stop_k = lin ? 50000.0 : 50.0;
+      p.mass = lin ? 20.0 : 0.005;
+    }
+  }
+  AxisPlant& axis(int i) { return axes_[i]; }
+  void step(double dt) {
+    for (int i = 0; i < kNAxes; ++i) axes_[i].step(duty_[i], enable_[i], dt);
+  }
+  void drive(int i, float duty, bool enable) { duty_[i] = duty; enable_[i] = enable; }
+  int32_t encoder(int i) const {
+    double scale = is_linear(i) ? kCountsPerM : kCountsPerRad;
+    return int32_t(std::floor(axes_[i].x * scale));
+  }
+  uint16_t current_adc(int i) {
+    std::normal_distribution<double> n(0.0, cfg_.current_noise_a);
+    double a = std::fabs(axes_[i].amps) + n(rng_);
+    return adc(a / kAmpsPerCount);
+  }
+  // Fingertip force: actuator load through the linkage's force ratio (about 0.2), or a
+  // calibration weight placed on the sensor.
+  double fingertip_n(int sensor) const {
+    if (weight_g_[sensor] > 0) return weight_g_[sensor] * 9.81e-3;
+    int axis = sensor;  // thumb FSR on the thumb digit, index FSR on the index digit
+    return axes_[axis].load * 0.2;
+  }
+  uint16_t fsr_adc(int sensor) {
+    std::normal_distribution<double> n(0.0, cfg_.fsr_noise);
+    double f = fingertip_n(sensor);
+    // Hidden FSR truth: conductance rises a little faster than linearly with force.
+    double g_us = f <= 0.05 ? 0.0 : 70.0 * f * (1.0 + 0.08 * f) * (1.0 + n(rng_));
+    if (g_us <= 0) return adc(0);
+    double r = 1e6 / g_us;
+    double v = params::kFsrSupplyV * params::kFsrPulldownOhm / (params::kFsrPulldownOhm + r);
+    return adc(v / params::kAdcRefV * kAdcFullScale);
+  }
+  // Load cell at the fingertip, at angle theta to the fingertip linkage (Eq. 18, R ~ 0.2).
+  double load_cell_n(int axis) {
+    std::normal_distribution<double> n(0.0, 0.01);
+    return axes_[axis].load * 0.2 * std::cos(load_cell_angle_[axis]) + n(rng_);
+  }
+  void set_weight_g(int sensor, double g) { weight_g_[sensor] = g; }
+  void set_load_cell_angle(int axis, double rad) { load_cell_angle_[axis] = rad; }
+
+ private:
+  static uint16_t adc(double counts) {
+    if (counts <= 0) return 0;
+    if (counts >= kAdcFullScale) return kAdcFullScale;
+    return uint16_t(std::lround(counts));
+  }
+  PlantConfig cfg_;
+  std::mt19937 rng_;
+  AxisPlant axes_[kNAxes];
+  float duty_[kNAxes] = {};
+  bool enable_[kNAxes] = {};
+  double weight_g_[kNFsr] = {};
+  double load_cell_angle_[kNAxes] = {};
+};
+
+}  // namespace exo::emu

@@ -1,0 +1,218 @@
+// The firmware core against the plant on a simulated clock: control loops and the supervisor.
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "check.hpp"
+#include "sim_rig.hpp"
+
+using namespace exo;
+using namespace exo::proto;
+using test::Rig;
+
+constexpr int kIndex = 1;
+
+static bool has(const std::vector<std::string>& ev, const char* name) {
+  return std::find(ev.begin(), ev.end(), name) != ev.end();
+}
+
+TEST(no_motion_after_power_up_until_armed) {
+  Rig rig;
+  auto c = Rig::command(Mode::POSITION, 0.008f, kIndex);
+  rig.send(Hello{1});
+  rig.send(c);
+  rig.run(1.0, &c);
+  CHECK(!rig.fw.armed());
+  CHECK(rig.hal.plant.axis(kIndex).x == 0.0);
+  CHECK(!rig.acks.empty() && rig.acks[0].status == uint8_t(AckStatus::NOT_ARMED));
+  CHECK(rig.telemetry.back().faults & fault::NOT_ARMED);
+}
+
+TEST(reset_flag_until_the_first_hello) {
+  Rig rig;
+  rig.run(0.2);
+  CHECK(rig.telemetry.back().faults & fault::RESET);
+  rig.send(Hello{1});
+  rig.run(0.2);
+  CHECK(!(rig.telemetry.back().faults & fault::RESET));
+}
+
+TEST(arm_needs_a_session_with_the_same_protocol_version) {
+  Rig rig;
+  rig.send(Hello{uint16_t(kProtocolVersion + 1)});
+  rig.send(Arm{});
+  rig.run(0.02);
+  CHECK(!rig.fw.armed());
+}
+
+TEST(position_loop_closes_a_digit) {
+  Rig rig;
+  rig.open_and_arm();
+  CHECK(rig.fw.armed());
+  auto c = Rig::command(Mode::POSITION, 0.007f, kIndex);
+  rig.send(c);
+  rig.run(3.0, &c);
+  CHECK_NEAR(rig.fw.axis(kIndex).position, 0.007, 0.0001);
+  CHECK_NEAR(rig.hal.plant.axis(kIndex).x, 0.007, 0.0001);
+  CHECK(rig.hal.plant.axis(0).x == 0.0);  // others stay OFF
+  CHECK(rig.telemetry.back().faults == 0);
+}
+
+TEST(force_loop_holds_a_force_within_ten_percent) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::FORCE, 5.0f, kIndex);
+  rig.send(c);
+  rig.run(10.0, &c);
+  float worst = 0;
+  for (int k = 0; k < 20; ++k) {  // the last two seconds
+    rig.run(0.1, &c);
+    worst = std::max(worst, std::fabs(rig.fw.axis(kIndex).force - 5.0f));
+  }
+  CHECK(worst < 0.5f);
+  CHECK(rig.fw.axis(kIndex).position > rig.hal.plant.axis(kIndex).contact_at);
+  CHECK(rig.telemetry.back().faults == 0);
+}
+
+TEST(watchdog_releases_within_300_ms_at_the_safe_speed) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::POSITION, 0.008f, kIndex);
+  rig.send(c);
+  rig.run(2.5, &c);
+  float closed = rig.fw.axis(kIndex).position;
+  uint64_t last = rig.hal.t_us;
+  rig.send(Heartbeat{});
+  rig.run(0.29);
+  CHECK(rig.fw.armed());
+  rig.run(0.02);  // 300 ms plus one control tick
+  CHECK(!rig.fw.armed());
+  CHECK(has(rig.hal.events, "watchdog"));
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
+  CHECK(rig.fw.faults() & fault::HEARTBEAT_TIMEOUT);
+  (void)last;
+  // Opens at 5 mm/s: 8 mm takes 1.6 s; a command now is refused (not armed).
+  rig.send(c);
+  rig.run(0.8);
+  float mid = rig.fw.axis(kIndex).position;
+  CHECK_NEAR(closed - mid, 0.8 * params::kLinearReleaseSpeedMps, 0.0012);
+  rig.run(2.0);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(rig.fw.axis(kIndex).position < 0.0005f);
+}
+
+TEST(force_setpoints_are_clamped_to_the_limit) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::FORCE, 40.0f, kIndex);
+  rig.send(c);
+  rig.run(0.05);
+  CHECK(!rig.acks.empty() && rig.acks.back().status == uint8_t(AckStatus::CLAMPED));
+  CHECK(rig.fw.axis(kIndex).setpoint == params::kLinearForceMaxN);
+}
+
+TEST(measured_over_force_latches_and_releases) {
+  Rig rig;
+  rig.open_and_arm();
+  // A motor twice as strong as the nominal model: the duty cap lets too much current through.
+  rig.hal.plant.axis(kIndex).i_stall = 2 * kMotorStallCurrentA;
+  auto c = Rig::command(Mode::POSITION, params::kPositionMax[kIndex], kIndex);
+  rig.send(c);
+  rig.run(4.0, &c);
+  CHECK(has(rig.hal.events, "over_force"));
+  CHECK(rig.fw.faults() & fault::OVER_FORCE);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE || rig.fw.axis(kIndex).mode == Mode::OFF);
+}
+
+TEST(stall_is_detected_when_driven_against_a_block) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.hal.plant.axis(kIndex).contact_k = 40000.0;  // a rigid object
+  auto c = Rig::command(Mode::POSITION, params::kPositionMax[kIndex], kIndex);
+  rig.send(c);
+  rig.run(5.0, &c);
+  CHECK(has(rig.hal.events, "stall"));
+  CHECK(rig.fw.faults() & fault::STALL);
+}
+
+TEST(duty_cap_bounds_the_force_even_when_current_reads_low) {
+  Rig rig;
+  rig.open_and_arm();
+  // A table that under-reports force eight-fold would let the current loop push far harder.
+  CalTable t;
+  t.target = kIndex; t.n_points = 2; t.x[1] = 1.0f; t.y[1] = kNominalNPerA / 8;
+  rig.send(t);
+  auto c = Rig::command(Mode::FORCE, 13.0f, kIndex);
+  rig.send(c);
+  double peak = 0;
+  for (int k = 0; k < 60; ++k) { rig.run(0.1, &c); peak = std::max(peak, rig.hal.plant.axis(kIndex).load); }
+  CHECK(peak < 2 * params::kLinearForceMaxN);
+}
+
+TEST(stop_releases_and_disarms) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::POSITION, 0.006f, kIndex);
+  rig.send(c);
+  rig.run(2.0, &c);
+  rig.send(Stop{});
+  rig.run(0.05);
+  CHECK(!rig.fw.armed());
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
+  rig.run(2.0);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+}
+
+TEST(hello_on_reconnect_disarms) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.send(Hello{1});
+  rig.run(0.02);
+  CHECK(!rig.fw.armed());
+}
+
+TEST(replayed_and_corrupted_commands_are_counted_never_acted_on) {
+  Rig rig;
+  rig.open_and_arm();
+  auto close = Rig::command(Mode::POSITION, 0.004f, kIndex);
+  auto far = Rig::command(Mode::POSITION, 0.012f, kIndex);
+  rig.send(close, 100);
+  rig.send(far, 99);   // replay of an older frame
+  rig.send(far, 100);  // same seq again
+  uint8_t buf[kMaxWireBytes];
+  size_t n = build_frame(far, 101, buf, sizeof(buf));
+  buf[n / 2] ^= 0x40;
+  if (buf[n / 2] == 0) buf[n / 2] = 0x40;
+  rig.fw.on_rx(buf, n);  // corrupted
+  rig.fw.on_rx(buf, n / 2);  // truncated (completed by the next delimiter)
+  uint8_t zero = 0;
+  rig.fw.on_rx(&zero, 1);
+  CHECK(rig.fw.axis(kIndex).setpoint == 0.004f);
+  CHECK(rig.fw.link_stats().drop_replayed == 2);
+  CHECK(rig.fw.link_stats().drop_crc + rig.fw.link_stats().drop_malformed == 2);
+  rig.seq = 102;
+  rig.run(0.2);
+  CHECK(rig.telemetry.back().drop_replayed == 2);
+}
+
+TEST(calibration_table_round_trip_and_fsr_sample) {
+  Rig rig;
+  rig.open_and_arm();
+  CalTable t;
+  t.target = 6; t.n_points = 3;
+  t.x[0] = 0; t.x[1] = 100; t.x[2] = 400; t.y[0] = 0; t.y[1] = 1.2f; t.y[2] = 4.5f;
+  rig.send(t);
+  rig.run(0.05);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::OK));
+  CHECK(rig.fw.table(6).n == 3 && rig.fw.table(6).y[2] == 4.5f);
+  CalTable bad = t;
+  bad.y[2] = 0.5f;  // not increasing
+  rig.send(bad);
+  rig.run(0.05);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::BAD_VALUE));
+  rig.hal.plant.set_weight_g(0, 100.0);
+  rig.run(0.2);
+  CHECK(rig.fw.fsr_force_n(0) > 0.3f);
+}
+
+RUN_TESTS()
