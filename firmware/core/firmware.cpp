@@ -128,7 +128,10 @@ struct Firmware::Handler {
       }
       if (a.faults != 0 && mode != Mode::OFF) mode = Mode::RELEASE;  // a faulted axis only opens
       if (mode == Mode::RELEASE) {
-        if (a.mode != Mode::RELEASE && a.mode != Mode::OFF) fw.start_release(i);
+        // Open at the safe speed from wherever the axis is, then OFF.
+        float done = is_linear(i) ? fw.safety.release_done_m : fw.safety.release_done_rad;
+        bool open = a.position <= params::kPositionMin[i] + done;
+        if (a.mode != Mode::RELEASE && !(a.mode == Mode::OFF && open)) fw.start_release(i);
         continue;
       }
       if (mode != a.mode) { fw.current_pid_[i].reset(); fw.position_pid_[i].reset(); }
@@ -228,6 +231,12 @@ void Firmware::poll() {
     control_task_.start(now);
     telemetry_task_.start(now);
     last_valid_us_ = now;
+  }
+  // The watchdog is checked on every call, not only at control ticks.
+  if (armed_ && now - last_valid_us_ > uint64_t(proto::kHeartbeatTimeoutMs) * 1000u) {
+    armed_ = false;
+    release_all(proto::fault::HEARTBEAT_TIMEOUT);
+    hal_.event("watchdog", -1, now, last_valid_us_);
   }
   if (control_task_.due(now)) control_tick(1.0f / params::kControlHz);
   if (telemetry_task_.due(now)) send_telemetry();
@@ -340,12 +349,6 @@ float Firmware::supervise(int i, float duty, float dt_s) {
 
 void Firmware::control_tick(float dt_s) {
   ++ticks_;
-  uint64_t now = hal_.now_us();
-  if (armed_ && now - last_valid_us_ > uint64_t(proto::kHeartbeatTimeoutMs) * 1000u) {
-    armed_ = false;
-    release_all(proto::fault::HEARTBEAT_TIMEOUT);
-    hal_.event("watchdog", -1, now, last_valid_us_);
-  }
   for (int i = 0; i < kNAxes; ++i) sense(i, dt_s);
   for (int j = 0; j < kNFsr; ++j) {
     fsr_raw_[j] = hal_.fsr_adc(j);

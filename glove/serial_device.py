@@ -1,0 +1,442 @@
+"""`SerialDevice`: the `GloveDevice` over USB serial (a Teensy 4.1, or the emulator's pty).
+
+Threads: a reader decodes telemetry and replies as they arrive; a keep-alive sends HEARTBEAT
+while armed and no command went out for a while. `step()` sends a COMMAND and returns the first
+telemetry that reflects it (the device applies commands at its next control tick and reports
+at its telemetry rate, so one telemetry period later). A closed port (unplugged cable) or a
+device silent for `silence_timeout_s` raises `LinkLostError`; the firmware's own 300 ms
+watchdog releases the glove in that case, and `reconnect()` opens the link again on request.
+
+Pseudo-terminals: pyserial ignores the baud rate, DTR/RTS ioctls fail (pyserial ignores
+EINVAL/ENOTTY), writes block once nobody reads (hence `write_timeout`), and reads raise
+`SerialException` when the other end closes.
+"""
+
+from __future__ import annotations
+
+import glob
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import serial
+from serial.tools import list_ports as _list_ports
+
+from glove import protocol as p
+from glove.device import (
+    N_ACTUATORS,
+    Command,
+    DeviceError,
+    DeviceInfo,
+    DeviceKind,
+    Fault,
+    GraspTask,
+    LinkLostError,
+    Mode,
+    Observation,
+)
+
+TEENSY_USB_VID = 0x16C0  # PJRC
+
+
+@dataclass(frozen=True)
+class PortInfo:
+    """A serial port that may hold a glove."""
+
+    device: str
+    description: str
+    is_teensy: bool
+
+
+def list_ports(extra_globs: tuple[str, ...] = ("/dev/ttyACM*", "/tmp/exoglove-*")
+               ) -> list[PortInfo]:
+    """Candidate ports, Teensy boards (USB VID 0x16C0) first, then ACM devices and emulators."""
+    seen: dict[str, PortInfo] = {}
+    for info in _list_ports.comports():
+        teensy = info.vid == TEENSY_USB_VID
+        seen[info.device] = PortInfo(info.device, info.description or "", teensy)
+    for pattern in extra_globs:
+        for path in sorted(glob.glob(pattern)):
+            seen.setdefault(path, PortInfo(path, "emulator or ACM device", False))
+    return sorted(seen.values(), key=lambda x: (not x.is_teensy, x.device))
+
+
+@dataclass(frozen=True)
+class SerialConfig:
+    port: str
+    telemetry_hz: int = 10          # the paper's 10 Hz; up to the spec's telemetry_hz_max
+    kind: DeviceKind = "hardware"
+    hello_timeout_s: float = 2.0
+    reply_timeout_s: float = 1.0
+    write_timeout_s: float = 0.25
+    silence_timeout_s: float = 0.5  # no telemetry for this long: link lost
+    keepalive_s: float = 0.1        # heartbeat after this long without a command
+    release_timeout_s: float = 6.0  # reset(): wait this long for the fingers to open
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.telemetry_hz <= p.SPEC.telemetry_hz_max:
+            raise ValueError(f"telemetry_hz must be 1..{p.SPEC.telemetry_hz_max}, "
+                             f"got {self.telemetry_hz}")
+        if self.silence_timeout_s <= 2.0 / self.telemetry_hz:
+            raise ValueError(f"silence_timeout_s must exceed two telemetry periods "
+                             f"({2.0 / self.telemetry_hz:.3f} s), got {self.silence_timeout_s}")
+
+
+class SerialDevice:
+    """A glove on a serial port. Thread-safe; one runner thread drives it."""
+
+    def __init__(self, config: SerialConfig | str) -> None:
+        self.config = SerialConfig(config) if isinstance(config, str) else config
+        self._ser: serial.Serial | None = None
+        self._tx_lock = threading.Lock()
+        self._cond = threading.Condition()
+        self._seq = 0
+        self._rx = p.Receiver("host")
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._lost: str | None = None
+        self._telemetry: Any = None
+        self._telemetry_count = 0
+        self._last_rx_s = 0.0
+        self._last_tx_s = 0.0
+        self._replies: list[tuple[float, Any]] = []
+        self._hello: Any = None
+        self._boot_id: int | None = None
+        self._reset_seen = False
+        self._armed = False
+        self._last_command: Command | None = None
+        self._info = DeviceInfo(kind=self.config.kind, identity="?", firmware_version="?",
+                                port=self.config.port)
+        self.connect()
+
+    # --- link ----------------------------------------------------------------------------
+
+    def connect(self) -> None:
+        """Open the port, say hello, check the protocol version, set the telemetry rate."""
+        try:
+            ser = serial.Serial(self.config.port, baudrate=115200, timeout=0.02,
+                                write_timeout=self.config.write_timeout_s, exclusive=True)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkLostError(f"cannot open serial port {self.config.port}: {exc}") from exc
+        ser.reset_input_buffer()
+        self._ser = ser
+        self._rx = p.Receiver("host")
+        self._lost = None
+        self._telemetry = None
+        self._armed = False
+        self._stop.clear()
+        self._last_rx_s = time.monotonic()
+        self._threads = [threading.Thread(target=self._read_loop, daemon=True, name="serial-rx"),
+                         threading.Thread(target=self._keepalive_loop, daemon=True,
+                                          name="serial-keepalive")]
+        for t in self._threads:
+            t.start()
+        try:
+            self._handshake()
+        except DeviceError:
+            self._shutdown()
+            raise
+
+    def _handshake(self) -> None:
+        mark = self._mark()
+        self._send(p.Hello(protocol_version=p.PROTOCOL_VERSION))
+        reply = self._wait_reply(lambda m: isinstance(m, p.HelloReply), mark,
+                                 self.config.hello_timeout_s, "HELLO_REPLY")
+        if reply.protocol_version != p.PROTOCOL_VERSION:
+            raise DeviceError(f"device {reply.device_id} speaks protocol version "
+                              f"{reply.protocol_version}, expected {p.PROTOCOL_VERSION}")
+        if reply.n_actuators != N_ACTUATORS:
+            raise DeviceError(f"device reports {reply.n_actuators} actuators, expected "
+                              f"{N_ACTUATORS}")
+        if self._boot_id is not None and reply.boot_id != self._boot_id:
+            self._reset_seen = True  # the firmware restarted while we were away
+        self._boot_id = reply.boot_id
+        self._hello = reply
+        fw = ".".join(str(x) for x in reply.firmware_version)
+        self._info = DeviceInfo(kind=self.config.kind, identity=reply.device_id,
+                                firmware_version=fw, port=self.config.port)
+        if reply.telemetry_hz != self.config.telemetry_hz:
+            self._request(p.SetTelemetry(rate_hz=self.config.telemetry_hz))
+        self._wait_telemetry(self._telemetry_count, None)
+
+    def reconnect(self) -> None:
+        """Operator's request after a lost link: close, reopen, hello again (device disarmed)."""
+        self._shutdown()
+        self.connect()
+
+    def _shutdown(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            if t is not threading.current_thread():
+                t.join(timeout=1.0)
+        self._threads = []
+        if self._ser is not None:
+            try:
+                self._ser.close()
+            except (serial.SerialException, OSError):
+                pass
+        self._ser = None
+
+    def _link_lost(self, why: str) -> None:
+        with self._cond:
+            if self._lost is None:
+                self._lost = why
+                self._armed = False
+            self._cond.notify_all()
+
+    def _check_link(self) -> None:
+        if self._lost is not None:
+            raise LinkLostError(f"serial link to {self.config.port} lost: {self._lost}")
+
+    def _read_loop(self) -> None:
+        ser = self._ser
+        assert ser is not None
+        while not self._stop.is_set():
+            try:
+                data = ser.read(max(1, ser.in_waiting))
+            except (serial.SerialException, OSError, TypeError) as exc:
+                self._link_lost(f"read failed ({exc})")
+                return
+            now = time.monotonic()
+            if not data:
+                if now - self._last_rx_s > self.config.silence_timeout_s:
+                    self._link_lost(f"device silent for {now - self._last_rx_s:.2f} s")
+                    return
+                continue
+            frames = self._rx.feed(data)
+            if not frames:
+                continue
+            with self._cond:
+                for _, msg in frames:
+                    if isinstance(msg, p.Telemetry):
+                        self._telemetry = msg
+                        self._telemetry_count += 1
+                        self._last_rx_s = now
+                    else:
+                        self._replies.append((now, msg))
+                        del self._replies[:-64]
+                self._cond.notify_all()
+
+    def _keepalive_loop(self) -> None:
+        while not self._stop.wait(self.config.keepalive_s / 2):
+            if self._armed and self._lost is None and (
+                    time.monotonic() - self._last_tx_s >= self.config.keepalive_s):
+                try:
+                    self._send(p.Heartbeat())
+                except DeviceError:
+                    return
+
+    def _send(self, msg: Any) -> int:
+        self._check_link()
+        ser = self._ser
+        if ser is None:
+            raise LinkLostError(f"serial port {self.config.port} is closed")
+        with self._tx_lock:
+            seq = self._seq
+            self._seq = (self._seq + 1) & 0xFFFF
+            frame = p.encode_frame(msg, seq)
+            try:
+                ser.write(frame)
+            except serial.SerialTimeoutException as exc:
+                self._link_lost(f"write timed out after {self.config.write_timeout_s} s")
+                raise LinkLostError(f"serial link to {self.config.port} lost: write timed "
+                                    "out") from exc
+            except (serial.SerialException, OSError) as exc:
+                self._link_lost(f"write failed ({exc})")
+                raise LinkLostError(f"serial link to {self.config.port} lost: {exc}") from exc
+            self._last_tx_s = time.monotonic()
+        return seq
+
+    def _mark(self) -> float:
+        return time.monotonic()
+
+    def _wait_reply(self, match: Any, since_s: float, timeout_s: float, what: str) -> Any:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while True:
+                for t, msg in self._replies:
+                    if t >= since_s and match(msg):
+                        return msg
+                self._check_link()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise DeviceError(f"no {what} from {self.config.port} within {timeout_s} s")
+                self._cond.wait(left)
+
+    def _request(self, msg: Any) -> Any:
+        """Send a message answered by ACK; raise DeviceError unless the status is OK."""
+        mark = self._mark()
+        seq = self._send(msg)
+        ack = self._wait_reply(lambda m: isinstance(m, p.Ack) and m.acked_seq == seq, mark,
+                               self.config.reply_timeout_s, f"ACK to {p.spec_of(msg).name}")
+        if ack.status != p.AckStatus.OK:
+            raise DeviceError(f"device refused {p.spec_of(msg).name}: "
+                              f"{p.AckStatus(ack.status).name}")
+        return ack
+
+    def _wait_telemetry(self, after_count: int, cmd_seq: int | None) -> Any:
+        timeout = self.config.silence_timeout_s
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                t = self._telemetry
+                if t is not None and self._telemetry_count > after_count and (
+                        cmd_seq is None or t.last_cmd_seq == cmd_seq
+                        or not t.state == p.State.ARMED):
+                    return t
+                self._check_link()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self._link_lost(f"no telemetry for {timeout} s")
+                    self._check_link()
+                self._cond.wait(left)
+
+    # --- GloveDevice ---------------------------------------------------------------------
+
+    @property
+    def info(self) -> DeviceInfo:
+        return self._info
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.config.telemetry_hz
+
+    @property
+    def telemetry(self) -> Any:
+        """The latest raw TELEMETRY message (currents, FSR counts, link counters)."""
+        return self._telemetry
+
+    @property
+    def link_stats(self) -> p.LinkStats:
+        """What this host dropped of the device's frames."""
+        return self._rx.stats
+
+    def observation(self) -> Observation:
+        """The latest telemetry as an Observation (host-side faults added)."""
+        with self._cond:
+            t = self._telemetry
+        if t is None:
+            raise DeviceError(f"no telemetry received from {self.config.port} yet")
+        return self._to_observation(t)
+
+    def _to_observation(self, t: Any) -> Observation:
+        faults = Fault(t.faults)
+        if self._lost is not None:
+            faults |= Fault.LINK_LOST
+        if self._reset_seen:
+            faults |= Fault.RESET
+        return Observation(time_s=t.time_us / 1e6, position=tuple(t.position),
+                           force=tuple(t.force), speed=tuple(t.speed),
+                           fingertip_force_n=(t.fsr_n[0], t.fsr_n[1]), faults=faults,
+                           commanded=self._last_command)
+
+    def reset(self, task: GraspTask) -> Observation:
+        """Arm, open every finger at the safe speed, and return once all actuators are off."""
+        del task  # the real glove has nothing to randomize
+        self._check_link()
+        self._request(p.Arm())
+        self._armed = True
+        self._reset_seen = False
+        self._last_command = None
+        deadline = time.monotonic() + self.config.release_timeout_s
+        obs = self._command(Command.release())
+        while any(m != Mode.OFF for m in self._telemetry.mode):
+            if time.monotonic() > deadline:
+                raise DeviceError(f"fingers did not open within {self.config.release_timeout_s} s"
+                                  f" (modes {list(self._telemetry.mode)})")
+            obs = self._command(Command.release())
+        return obs
+
+    def step(self, command: Command) -> Observation:
+        """Send the command; return the first telemetry that reflects it."""
+        return self._command(command)
+
+    def _command(self, command: Command) -> Observation:
+        msg = p.CommandMsg(mode=tuple(int(s.mode) for s in command.setpoints),
+                           setpoint=tuple(float(s.value) for s in command.setpoints))
+        count = self._telemetry_count
+        seq = self._send(msg)
+        self._last_command = command
+        return self._to_observation(self._wait_telemetry(count, seq))
+
+    def stop(self) -> Observation:
+        """Safe stop: release every actuator and disarm. Never raises for a lost link (the
+        firmware's watchdog releases on its own); the observation then carries LINK_LOST."""
+        self._armed = False
+        try:
+            self._request(p.Stop())
+            return self._to_observation(self._wait_telemetry(self._telemetry_count, None))
+        except DeviceError:
+            if self._telemetry is None:
+                raise
+            return self._to_observation(self._telemetry)
+
+    def close(self) -> None:
+        if self._ser is not None and self._lost is None:
+            try:
+                self.stop()
+            except DeviceError:
+                pass
+        self._shutdown()
+
+    # --- bring-up and calibration ------------------------------------------------------------
+
+    def ping(self) -> float:
+        """Link round-trip time in seconds (PING -> PONG)."""
+        nonce = int(time.monotonic_ns() & 0xFFFFFFFF)
+        t0 = time.perf_counter()
+        mark = self._mark()
+        self._send(p.Ping(nonce=nonce))
+        self._wait_reply(lambda m: isinstance(m, p.Pong) and m.nonce == nonce, mark,
+                         self.config.reply_timeout_s, "PONG")
+        return time.perf_counter() - t0
+
+    def upload_table(self, target: int, x: tuple[float, ...], y: tuple[float, ...]) -> None:
+        """A piecewise-linear table: targets 0-5 actuator current (A) -> force (N, N*m),
+        6-7 FSR conductance (uS) -> force (N). x and y strictly increasing, 2-16 points."""
+        n = len(x)
+        if len(y) != n or not 2 <= n <= p.SPEC.cal_points_max:
+            raise ValueError(f"calibration table needs 2..{p.SPEC.cal_points_max} x and y "
+                             f"values of equal length, got {len(x)} and {len(y)}")
+        pad = (0.0,) * (p.SPEC.cal_points_max - n)
+        self._request(p.CalTable(target=target, n_points=n, x=tuple(map(float, x)) + pad,
+                                 y=tuple(map(float, y)) + pad))
+
+    def calibration_data(self, kind: int, target: int, arg: float = 0.0) -> tuple[float, ...]:
+        """CAL_REQUEST -> CAL_DATA values (see the CalKind docs in firmware/protocol.json)."""
+        mark = self._mark()
+        self._send(p.CalRequest(kind=int(kind), target=target, arg=float(arg)))
+
+        def match(m: Any) -> bool:
+            return (isinstance(m, p.CalData) and m.kind == kind and m.target == target) or (
+                isinstance(m, p.Ack) and m.acked_type == p.MsgType.CAL_REQUEST)
+
+        reply = self._wait_reply(match, mark, self.config.reply_timeout_s, "CAL_DATA")
+        if isinstance(reply, p.Ack):
+            raise DeviceError(f"device refused CAL_REQUEST kind {kind} target {target}: "
+                              f"{p.AckStatus(reply.status).name}")
+        return tuple(reply.values[:reply.count])
+
+    def send_raw(self, data: bytes) -> None:
+        """Write bytes as they are (link bring-up and tests: corrupted or replayed frames)."""
+        self._check_link()
+        ser = self._ser
+        if ser is None:
+            raise LinkLostError(f"serial port {self.config.port} is closed")
+        with self._tx_lock:
+            ser.write(data)
+
+    def next_seq(self) -> int:
+        """The sequence number the next frame will carry."""
+        return self._seq
+
+    def sim_set(self, kind: int, target: int, value: float) -> None:
+        """Emulator-only plant settings (SimKind); a real glove refuses them."""
+        self._request(p.SimSet(kind=int(kind), target=target, value=float(value)))
+
+    def __enter__(self) -> SerialDevice:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

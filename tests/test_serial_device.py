@@ -1,0 +1,200 @@
+"""SerialDevice driving the emulator over its pseudo-terminal: the same firmware core, the same
+bytes on the wire, the same driver a real glove on /dev/ttyACM0 gets."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from firmware.emulator_process import EmulatorConfig, EmulatorProcess
+from glove import protocol as p
+from glove.device import (
+    N_ACTUATORS,
+    ActuatorSetpoint,
+    Command,
+    DeviceError,
+    Fault,
+    GloveDevice,
+    GraspTask,
+    LinkLostError,
+    Mode,
+)
+from glove.params import default_params
+from glove.serial_device import SerialConfig, SerialDevice, list_ports
+
+TASK = GraspTask("cylinder", "glue_jar")
+INDEX, MIDDLE = 1, 2
+HEARTBEAT_TIMEOUT_US = int(p.SPEC.heartbeat_timeout_s * 1e6)
+CONTROL_TICK_US = int(1e6 / default_params().sensors.current_loop_hz)
+
+
+def one(axis: int, mode: Mode, value: float) -> Command:
+    sp = [ActuatorSetpoint(Mode.OFF)] * N_ACTUATORS
+    sp[axis] = ActuatorSetpoint(mode, value)
+    return Command(tuple(sp))
+
+
+@pytest.fixture(scope="module")
+def emulator():
+    emu = EmulatorProcess(EmulatorConfig(seed=2,
+                                         link=_link_path()))
+    emu.start()
+    yield emu
+    emu.stop()
+
+
+def _link_path():
+    from pathlib import Path
+    return Path(f"/tmp/exoglove-test-{os.getpid()}")
+
+
+@pytest.fixture
+def device(emulator):
+    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    yield dev
+    dev.close()
+
+
+def test_hello_identifies_the_device(device):
+    assert isinstance(device, GloveDevice)
+    assert device.info.identity == "EXOGLOVE-EMU-001"
+    assert device.info.firmware_version == "1.0.0"
+    assert device.control_period_s == pytest.approx(0.1)
+
+
+def test_no_motion_until_reset_arms(device):
+    obs = device.step(one(INDEX, Mode.POSITION, 0.008))
+    for _ in range(5):
+        obs = device.step(one(INDEX, Mode.POSITION, 0.008))
+    assert obs.faults & Fault.NOT_ARMED
+    assert obs.position[INDEX] < 0.0003
+
+
+def test_position_control_closes_a_digit(device):
+    obs = device.reset(TASK)
+    assert obs.faults == Fault.NONE
+    target = 0.007
+    for _ in range(40):
+        obs = device.step(one(INDEX, Mode.POSITION, target))
+    assert obs.position[INDEX] == pytest.approx(target, abs=2e-4)
+    assert obs.faults == Fault.NONE
+    obs = device.stop()
+    assert not obs.faults & Fault.LINK_LOST
+
+
+def test_force_control_holds_within_ten_percent(device):
+    device.reset(TASK)
+    setpoint_n = 5.0
+    cmd = one(MIDDLE, Mode.FORCE, setpoint_n)
+    for _ in range(60):  # close to contact and settle
+        device.step(cmd)
+    forces = [device.step(cmd).force[MIDDLE] for _ in range(30)]  # 3 s of steady state
+    assert all(abs(f - setpoint_n) <= 0.1 * setpoint_n for f in forces), forces
+    # The load cell (emulated rig) sees the true force through the linkage: uncalibrated, the
+    # nominal table is near but not exact (the calibration issue fits it).
+    pos, current_a, load_cell_n = device.calibration_data(p.CalKind.LOAD_CELL_SAMPLE, MIDDLE)
+    assert current_a > 0 and load_cell_n > 0
+    device.stop()
+
+
+def test_bad_frames_are_dropped_counted_and_never_acted_on(device):
+    device.reset(TASK)
+    hold = one(INDEX, Mode.POSITION, 0.004)
+    for _ in range(25):
+        obs = device.step(hold)
+    assert obs.position[INDEX] == pytest.approx(0.004, abs=3e-4)
+    before = device.telemetry
+    far = p.CommandMsg(mode=(0, 2, 0, 0, 0, 0), setpoint=(0, 0.012, 0, 0, 0, 0))
+    seq = device.next_seq()
+    good = bytearray(p.encode_frame(far, seq + 5))
+    corrupted = bytes(good[:8]) + bytes([good[8] ^ 0x10 or 0x10]) + bytes(good[9:])
+    truncated = bytes(good[:15]) + b"\0"
+    oversized = b"\x07" * 400 + b"\0"
+    replayed = p.encode_frame(far, (seq - 3) & 0xFFFF)
+    device.send_raw(corrupted + truncated + oversized + replayed)
+    for _ in range(10):
+        obs = device.step(hold)
+    after = device.telemetry
+    assert after.drop_crc - before.drop_crc == 1
+    assert after.drop_malformed - before.drop_malformed == 1
+    assert after.drop_oversized - before.drop_oversized == 1
+    assert after.drop_replayed - before.drop_replayed == 1
+    assert obs.position[INDEX] == pytest.approx(0.004, abs=3e-4)  # 12 mm never commanded
+    assert device.link_stats.dropped() == 0
+    device.stop()
+
+
+def test_calibration_table_upload_and_fsr_weight(device):
+    device.reset(TASK)
+    device.upload_table(6, (0.0, 100.0, 400.0), (0.0, 1.3, 4.4))
+    values = device.calibration_data(p.CalKind.TABLE_READ, 6)
+    assert values == pytest.approx((0.0, 100.0, 400.0, 0.0, 1.3, 4.4), rel=1e-6)
+    with pytest.raises(DeviceError, match="BAD_VALUE"):
+        device.upload_table(6, (0.0, 100.0), (1.0, 0.5))
+    device.sim_set(p.SimKind.FSR_WEIGHT_G, 1, 100.0)
+    time.sleep(0.3)
+    raw, conductance_us, force_n = device.calibration_data(p.CalKind.FSR_SAMPLE, 1)
+    assert 0 < raw < 4095 and conductance_us > 0 and force_n > 0
+    device.sim_set(p.SimKind.FSR_WEIGHT_G, 1, 0.0)
+    device.stop()
+
+
+def test_host_closing_the_port_makes_the_firmware_release_within_300_ms(emulator):
+    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    dev.reset(TASK)
+    for _ in range(20):
+        dev.step(one(INDEX, Mode.POSITION, 0.006))
+    n = len(emulator.events)
+    dev._shutdown()  # the host dies: no STOP, no more heartbeats
+    ev = emulator.wait_for("watchdog", timeout_s=2.0, after=n)
+    assert ev["t_us"] - ev["detail_us"] <= HEARTBEAT_TIMEOUT_US + CONTROL_TICK_US
+    emulator.wait_for("released", timeout_s=5.0, after=n)
+
+
+def test_pulling_the_link_stops_the_firmware_and_the_host_reports_it(emulator):
+    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    dev.reset(TASK)
+    for _ in range(20):
+        dev.step(one(INDEX, Mode.POSITION, 0.006))
+    n = len(emulator.events)
+    emulator.unplug()
+    with pytest.raises(LinkLostError, match="lost"):
+        for _ in range(20):
+            dev.step(one(INDEX, Mode.POSITION, 0.006))
+    ev = emulator.wait_for("watchdog", timeout_s=2.0, after=n)
+    assert ev["t_us"] - ev["detail_us"] <= HEARTBEAT_TIMEOUT_US + CONTROL_TICK_US
+    obs = dev.stop()  # never raises once telemetry was seen
+    assert obs.faults & Fault.LINK_LOST
+    # The operator plugs the cable back in and reconnects: the glove is disarmed.
+    emulator.replug()
+    dev.config = SerialConfig(emulator.port, kind="emulator")
+    dev.reconnect()
+    obs = dev.observation()
+    assert obs.faults & Fault.NOT_ARMED
+    assert obs.faults & Fault.HEARTBEAT_TIMEOUT
+    assert not obs.faults & Fault.LINK_LOST
+    dev.reset(TASK)  # arming clears the latched timeout once its cause is gone
+    assert dev.observation().faults == Fault.NONE
+    dev.close()
+
+
+def test_a_silent_device_is_reported(emulator):
+    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    dev.step(Command.all(Mode.OFF))
+    pid = emulator.events[0]["pid"]
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        with pytest.raises(LinkLostError, match="silent|no telemetry"):
+            for _ in range(20):
+                dev.step(Command.all(Mode.OFF))
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    dev.close()
+
+
+def test_list_ports_offers_the_emulator_link(emulator):
+    ports = [x.device for x in list_ports()]
+    assert str(_link_path()) in ports
