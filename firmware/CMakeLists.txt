@@ -39,3 +39,9 @@ foreach(t test_framing test_control test_firmware test_fuzz)
     EXO_VECTORS="${CMAKE_CURRENT_SOURCE_DIR}/test_vectors.txt")
   add_test(NAME ${t} COMMAND ${t})
 endforeach()
+
+# The board entry point, compiled (not linked) against stub Arduino headers: keeps it in step
+# with the core's interfaces even though the Teensy toolchain is not available here.
+add_library(teensy_main_check OBJECT teensy/src/main.cpp)
+target_include_directories(teensy_main_check PRIVATE core tests/arduino_stub)
+target_compile_options(teensy_main_check PRIVATE ${WARN})

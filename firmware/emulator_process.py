@@ -76,7 +76,7 @@ class EmulatorProcess:
                 left = deadline - time.monotonic()
                 if left <= 0 or (self._proc is not None and self._proc.poll() is not None):
                     raise TimeoutError(f"emulator event {name!r} not seen in {timeout_s} s")
-                self._cond.wait(left)
+                self._cond.wait(min(left, 0.1))
 
     @property
     def port(self) -> str:

@@ -122,6 +122,9 @@ class SerialDevice:
         ser.reset_input_buffer()
         self._ser = ser
         self._rx = p.Receiver("host")
+        self._last_dev_seq: int | None = None
+        self.frames_missed = 0  # gaps in the device's sequence numbers since connect
+        self.telemetry_rx_time_s = 0.0  # host monotonic time the latest telemetry arrived
         self._lost = None
         self._telemetry = None
         self._armed = False
@@ -208,11 +211,15 @@ class SerialDevice:
             if not frames:
                 continue
             with self._cond:
-                for _, msg in frames:
+                for seq, msg in frames:
+                    if self._last_dev_seq is not None:
+                        self.frames_missed += (seq - self._last_dev_seq - 1) & 0xFFFF
+                    self._last_dev_seq = seq
                     if isinstance(msg, p.Telemetry):
                         self._telemetry = msg
                         self._telemetry_count += 1
                         self._last_rx_s = now
+                        self.telemetry_rx_time_s = now
                     else:
                         self._replies.append((now, msg))
                         del self._replies[:-64]
@@ -306,6 +313,10 @@ class SerialDevice:
     def telemetry(self) -> Any:
         """The latest raw TELEMETRY message (currents, FSR counts, link counters)."""
         return self._telemetry
+
+    @property
+    def telemetry_count(self) -> int:
+        return self._telemetry_count
 
     @property
     def link_stats(self) -> p.LinkStats:

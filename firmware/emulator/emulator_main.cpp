@@ -9,6 +9,9 @@
 #include <signal.h>
 #include <termios.h>
 #include <unistd.h>
+#ifdef __linux__
+#include <sys/prctl.h>
+#endif
 
 #include <cerrno>
 #include <cstdio>
@@ -144,6 +147,9 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "exo_emulator: --object-at must be in (0.05, 1.5], got %g\n", cfg.object_at);
     return 2;
   }
+#ifdef __linux__
+  prctl(PR_SET_PDEATHSIG, SIGTERM);  // never outlive the launching process
+#endif
   signal(SIGINT, [](int) { g_stop = 1; });
   signal(SIGTERM, [](int) { g_stop = 1; });
   signal(SIGUSR1, [](int) { g_unplug = 1; });

@@ -1,0 +1,33 @@
+"""`exoglove emulator`: builds and launches the emulated glove; a SerialDevice on its link path
+sees a glove like any other."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from glove.device import Fault
+from glove.serial_device import SerialConfig, SerialDevice
+
+
+def test_emulator_command_serves_a_glove_on_its_link(tmp_path):
+    link = Path(f"/tmp/exoglove-cli-{os.getpid()}")
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "emulator", "--link", str(link),
+                             "--duration-s", "20"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        assert first.startswith("emulated glove on /dev/pts/"), first
+        deadline = time.monotonic() + 5
+        while not link.exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        with SerialDevice(SerialConfig(str(link), kind="emulator")) as dev:
+            assert dev.info.identity.startswith("EXOGLOVE-EMU")
+            assert dev.observation().faults & Fault.NOT_ARMED
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    assert not link.exists()
