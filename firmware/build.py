@@ -30,13 +30,6 @@ def _run(cmd: list[str], cwd: Path) -> None:
         raise FirmwareBuildError(f"{' '.join(cmd)} failed (exit {proc.returncode}):\n{tail}")
 
 
-def _stale_cache() -> bool:
-    """A CMakeLists.txt newer than the cache (new targets): configure again."""
-    cache = BUILD_DIR / "CMakeCache.txt"
-    return not cache.exists() or (FIRMWARE_DIR / "CMakeLists.txt").stat().st_mtime > \
-        cache.stat().st_mtime
-
-
 @lru_cache(maxsize=1)
 def build_firmware(jobs: int = 2) -> Path:
     """Configure and build; returns the build directory holding the executables."""
@@ -46,7 +39,7 @@ def build_firmware(jobs: int = 2) -> Path:
     BUILD_DIR.mkdir(exist_ok=True)
     with open(BUILD_DIR / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (BUILD_DIR / "Makefile").exists() or _stale_cache():
+        if not (BUILD_DIR / "Makefile").exists():
             _run(["cmake", "-S", str(FIRMWARE_DIR), "-B", str(BUILD_DIR),
                   "-DCMAKE_BUILD_TYPE=RelWithDebInfo"], FIRMWARE_DIR)
         _run(["cmake", "--build", str(BUILD_DIR), "--", f"-j{jobs}"], FIRMWARE_DIR)

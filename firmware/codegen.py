@@ -181,7 +181,9 @@ def _f(x: float) -> str:
 
 
 def params_header() -> str:
-    from glove.kinematics import stroke_range
+    import numpy as np
+
+    from glove.kinematics import force_ratio, stroke_range
     from glove.params import DIGITS, default_params
 
     p = default_params()
@@ -194,6 +196,13 @@ def params_header() -> str:
     # full speed.
     rotary_release = a.rotary_speed_max_rad_s * a.release_speed_mm_s / a.linear_speed_max_mm_s
     pos_max = ", ".join(_f(x) for x in [*strokes_m, cmc_hi])
+    n_ratio = 17
+    ratio_rows = []
+    for d in DIGITS:
+        link = p.digit(d)
+        xs = np.linspace(0.0, stroke_range(link, p.joint_limits).max_mm, n_ratio)
+        r = force_ratio(link, p.joint_limits, xs)
+        ratio_rows.append("    {" + ", ".join(_f(float(v)) for v in r) + "},")
     lines = [
         _BANNER.format(src="glove/data/glove_params.toml (glove.params, glove.kinematics)"),
         "#pragma once", "", "namespace exo::params {", "",
@@ -208,6 +217,10 @@ def params_header() -> str:
         "// thumb CMC angle (rad) from actuators.cmc_range_deg.",
         f"constexpr float kPositionMin[6] = {{0.0f, 0.0f, 0.0f, 0.0f, 0.0f, {_f(cmc_lo)}}};",
         f"constexpr float kPositionMax[6] = {{{pos_max}}};",
+        "// R(p) of Eq. 18 (fingertip force per actuator newton, glove.kinematics.force_ratio)",
+        "// at evenly spaced strokes from 0 to kPositionMax, per digit.",
+        f"constexpr int kForceRatioSamples = {n_ratio};",
+        f"constexpr float kForceRatio[5][{n_ratio}] = {{", *ratio_rows, "};",
         f"constexpr int kEncoderCpr = {a.encoder_cpr};",
         f"constexpr float kGearRatio = {_f(a.gear_ratio)};",
         f"constexpr float kSupplyV = {_f(a.supply_v)};",

@@ -242,18 +242,20 @@ class SerialDevice:
         with self._tx_lock:
             seq = self._seq
             self._seq = (self._seq + 1) & 0xFFFF
-            frame = p.encode_frame(msg, seq)
-            try:
-                ser.write(frame)
-            except serial.SerialTimeoutException as exc:
-                self._link_lost(f"write timed out after {self.config.write_timeout_s} s")
-                raise LinkLostError(f"serial link to {self.config.port} lost: write timed "
-                                    "out") from exc
-            except (serial.SerialException, OSError) as exc:
-                self._link_lost(f"write failed ({exc})")
-                raise LinkLostError(f"serial link to {self.config.port} lost: {exc}") from exc
-            self._last_tx_s = time.monotonic()
+            self._write(ser, p.encode_frame(msg, seq))
         return seq
+
+    def _write(self, ser: serial.Serial, data: bytes) -> None:
+        try:
+            ser.write(data)
+        except serial.SerialTimeoutException as exc:
+            self._link_lost(f"write timed out after {self.config.write_timeout_s} s")
+            raise LinkLostError(f"serial link to {self.config.port} lost: write timed "
+                                "out") from exc
+        except (serial.SerialException, OSError) as exc:
+            self._link_lost(f"write failed ({exc})")
+            raise LinkLostError(f"serial link to {self.config.port} lost: {exc}") from exc
+        self._last_tx_s = time.monotonic()
 
     def _mark(self) -> float:
         return time.monotonic()
@@ -436,7 +438,7 @@ class SerialDevice:
         if ser is None:
             raise LinkLostError(f"serial port {self.config.port} is closed")
         with self._tx_lock:
-            ser.write(data)
+            self._write(ser, data)
 
     def next_seq(self) -> int:
         """The sequence number the next frame will carry."""

@@ -22,13 +22,18 @@ from glove.device import (
     LinkLostError,
     Mode,
 )
-from glove.params import default_params
 from glove.serial_device import SerialConfig, SerialDevice, list_ports
 
 TASK = GraspTask("cylinder", "glue_jar")
 INDEX, MIDDLE = 1, 2
 HEARTBEAT_TIMEOUT_US = int(p.SPEC.heartbeat_timeout_s * 1e6)
-CONTROL_TICK_US = int(1e6 / default_params().sensors.current_loop_hz)
+
+
+def assert_watchdog_fired_at_300_ms(ev: dict) -> None:
+    """The firmware's own clock: the release began at its first loop pass after 300 ms
+    without a valid command (not earlier, and no pass after the deadline missed it)."""
+    assert ev["t_us"] - ev["detail_us"] > HEARTBEAT_TIMEOUT_US
+    assert ev["prev_poll_us"] - ev["detail_us"] <= HEARTBEAT_TIMEOUT_US
 
 
 def one(axis: int, mode: Mode, value: float) -> Command:
@@ -150,7 +155,7 @@ def test_host_closing_the_port_makes_the_firmware_release_within_300_ms(emulator
     n = len(emulator.events)
     dev._shutdown()  # the host dies: no STOP, no more heartbeats
     ev = emulator.wait_for("watchdog", timeout_s=2.0, after=n)
-    assert ev["t_us"] - ev["detail_us"] <= HEARTBEAT_TIMEOUT_US + CONTROL_TICK_US
+    assert_watchdog_fired_at_300_ms(ev)
     emulator.wait_for("released", timeout_s=5.0, after=n)
 
 
@@ -165,7 +170,7 @@ def test_pulling_the_link_stops_the_firmware_and_the_host_reports_it(emulator):
         for _ in range(20):
             dev.step(one(INDEX, Mode.POSITION, 0.006))
     ev = emulator.wait_for("watchdog", timeout_s=2.0, after=n)
-    assert ev["t_us"] - ev["detail_us"] <= HEARTBEAT_TIMEOUT_US + CONTROL_TICK_US
+    assert_watchdog_fired_at_300_ms(ev)
     obs = dev.stop()  # never raises once telemetry was seen
     assert obs.faults & Fault.LINK_LOST
     # The operator plugs the cable back in and reconnects: the glove is disarmed.
@@ -190,6 +195,20 @@ def test_a_silent_device_is_reported(emulator):
         with pytest.raises(LinkLostError, match="silent|no telemetry"):
             for _ in range(20):
                 dev.step(Command.all(Mode.OFF))
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    dev.close()
+
+
+def test_writes_time_out_when_nobody_reads(emulator):
+    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator", write_timeout_s=0.2,
+                                    silence_timeout_s=5.0))
+    pid = emulator.events[0]["pid"]
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        with pytest.raises(LinkLostError, match="write timed out"):
+            for _ in range(50):
+                dev.send_raw(b"\x01" * 4096)
     finally:
         os.kill(pid, signal.SIGCONT)
     dev.close()

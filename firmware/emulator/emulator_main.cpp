@@ -96,12 +96,15 @@ class EmuHal : public exo::Hal {
     return false;
   }
   void event(const char* name, int axis, uint64_t t_us, uint64_t detail_us) override {
-    std::printf("{\"event\": \"%s\", \"axis\": %d, \"t_us\": %llu, \"detail_us\": %llu}\n", name, axis,
-                (unsigned long long)t_us, (unsigned long long)detail_us);
+    std::printf("{\"event\": \"%s\", \"axis\": %d, \"t_us\": %llu, \"detail_us\": %llu, "
+                "\"prev_poll_us\": %llu}\n",
+                name, axis, (unsigned long long)t_us, (unsigned long long)detail_us,
+                (unsigned long long)prev_poll_us);
     std::fflush(stdout);
   }
   uint32_t tx_dropped = 0;
   float unplug_for_s = 0;
+  uint64_t prev_poll_us = 0;  // when the main loop last called Firmware::poll()
 
  private:
   exo::emu::Plant& plant_;
@@ -212,7 +215,9 @@ int main(int argc, char** argv) {
       plant.step(plant_dt_us * 1e-6);
       plant_t += plant_dt_us;
     }
+    uint64_t poll_at = mono_us();
     fw.poll();
+    hal.prev_poll_us = poll_at;
   }
   pty.close_all();
   if (!link.empty()) ::unlink(link.c_str());

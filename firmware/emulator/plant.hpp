@@ -92,12 +92,23 @@ class Plant {
     double a = std::fabs(axes_[i].amps) + n(rng_);
     return adc(a / kAmpsPerCount);
   }
-  // Fingertip force: actuator load through the linkage's force ratio (about 0.2), or a
-  // calibration weight placed on the sensor.
+  // R(p) of Eq. 18 at the axis' stroke, interpolated from the generated kinematics table.
+  double force_ratio(int axis) const {
+    const int n = params::kForceRatioSamples;
+    double u = axes_[axis].x / params::kPositionMax[axis] * (n - 1);
+    if (u < 0) u = 0;
+    if (u > n - 1) u = n - 1;
+    int k = int(u);
+    if (k >= n - 1) k = n - 2;
+    double t = u - k;
+    return params::kForceRatio[axis][k] * (1 - t) + params::kForceRatio[axis][k + 1] * t;
+  }
+  // Fingertip force: actuator load through the linkage (Eq. 18), or a calibration weight
+  // placed on the sensor.
   double fingertip_n(int sensor) const {
     if (weight_g_[sensor] > 0) return weight_g_[sensor] * 9.81e-3;
     int axis = sensor;  // thumb FSR on the thumb digit, index FSR on the index digit
-    return axes_[axis].load * 0.2;
+    return axes_[axis].load * force_ratio(axis);
   }
   uint16_t fsr_adc(int sensor) {
     std::normal_distribution<double> n(0.0, cfg_.fsr_noise);
@@ -109,11 +120,17 @@ class Plant {
     double v = params::kFsrSupplyV * params::kFsrPulldownOhm / (params::kFsrPulldownOhm + r);
     return adc(v / params::kAdcRefV * kAdcFullScale);
   }
-  // Load cell at the fingertip, at angle theta to the fingertip linkage (Eq. 18, R ~ 0.2).
+  // Load cell at the fingertip at angle theta: Eq. 18 (F_lc = F_m R(p) cos theta) for the
+  // digits, Eq. 19 (tau = F_lc cos theta r) for the thumb CMC.
   double load_cell_n(int axis) {
     std::normal_distribution<double> n(0.0, 0.01);
-    return axes_[axis].load * 0.2 * std::cos(load_cell_angle_[axis]) + n(rng_);
+    double c = std::cos(load_cell_angle_[axis]);
+    double f = is_linear(axis) ? axes_[axis].load * force_ratio(axis) * c
+                               : axes_[axis].load / (kCmcLeverM * (c > 0.05 ? c : 0.05));
+    return f + n(rng_);
   }
+  // Thumb CMC lever: 0.35 N*m gives the 4.07 N of Sec. 3.2 at the fingertip.
+  static constexpr double kCmcLeverM = 0.35 / 4.07;
   void set_weight_g(int sensor, double g) { weight_g_[sensor] = g; }
   void set_load_cell_angle(int axis, double rad) { load_cell_angle_[axis] = rad; }
 
