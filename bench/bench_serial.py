@@ -104,8 +104,7 @@ def bench_stream(port: str, rate_hz: int, seconds: float) -> tuple[float, int]:
         t_start = time.perf_counter()
         next_t = t_start
         while time.perf_counter() - t_start < seconds:
-            dev.send_raw(p.encode_frame(msg, dev.next_seq()))
-            dev._seq = (dev._seq + 1) & 0xFFFF  # send_raw bypasses the counter
+            dev.send_message(msg)
             sent += 1
             next_t += period
             delay = next_t - time.perf_counter()

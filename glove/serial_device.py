@@ -17,7 +17,7 @@ from __future__ import annotations
 import glob
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import serial
@@ -369,9 +369,17 @@ class SerialDevice:
         msg = p.CommandMsg(mode=tuple(int(s.mode) for s in command.setpoints),
                            setpoint=tuple(float(s.value) for s in command.setpoints))
         count = self._telemetry_count
+        mark = self._mark()
         seq = self._send(msg)
         self._last_command = command
-        return self._to_observation(self._wait_telemetry(count, seq))
+        obs = self._to_observation(self._wait_telemetry(count, seq))
+        with self._cond:  # an ACK to a COMMAND means it was clamped or refused
+            refused = any(t >= mark and isinstance(m, p.Ack) and m.acked_seq == seq
+                          and m.acked_type == p.MsgType.COMMAND and m.status != p.AckStatus.OK
+                          for t, m in self._replies)
+        if refused:
+            obs = replace(obs, faults=obs.faults | Fault.BAD_COMMAND)
+        return obs
 
     def stop(self) -> Observation:
         """Safe stop: release every actuator and disarm. Never raises for a lost link (the
@@ -430,6 +438,10 @@ class SerialDevice:
             raise DeviceError(f"device refused CAL_REQUEST kind {kind} target {target}: "
                               f"{p.AckStatus(reply.status).name}")
         return tuple(reply.values[:reply.count])
+
+    def send_message(self, msg: Any) -> int:
+        """Send one protocol message without waiting; returns its sequence number."""
+        return self._send(msg)
 
     def send_raw(self, data: bytes) -> None:
         """Write bytes as they are (link bring-up and tests: corrupted or replayed frames)."""

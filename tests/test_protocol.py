@@ -133,6 +133,26 @@ def test_a_flipped_bit_is_never_accepted_as_a_different_command(msg, seq, pos, b
     assert all(m == msg for _, m in got)
 
 
+def _stream_pieces():
+    frame = st.builds(lambda m, seq: p.encode_frame(m, seq), commands, st.integers(0, 40))
+    mutated = st.builds(lambda f, i, b: f[:i % len(f)] + bytes([b]) + f[i % len(f) + 1:],
+                        frame, st.integers(0, 200), st.integers(0, 255))
+    return st.lists(st.one_of(frame, mutated, st.binary(max_size=40),
+                              st.just(b"\x05" * 200 + b"\0")), max_size=12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(pieces=_stream_pieces())
+def test_cpp_and_python_receivers_agree_on_random_streams(tool, pieces):
+    data = b"".join(pieces)
+    out = subprocess.run([str(tool), "decode", "device", data.hex() or "00"],
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    rx = p.Receiver("device")
+    py = [p.to_text(s, m) for s, m in rx.feed(data or b"\0")]
+    assert out[:-1] == py
+    assert out[-1] == _counts(rx.stats)
+
+
 def test_butterworth_matches_scipy(tool):
     s = default_params().sensors
     order, fc, fs = s.current_filter_order, s.current_filter_cutoff_hz, s.current_loop_hz

@@ -132,6 +132,15 @@ def test_bad_frames_are_dropped_counted_and_never_acted_on(device):
     device.stop()
 
 
+def test_clamped_commands_are_flagged(device):
+    device.reset(TASK)
+    obs = device.step(one(INDEX, Mode.FORCE, 40.0))  # above the 13 N limit
+    assert obs.faults & Fault.BAD_COMMAND
+    obs = device.step(one(INDEX, Mode.FORCE, 2.0))
+    assert not obs.faults & Fault.BAD_COMMAND
+    device.stop()
+
+
 def test_calibration_table_upload_and_fsr_weight(device):
     device.reset(TASK)
     device.upload_table(6, (0.0, 100.0, 400.0), (0.0, 1.3, 4.4))
