@@ -226,3 +226,40 @@ def test_writes_time_out_when_nobody_reads(emulator):
 def test_list_ports_offers_the_emulator_link(emulator):
     ports = [x.device for x in list_ports()]
     assert str(_link_path()) in ports
+
+
+def test_a_device_speaking_another_protocol_version_is_refused():
+    """A fake device on a bare pty answers HELLO with version + 1."""
+    import threading
+    import tty
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    path = os.ttyname(slave)
+    stop = threading.Event()
+
+    def fake_device():
+        rx = p.Receiver("device")
+        while not stop.is_set():
+            try:
+                data = os.read(master, 256)
+            except OSError:
+                return
+            for _, msg in rx.feed(data):
+                if isinstance(msg, p.Hello):
+                    reply = p.HelloReply(protocol_version=p.PROTOCOL_VERSION + 1,
+                                         firmware_version=(9, 0, 0), device_id="FAKE",
+                                         boot_id=1, n_actuators=6, control_hz=100,
+                                         telemetry_hz=10, max_frame_bytes=160)
+                    os.write(master, p.encode_frame(reply, 0))
+
+    t = threading.Thread(target=fake_device, daemon=True)
+    t.start()
+    try:
+        want = rf"protocol version {p.PROTOCOL_VERSION + 1}, expected {p.PROTOCOL_VERSION}"
+        with pytest.raises(DeviceError, match=want):
+            SerialDevice(SerialConfig(path, hello_timeout_s=1.0))
+    finally:
+        stop.set()
+        os.close(master)
+        os.close(slave)
