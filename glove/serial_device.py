@@ -1,7 +1,8 @@
 """`SerialDevice`: the `GloveDevice` over USB serial (a Teensy 4.1, or the emulator's pty).
 
 Threads: a reader decodes telemetry and replies as they arrive; a keep-alive sends HEARTBEAT
-while armed and no command went out for a while. `step()` sends a COMMAND and returns the first
+while armed and no frame went out for `keepalive_s`, for at most `keepalive_hold_s` after the
+last step (it bridges a slow step, not a hung runner). `step()` sends a COMMAND and returns the first
 telemetry that reflects it (the device applies commands at its next control tick and reports
 at its telemetry rate, so one telemetry period later). A closed port (unplugged cable) or a
 device silent for `silence_timeout_s` raises `LinkLostError`; the firmware's own 300 ms
@@ -15,6 +16,7 @@ EINVAL/ENOTTY), writes block once nobody reads (hence `write_timeout`), and read
 from __future__ import annotations
 
 import glob
+import os
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -58,6 +60,8 @@ def list_ports(extra_globs: tuple[str, ...] = ("/dev/ttyACM*", "/tmp/exoglove-*"
         seen[info.device] = PortInfo(info.device, info.description or "", teensy)
     for pattern in extra_globs:
         for path in sorted(glob.glob(pattern)):
+            if path.endswith(".tmp") or not os.path.exists(path):  # half-made or dangling link
+                continue
             seen.setdefault(path, PortInfo(path, "emulator or ACM device", False))
     return sorted(seen.values(), key=lambda x: (not x.is_teensy, x.device))
 
@@ -71,7 +75,9 @@ class SerialConfig:
     reply_timeout_s: float = 1.0
     write_timeout_s: float = 0.25
     silence_timeout_s: float = 0.5  # no telemetry for this long: link lost
-    keepalive_s: float = 0.1        # heartbeat after this long without a command
+    keepalive_s: float = 0.1        # heartbeat after this long without a frame sent ...
+    keepalive_hold_s: float = 0.5   # ... but only this long after the last step(): a hung
+    #                                 runner still lets the firmware watchdog release
     release_timeout_s: float = 6.0  # reset(): wait this long for the fingers to open
 
     def __post_init__(self) -> None:
@@ -105,6 +111,7 @@ class SerialDevice:
         self._boot_id: int | None = None
         self._reset_seen = False
         self._armed = False
+        self._last_step_s = 0.0
         self._last_command: Command | None = None
         self._info = DeviceInfo(kind=self.config.kind, identity="?", firmware_version="?",
                                 port=self.config.port)
@@ -227,8 +234,10 @@ class SerialDevice:
 
     def _keepalive_loop(self) -> None:
         while not self._stop.wait(self.config.keepalive_s / 2):
+            now = time.monotonic()
             if self._armed and self._lost is None and (
-                    time.monotonic() - self._last_tx_s >= self.config.keepalive_s):
+                    now - self._last_tx_s >= self.config.keepalive_s) and (
+                    now - self._last_step_s <= self.config.keepalive_hold_s):
                 try:
                     self._send(p.Heartbeat())
                 except DeviceError:
@@ -372,6 +381,7 @@ class SerialDevice:
         mark = self._mark()
         seq = self._send(msg)
         self._last_command = command
+        self._last_step_s = time.monotonic()
         obs = self._to_observation(self._wait_telemetry(count, seq))
         with self._cond:  # an ACK to a COMMAND means it was clamped or refused
             refused = any(t >= mark and isinstance(m, p.Ack) and m.acked_seq == seq

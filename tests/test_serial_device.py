@@ -132,6 +132,22 @@ def test_bad_frames_are_dropped_counted_and_never_acted_on(device):
     device.stop()
 
 
+def test_keepalive_bridges_a_slow_step_but_not_a_hung_runner(device, emulator):
+    device.reset(TASK)
+    cmd = one(INDEX, Mode.POSITION, 0.003)
+    for _ in range(5):
+        device.step(cmd)
+    time.sleep(0.4)  # a slow policy step: heartbeats keep the glove armed
+    obs = device.step(cmd)
+    assert obs.faults == Fault.NONE
+    n = len(emulator.events)
+    time.sleep(1.2)  # the runner hangs: heartbeats stop, the firmware releases on its own
+    emulator.wait_for("watchdog", timeout_s=1.0, after=n)
+    obs = device.step(cmd)
+    assert obs.faults & Fault.HEARTBEAT_TIMEOUT and obs.faults & Fault.NOT_ARMED
+    device.stop()
+
+
 def test_clamped_commands_are_flagged(device):
     device.reset(TASK)
     obs = device.step(one(INDEX, Mode.FORCE, 40.0))  # above the 13 N limit
