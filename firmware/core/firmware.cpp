@@ -13,7 +13,11 @@ using proto::MsgType;
 constexpr uint32_t kLatchable = proto::fault::HEARTBEAT_TIMEOUT | proto::fault::OVER_FORCE |
                                 proto::fault::OVER_POSITION | proto::fault::STALL |
                                 proto::fault::SENSOR_RANGE;
-constexpr float kCurrentAuthority = 0.15f;  // PID correction around the feed-forward duty
+// PID correction around the feed-forward duty: +-(base + share x feed-forward). Bounds the
+// overshoot on contact (the 2 Hz filter delays the loop by ~0.25 s) while leaving room for
+// a motor 30 % off its nominal constants.
+constexpr float kCurrentAuthorityBase = 0.05f;
+constexpr float kCurrentAuthorityShare = 0.3f;
 constexpr float kForceModeMinDuty = -0.3f;
 constexpr float kSpeedSmoothing = 0.3f;
 
@@ -282,7 +286,8 @@ float Firmware::control(int i, float dt_s) {
     case Mode::FORCE: {
       float amps = tables_[i].inverse(a.setpoint);
       float ff = amps * kMotorResistanceOhm / params::kSupplyV;
-      float lo = ff - kCurrentAuthority, hi = ff + kCurrentAuthority;
+      float auth = kCurrentAuthorityBase + kCurrentAuthorityShare * ff;
+      float lo = ff - auth, hi = ff + auth;
       if (lo < kForceModeMinDuty) lo = kForceModeMinDuty;
       return current_pid_[i].update(amps, a.current_a, dt_s, ff, lo, hi);
     }

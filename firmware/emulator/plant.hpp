@@ -72,8 +72,8 @@ class Plant {
       p.force_quadratic = 0.15 + spread(rng_);
       p.pos_max = params::kPositionMax[i] + (lin ? 0.0008 : 0.05);
       p.contact_at = cfg.object_at * params::kPositionMax[i];
-      p.contact_k = lin ? 4000.0 : 0.5;       // 4 N/mm; 0.5 N*m/rad
-      p.contact_c = lin ? 50.0 : 0.005;
+      p.contact_k = lin ? 4000.0 : 2.0;       // 4 N/mm; 2 N*m/rad
+      p.contact_c = lin ? 50.0 : 0.02;
       p.stop_k = lin ? 50000.0 : 50.0;
       p.mass = lin ? 20.0 : 0.005;
     }
