@@ -170,9 +170,12 @@ class SerialDevice:
             self._request(p.SetTelemetry(rate_hz=self.config.telemetry_hz))
         self._wait_telemetry(self._telemetry_count, None)
 
-    def reconnect(self) -> None:
-        """Operator's request after a lost link: close, reopen, hello again (device disarmed)."""
+    def reconnect(self, port: str | None = None) -> None:
+        """Operator's request after a lost link: close, reopen (optionally another port),
+        hello again. The device comes back disarmed."""
         self._shutdown()
+        if port is not None:
+            self.config = replace(self.config, port=port)
         self.connect()
 
     def _shutdown(self) -> None:

@@ -13,7 +13,7 @@ from glove.device import Fault
 from glove.serial_device import SerialConfig, SerialDevice
 
 
-def test_emulator_command_serves_a_glove_on_its_link(tmp_path):
+def test_emulator_command_serves_a_glove_on_its_link():
     link = Path(f"/tmp/exoglove-cli-{os.getpid()}")
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "emulator", "--link", str(link),
                              "--duration-s", "20"], stdout=subprocess.PIPE, text=True)

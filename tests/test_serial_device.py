@@ -185,7 +185,8 @@ def test_host_closing_the_port_makes_the_firmware_release_within_300_ms(emulator
 
 
 def test_pulling_the_link_stops_the_firmware_and_the_host_reports_it(emulator):
-    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    # Through the emulator's stable link path, as an operator would use /dev/ttyACM0.
+    dev = SerialDevice(SerialConfig(str(_link_path()), kind="emulator"))
     dev.reset(TASK)
     for _ in range(20):
         dev.step(one(INDEX, Mode.POSITION, 0.006))
@@ -200,7 +201,6 @@ def test_pulling_the_link_stops_the_firmware_and_the_host_reports_it(emulator):
     assert obs.faults & Fault.LINK_LOST
     # The operator plugs the cable back in and reconnects: the glove is disarmed.
     emulator.replug()
-    dev.config = SerialConfig(emulator.port, kind="emulator")
     dev.reconnect()
     obs = dev.observation()
     assert obs.faults & Fault.NOT_ARMED
