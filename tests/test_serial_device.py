@@ -22,6 +22,8 @@ from glove.device import (
     LinkLostError,
     Mode,
 )
+from glove.kinematics import force_ratio
+from glove.params import default_params
 from glove.serial_device import SerialConfig, SerialDevice, list_ports
 
 TASK = GraspTask("cylinder", "glue_jar")
@@ -102,6 +104,10 @@ def test_force_control_holds_within_ten_percent(device):
     # nominal table is near but not exact (the calibration issue fits it).
     pos, current_a, load_cell_n = device.calibration_data(p.CalKind.LOAD_CELL_SAMPLE, MIDDLE)
     assert current_a > 0 and load_cell_n > 0
+    # Eq. 18 with theta = 0: F_m = F_lc / R(p), R from the same kinematics the host uses.
+    params = default_params()
+    ratio = float(force_ratio(params.digit("middle"), params.joint_limits, pos * 1e3)[0])
+    assert load_cell_n / ratio == pytest.approx(setpoint_n, rel=0.2)
     device.stop()
 
 
