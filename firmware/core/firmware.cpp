@@ -315,6 +315,10 @@ float Firmware::supervise(int i, float duty, float dt_s) {
   AxisState& a = axes_[i];
   if (a.mode == Mode::OFF) { a.stall_s = 0; return 0; }
   if (!armed_ && a.mode != Mode::RELEASE) { start_release(i); }
+  if ((a.faults & proto::fault::SENSOR_RANGE) && a.mode != Mode::RELEASE) {
+    hal_.event("sensor_range", i, hal_.now_us(), 0);  // current unknown: open
+    start_release(i);
+  }
   float lim = force_limit(i);
   if (a.force > lim * safety.over_force_factor && !(a.faults & proto::fault::OVER_FORCE)) {
     a.faults |= proto::fault::OVER_FORCE;
@@ -357,6 +361,7 @@ void Firmware::control_tick(float dt_s) {
   for (int i = 0; i < kNAxes; ++i) sense(i, dt_s);
   for (int j = 0; j < kNFsr; ++j) {
     fsr_raw_[j] = hal_.fsr_adc(j);
+    if (fsr_raw_[j] >= kAdcFullScale) latched_ |= proto::fault::SENSOR_RANGE;  // shorted FSR
     fsr_us_[j] = fsr_circuit_.conductance_us(fsr_raw_[j]);
     float f = tables_[kNAxes + j].eval(fsr_us_[j]);
     fsr_n_[j] = f < 0 ? 0 : f;

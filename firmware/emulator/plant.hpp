@@ -24,6 +24,7 @@ struct AxisPlant {
   double contact_c = 0;        // damping after contact
   double pos_max = 0;          // mechanical end stop (closing)
   double stop_k = 0;
+  bool sense_stuck_high = false;  // fault injection: VPROPI shorted to the rail
   // State.
   double x = 0, v = 0, amps = 0, load = 0;
 
@@ -88,6 +89,7 @@ class Plant {
     return int32_t(std::floor(axes_[i].x * scale));
   }
   uint16_t current_adc(int i) {
+    if (axes_[i].sense_stuck_high) return kAdcFullScale;
     std::normal_distribution<double> n(0.0, cfg_.current_noise_a);
     double a = std::fabs(axes_[i].amps) + n(rng_);
     return adc(a / kAmpsPerCount);
@@ -96,7 +98,7 @@ class Plant {
   double force_ratio(int axis) const {
     const int n = params::kForceRatioSamples;
     double u = axes_[axis].x / params::kPositionMax[axis] * (n - 1);
-    if (u < 0) u = 0;
+    if (!(u > 0)) u = 0;
     if (u > n - 1) u = n - 1;
     int k = int(u);
     if (k >= n - 1) k = n - 2;

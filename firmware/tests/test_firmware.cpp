@@ -135,6 +135,18 @@ TEST(stall_is_detected_when_driven_against_a_block) {
   CHECK(rig.fw.faults() & fault::STALL);
 }
 
+TEST(current_sense_at_full_scale_flags_sensor_range_and_releases) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.hal.plant.axis(kIndex).sense_stuck_high = true;
+  auto c = Rig::command(Mode::POSITION, 0.006f, kIndex);
+  rig.send(c);
+  rig.run(1.0, &c);
+  CHECK(has(rig.hal.events, "sensor_range"));
+  CHECK(rig.fw.faults() & fault::SENSOR_RANGE);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE || rig.fw.axis(kIndex).mode == Mode::OFF);
+}
+
 TEST(duty_cap_bounds_the_force_even_when_current_reads_low) {
   Rig rig;
   rig.open_and_arm();
