@@ -99,6 +99,9 @@ class SerialDevice:
         self._cond = threading.Condition()
         self._seq = 0
         self._rx = p.Receiver("host")
+        self._last_dev_seq: int | None = None
+        self.frames_missed = 0  # gaps in the device's sequence numbers since connect
+        self.telemetry_rx_time_s = 0.0  # host monotonic time the latest telemetry arrived
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
         self._lost: str | None = None
@@ -129,9 +132,9 @@ class SerialDevice:
         ser.reset_input_buffer()
         self._ser = ser
         self._rx = p.Receiver("host")
-        self._last_dev_seq: int | None = None
-        self.frames_missed = 0  # gaps in the device's sequence numbers since connect
-        self.telemetry_rx_time_s = 0.0  # host monotonic time the latest telemetry arrived
+        self._last_dev_seq = None
+        self.frames_missed = 0
+        self.telemetry_rx_time_s = 0.0
         self._lost = None
         self._telemetry = None
         self._armed = False
