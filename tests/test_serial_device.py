@@ -285,3 +285,26 @@ def test_a_device_speaking_another_protocol_version_is_refused():
         stop.set()
         os.close(master)
         os.close(slave)
+
+
+def test_a_firmware_restart_is_reported_after_reconnect():
+    from pathlib import Path
+    link = Path(f"/tmp/exoglove-restart-{os.getpid()}")
+    first = EmulatorProcess(EmulatorConfig(link=link))
+    first.start()
+    dev = SerialDevice(SerialConfig(str(link), kind="emulator"))
+    try:
+        assert not dev.observation().faults & Fault.RESET
+        first.stop()  # power cycle: a new firmware boot on the same port
+        second = EmulatorProcess(EmulatorConfig(link=link))
+        second.start()
+        try:
+            dev.reconnect()
+            assert dev.observation().faults & Fault.RESET
+            dev.reset(TASK)  # arming acknowledges it
+            assert not dev.observation().faults & Fault.RESET
+        finally:
+            dev.close()
+            second.stop()
+    finally:
+        first.stop()
