@@ -1,0 +1,38 @@
+"""Sim-only geometry of the patient's hand that the glove parameter file does not hold.
+
+Link lengths (Table 1), MCP mounts and abduction ranges, and the thumb's metacarpal length
+(Table 2, l_C2C3) come from `GloveParams`; the numbers here are the soft tissue around them
+and the thumb's CMC axis, chosen for a typical adult hand (design choices, not paper values).
+Hand frame: x toward the fingertips, y toward the thumb, z dorsal (as in the parameter file).
+"""
+
+from __future__ import annotations
+
+import math
+
+# Phalanx radii (m): half the finger thickness of a typical adult (index ~18 mm thick).
+FINGER_RADIUS_M: dict[str, float] = {
+    "thumb": 0.0095, "index": 0.0088, "middle": 0.0088, "ring": 0.0082, "little": 0.0075}
+
+# Palm: a box from the wrist crease to just past the MCP heads (m), in the hand frame.
+PALM_X_M = (-0.085, 0.004)
+PALM_Y_M = (-0.042, 0.030)
+PALM_Z_M = (-0.016, 0.014)
+PALM_MASS_KG = 0.40          # patient's hand without fingers (about 0.6 % of body mass)
+
+# Thumb CMC (the active thenar joint, paper C1). The thumb is given in its opposed pose,
+# reached where the CMC has turned the
+# abducted metacarpal onto the opposed one: the metacarpal points toward the index
+# fingertip of a half-closed hand and its pad faces the index pad (flexion toward +x, +z). At 0 rad the thumb lies abducted beside the palm, out of the object's way.
+# Directions are in the hand frame; the CMC axis is the one that turns the abducted
+# thumb (40 deg from the index, in the palm plane) into the opposed one.
+THUMB_OPPOSED_META_DIR = (0.80, 0.0, -0.60)
+THUMB_OPPOSED_FLEX_DIR = (0.60, 0.0, 0.80)
+THUMB_ABDUCTED_META_DIR = (math.cos(math.radians(40)), math.sin(math.radians(40)), 0.0)
+
+# Densities (kg/m^3): soft tissue and bone of a finger.
+FINGER_DENSITY = 1100.0
+
+# Glove visuals (m): lead-screw housing on the dorsum behind each MCP, link plates.
+HOUSING_HALF_M = (0.022, 0.006, 0.005)
+LINK_PLATE_HALF_T_M = 0.0015
