@@ -1,1 +1,15 @@
-"""ExoGlove sim layer."""
+"""ExoGlove sim layer: the glove, a passive hand and the Table 3 objects in MuJoCo."""
+
+import os
+
+# Off-screen rendering: with no X display, use EGL unless the user chose a backend
+# (MUJOCO_GL must be set before mujoco is first imported).
+if not os.environ.get("DISPLAY") and "MUJOCO_GL" not in os.environ:
+    os.environ["MUJOCO_GL"] = "egl"
+
+from gymnasium.envs.registration import register, registry  # noqa: E402
+
+ENV_ID = "exoglove/Grasp-v0"
+
+if ENV_ID not in registry:
+    register(id=ENV_ID, entry_point="sim.env:GraspEnv", disable_env_checker=True)

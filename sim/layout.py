@@ -36,3 +36,15 @@ FINGER_DENSITY = 1100.0
 # Glove visuals (m): lead-screw housing on the dorsum behind each MCP, link plates.
 HOUSING_HALF_M = (0.022, 0.006, 0.005)
 LINK_PLATE_HALF_T_M = 0.0015
+
+# Pinch point of precision grasps (hand frame, m): where the opposed thumb tip meets the
+# index fingertip at about 60 % of its stroke.
+PINCH_POINT_M = (0.032, 0.024, -0.074)
+# Paper bowl: rim wall height (nominal bowl) and how far its top edge rises above the
+# pinch point (m).
+BOWL_WALL_HEIGHT_M = 0.040
+BOWL_RIM_ABOVE_PINCH_M = 0.008
+# Power grasps: x of the object's centre in front of the palm (m).
+POWER_GRASP_X_M = 0.040
+# The thumb preshape stops this far (m) short of the object.
+THUMB_PRESHAPE_CLEARANCE_M = 0.004

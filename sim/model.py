@@ -62,6 +62,9 @@ class SimCfg:
     solver_iterations: int = 30
     lift_force_n: float = 25.0
     """Upward force on the wrist once thumb and index touch the object (paper Sec. 4.2.2)."""
+    lift_ramp_s: float = 0.5
+    """The lift force rises linearly to lift_force_n over this time (a human lifts
+    smoothly; a 25 N step at first touch would tear the object out of a forming grip)."""
     lift_damping_n_per_m_s: float = 250.0
     """The arm's damping on the lift: 25 N lifts at a few cm/s, not as a free fall upward."""
     lift_travel_m: float = 0.05
@@ -73,8 +76,10 @@ class SimCfg:
     """Gain of the position loop of position-held digits (saturates at the 13 N limit)."""
     cmc_position_kp_nm_per_rad: float = 2.0
     nut_mass_kg: float = 0.01
-    stroke_armature_kg: float = 0.05
-    """Reflected inertia of the 1000:1 motor and lead screw on the stroke."""
+    stroke_armature_kg: float = 2.0
+    """Reflected inertia on the stroke. The real 1000:1 gear motor reflects far more (it is
+    not back-drivable); 2 kg keeps the 1300 N/(m/s) damping well conditioned against the
+    coupling constraints (NOTE: at 0.05 kg the middle finger's couplings went unstable)."""
     finger_armature: float = 2e-5
     coupling_solref: tuple[float, float] = (0.005, 1.0)
     pad_friction: float = 0.5
@@ -197,7 +202,9 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
     a(f'<option timestep="{cfg.timestep_s}" integrator="implicitfast" cone="elliptic" '
       f'impratio="{cfg.impratio}" noslip_iterations="{cfg.noslip_iterations}" '
       f'iterations="{cfg.solver_iterations}" ls_iterations="10">')
-    a('<flag warmstart="enable"/></option>')
+    # NOTE: the support's geoms are re-posed per episode; the compiled mid-phase BVH would
+    # keep their compile-time boxes and miss the contacts, so the mid-phase is off.
+    a('<flag warmstart="enable" midphase="disable"/></option>')
     a('<size memory="4M"/>')
     a('<visual><global offwidth="640" offheight="480"/></visual>')
     a('<asset><material name="glove" rgba="0.15 0.15 0.18 1"/>'
@@ -237,7 +244,7 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
     a('<default class="abduction"><joint axis="0 0 1" damping="0.05" armature="1e-4"/>'
       '</default>')
     a('</default>')
-    a('<default class="object"><geom contype="0" conaffinity="1" condim="4" '
+    a('<default class="object"><geom contype="0" conaffinity="3" condim="4" '
       'solref="0.006 1" solimp="0.95 0.99 0.001" material="object"/></default>')
     a('<default class="support"><geom contype="2" conaffinity="0" condim="3" '
       'friction="0.6 0.005 0.0001" material="support"/></default>')
@@ -245,11 +252,11 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
 
     a('<worldbody>')
     a('<light pos="0 -0.3 0.9" dir="0 0.3 -1" directional="true"/>')
-    a('<geom name="floor" type="plane" size="0.6 0.6 0.01" material="floor" contype="0" '
+    a('<geom name="floor" type="plane" size="0.6 0.6 0.01" material="floor" contype="2" '
       'conaffinity="0"/>')
     a('<camera name="preview" pos="0.05 0.45 0.42" xyaxes="-1 0 0 0 -0.45 0.89"/>')
     # Support: geoms whose sizes `GraspScene` sets per episode.
-    a('<body name="support">')
+    a('<body name="support" mocap="true">')  # mocap: geoms re-posed per episode
     a('<geom name="support_pedestal" class="support" type="box" size="0.01 0.01 0.01"/>')
     for i in range(3):
         a(f'<geom name="support_cradle{i}" class="support" type="sphere" size="0.004"/>')
@@ -353,7 +360,7 @@ def _nut(x: _Xml, d: str, cfg: SimCfg, params: GloveParams, pos: str) -> None:
     c = fit_coupling(params.digit(d), params.joint_limits)
     x.add(f'<body name="{d}_nut" pos="{pos}">')
     x.add(f'<joint name="{d}_stroke" class="stroke" range="0 {c.stroke_max_m:.6g}"/>')
-    x.add(f'<geom class="visual" type="box" size="0.004 0.004 0.003" material="glove"/>')
+    x.add('<geom class="visual" type="box" size="0.004 0.004 0.003" material="glove"/>')
     x.add(f'<inertial pos="0 0 0" mass="{cfg.nut_mass_kg}" diaginertia="1e-6 1e-6 1e-6"/>')
     x.add("</body>")
 
@@ -362,7 +369,7 @@ def _object_geoms(x: _Xml, obj: ObjectSpec) -> None:
     if obj.name == "paper_bowl":
         # A thin base and an octagonal rim wall: a bowl whose rim can be pinched.
         r, hh = obj.size_m
-        wall_h = 0.04
+        wall_h = layout.BOWL_WALL_HEIGHT_M
         t = 0.0015
         x.add(f'<geom name="object_base" class="object" type="cylinder" size="{r * 0.7:.6g} '
               f'{t:.6g}" pos="0 0 {-hh + t:.6g}" mass="{obj.mass_kg * 0.3:.6g}" '

@@ -39,8 +39,9 @@ class ObjectSpec:
     @property
     def half_height_m(self) -> float:
         """Half its extent along world z as it stands on the support."""
-        return {"cylinder": self.size_m[1], "sphere": self.size_m[0],
-                "box": self.size_m[-1]}[self.shape]
+        if self.shape == "sphere":
+            return self.size_m[0]
+        return self.size_m[1] if self.shape == "cylinder" else self.size_m[2]
 
     def inertia_diag(self) -> np.ndarray:
         """Principal moments (kg m^2) of the solid primitive, as MuJoCo computes them."""

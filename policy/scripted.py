@@ -1,0 +1,58 @@
+"""Scripted baseline: close every force-controlled digit until it touches, then hold a
+constant force per digit. The floor every learned policy must beat.
+
+It reads only the normalized observation (as a learned policy does): a digit counts as in
+contact once its actuator has stopped (speed near zero) after moving, or when its
+fingertip sensor (thumb, index) reads a force.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from glove.device import N_ACTUATORS
+from glove.grasps import GRASP_TYPES
+from sim.observation import N_PHYSICAL
+
+
+@dataclass(frozen=True)
+class ScriptedCfg:
+    """Forces as fractions of each actuator's maximum (13 N, 0.35 N·m)."""
+
+    close_fraction: tuple[float, ...] = (0.7, 0.7, 0.7, 0.7, 0.7, 0.25)
+    """While closing: enough to move the fingers at a few mm/s against their stiffness."""
+    hold_fraction: tuple[float, ...] = (0.7, 0.7, 0.7, 0.7, 0.7, 0.25)
+    """After contact: the constant holding force."""
+    thumb_delay_steps: int = 3
+    """The thumb CMC waits this many control steps so the fingers reach the object first."""
+
+
+class ScriptedController:
+    """`__call__(obs) -> action` in the environment's [-1, 1] action space."""
+
+    def __init__(self, cfg: ScriptedCfg | None = None) -> None:
+        self.cfg = cfg or ScriptedCfg()
+        self._close = np.asarray(self.cfg.close_fraction, dtype=float)
+        self._hold = np.asarray(self.cfg.hold_fraction, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._t = 0
+        self._contact = np.zeros(N_ACTUATORS, dtype=bool)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=float)
+        speed = obs[2 * N_ACTUATORS:3 * N_ACTUATORS] * 2.0 - 1.0   # back to [-1, 1]
+        fsr = obs[3 * N_ACTUATORS:3 * N_ACTUATORS + 2]
+        grasp = GRASP_TYPES[int(np.argmax(obs[N_PHYSICAL:]))]
+        del grasp  # Same script for every grasp type; the mask is applied by the device.
+        if self._t > 2:
+            self._contact |= np.abs(speed) < 0.02
+        self._contact[:2] |= fsr > 0.02
+        frac = np.where(self._contact, self._hold, self._close)
+        if self._t < self.cfg.thumb_delay_steps:
+            frac[5] = 0.0
+        self._t += 1
+        return (2.0 * frac - 1.0).astype(np.float32)

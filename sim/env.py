@@ -1,0 +1,273 @@
+"""`exoglove/Grasp-v0`: the glove grasps, the 25 N lift raises the hand, the object must follow.
+
+## Action
+
+Box(-1, 1, (6,)) in ACTUATORS order (thumb, index, middle, ring, little, thumb_cmc), mapped
+affinely to 0-13 N per digit and 0-0.35 N·m for the thumb CMC: force = (a + 1) / 2 · max
+(the paper's sigmoid output times the force factor, Sec. 4.2.2). Digits the grasp type
+holds in position (glove.grasps control mask) ignore their action: their position loop
+closes them to the grasp's hold fraction of their stroke.
+
+## Observation
+
+Box(0, 1, (25,)), see `sim.observation`: position, force and speed of the six actuators,
+thumb and index fingertip (FSR) force, grasp type one-hot. `info` holds the SI values.
+
+## Reward (paper Eqs. 20-25)
+
+r = c1 R_s + c2 R_h + c3 R_f + c4 R_fd + c5 R_c, with
+R_s = -|Δh_e - Δh_o| (m; hand rise minus object rise since thumb and index first touched:
+the paper's |h_e - h_o| measured from the grasp, so a held object scores 0),
+R_h = 3 if the object is raised >= 3 mm, R_f = -Σ f_n (N, five linear actuators),
+R_fd = -Σ |df_n/dt| (N/s), R_c = T_s / T_f while thumb and index touch the object.
+Each term is in `info` under `reward_<name>` (weighted), and their sum is the reward.
+
+## Episode end
+
+terminated: slip (object drop relative to the hand since contact) > 3 cm, or finger spread
+> 4 mm (paper Sec. 4.2.3, "the distance between each finger actuator": here the largest
+stroke difference between neighbouring force-controlled fingers, index to little, after
+each has touched the object or for all of them if none has: see `finger_spread_m`).
+truncated: the time limit (`GraspEnvCfg.episode_s`).
+`info["is_success"]` (final step): raised >= 2 cm with slip < 1 cm at every control step of
+the episode's last second, and not terminated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from glove.device import N_ACTUATORS, Mode
+from glove.grasps import GRASP_TYPES, grasp_type
+from glove.params import GloveParams, default_params
+from sim.model import PatientProfile, SimCfg
+from sim.objects import OBJECT_NAMES, check_grasp, object_spec
+from sim.observation import OBS_SIZE, ObsRanges, normalize_arrays
+from sim.scene import GraspScene
+
+
+@dataclass(frozen=True)
+class RewardCfg:
+    """Weights c1..c5 of Eq. 20. Scaled so that a good step is worth about +3 and every
+    term matters: 1 cm of slip costs 1 (c1 = 100 per m), the lift bonus R_h = 3 counts as
+    is (c2 = 1), full force on five digits costs 0.65 (c3 = 0.01 per N), a 13 N jump within
+    one 0.1 s step costs 0.065 (c4 = 5e-4 per N/s), contact pays 0.25 per step (c5 = 10)."""
+
+    c1: float = 100.0
+    c2: float = 1.0
+    c3: float = 0.01
+    c4: float = 5e-4
+    c5: float = 10.0
+
+
+@dataclass(frozen=True)
+class GraspEnvCfg:
+    """Everything the grasp environment can be configured with."""
+
+    episode_s: float = 4.0
+    """Time limit (40 control steps at 10 Hz): closing ~1-2 s, lift, a 1 s hold."""
+    randomize_fraction: float = 0.15
+    """Object size and mass vary by +-15 % (paper Sec. 4.1.1)."""
+    slip_terminate_m: float = 0.03
+    spread_terminate_m: float = 0.004
+    success_raise_m: float = 0.02
+    success_slip_m: float = 0.01
+    success_hold_s: float = 1.0
+    lift_bonus_height_m: float = 0.003
+    reward: RewardCfg = field(default_factory=RewardCfg)
+    sim: SimCfg = field(default_factory=SimCfg)
+    patient: PatientProfile = field(default_factory=PatientProfile)
+
+    def validate(self) -> None:
+        if self.episode_s < self.success_hold_s:
+            raise ValueError("episode_s must be at least success_hold_s")
+        if not 0 <= self.randomize_fraction < 1:
+            raise ValueError(f"randomize_fraction must be in [0, 1), got "
+                             f"{self.randomize_fraction}")
+        self.sim.validate()
+        self.patient.validate()
+
+
+class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
+    """The glove grasp task. reset(options={"object": name, "grasp": type}); without options
+    the object is drawn uniformly from Table 3 and the grasp is its Table 3 grasp."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, cfg: GraspEnvCfg | None = None, params: GloveParams | None = None,
+                 render_mode: str | None = None, objects: tuple[str, ...] | None = None,
+                 width: int = 480, height: int = 360) -> None:
+        self.cfg = cfg or GraspEnvCfg()
+        self.cfg.validate()
+        self.params = params or default_params()
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.objects = tuple(objects) if objects else OBJECT_NAMES
+        for o in self.objects:
+            object_spec(o)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (N_ACTUATORS,), dtype=np.float32)
+        self.observation_space = gym.spaces.Box(0.0, 1.0, (OBS_SIZE,), dtype=np.float32)
+        act = self.params.actuators
+        self._fmax = np.array([act.linear_force_max_n] * 5 + [act.rotary_torque_max_nm])
+        self._ranges = ObsRanges.of(self.params)
+        self._scenes: dict[str, GraspScene] = {}
+        self.scene: GraspScene | None = None
+        self._width, self._height = width, height
+        self._renderer: Any = None
+        self._renderer_model: Any = None
+        self.control_period_s = 1.0 / self.params.sensors.telemetry_hz
+        self.max_steps = int(round(self.cfg.episode_s / self.control_period_s))
+        self._hold_steps = int(round(self.cfg.success_hold_s / self.control_period_s))
+        self.object_name = self.objects[0]
+        self.grasp = object_spec(self.object_name).grasp
+
+    # --- gym API ------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"object", "grasp"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; expected 'object', "
+                             "'grasp'")
+        name = options.get("object")
+        if name is None:
+            name = self.objects[int(self.np_random.integers(len(self.objects)))]
+        spec = object_spec(str(name))
+        grasp = options.get("grasp") or spec.grasp
+        check_grasp(spec.name, str(grasp))
+        self.object_name, self.grasp = spec.name, str(grasp)
+        self._grasp_type = grasp_type(self.grasp)
+        self._grasp_index = GRASP_TYPES.index(self.grasp)
+        self.scene = self._scene(spec.name)
+        f = self.cfg.randomize_fraction
+        s, k = self.np_random.uniform(1 - f, 1 + f, size=2)
+        self.scene.reset(self._grasp_type, float(s), float(k))
+        self._force_mask = np.array(self._grasp_type.force_mask)
+        self._fingers_force = np.flatnonzero(self._force_mask[1:5]) + 1
+        self._step = 0
+        self._hold_ok = 0
+        self._prev_force = self.scene.forces()[:5].copy()
+        self._touched = np.zeros(5, dtype=bool)
+        return self._obs(), self._info(np.zeros(5), {})
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self.scene is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64).reshape(N_ACTUATORS)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a}")
+        force = (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * self._fmax * self._force_mask
+        sc = self.scene
+        sc.set_forces(force)
+        sc.step()
+        self._step += 1
+        f_now = sc.forces()[:5]
+        df = (f_now - self._prev_force) / self.control_period_s
+        self._prev_force = f_now.copy()
+        slip = sc.vertical_slip_m()
+        raised = sc.object_raise_m()
+        touching = sc.lifted and sc.touching_thumb_and_index()
+        c, r = self.cfg.reward, {}
+        r["slip"] = c.c1 * -slip
+        r["lift"] = c.c2 * (3.0 if raised >= self.cfg.lift_bonus_height_m else 0.0)
+        r["force"] = c.c3 * -float(np.sum(np.maximum(f_now, 0.0)))
+        r["force_rate"] = c.c4 * -float(np.sum(np.abs(df)))
+        r["contact"] = c.c5 * (self.control_period_s / self.cfg.episode_s if touching else 0.0)
+        reward = float(sum(r.values()))
+        spread = self.finger_spread_m()
+        terminated = bool(slip > self.cfg.slip_terminate_m
+                          or spread > self.cfg.spread_terminate_m)
+        truncated = bool(not terminated and self._step >= self.max_steps)
+        held = (sc.lifted and raised >= self.cfg.success_raise_m
+                and slip < self.cfg.success_slip_m)
+        self._hold_ok = self._hold_ok + 1 if held else 0
+        info = self._info(df, r)
+        info["finger_spread_m"] = spread
+        info["is_success"] = bool(truncated and self._hold_ok >= self._hold_steps)
+        return self._obs(), reward, terminated, truncated, info
+
+    def finger_spread_m(self) -> float:
+        """Largest stroke difference (m) between neighbouring force-controlled fingers where
+        at least one of the two has not touched the object yet.
+
+        Once both touch, the object's shape sets their strokes; a finger that runs ahead of
+        (or lags) its neighbour in free air is the "separated, unnatural gesture" of paper
+        Sec. 4.2.3.
+        """
+        sc = self.scene
+        assert sc is not None
+        idx = self._fingers_force
+        if idx.size < 2:
+            return 0.0
+        self._touched |= sc.digits_touching()
+        pos = sc.positions()[idx]
+        free = ~self._touched[idx]
+        pair = free[:-1] | free[1:]
+        if not np.any(pair):
+            return 0.0
+        return float(np.max(np.abs(np.diff(pos))[pair]))
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if self.scene is None:
+            raise RuntimeError("call reset() before render()")
+        import mujoco
+        if self._renderer is None or self._renderer_model is not self.scene.model:
+            try:
+                self._renderer = mujoco.Renderer(self.scene.model, self._height, self._width)
+            except Exception as exc:  # noqa: BLE001 - GL errors come in many types
+                raise RuntimeError(
+                    "render() needs an OpenGL context and none could be created "
+                    f"({exc}); set MUJOCO_GL=egl (GPU/EGL) or MUJOCO_GL=osmesa (software) "
+                    "before importing mujoco") from exc
+            self._renderer_model = self.scene.model
+        self._renderer.update_scene(self.scene.data, camera="preview")
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # --- helpers ------------------------------------------------------------------------
+
+    def _scene(self, name: str) -> GraspScene:
+        if name not in self._scenes:
+            self._scenes[name] = GraspScene(self.params, object_spec(name), self.cfg.patient,
+                                            self.cfg.sim)
+        return self._scenes[name]
+
+    def _obs(self) -> np.ndarray:
+        sc = self.scene
+        assert sc is not None
+        return normalize_arrays(self._ranges, sc.positions(), sc.forces(), sc.speeds(),
+                                sc.fingertip_forces(), self._grasp_index)
+
+    def _info(self, df: np.ndarray, terms: dict[str, float]) -> dict[str, Any]:
+        sc = self.scene
+        assert sc is not None
+        info: dict[str, Any] = {
+            "object": self.object_name, "grasp": self.grasp,
+            "position": sc.positions().copy(), "force": sc.forces().copy(),
+            "speed": sc.speeds().copy(), "fingertip_force_n": sc.fingertip_forces().copy(),
+            "force_rate_n_s": np.asarray(df, dtype=float).copy(),
+            "slip_m": sc.vertical_slip_m(), "object_raise_m": sc.object_raise_m(),
+            "hand_raise_m": sc.hand_raise_m(), "lifted": sc.lifted,
+            "size_scale": sc.size_scale, "mass_scale": sc.mass_scale,
+            "is_success": False,
+        }
+        for k, v in terms.items():
+            info[f"reward_{k}"] = v
+        return info
+
+
+def position_modes(grasp: str) -> list[Mode]:
+    return list(grasp_type(grasp).control)

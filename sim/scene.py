@@ -1,0 +1,371 @@
+"""One grasp scene: the compiled model of one object, per-episode randomization, placement,
+actuator commands and the measurements the environment and the SimDevice read.
+
+Control is applied at the control period (0.1 s, paper 10 Hz) as `frame_skip` physics steps
+in one `mj_step` call. The 25 N lift starts at the first control boundary at which thumb
+and index both touch the object (paper Sec. 4.2.2); slip is the object's displacement in
+the hand frame since that moment.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from glove.device import ACTUATORS, N_ACTUATORS, Mode
+from glove.grasps import GraspType
+from glove.params import DIGITS, GloveParams
+from sim import layout
+from sim.coupling import fit_coupling
+from sim.model import HAND_ROT, PatientProfile, SimCfg, compile_model, thumb_opposition_rad
+from sim.objects import ObjectSpec
+
+_CONTACT_NONE, _CONTACT_THUMB, _CONTACT_INDEX = 0, 1, 2  # geom codes: 1 + digit index
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the object sits: its centre in the hand frame (m) and its world orientation."""
+
+    center_hand_m: tuple[float, float, float]
+    quat_world: tuple[float, float, float, float]
+
+
+def power_center_x(radius_m: float) -> float:
+    """x of a power-grasp object's centre: far enough forward that the opposed thumb
+    (straight) passes behind it, so the thumb closes on its back instead of sweeping it."""
+    import os
+    return float(os.environ.get("EXO_PX", layout.POWER_GRASP_X_M)) + 0.0 * radius_m
+
+
+def placement(spec: ObjectSpec) -> Placement:
+    """Object pose for its grasp type, from its size (fingers open, object within reach).
+
+    Power grasps (cylinder, sphere) put the object in front of the palm, a few mm clear of
+    it, under the proximal phalanges; precision grasps put it at the pinch point of the
+    opposed thumb and the half-closed index (see sim.layout).
+    """
+    palm_z = layout.PALM_Z_M[0]
+    upright = (1.0, 0.0, 0.0, 0.0)
+    if spec.grasp in ("cylinder", "sphere"):
+        r = spec.size_m[0]
+        y = 0.0 if spec.grasp == "cylinder" else 0.004
+        return Placement((power_center_x(r), y, palm_z - r - float(__import__("os").environ.get("EXO_GAP", 0.002))), upright)
+    px, py, pz = layout.PINCH_POINT_M
+    if spec.shape == "box":
+        # The box's x extent lies along the pinch (hand x); its near face at the pinch point.
+        return Placement((px, py + spec.size_m[2] * 0.0, pz), upright)
+    if spec.name == "paper_bowl":
+        # The rim wall nearest the palm passes through the pinch point.
+        r, hh = spec.size_m
+        rim_top = layout.BOWL_RIM_ABOVE_PINCH_M + hh - spec_bowl_wall_height(spec)
+        return Placement((px, py + rim_top, pz - r), upright)
+    return Placement((px, py, pz), upright)
+
+
+def spec_bowl_wall_height(spec: ObjectSpec) -> float:
+    """Height of the paper bowl's rim wall (scales with the bowl)."""
+    return layout.BOWL_WALL_HEIGHT_M * spec.size_m[0] / 0.060
+
+
+class GraspScene:
+    """Model and data for one object; reset places a (randomized) copy of it."""
+
+    def __init__(self, params: GloveParams, spec: ObjectSpec,
+                 patient: PatientProfile | None = None, cfg: SimCfg | None = None) -> None:
+        self.params = params
+        self.spec = spec
+        self.cfg = cfg or SimCfg()
+        self.patient = patient or PatientProfile()
+        self.model = compile_model(params, spec, self.patient, self.cfg)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.control_period_s = 1.0 / params.sensors.telemetry_hz
+        self.frame_skip = int(round(self.control_period_s / m.opt.timestep))
+        self.stroke_max_m = np.array(
+            [fit_coupling(params.digit(d), params.joint_limits).stroke_max_m for d in DIGITS])
+        jn = [f"{d}_stroke" for d in DIGITS] + ["thumb_cmc"]
+        self._qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in jn])
+        self._vadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in jn])
+        self._lift_q = m.jnt_qposadr[m.joint("wrist_lift").id]
+        self._obj_q = m.jnt_qposadr[m.joint("object_free").id]
+        self._obj_v = m.jnt_dofadr[m.joint("object_free").id]
+        self._obj_body = m.body("object").id
+        self._hand_body = m.body("hand").id
+        self._u_force = np.arange(N_ACTUATORS)
+        self._u_pos = np.array([m.actuator(f"{a}_pos").id for a in ACTUATORS])
+        self._u_abd = np.array([m.actuator(f"{d}_abd_pos").id for d in DIGITS])
+        self._u_lift = m.actuator("lift").id
+        self._abd_q = np.array([m.jnt_qposadr[m.joint(f"{d}_abd").id] for d in DIGITS])
+        self._pos_kp = np.array([self.cfg.position_kp_n_per_m] * 5
+                                + [self.cfg.cmc_position_kp_nm_per_rad])
+        # Geom classification for contact checks.
+        code = np.zeros(m.ngeom, dtype=np.int8)
+        for g in range(m.ngeom):
+            name = m.body(m.geom_bodyid[g]).name
+            for i, dg in enumerate(DIGITS):
+                if name.startswith(f"{dg}_") and name != f"{dg}_base":
+                    code[g] = 1 + i
+        self._geom_code = code
+        self._is_obj_geom = m.geom_bodyid == self._obj_body
+        # Nominal object and support geometry, scaled per episode.
+        self._obj_geoms = np.flatnonzero(self._is_obj_geom)
+        self._nom_size = m.geom_size[self._obj_geoms].copy()
+        self._nom_pos = m.geom_pos[self._obj_geoms].copy()
+        self._nom_rbound = m.geom_rbound[self._obj_geoms].copy()
+        self._nom_aabb = m.geom_aabb[self._obj_geoms].copy()
+        self._nom_mass = float(m.body_mass[self._obj_body])
+        self._nom_inertia = m.body_inertia[self._obj_body].copy()
+        self._nom_ipos = m.body_ipos[self._obj_body].copy()
+        self._support = {n: m.geom(n).id for n in
+                         ["support_pedestal"] + [f"support_cradle{i}" for i in range(3)]
+                         + [f"support_wall{i}" for i in range(4)]}
+        # NOTE: geoms compiled at their body's frame are flagged "sameframe" and MuJoCo then
+        # ignores geom_pos; the support's geoms are re-posed per episode, so clear the flag.
+        m.geom_sameframe[list(self._support.values())] = 0
+        self.size_scale = 1.0
+        self.mass_scale = 1.0
+        self.lifted = False
+        self.contact_time_s: float | None = None
+        self._rel0 = np.zeros(3)
+        self.obj_z0 = 0.0
+        self._modes = np.full(N_ACTUATORS, Mode.FORCE, dtype=np.int8)
+        self._release_target = np.zeros(N_ACTUATORS)
+
+    # --- episode set-up -----------------------------------------------------------------
+
+    def reset(self, grasp: GraspType, size_scale: float = 1.0, mass_scale: float = 1.0) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        self._scale_object(size_scale, mass_scale)
+        spec = self.spec.scaled(size_scale, mass_scale)
+        pl = placement(spec)
+        hand_pos = np.array([0.0, 0.0, self.cfg.hand_height_m])
+        center = hand_pos + HAND_ROT @ np.asarray(pl.center_hand_m)
+        bottom = center[2] - spec.half_height_m
+        self._place_support(spec, center, bottom)
+        d.qpos[self._obj_q:self._obj_q + 3] = center
+        d.qpos[self._obj_q + 3:self._obj_q + 7] = pl.quat_world
+        d.qpos[self._abd_q] = np.clip(grasp.abduction_rad, m.jnt_range[
+            [m.joint(f"{x}_abd").id for x in DIGITS], 0], m.jnt_range[
+            [m.joint(f"{x}_abd").id for x in DIGITS], 1])
+        d.ctrl[self._u_abd] = d.qpos[self._abd_q]
+        self._preshape_thumb()
+        self.lifted = False
+        self.contact_time_s = None
+        self._release_target[:] = 0.0
+        modes = [Mode(int(x)) for x in grasp.control]
+        targets = [f * s for f, s in zip(grasp.hold_fraction, self.max_position(), strict=True)]
+        self.command(modes, targets)
+        mujoco.mj_forward(m, d)
+        self.obj_z0 = float(d.xpos[self._obj_body, 2])
+        self._rel0 = self._obj_rel()
+
+    def _preshape_thumb(self) -> None:
+        """Turn the thumb CMC toward opposition as far as it goes without touching the object
+        (the therapist's preshape), so closing starts from a natural opposed thumb."""
+        m, d = self.model, self.data
+        q = self._qadr[5]
+        clear = layout.THUMB_PRESHAPE_CLEARANCE_M
+        thumb = np.flatnonzero(self._geom_code == _CONTACT_THUMB)
+        thumb = thumb[m.geom_contype[thumb] > 0]
+        for ang in np.linspace(thumb_opposition_rad(), 0.0, 16):
+            d.qpos[q] = ang
+            mujoco.mj_kinematics(m, d)
+            if all(mujoco.mj_geomDistance(m, d, int(a), int(b), clear, None) >= clear
+                   for a in thumb for b in self._obj_geoms):
+                return
+
+    def max_position(self) -> np.ndarray:
+        """Upper end of each actuator's position range (m strokes, rad CMC)."""
+        return np.append(self.stroke_max_m, self.params.thumb_cmc.c1_range_rad[1])
+
+    def _scale_object(self, s: float, k: float) -> None:
+        m, g = self.model, self._obj_geoms
+        m.geom_size[g] = self._nom_size * s
+        m.geom_pos[g] = self._nom_pos * s
+        m.geom_rbound[g] = self._nom_rbound * s
+        m.geom_aabb[g] = self._nom_aabb * s
+        b = self._obj_body
+        m.body_mass[b] = self._nom_mass * k
+        m.body_inertia[b] = self._nom_inertia * k * s * s
+        m.body_ipos[b] = self._nom_ipos * s
+        self.size_scale, self.mass_scale = s, k
+
+    def _place_support(self, spec: ObjectSpec, center: np.ndarray, bottom: float) -> None:
+        m = self.model
+        hide = np.array([0.0, 0.0, -1.0])
+        for gid in self._support.values():
+            m.geom_pos[gid] = hide
+            m.geom_size[gid] = (0.001, 0.001, 0.001)
+        foot = 0.9 * spec.size_m[0]
+        if spec.shape == "box":
+            fx, fy = 0.8 * spec.size_m[0], 0.8 * spec.size_m[1]
+        else:
+            fx = fy = foot
+        top = bottom
+        if spec.shape == "sphere":
+            # A three-ball cradle on the pedestal keeps the ball from rolling.
+            r, rc = spec.size_m[0], 0.006
+            ring = 0.45 * r
+            top = center[2] - math.sqrt((r + rc) ** 2 - ring**2) - rc
+            for i in range(3):
+                a = 2 * math.pi * i / 3
+                gid = self._support[f"support_cradle{i}"]
+                m.geom_pos[gid] = (center[0] + ring * math.cos(a), center[1] + ring * math.sin(a),
+                                   top + rc)
+                m.geom_size[gid] = (rc, 0, 0)
+        if spec.name == "pen":
+            # A low-friction holder tube of four walls keeps the pen upright.
+            r, h, t = spec.size_m[0], 0.025, 0.002
+            for i, (dx, dy) in enumerate(((1, 0), (-1, 0), (0, 1), (0, -1))):
+                gid = self._support[f"support_wall{i}"]
+                off = r + t + 0.0005
+                m.geom_pos[gid] = (center[0] + dx * off, center[1] + dy * off, bottom + h / 2)
+                m.geom_size[gid] = (t if dx else r + 2 * t, t if dy else r + 2 * t, h / 2)
+            fx = fy = r + 3 * t
+        gid = self._support["support_pedestal"]
+        m.geom_pos[gid] = (center[0], center[1], top / 2)
+        m.geom_size[gid] = (fx, fy, top / 2)
+        # Bounding volumes for the broad phase.
+        for gid in self._support.values():
+            size = m.geom_size[gid]
+            if m.geom_type[gid] == mujoco.mjtGeom.mjGEOM_SPHERE:
+                m.geom_rbound[gid] = size[0]
+                m.geom_aabb[gid] = (0, 0, 0, size[0], size[0], size[0])
+            else:
+                m.geom_rbound[gid] = float(np.linalg.norm(size))
+                m.geom_aabb[gid] = (0, 0, 0, *size)
+
+    # --- commands -----------------------------------------------------------------------
+
+    def command(self, modes: list[Mode], values: list[float] | np.ndarray) -> None:
+        """Per-actuator mode and setpoint (N / N·m for FORCE, m / rad for POSITION)."""
+        m, d = self.model, self.data
+        act = self.params.actuators
+        fmax = np.array([act.linear_force_max_n] * 5 + [act.rotary_torque_max_nm])
+        vals = np.asarray(values, dtype=float)
+        for i, mode in enumerate(modes):
+            u = self._u_pos[i]
+            if mode == Mode.FORCE:
+                d.ctrl[i] = float(np.clip(vals[i], 0.0, fmax[i]))
+                kp = 0.0
+            elif mode == Mode.POSITION:
+                d.ctrl[i] = 0.0
+                d.ctrl[u] = float(np.clip(vals[i], *m.actuator_ctrlrange[u]))
+                kp = self._pos_kp[i]
+            elif mode == Mode.RELEASE:
+                d.ctrl[i] = 0.0
+                if self._modes[i] != Mode.RELEASE:
+                    self._release_target[i] = float(d.qpos[self._qadr[i]])
+                d.ctrl[u] = self._release_target[i]
+                kp = self._pos_kp[i]
+            else:
+                d.ctrl[i] = 0.0
+                kp = 0.0
+            if m.actuator_gainprm[u, 0] != kp:
+                m.actuator_gainprm[u, 0] = kp
+                m.actuator_biasprm[u, 1] = -kp
+            self._modes[i] = mode
+
+    def set_forces(self, forces: np.ndarray) -> None:
+        """Fast path for the environment: motor setpoints of the force-controlled actuators."""
+        self.data.ctrl[:N_ACTUATORS] = forces
+
+    # --- stepping -----------------------------------------------------------------------
+
+    def step(self) -> None:
+        """Advance one control period."""
+        m, d = self.model, self.data
+        if np.any(self._modes == Mode.RELEASE):
+            self._step_release()
+        else:
+            mujoco.mj_step(m, d, nstep=self.frame_skip)
+        if self.lifted:
+            ramp = 1.0 if self.cfg.lift_ramp_s <= 0 else min(
+                1.0, (d.time - self.contact_time_s) / self.cfg.lift_ramp_s)
+            d.ctrl[self._u_lift] = ramp * self.cfg.lift_force_n
+        elif self._thumb_and_index_touch():
+            self.lifted = True
+            self.contact_time_s = float(d.time)
+            self._rel0 = self._obj_rel()
+
+    def _step_release(self) -> None:
+        m, d = self.model, self.data
+        chunks = 10
+        n = self.frame_skip // chunks
+        dt = n * m.opt.timestep
+        act = self.params.actuators
+        rel = act.release_speed_mm_s / act.linear_speed_max_mm_s
+        rate = np.array([act.release_speed_mm_s * 1e-3] * 5 + [rel * act.rotary_speed_max_rad_s])
+        idx = np.flatnonzero(self._modes == Mode.RELEASE)
+        lo = self.model.actuator_ctrlrange[self._u_pos, 0]
+        for _ in range(chunks):
+            self._release_target[idx] = np.maximum(lo[idx], self._release_target[idx]
+                                                   - rate[idx] * dt)
+            d.ctrl[self._u_pos[idx]] = self._release_target[idx]
+            mujoco.mj_step(m, d, nstep=n)
+
+    def digits_touching(self) -> np.ndarray:
+        """(5,) bool: which digits (thumb..little) touch the object now."""
+        d = self.data
+        out = np.zeros(len(DIGITS) + 1, dtype=bool)
+        if d.ncon:
+            g = d.contact.geom[:d.ncon]
+            obj = self._is_obj_geom[g]
+            codes = self._geom_code[g[obj[:, 0] | obj[:, 1]]].ravel()
+            out[codes] = True
+        return out[1:]
+
+    def touching_thumb_and_index(self) -> bool:
+        t = self.digits_touching()
+        return bool(t[0] and t[1])
+
+    def _thumb_and_index_touch(self) -> bool:
+        return self.touching_thumb_and_index()
+
+    # --- measurements -------------------------------------------------------------------
+
+    def _obj_rel(self) -> np.ndarray:
+        d = self.data
+        return d.xpos[self._obj_body] - d.xpos[self._hand_body]
+
+    def positions(self) -> np.ndarray:
+        return self.data.qpos[self._qadr]
+
+    def speeds(self) -> np.ndarray:
+        return self.data.qvel[self._vadr]
+
+    def forces(self) -> np.ndarray:
+        """Force (N) or torque (N·m) each actuator applies: its motor plus its position loop."""
+        f = self.data.actuator_force
+        return f[self._u_force] + f[self._u_pos]
+
+    def fingertip_forces(self) -> np.ndarray:
+        return self.data.sensordata[:2]
+
+    def slip_m(self) -> float:
+        """Object displacement relative to the hand since thumb and index first touched it."""
+        if not self.lifted:
+            return 0.0
+        return float(np.linalg.norm(self._obj_rel() - self._rel0))
+
+    def vertical_slip_m(self) -> float:
+        """|Δh_e - Δh_o| since contact: hand rise minus object rise (Eq. 21). This is the
+        slip the environment terminates and scores on; horizontal settling of the object
+        in the closing hand is not slip."""
+        if not self.lifted:
+            return 0.0
+        return float(abs(self._obj_rel()[2] - self._rel0[2]))
+
+    def object_raise_m(self) -> float:
+        return float(self.data.xpos[self._obj_body, 2] - self.obj_z0)
+
+    def hand_raise_m(self) -> float:
+        return float(self.data.qpos[self._lift_q])
+
+    def object_speed_m_s(self) -> float:
+        return float(np.linalg.norm(self.data.qvel[self._obj_v:self._obj_v + 3]))
