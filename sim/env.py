@@ -92,6 +92,25 @@ class GraspEnvCfg:
         self.patient.validate()
 
 
+def reward_terms(cfg: GraspEnvCfg, *, slip_m: float, raised_m: float, forces_n: np.ndarray,
+                 force_rates_n_s: np.ndarray, contact: bool, period_s: float
+                 ) -> dict[str, float]:
+    """The weighted terms of Eq. 20 (their sum is the reward).
+
+    slip_m: |Δh_e - Δh_o| since contact (Eq. 21); raised_m: object lift height, 0 before
+    the lift (Eq. 22); forces_n, force_rates_n_s: the five linear actuators (Eqs. 23-24);
+    contact: thumb and index touch the object (Eq. 25, T_s / T_f).
+    """
+    c = cfg.reward
+    return {
+        "slip": c.c1 * -abs(slip_m),
+        "lift": c.c2 * (3.0 if raised_m >= cfg.lift_bonus_height_m else 0.0),
+        "force": c.c3 * -float(np.sum(np.maximum(forces_n, 0.0))),
+        "force_rate": c.c4 * -float(np.sum(np.abs(force_rates_n_s))),
+        "contact": c.c5 * (period_s / cfg.episode_s if contact else 0.0),
+    }
+
+
 class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
     """The glove grasp task. reset(options={"object": name, "grasp": type}); without options
     the object is drawn uniformly from Table 3 and the grasp is its Table 3 grasp."""
@@ -174,12 +193,9 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         slip = sc.vertical_slip_m()
         raised = sc.object_raise_m()
         touching = sc.lifted and sc.touching_thumb_and_index()
-        c, r = self.cfg.reward, {}
-        r["slip"] = c.c1 * -slip
-        r["lift"] = c.c2 * (3.0 if raised >= self.cfg.lift_bonus_height_m else 0.0)
-        r["force"] = c.c3 * -float(np.sum(np.maximum(f_now, 0.0)))
-        r["force_rate"] = c.c4 * -float(np.sum(np.abs(df)))
-        r["contact"] = c.c5 * (self.control_period_s / self.cfg.episode_s if touching else 0.0)
+        r = reward_terms(self.cfg, slip_m=slip, raised_m=raised if sc.lifted else 0.0,
+                         forces_n=f_now, force_rates_n_s=df, contact=touching,
+                         period_s=self.control_period_s)
         reward = float(sum(r.values()))
         spread = self.finger_spread_m()
         terminated = bool(slip > self.cfg.slip_terminate_m

@@ -8,8 +8,6 @@ Hand frame: x toward the fingertips, y toward the thumb, z dorsal (as in the par
 
 from __future__ import annotations
 
-import math
-
 # Phalanx radii (m): half the finger thickness of a typical adult (index ~18 mm thick).
 FINGER_RADIUS_M: dict[str, float] = {
     "thumb": 0.0095, "index": 0.0088, "middle": 0.0088, "ring": 0.0082, "little": 0.0075}
@@ -25,10 +23,10 @@ PALM_MASS_KG = 0.40          # patient's hand without fingers (about 0.6 % of bo
 # abducted metacarpal onto the opposed one: the metacarpal points toward the index
 # fingertip of a half-closed hand and its pad faces the index pad (flexion toward +x, +z). At 0 rad the thumb lies abducted beside the palm, out of the object's way.
 # Directions are in the hand frame; the CMC axis is the one that turns the abducted
-# thumb (40 deg from the index, in the palm plane) into the opposed one.
+# thumb (beside the index, 60 deg out of line and a little dorsal) into the opposed one.
 THUMB_OPPOSED_META_DIR = (0.80, 0.0, -0.60)
 THUMB_OPPOSED_FLEX_DIR = (0.60, 0.0, 0.80)
-THUMB_ABDUCTED_META_DIR = (math.cos(math.radians(40)), math.sin(math.radians(40)), 0.0)
+THUMB_ABDUCTED_META_DIR = (0.50, 0.85, 0.20)
 
 # Densities (kg/m^3): soft tissue and bone of a finger.
 FINGER_DENSITY = 1100.0

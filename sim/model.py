@@ -72,7 +72,7 @@ class SimCfg:
     hand_height_m: float = 0.30
     """Height of the hand frame above the floor before the lift."""
     abduction_kp_nm_per_rad: float = 3.0
-    position_kp_n_per_m: float = 3000.0
+    position_kp_n_per_m: float = 10000.0
     """Gain of the position loop of position-held digits (saturates at the 13 N limit)."""
     cmc_position_kp_nm_per_rad: float = 2.0
     nut_mass_kg: float = 0.01

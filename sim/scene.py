@@ -133,6 +133,7 @@ class GraspScene:
         self._rel0 = np.zeros(3)
         self.obj_z0 = 0.0
         self._modes = np.full(N_ACTUATORS, Mode.FORCE, dtype=np.int8)
+        self._force_mode = np.ones(N_ACTUATORS, dtype=bool)
         self._release_target = np.zeros(N_ACTUATORS)
 
     # --- episode set-up -----------------------------------------------------------------
@@ -270,10 +271,12 @@ class GraspScene:
                 m.actuator_gainprm[u, 0] = kp
                 m.actuator_biasprm[u, 1] = -kp
             self._modes[i] = mode
+        self._force_mode = self._modes == Mode.FORCE
 
     def set_forces(self, forces: np.ndarray) -> None:
-        """Fast path for the environment: motor setpoints of the force-controlled actuators."""
-        self.data.ctrl[:N_ACTUATORS] = forces
+        """Fast path for the environment: motor setpoints of the force-controlled actuators
+        (others get 0; MuJoCo clamps each to its 0-13 N / 0-0.35 N·m ctrlrange)."""
+        self.data.ctrl[:N_ACTUATORS] = np.where(self._force_mode, forces, 0.0)
 
     # --- stepping -----------------------------------------------------------------------
 

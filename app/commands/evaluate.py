@@ -1,0 +1,57 @@
+"""`exoglove evaluate`: success rate per object of a controller over randomized episodes."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass
+
+CONTROLLERS = ("scripted",)
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    controller: str = "scripted"
+    episodes: int = 10
+    seed: int = 0
+    objects: tuple[str, ...] = ()
+    json: bool = False
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "evaluate", help="success rate per object of a controller in simulation",
+        description="Run N randomized episodes per Table 3 object and print the strict "
+                    "lift-and-hold success rate, peak force, slip and force smoothness.")
+    p.add_argument("--controller", choices=CONTROLLERS, default="scripted",
+                   help="built-in controller to evaluate (default: scripted)")
+    p.add_argument("--episodes", type=int, default=10, help="episodes per object")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--object", action="append", dest="objects", default=None,
+                   help="evaluate only this object (repeatable)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    cfg = EvaluateConfig(controller=args.controller, episodes=args.episodes, seed=args.seed,
+                         objects=tuple(args.objects or ()), json=args.json)
+    print(run_evaluate(cfg))
+    return 0
+
+
+def make_controller(name: str):  # noqa: ANN201 - a controller is any callable
+    if name == "scripted":
+        from policy.scripted import ScriptedController
+        return ScriptedController()
+    raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
+
+
+def run_evaluate(cfg: EvaluateConfig) -> str:
+    """The evaluation's printed output (a table, or JSON with cfg.json)."""
+    from policy.evaluate import evaluate, format_table
+    if cfg.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1, got {cfg.episodes}")
+    result = evaluate(make_controller(cfg.controller), episodes=cfg.episodes, seed=cfg.seed,
+                      objects=cfg.objects or None, name=cfg.controller)
+    return json.dumps(result.to_dict(), indent=2) if cfg.json else format_table(result)
