@@ -21,9 +21,9 @@ from sim.observation import N_PHYSICAL
 class ScriptedCfg:
     """Forces as fractions of each actuator's maximum (13 N, 0.35 N·m)."""
 
-    close_fraction: tuple[float, ...] = (0.7, 0.7, 0.7, 0.7, 0.7, 0.25)
-    """While closing: enough to move the fingers at a few mm/s against their stiffness."""
-    hold_fraction: tuple[float, ...] = (0.7, 0.7, 0.7, 0.7, 0.7, 0.25)
+    close_fraction: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 0.3)
+    """While closing: full force, the fastest the 1300 N/(m/s) damping allows (10 mm/s)."""
+    hold_fraction: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 0.3)
     """After contact: the constant holding force."""
     thumb_delay_steps: int = 3
     """The thumb CMC waits this many control steps so the fingers reach the object first."""

@@ -18,15 +18,16 @@ PALM_Y_M = (-0.042, 0.030)
 PALM_Z_M = (-0.016, 0.014)
 PALM_MASS_KG = 0.40          # patient's hand without fingers (about 0.6 % of body mass)
 
-# Thumb CMC (the active thenar joint, paper C1). The thumb is given in its opposed pose,
+# Thumb CMC (the active thenar joint, paper C1). The thumb is given in its opposed pose
+# (metacarpal pointing palmar from the wrist, its pad facing the fingertips),
 # reached where the CMC has turned the
 # abducted metacarpal onto the opposed one: the metacarpal points toward the index
 # fingertip of a half-closed hand and its pad faces the index pad (flexion toward +x, +z). At 0 rad the thumb lies abducted beside the palm, out of the object's way.
 # Directions are in the hand frame; the CMC axis is the one that turns the abducted
 # thumb (beside the index, 60 deg out of line and a little dorsal) into the opposed one.
-THUMB_OPPOSED_META_DIR = (0.80, 0.0, -0.60)
-THUMB_OPPOSED_FLEX_DIR = (0.60, 0.0, 0.80)
-THUMB_ABDUCTED_META_DIR = (0.50, 0.85, 0.20)
+THUMB_OPPOSED_META_DIR = (0.30, 0.05, -0.95)
+THUMB_OPPOSED_FLEX_DIR = (0.95, 0.0, 0.30)
+THUMB_ABDUCTED_META_DIR = (0.35, 0.75, -0.55)
 
 # Densities (kg/m^3): soft tissue and bone of a finger.
 FINGER_DENSITY = 1100.0
@@ -37,12 +38,14 @@ LINK_PLATE_HALF_T_M = 0.0015
 
 # Pinch point of precision grasps (hand frame, m): where the opposed thumb tip meets the
 # index fingertip at about 60 % of its stroke.
-PINCH_POINT_M = (0.032, 0.024, -0.074)
+PINCH_POINT_M = (0.022, 0.025, -0.070)
 # Paper bowl: rim wall height (nominal bowl) and how far its top edge rises above the
 # pinch point (m).
 BOWL_WALL_HEIGHT_M = 0.040
 BOWL_RIM_ABOVE_PINCH_M = 0.008
 # Power grasps: x of the object's centre in front of the palm (m).
-POWER_GRASP_X_M = 0.040
+POWER_GRASP_X_M = 0.010
+# Power grasps: gap between the palm and the object at the start (m).
+POWER_GRASP_GAP_M = 0.002
 # The thumb preshape stops this far (m) short of the object.
 THUMB_PRESHAPE_CLEARANCE_M = 0.004

@@ -82,8 +82,9 @@ class SimCfg:
     coupling constraints (NOTE: at 0.05 kg the middle finger's couplings went unstable)."""
     finger_armature: float = 2e-5
     coupling_solref: tuple[float, float] = (0.005, 1.0)
-    pad_friction: float = 0.5
-    """Glove pad friction; MuJoCo takes the larger of the pair, so objects set their own."""
+    pad_friction: float = 1.0
+    """Friction of the skin and the glove's silicone finger sleeves (dry rubber, about 1);
+    MuJoCo takes the larger of the pair."""
 
     def validate(self) -> None:
         if not 0 < self.timestep_s <= 0.002:

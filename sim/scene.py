@@ -34,13 +34,6 @@ class Placement:
     quat_world: tuple[float, float, float, float]
 
 
-def power_center_x(radius_m: float) -> float:
-    """x of a power-grasp object's centre: far enough forward that the opposed thumb
-    (straight) passes behind it, so the thumb closes on its back instead of sweeping it."""
-    import os
-    return float(os.environ.get("EXO_PX", layout.POWER_GRASP_X_M)) + 0.0 * radius_m
-
-
 def placement(spec: ObjectSpec) -> Placement:
     """Object pose for its grasp type, from its size (fingers open, object within reach).
 
@@ -53,7 +46,8 @@ def placement(spec: ObjectSpec) -> Placement:
     if spec.grasp in ("cylinder", "sphere"):
         r = spec.size_m[0]
         y = 0.0 if spec.grasp == "cylinder" else 0.004
-        return Placement((power_center_x(r), y, palm_z - r - float(__import__("os").environ.get("EXO_GAP", 0.002))), upright)
+        x = layout.POWER_GRASP_X_M
+        return Placement((x, y, palm_z - r - layout.POWER_GRASP_GAP_M), upright)
     px, py, pz = layout.PINCH_POINT_M
     if spec.shape == "box":
         # The box's x extent lies along the pinch (hand x); its near face at the pinch point.
