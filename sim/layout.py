@@ -36,9 +36,9 @@ FINGER_DENSITY = 1100.0
 HOUSING_HALF_M = (0.022, 0.006, 0.005)
 LINK_PLATE_HALF_T_M = 0.0015
 
-# Pinch point of precision grasps (hand frame, m): where the opposed thumb tip meets the
-# index fingertip at about 60 % of its stroke.
-PINCH_POINT_M = (0.022, 0.025, -0.070)
+# Precision grasps: the object sits where thumb and index tips, each near this fraction of
+# its stroke, are the object's width apart (sim.scene.PinchGeometry).
+PINCH_STROKE_FRACTION = 0.5
 # Paper bowl: rim wall height (nominal bowl) and how far its top edge rises above the
 # pinch point (m).
 BOWL_WALL_HEIGHT_M = 0.040

@@ -69,8 +69,9 @@ OBJECTS: dict[str, ObjectSpec] = {o.name: o for o in (
                "ITF Rules of Tennis, Appendix I: diameter 6.54-6.86 cm (67 mm used)"),
     ObjectSpec("pen", "Pen", "tripod", "cylinder", (0.0055, 0.070), 0.013, 0.7,
                "gel/ballpoint pen with grip, 11 mm diameter x 140 mm"),
-    ObjectSpec("flat_box", "Flat box", "lateral", "box", (0.060, 0.045, 0.010), 0.102, 0.6,
-               "flat card box (e.g. a deck-of-cards gift box), 120 x 90 x 20 mm"),
+    ObjectSpec("flat_box", "Flat box", "lateral", "box", (0.010, 0.045, 0.060), 0.102, 0.6,
+               "flat card box (e.g. a deck-of-cards gift box), 20 x 90 x 120 mm, standing on "
+               "its long edge and pinched across its 20 mm side"),
     ObjectSpec("paper_bowl", "Paper bowl", "lateral", "cylinder", (0.060, 0.010), 0.008, 0.6,
                "small disposable paper bowl, 120 mm rim diameter; modelled as a solid 20 mm "
                "disc of its mass (its rim is pinched)"),

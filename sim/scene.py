@@ -34,12 +34,13 @@ class Placement:
     quat_world: tuple[float, float, float, float]
 
 
-def placement(spec: ObjectSpec) -> Placement:
+def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement:
     """Object pose for its grasp type, from its size (fingers open, object within reach).
 
-    Power grasps (cylinder, sphere) put the object in front of the palm, a few mm clear of
-    it, under the proximal phalanges; precision grasps put it at the pinch point of the
-    opposed thumb and the half-closed index (see sim.layout).
+    Power grasps (cylinder, sphere) put the object against the palm under the MCP heads, a
+    few mm clear of it; precision grasps put it where the opposed thumb tip and the index
+    tip meet with the object's width between them (`PinchGeometry`), its thin side
+    across the pinch.
     """
     palm_z = layout.PALM_Z_M[0]
     upright = (1.0, 0.0, 0.0, 0.0)
@@ -48,16 +49,66 @@ def placement(spec: ObjectSpec) -> Placement:
         y = 0.0 if spec.grasp == "cylinder" else 0.004
         x = layout.POWER_GRASP_X_M
         return Placement((x, y, palm_z - r - layout.POWER_GRASP_GAP_M), upright)
-    px, py, pz = layout.PINCH_POINT_M
-    if spec.shape == "box":
-        # The box's x extent lies along the pinch (hand x); its near face at the pinch point.
-        return Placement((px, py + spec.size_m[2] * 0.0, pz), upright)
+    if pinch is None:
+        raise ValueError("precision grasps need the hand's pinch geometry")
+    width = pinch_width_m(spec)
+    center, axis = pinch.center_for(width)
+    # Turn the object about world z so its x axis (its pinched side) lies along the pinch.
+    ax_w = HAND_ROT @ axis
+    yaw = math.atan2(ax_w[1], ax_w[0])
+    quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
     if spec.name == "paper_bowl":
-        # The rim wall nearest the palm passes through the pinch point.
+        # The bowl's rim wall (at +x of the bowl frame after the turn) sits in the pinch.
         r, hh = spec.size_m
         rim_top = layout.BOWL_RIM_ABOVE_PINCH_M + hh - spec_bowl_wall_height(spec)
-        return Placement((px, py + rim_top, pz - r), upright)
-    return Placement((px, py, pz), upright)
+        c = np.asarray(center)
+        c_w_off = -r * ax_w  # bowl centre behind its near wall, along the pinch
+        off_h = HAND_ROT.T @ c_w_off
+        return Placement((float(c[0] + off_h[0]), float(c[1] + rim_top),
+                          float(c[2] + off_h[2])), quat)
+    return Placement(tuple(map(float, center)), quat)  # type: ignore[arg-type]
+
+
+def pinch_width_m(spec: ObjectSpec) -> float:
+    """Width of the object across the pinch."""
+    if spec.name == "paper_bowl":
+        return 2 * 0.0015
+    if spec.shape == "box":
+        return 2 * spec.size_m[0]
+    return 2 * spec.size_m[0]
+
+
+@dataclass(frozen=True)
+class PinchGeometry:
+    """Tip-capsule end centres of the thumb (CMC at its limit) and index over their strokes,
+    hand frame (m), to place precision-grasp objects where the two tips meet."""
+
+    thumb: np.ndarray      # (N, 3)
+    index: np.ndarray      # (N, 3)
+    fractions: np.ndarray  # (N,)
+    radii: float
+
+    def center_for(self, width_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Centre and unit axis (thumb -> index) of the pinch: the stroke pair nearest half
+        closure whose tips are the object's width plus their radii apart."""
+        want = width_m + self.radii
+        d = np.linalg.norm(self.thumb[:, None, :] - self.index[None, :, :], axis=-1)
+        err = np.abs(d - want)
+        f0 = layout.PINCH_STROKE_FRACTION
+        cost = err / 0.002 + np.abs(self.fractions[:, None] - f0) + np.abs(
+            self.fractions[None, :] - f0)
+        cost[err > 0.003] = np.inf
+        if not np.isfinite(cost).any():
+            k = np.unravel_index(np.argmin(err), err.shape)
+        else:
+            k = np.unravel_index(np.argmin(cost), cost.shape)
+        t, i = self.thumb[k[0]], self.index[k[1]]
+        axis = (i - t) / max(float(np.linalg.norm(i - t)), 1e-9)
+        # The object's centre sits between the pads: offset from the midpoint so each tip
+        # is its radius plus half the width from it.
+        rt = layout.FINGER_RADIUS_M["thumb"]
+        center = t + axis * (rt + width_m / 2)
+        return center, axis
 
 
 def spec_bowl_wall_height(spec: ObjectSpec) -> float:
@@ -120,6 +171,7 @@ class GraspScene:
         # NOTE: geoms compiled at their body's frame are flagged "sameframe" and MuJoCo then
         # ignores geom_pos; the support's geoms are re-posed per episode, so clear the flag.
         m.geom_sameframe[list(self._support.values())] = 0
+        self.pinch = self._pinch_geometry()
         self.size_scale = 1.0
         self.mass_scale = 1.0
         self.lifted = False
@@ -132,12 +184,35 @@ class GraspScene:
 
     # --- episode set-up -----------------------------------------------------------------
 
+    def _pinch_geometry(self, n: int = 24) -> PinchGeometry:
+        m = self.model
+        d = mujoco.MjData(m)
+        fr = np.linspace(0.15, 0.95, n)
+        out: dict[str, np.ndarray] = {}
+        for dg in ("thumb", "index"):
+            c = fit_coupling(self.params.digit(dg), self.params.joint_limits)
+            names = ("mcp", "ip") if dg == "thumb" else ("mcp", "pip", "dip")
+            pts = []
+            for f in fr:
+                ang = c.angles(np.array([f * c.stroke_max_m]))[0]
+                vals = (ang[0], ang[2]) if dg == "thumb" else tuple(ang)
+                for jn, v in zip(names, vals, strict=True):
+                    d.joint(f"{dg}_{jn}").qpos = v
+                d.joint("thumb_cmc").qpos = self.params.thumb_cmc.c1_range_rad[1]
+                mujoco.mj_kinematics(m, d)
+                g = m.geom(f"{dg}_distal_collision").id
+                end = d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+                pts.append(HAND_ROT.T @ (end - d.xpos[self._hand_body]))
+            out[dg] = np.array(pts)
+        return PinchGeometry(out["thumb"], out["index"], fr,
+                             layout.FINGER_RADIUS_M["thumb"] + layout.FINGER_RADIUS_M["index"])
+
     def reset(self, grasp: GraspType, size_scale: float = 1.0, mass_scale: float = 1.0) -> None:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self._scale_object(size_scale, mass_scale)
         spec = self.spec.scaled(size_scale, mass_scale)
-        pl = placement(spec)
+        pl = placement(spec, self.pinch)
         hand_pos = np.array([0.0, 0.0, self.cfg.hand_height_m])
         center = hand_pos + HAND_ROT @ np.asarray(pl.center_hand_m)
         bottom = center[2] - spec.half_height_m
