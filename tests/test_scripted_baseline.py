@@ -1,0 +1,112 @@
+"""Scripted baseline, evaluation helper, `exoglove evaluate`, SimDevice and grasp creep."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from glove.device import Command, GloveDevice, GraspTask, Mode
+from policy.evaluate import evaluate
+from policy.scripted import ScriptedController
+from sim.device import SimDevice
+from sim.env import GraspEnv
+
+
+def test_scripted_actions_stay_in_the_action_box() -> None:
+    env, ctrl = GraspEnv(), ScriptedController()
+    obs, _ = env.reset(seed=0, options={"object": "glue_jar"})
+    ctrl.reset()
+    for _ in range(10):
+        a = ctrl(obs)
+        assert env.action_space.contains(a)
+        obs, *_ = env.step(a)
+
+
+def test_scripted_lifts_and_holds_the_heavy_box() -> None:
+    res = evaluate(ScriptedController(), episodes=1, seed=0, objects=["heavy_box"])
+    (o,) = res.objects
+    assert o.object == "heavy_box" and o.grasp == "tip"
+    assert o.success_rate == 1.0
+    assert o.mean_slip_m < 0.01 and 0 < o.mean_peak_force_n <= 13.0
+
+
+def test_evaluate_takes_any_callable_and_reports_every_object() -> None:
+    res = evaluate(lambda obs: -np.ones(6, dtype=np.float32), episodes=1, seed=0,
+                   objects=["pen", "orange"])
+    assert [o.object for o in res.objects] == ["pen", "orange"]
+    assert all(o.success_rate == 0.0 for o in res.objects)  # never closes: never lifts
+    d = res.to_dict()
+    assert set(d["objects"]) == {"pen", "orange"}
+    for k in ("success_rate", "mean_peak_force_n", "mean_slip_m", "mean_force_rate_n_s"):
+        assert k in d["objects"]["pen"]
+    with pytest.raises(ValueError, match="episodes"):
+        evaluate(ScriptedController(), episodes=0)
+
+
+def test_cli_evaluate_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["evaluate", "--controller", "scripted", "--episodes", "1", "--seed", "3",
+               "--object", "heavy_box", "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["controller"] == "scripted" and out["seed"] == 3
+    assert out["objects"]["heavy_box"]["episodes"] == 1
+
+
+def test_cli_evaluate_bad_object_is_one_clear_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["evaluate", "--episodes", "1", "--object", "teapot"]) == 2
+    assert "unknown object 'teapot'" in capsys.readouterr().err
+
+
+def test_sim_device_speaks_the_glove_interface() -> None:
+    dev = SimDevice()
+    assert isinstance(dev, GloveDevice)
+    assert dev.control_period_s == pytest.approx(0.1)
+    obs = dev.reset(GraspTask("tip", "heavy_box", seed=1))
+    assert obs.time_s == 0.0 and len(obs.position) == 6
+    cmd = Command.all(Mode.FORCE, 8.0)
+    for _ in range(15):
+        obs = dev.step(cmd)
+    assert obs.time_s == pytest.approx(1.5)
+    assert max(obs.position[:5]) > 0.003  # the digits closed (m of stroke)
+    assert all(0 <= f <= 13.0 + 1e-6 for f in obs.force[:5])
+    with pytest.raises(ValueError, match="not allowed"):
+        dev.reset(GraspTask("cylinder", "pen"))
+
+
+def test_sim_device_stop_releases_at_the_safe_speed() -> None:
+    dev = SimDevice()
+    dev.reset(GraspTask("cylinder", "glue_jar", seed=0))
+    for _ in range(12):
+        obs = dev.step(Command.all(Mode.FORCE, 13.0))
+    before = np.array(obs.position[:5])
+    obs = dev.stop()
+    after = np.array(obs.position[:5])
+    rate = (before - after) / dev.control_period_s
+    v = dev.params.actuators.release_speed_mm_s * 1e-3
+    assert np.all(after <= before + 1e-5)
+    assert np.all(rate <= v * 1.3 + 1e-4)  # no faster than the constant release speed
+    for _ in range(40):
+        obs = dev.stop()
+    assert max(obs.position[:5]) < 0.001  # fully open again
+
+
+def test_held_object_creeps_less_than_one_mm_per_second() -> None:
+    """Lift and hold with the scripted controller; over the last second the object moves
+    relative to the hand by less than 1 mm/s."""
+    env, ctrl = GraspEnv(), ScriptedController()
+    obs, _ = env.reset(seed=0, options={"object": "heavy_box"})
+    ctrl.reset()
+    rel = []
+    for _ in range(env.max_steps):
+        obs, _, term, trunc, info = env.step(ctrl(obs))
+        sc = env.scene
+        rel.append(sc._obj_rel().copy())
+        if term or trunc:
+            break
+    assert info["is_success"]
+    last = np.array(rel[-11:])
+    creep = np.linalg.norm(last[-1] - last[0]) / 1.0
+    assert creep < 0.001
