@@ -21,9 +21,9 @@ from sim.observation import N_PHYSICAL
 class ScriptedCfg:
     """Forces as fractions of each actuator's maximum (13 N, 0.35 N·m)."""
 
-    close_fraction: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 0.3)
+    close_fraction: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
     """While closing: full force, the fastest the 1300 N/(m/s) damping allows (10 mm/s)."""
-    hold_fraction: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 0.3)
+    hold_fraction: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
     """After contact: the constant holding force."""
     thumb_delay_steps: int = 3
     """The thumb CMC waits this many control steps so the fingers reach the object first."""

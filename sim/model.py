@@ -71,7 +71,9 @@ class SimCfg:
     """Wrist lift travel: the human lifts the hand this far and holds it."""
     hand_height_m: float = 0.30
     """Height of the hand frame above the floor before the lift."""
-    abduction_kp_nm_per_rad: float = 3.0
+    abduction_kp_nm_per_rad: float = 30.0
+    """Stiff passive abduction (paper Sec. 4.1.1: "set with high stiffness"); in the
+    handshake pose the object's weight loads these joints."""
     position_kp_n_per_m: float = 10000.0
     """Gain of the position loop of position-held digits (saturates at the 13 N limit)."""
     cmc_position_kp_nm_per_rad: float = 2.0
