@@ -38,7 +38,7 @@ LINK_PLATE_HALF_T_M = 0.0015
 
 # Precision grasps: the object sits where thumb and index tips, each near this fraction of
 # its stroke, are the object's width apart (sim.scene.PinchGeometry).
-PINCH_STROKE_FRACTION = 0.5
+PINCH_STROKE_FRACTION = 0.6
 # Paper bowl: rim wall height (nominal bowl) and how far its top edge rises above the
 # pinch point (m).
 BOWL_WALL_HEIGHT_M = 0.040

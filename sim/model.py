@@ -249,7 +249,8 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
     a('</default>')
     a('<default class="object"><geom contype="0" conaffinity="3" condim="4" '
       'solref="0.006 1" solimp="0.95 0.99 0.001" material="object"/></default>')
-    a('<default class="support"><geom contype="2" conaffinity="0" condim="3" '
+    # priority 2: the support's own friction applies (the pen holder's walls are slippery).
+    a('<default class="support"><geom contype="2" conaffinity="0" condim="3" priority="2" '
       'friction="0.6 0.005 0.0001" material="support"/></default>')
     a('</default>')
 

@@ -200,8 +200,10 @@ class GraspScene:
                     d.joint(f"{dg}_{jn}").qpos = v
                 d.joint("thumb_cmc").qpos = self.params.thumb_cmc.c1_range_rad[1]
                 mujoco.mj_kinematics(m, d)
-                g = m.geom(f"{dg}_distal_collision").id
-                end = d.geom_xpos[g] + d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g, 1]
+                # The tip capsule's end centre: one radius back from the tip site.
+                b = m.body(f"{dg}_distal").id
+                end = (d.site(f"{dg}_tip").xpos
+                       - d.xmat[b].reshape(3, 3)[:, 0] * layout.FINGER_RADIUS_M[dg])
                 pts.append(HAND_ROT.T @ (end - d.xpos[self._hand_body]))
             out[dg] = np.array(pts)
         return PinchGeometry(out["thumb"], out["index"], fr,
