@@ -82,7 +82,9 @@ def evaluate(controller: Controller, episodes: int = 10, seed: int = 0,
         object_spec(o)
     env = GraspEnv(cfg)
     results = []
-    for k, obj in enumerate(objects):
+    for obj in objects:
+        # Seeds depend on the object, not on which others are evaluated with it.
+        k = OBJECT_NAMES.index(obj)
         eps = [run_episode(env, controller, seed + 1000 * k + i, obj) for i in range(episodes)]
         results.append(ObjectResult(
             object=obj, grasp=object_spec(obj).grasp, episodes=episodes,

@@ -13,8 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from glove.device import N_ACTUATORS
-from glove.grasps import GRASP_TYPES
-from sim.observation import N_PHYSICAL
+from glove.grasps import GRASP_TYPES, grasp_type
+from glove.params import default_params
+from sim.observation import N_PHYSICAL, ObsRanges
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,11 @@ class ScriptedCfg:
     """After contact: the constant holding force."""
     thumb_delay_steps: int = 3
     """The thumb CMC waits this many control steps so the fingers reach the object first."""
+    spread_guard_m: float = 0.003
+    """A finger not yet in contact that runs this far ahead of the least-closed
+    force-controlled finger eases off (the environment ends the episode at 4 mm)."""
+    ease_fraction: float = 0.25
+    """Force of an eased finger: about what holds it against the hand's passive stiffness."""
 
 
 class ScriptedController:
@@ -36,6 +42,7 @@ class ScriptedController:
         self.cfg = cfg or ScriptedCfg()
         self._close = np.asarray(self.cfg.close_fraction, dtype=float)
         self._hold = np.asarray(self.cfg.hold_fraction, dtype=float)
+        self._ranges = ObsRanges.of(default_params())
         self.reset()
 
     def reset(self) -> None:
@@ -47,11 +54,18 @@ class ScriptedController:
         speed = obs[2 * N_ACTUATORS:3 * N_ACTUATORS] * 2.0 - 1.0   # back to [-1, 1]
         fsr = obs[3 * N_ACTUATORS:3 * N_ACTUATORS + 2]
         grasp = GRASP_TYPES[int(np.argmax(obs[N_PHYSICAL:]))]
-        del grasp  # Same script for every grasp type; the mask is applied by the device.
         if self._t > 2:
             self._contact |= np.abs(speed) < 0.02
         self._contact[:2] |= fsr > 0.02
         frac = np.where(self._contact, self._hold, self._close)
+        # Spread guard over the force-controlled fingers (index..little).
+        fingers = [i for i in range(1, 5) if grasp_type(grasp).force_mask[i]]
+        if len(fingers) > 1:
+            pos = obs[:5] * self._ranges.span[:5] + self._ranges.low[:5]
+            lead = pos[fingers] - pos[fingers].min()
+            for i, ahead in zip(fingers, lead, strict=True):
+                if not self._contact[i] and ahead > self.cfg.spread_guard_m:
+                    frac[i] = self.cfg.ease_fraction
         if self._t < self.cfg.thumb_delay_steps:
             frac[5] = 0.0
         self._t += 1
