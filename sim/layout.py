@@ -45,7 +45,7 @@ BOWL_WALL_HEIGHT_M = 0.040
 BOWL_RIM_ABOVE_PINCH_M = 0.008
 # Power grasps: x of the object's centre in front of the palm (m).
 POWER_GRASP_X_M = 0.010
-# Power grasps: gap between the palm and the object at the start (m).
-POWER_GRASP_GAP_M = 0.002
+# Power grasps: gap between the palm and the object at the start (m): just touching.
+POWER_GRASP_GAP_M = 0.0005
 # The thumb preshape stops this far (m) short of the object.
 THUMB_PRESHAPE_CLEARANCE_M = 0.004
