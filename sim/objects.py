@@ -75,8 +75,9 @@ OBJECTS: dict[str, ObjectSpec] = {o.name: o for o in (
     ObjectSpec("paper_bowl", "Paper bowl", "lateral", "cylinder", (0.060, 0.010), 0.008, 0.6,
                "small disposable paper bowl, 120 mm rim diameter; modelled as a solid 20 mm "
                "disc of its mass (its rim is pinched)"),
-    ObjectSpec("small_box", "Small box", "tip", "box", (0.018, 0.026, 0.008), 0.011, 0.6,
-               "matchbox, 36 x 52 x 16 mm (about 11 g full)"),
+    ObjectSpec("small_box", "Small box", "tip", "box", (0.008, 0.018, 0.026), 0.011, 0.6,
+               "matchbox, 16 x 36 x 52 mm (about 11 g full), standing on its end and "
+               "pinched across its 16 mm side"),
     ObjectSpec("heavy_box", "Heavy box", "tip", "box", (0.022, 0.035, 0.020), 0.211, 0.8,
                "box of 5000 staples, 44 x 70 x 40 mm (about 210 g)"),
 )}
