@@ -41,7 +41,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from glove.device import N_ACTUATORS, Mode
+from glove.device import N_ACTUATORS
 from glove.grasps import GRASP_TYPES, grasp_type
 from glove.params import GloveParams, default_params
 from sim.model import PatientProfile, SimCfg
@@ -284,6 +284,3 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
             info[f"reward_{k}"] = v
         return info
 
-
-def position_modes(grasp: str) -> list[Mode]:
-    return list(grasp_type(grasp).control)

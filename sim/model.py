@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from glove.params import DIGITS, FINGERS, GloveParams
+from glove.params import DIGITS, GloveParams
 from sim import layout
 from sim.coupling import DigitCoupling, fit_coupling
 from sim.objects import ObjectSpec
@@ -397,5 +397,3 @@ def compile_model(params: GloveParams, obj: ObjectSpec, patient: PatientProfile 
                   cfg: SimCfg | None = None) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(build_mjcf(params, obj, patient, cfg))
 
-
-FINGER_NAMES = FINGERS
