@@ -1,0 +1,72 @@
+"""Training runs end to end on a small env, reproducibly, and resume from their state."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+
+from policy.checkpoint import load_policy, load_train_state
+from policy.ddpg import DDPGCfg
+from policy.train import TrainCfg, run_train
+
+
+def _cfg(tmp_path, **kw) -> TrainCfg:
+    base = dict(steps=600, seed=4, out=tmp_path / "pend.pt", env_id="Pendulum-v1",
+                n_envs=1, async_envs=False, learning_starts=200, eval_every=300,
+                eval_episodes=1, checkpoint_every=300, progress=False,
+                ddpg=DDPGCfg(hidden=(32, 32), batch_size=64, buffer_size=5000))
+    base.update(kw)
+    return TrainCfg(**base)
+
+
+def _weights(path) -> list[torch.Tensor]:
+    return list(load_policy(path).actor.state_dict().values())
+
+
+def test_smoke_training_run_completes_and_writes_policy_and_state(tmp_path):
+    res = run_train(_cfg(tmp_path))
+    assert res.steps == 600 and res.updates == 400
+    assert [e.step for e in res.evals] == [300, 600]
+    assert res.policy_path.is_file() and _cfg(tmp_path).state_path.is_file()
+    pol = load_policy(res.policy_path, expect_obs_layout="Pendulum-v1:size=3")
+    assert pol.meta.algorithm == "ddpg" and pol.meta.train["seed"] == 4
+    a = pol.actor(torch.zeros(1, 3)).detach().numpy()
+    assert np.all(np.abs(a) <= 2.0)  # Pendulum's box
+
+
+def test_same_seed_same_policy(tmp_path):
+    a = run_train(_cfg(tmp_path / "a"))
+    b = run_train(_cfg(tmp_path / "b"))
+    for x, y in zip(_weights(a.policy_path), _weights(b.policy_path), strict=True):
+        assert torch.equal(x, y)
+    c = run_train(_cfg(tmp_path / "c", seed=5))
+    assert not all(torch.equal(x, y) for x, y in
+                   zip(_weights(a.policy_path), _weights(c.policy_path), strict=True))
+
+
+def test_resume_continues_from_the_saved_state(tmp_path):
+    first = run_train(_cfg(tmp_path, steps=300))
+    st = load_train_state(_cfg(tmp_path).state_path)
+    assert st["step"] == 300 and st["buffer"]["size"] == 300
+    resumed = run_train(_cfg(tmp_path, steps=600, resume=True))
+    assert resumed.steps == 600
+    assert resumed.updates == first.updates + 300
+    assert [e.step for e in resumed.evals] == [300, 600]
+
+
+def test_async_envs_match_sync_envs(tmp_path):
+    """Worker processes change the timing, never the transitions: same seed, same policy."""
+    s = run_train(_cfg(tmp_path / "s", n_envs=2, steps=400))
+    a = run_train(_cfg(tmp_path / "a", n_envs=2, steps=400, async_envs=True))
+    for x, y in zip(_weights(s.policy_path), _weights(a.policy_path), strict=True):
+        assert torch.equal(x, y)
+
+
+def test_bad_config_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="steps"):
+        run_train(_cfg(tmp_path, steps=0))
+    with pytest.raises(ValueError, match="warm_start"):
+        run_train(replace(_cfg(tmp_path), warm_start_steps=10))
