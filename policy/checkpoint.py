@@ -37,7 +37,6 @@ def grasp_obs_layout() -> str:
     grasp one-hot and the normalization ranges' structure (not their values: those follow
     the glove parameters, checked by version). Changes whenever `sim.observation` does."""
     import sim.observation as so
-
     from glove.grasps import GRASP_TYPES
 
     explicit = getattr(so, "OBS_LAYOUT_VERSION", None)
@@ -167,10 +166,11 @@ def load_policy(path: str | Path, *, expect_obs_layout: str | None = None,
     return LoadedPolicy(actor, meta, path)
 
 
-def load_grasp_policy(path: str | Path) -> LoadedPolicy:
-    """Load a policy for this build's grasp observation and default glove parameters."""
+def load_grasp_policy(path: str | Path, glove_version_: str | None = None) -> LoadedPolicy:
+    """Load a policy for this build's grasp observation and a glove parameter version
+    (default: the packaged parameters')."""
     return load_policy(path, expect_obs_layout=grasp_obs_layout(),
-                       expect_glove_version=glove_version())
+                       expect_glove_version=glove_version_ or glove_version())
 
 
 def save_train_state(path: str | Path, state: dict[str, Any]) -> Path:
