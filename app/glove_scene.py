@@ -1,8 +1,13 @@
-"""The glove in the 3D scene: link meshes posed by the kinematics, fingertip force as colour."""
+"""The glove in a browser's 3D scene: link meshes posed by the kinematics, the object, and
+fingertip contact force as colour."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+
 import numpy as np
+import trimesh
 import viser
 from scipy.spatial.transform import Rotation
 
@@ -12,11 +17,12 @@ from glove.params import GloveParams
 
 MM = 1e-3
 COLORS = {"link": (70, 110, 160), "housing": (45, 50, 60), "base": (60, 70, 85),
-          "finger": (232, 190, 160), "pin": (200, 200, 200)}
+          "finger": (232, 190, 160), "pin": (200, 200, 200), "object": (120, 170, 90)}
 CONTACT_COLOR = (220, 60, 50)
+HAND_HEIGHT_M = 0.15   # where the hand frame sits above the scene's ground grid
 
 
-def _wxyz(rot: np.ndarray) -> tuple[float, float, float, float]:
+def wxyz_of(rot: np.ndarray) -> tuple[float, float, float, float]:
     x, y, z, w = Rotation.from_matrix(rot).as_quat()
     return (float(w), float(x), float(y), float(z))
 
@@ -31,36 +37,39 @@ def _frame_of(part: PartMesh) -> str:
 
 
 class GloveScene:
-    """Owns the scene nodes of the glove; `show(pose)` moves them (call from one thread)."""
+    """Owns one scene's glove nodes; `show(pose)` moves them (call from one thread)."""
 
-    def __init__(self, server: viser.ViserServer, params: GloveParams, root: str = "/glove"):
-        self._server = server
-        self._root = root
+    def __init__(self, scene: viser.SceneApi, params: GloveParams,
+                 atomic: Callable[[], AbstractContextManager[None]], root: str = "/glove"):
+        self._scene = scene
+        self._atomic = atomic
         self._frames: dict[str, viser.FrameHandle] = {}
         self._tips: dict[str, list[viser.MeshHandle]] = {}
-        # Hand frame (x distal, z dorsal) shown with the palm facing down and the wrist at -x.
-        server.scene.add_frame(root, show_axes=False, wxyz=(1.0, 0.0, 0.0, 0.0),
-                               position=(0.0, 0.0, 0.15))
+        self._object: viser.MeshHandle | None = None
+        self._object_key: tuple | None = None
+        self._hand = scene.add_frame(root, show_axes=False, position=(0.0, 0.0, HAND_HEIGHT_M))
         for part in glove_parts(params):
             frame = _frame_of(part)
             if frame not in self._frames:
-                self._frames[frame] = server.scene.add_frame(f"{root}/{frame}", show_axes=False)
-            handle = server.scene.add_mesh_simple(
+                self._frames[frame] = scene.add_frame(f"{root}/{frame}", show_axes=False)
+            handle = scene.add_mesh_simple(
                 f"{root}/{frame}/{part.name}", part.mesh.vertices * MM, part.mesh.faces,
-                color=COLORS[part.kind], flat_shading=False)
+                color=COLORS[part.kind])
             if part.name.endswith("distal_finger") and part.digit in ("thumb", "index"):
                 self._tips.setdefault(part.digit, []).append(handle)
-        self._server.scene.add_grid("/ground", width=0.6, height=0.6, cell_size=0.05)
-        server.initial_camera.position = (0.32, -0.30, 0.40)
-        server.initial_camera.look_at = (0.02, 0.0, 0.13)
-        server.initial_camera.up = (0.0, 0.0, 1.0)
+        scene.add_grid("/ground", width=0.6, height=0.6, cell_size=0.05)
+        self._label = scene.add_label("/source", "", position=(0.0, 0.12, 0.30))
 
-    def show(self, pose: GlovePose) -> None:
-        with self._server.atomic():
+    def set_source(self, text: str) -> None:
+        self._label.text = text
+
+    def show(self, pose: GlovePose, hand_lift_m: float = 0.0) -> None:
+        with self._atomic():
+            self._hand.position = (0.0, 0.0, HAND_HEIGHT_M + hand_lift_m)
             for name, tf in pose.links.items():
                 frame = self._frames.get(name)
                 if frame is not None:
-                    frame.wxyz = _wxyz(tf[:3, :3])
+                    frame.wxyz = wxyz_of(tf[:3, :3])
                     frame.position = tuple(float(v) for v in tf[:3, 3] * MM)
 
     def show_contact(self, fingertip_force_n: tuple[float, float], full_scale_n: float) -> None:
@@ -71,3 +80,33 @@ class GloveScene:
                         for c0, c1 in zip(COLORS["finger"], CONTACT_COLOR, strict=True))
             for handle in self._tips.get(digit, []):
                 handle.color = rgb
+
+    def show_object(self, shape: str | None, size_m: tuple[float, ...] = (),
+                    position_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                    wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)) -> None:
+        """Place the grasped object (hand frame, metres); shape None hides it."""
+        key = (shape, tuple(round(s, 5) for s in size_m))
+        if key != self._object_key:
+            if self._object is not None:
+                self._object.remove()
+                self._object = None
+            self._object_key = key
+            if shape is not None:
+                mesh = object_mesh(shape, size_m)
+                self._object = self._scene.add_mesh_simple(
+                    "/glove/object", mesh.vertices, mesh.faces, color=COLORS["object"],
+                    opacity=0.85)
+        if self._object is not None:
+            self._object.position = position_m
+            self._object.wxyz = wxyz
+
+
+def object_mesh(shape: str, size_m: tuple[float, ...]) -> trimesh.Trimesh:
+    """A display mesh for a catalogue object: sphere (r), cylinder (r, half-height), box."""
+    if shape == "sphere":
+        return trimesh.creation.icosphere(subdivisions=3, radius=size_m[0])
+    if shape == "cylinder":
+        return trimesh.creation.cylinder(radius=size_m[0], height=2 * size_m[1], sections=32)
+    if shape == "box":
+        return trimesh.creation.box(extents=tuple(2 * s for s in size_m[:3]))
+    raise ValueError(f"unknown object shape {shape!r}")

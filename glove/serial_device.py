@@ -323,6 +323,11 @@ class SerialDevice:
         return self._info
 
     @property
+    def lost_reason(self) -> str | None:
+        """Why the link was lost (None while it is up): for a UI that polls the link."""
+        return self._lost
+
+    @property
     def control_period_s(self) -> float:
         return 1.0 / self.config.telemetry_hz
 

@@ -48,6 +48,7 @@ class RunnerSample:
     t_s: float                 # since trial start
     observation: Observation
     command: Command           # what was sent this period (planned forces)
+    scene: object | None = None   # device-specific scene snapshot (sim: object pose), if any
 
 
 @dataclass(frozen=True)
@@ -219,7 +220,9 @@ class GraspRunner:
                 break
             t += period
             peak = max(peak, max(obs.force[:N_ACTUATORS - 1]))
-            self._emit(RunnerSample(trial, t, obs, cmd))
+            snapshot = getattr(self.device, "scene_snapshot", None)
+            self._emit(RunnerSample(trial, t, obs, cmd,
+                                    snapshot() if callable(snapshot) else None))
             self.counters.periods += 1
             if self.cfg.realtime:
                 next_tick += period

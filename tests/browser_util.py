@@ -9,7 +9,7 @@ from collections.abc import Callable
 def open_app(browser, port: int, width: int = 1400, height: int = 900):
     page = browser.new_page(viewport={"width": width, "height": height})
     page.goto(f"http://127.0.0.1:{port}/", wait_until="domcontentloaded")
-    page.wait_for_selector("text=Glove model", timeout=30_000)
+    page.wait_for_selector("text=Patient", timeout=30_000)
     dismiss_webgl_toast(page)
     return page
 

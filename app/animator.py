@@ -1,0 +1,138 @@
+"""Pushes the glove pose to every browser's scene at 30 Hz during a grasp.
+
+Samples arrive at the control rate (10 Hz); the animator interpolates between the last two,
+so the scene moves smoothly one control period behind the measurements.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from glove.device import N_ACTUATORS
+from glove.hand_pose import glove_pose
+from glove.params import DIGITS, GloveParams
+from policy.runner import RunnerSample
+
+SCENE_RATE_HZ = 30.0
+
+
+@dataclass(frozen=True)
+class ObjectDisplay:
+    shape: str
+    size_m: tuple[float, ...]
+    position_m: tuple[float, float, float]
+
+
+@dataclass
+class _Frame:
+    t_wall: float
+    position: np.ndarray          # (6,) m / rad
+    fingertip_n: tuple[float, float]
+    hand_lift_m: float
+    object_pos_m: tuple[float, float, float] | None
+    object_wxyz: tuple[float, float, float, float] | None
+
+
+class Animator:
+    def __init__(self, params: GloveParams, views: Callable[[], list]) -> None:
+        self.params = params
+        self._views = views
+        self._lock = threading.Lock()
+        self._prev: _Frame | None = None
+        self._last: _Frame | None = None
+        self._period = 0.1
+        self._object: ObjectDisplay | None = None
+        self._source = ""
+        self._dirty = threading.Event()
+        self._stop = threading.Event()
+        self.frames_sent = 0
+        self._thread = threading.Thread(target=self._run, name="scene-animator", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+
+    def refresh(self) -> None:
+        self._dirty.set()
+
+    def set_source(self, source: str) -> None:
+        self._source = source
+        for v in self._views():
+            if v.scene is not None:
+                v.scene.set_source("Showing: " + ("SIMULATION preview" if source == "sim"
+                                                  else "GLOVE"))
+
+    def set_object(self, obj: ObjectDisplay | None) -> None:
+        with self._lock:
+            self._object = obj
+        for v in self._views():
+            if v.scene is not None:
+                if obj is None:
+                    v.scene.show_object(None)
+                else:
+                    v.scene.show_object(obj.shape, obj.size_m, obj.position_m)
+
+    def push(self, sample: RunnerSample) -> None:
+        snap = sample.scene if isinstance(sample.scene, dict) else {}
+        frame = _Frame(time.monotonic(), np.asarray(sample.observation.position, float),
+                       sample.observation.fingertip_force_n,
+                       float(snap.get("hand_lift_m", 0.0)), snap.get("object_pos_m"),
+                       snap.get("object_wxyz"))
+        with self._lock:
+            self._prev, self._last = self._last, frame
+            if self._prev is not None:
+                self._period = float(np.clip(frame.t_wall - self._prev.t_wall, 0.02, 0.5))
+        self._dirty.set()
+
+    def _interpolated(self) -> _Frame | None:
+        with self._lock:
+            prev, last, period = self._prev, self._last, self._period
+        if last is None:
+            return None
+        if prev is None:
+            return last
+        a = float(np.clip((time.monotonic() - last.t_wall) / period, 0.0, 1.0))
+        pos = prev.position + a * (last.position - prev.position)
+        lift = prev.hand_lift_m + a * (last.hand_lift_m - prev.hand_lift_m)
+        obj = last.object_pos_m
+        if prev.object_pos_m is not None and last.object_pos_m is not None:
+            obj = tuple(float(p + a * (q - p)) for p, q in
+                        zip(prev.object_pos_m, last.object_pos_m, strict=True))
+        return _Frame(time.monotonic(), pos, last.fingertip_n, lift, obj, last.object_wxyz)
+
+    def _run(self) -> None:
+        dt = 1.0 / SCENE_RATE_HZ
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            next_t += dt
+            frame = self._interpolated()
+            moving = frame is not None and (time.monotonic() - frame.t_wall < 1.0
+                                            or self._dirty.is_set())
+            if frame is not None and (moving or self._dirty.is_set()):
+                self._dirty.clear()
+                self._draw(frame)
+            time.sleep(max(0.0, next_t - time.monotonic()))
+            if time.monotonic() - next_t > dt:
+                next_t = time.monotonic()
+
+    def _draw(self, f: _Frame) -> None:
+        strokes = {d: float(f.position[i]) * 1e3 for i, d in enumerate(DIGITS)}
+        pose = glove_pose(self.params, strokes, float(f.position[N_ACTUATORS - 1]))
+        full = self.params.sensors.fsr_force_max_n
+        for v in self._views():
+            if v.scene is None:
+                continue
+            v.scene.show(pose, f.hand_lift_m)
+            v.scene.show_contact(f.fingertip_n, full)
+            if f.object_pos_m is not None and self._object is not None:
+                v.scene.show_object(self._object.shape, self._object.size_m, f.object_pos_m,
+                                    f.object_wxyz or (1.0, 0.0, 0.0, 0.0))
+        self.frames_sent += 1

@@ -1,0 +1,116 @@
+"""Requests the UI puts on the app's queue. Callbacks build one of these and return."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class Request:
+    client_id: int
+
+
+@dataclass(frozen=True)
+class ClientJoined(Request):
+    handle: object = field(default=None, compare=False, repr=False)   # viser ClientHandle
+
+
+@dataclass(frozen=True)
+class ClientLeft(Request):
+    pass
+
+
+@dataclass(frozen=True)
+class Unlock(Request):
+    code: str = field(repr=False)   # never printed or logged
+
+
+@dataclass(frozen=True)
+class TakeControl(Request):
+    pass
+
+
+@dataclass(frozen=True)
+class Stop(Request):
+    """Any browser may stop, with or without control."""
+
+
+@dataclass(frozen=True)
+class SelectPatient(Request):
+    code: str = ""
+
+
+@dataclass(frozen=True)
+class CreatePatient(Request):
+    code: str = ""
+    hand_side: str = "right"
+    notes: str = ""
+    force_limits: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class UpdatePatientLimits(Request):
+    force_limits: tuple[float, ...] = ()
+    notes: str | None = None
+
+
+@dataclass(frozen=True)
+class ChooseGrasp(Request):
+    grasp: str = ""
+
+
+@dataclass(frozen=True)
+class Preview(Request):
+    grasp: str = ""
+    object_name: str = ""
+
+
+@dataclass(frozen=True)
+class RunOnGlove(Request):
+    grasp: str = ""
+    object_name: str = ""
+    confirmed: bool = False
+
+
+@dataclass(frozen=True)
+class ConnectGlove(Request):
+    port: str = ""            # a serial port path, or "emulator" to start one
+
+
+@dataclass(frozen=True)
+class DisconnectGlove(Request):
+    pass
+
+
+@dataclass(frozen=True)
+class AcknowledgeAlarm(Request):
+    alarm_id: int = 0
+
+
+@dataclass(frozen=True)
+class ShowTrial(Request):
+    trial_id: int = 0
+
+
+@dataclass(frozen=True)
+class ReplayAt(Request):
+    trial_id: int = 0
+    t_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class ExportPatient(Request):
+    pass
+
+
+@dataclass(frozen=True)
+class PoseFromSliders(Request):
+    strokes_mm: tuple[float, ...] = ()
+    cmc_rad: float = 0.0
+
+
+@dataclass(frozen=True)
+class CalibrationAction(Request):
+    action: str = ""          # start, next, cancel, save
+    procedure: str = ""
+    value: float | None = None

@@ -1,0 +1,79 @@
+"""The app's state as immutable snapshots: the loop thread replaces it, views render it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+from policy.runner import TrialResult
+
+Source = Literal["sim", "glove"]
+
+
+@dataclass(frozen=True)
+class GloveStatus:
+    """The physical glove path (emulator or hardware); the simulation is always there."""
+
+    kind: Literal["none", "emulator", "hardware"] = "none"
+    port: str | None = None
+    connected: bool = False
+    identity: str = ""
+    firmware: str = ""
+    detail: str = "not connected"
+
+
+@dataclass(frozen=True)
+class CalibrationStatus:
+    label: str = "none"             # e.g. "v3 current_force (index) …"
+    created_at: float | None = None  # epoch seconds
+    valid: bool = False
+
+
+@dataclass(frozen=True)
+class TrialStatus:
+    phase: Literal["idle", "running", "stopping"] = "idle"
+    source: Source | None = None
+    grasp: str = ""
+    object_name: str = ""
+    trial_id: int | None = None
+    started_at: float = 0.0
+
+
+@dataclass(frozen=True)
+class Alarm:
+    id: int
+    message: str
+    since: float = field(default_factory=time.time)
+    event_id: int | None = None
+
+
+@dataclass(frozen=True)
+class AppState:
+    patient: str | None = None
+    session_id: int | None = None
+    glove: GloveStatus = field(default_factory=GloveStatus)
+    calibration: CalibrationStatus = field(default_factory=CalibrationStatus)
+    controller: int | None = None           # client id holding control
+    trial: TrialStatus = field(default_factory=TrialStatus)
+    result: TrialResult | None = None
+    result_source: Source | None = None
+    alarms: tuple[Alarm, ...] = ()
+    policy: str = ""
+    message: str = ""                       # last refusal or notice, in plain words
+
+    def with_(self, **changes: object) -> AppState:
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+def age_words(created_at: float | None, now: float | None = None) -> str:
+    if created_at is None:
+        return "never"
+    s = max(0.0, (now or time.time()) - created_at)
+    if s < 90:
+        return f"{int(s)} s old"
+    if s < 5400:
+        return f"{int(s // 60)} min old"
+    if s < 172800:
+        return f"{s / 3600:.1f} h old"
+    return f"{int(s // 86400)} days old"
