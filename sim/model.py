@@ -71,9 +71,10 @@ class SimCfg:
     """Wrist lift travel: the human lifts the hand this far and holds it."""
     hand_height_m: float = 0.30
     """Height of the hand frame above the floor before the lift."""
-    abduction_kp_nm_per_rad: float = 30.0
+    abduction_kp_nm_per_rad: float = 100.0
     """Stiff passive abduction (paper Sec. 4.1.1: "set with high stiffness"); in the
-    handshake pose the object's weight loads these joints."""
+    handshake pose the object's weight loads these joints. NOTE: 200 N·m/rad went unstable
+    at the 2 ms step (the servo's stiffness is integrated explicitly)."""
     position_kp_n_per_m: float = 10000.0
     """Gain of the position loop of position-held digits (saturates at the 13 N limit)."""
     cmc_position_kp_nm_per_rad: float = 2.0
