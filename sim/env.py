@@ -245,7 +245,14 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
                     f"({exc}); set MUJOCO_GL=egl (GPU/EGL) or MUJOCO_GL=osmesa (software) "
                     "before importing mujoco") from exc
             self._renderer_model = self.scene.model
-        self._renderer.update_scene(self.scene.data, camera="preview")
+            # The patient's hand is drawn from its collision geoms (group 3).
+            self._vopt = mujoco.MjvOption()
+            self._vopt.geomgroup[3] = 1
+            self._cam = mujoco.MjvCamera()
+            self._cam.lookat[:] = self.scene.data.body("hand").xpos + (0.03, 0.05, -0.01)
+            self._cam.distance, self._cam.azimuth, self._cam.elevation = 0.38, 125.0, -25.0
+        self._cam.lookat[2] = self.scene.data.body("hand").xpos[2] - 0.01
+        self._renderer.update_scene(self.scene.data, self._cam, self._vopt)
         return self._renderer.render()
 
     def close(self) -> None:
