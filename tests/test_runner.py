@@ -1,0 +1,136 @@
+"""GraspRunner: stops on command, on a NaN or out-of-range action, and on a device fault."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from firmware.emulator_process import EmulatorConfig, EmulatorProcess
+from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, GraspTask, Mode
+from glove.serial_device import SerialConfig, SerialDevice
+from policy.learned import LearnedController
+from policy.runner import (
+    Collector,
+    GraspRunner,
+    HoldController,
+    RunnerCfg,
+    RunnerEvent,
+    RunnerSample,
+    TrialRequest,
+    TrialResult,
+)
+from policy.safety import SafetyLimits
+from sim.device import SimDevice
+
+TASK = GraspTask("cylinder", "glue_jar", seed=3)
+
+
+def _force_all(value: float) -> Command:
+    sps = [ActuatorSetpoint(Mode.FORCE, value)] * (N_ACTUATORS - 1)
+    return Command((*sps, ActuatorSetpoint(Mode.FORCE, 0.1)))
+
+
+@pytest.fixture(scope="module")
+def sim():
+    dev = SimDevice()
+    yield dev
+    dev.close()
+
+
+def _run(device, controller, params, request, realtime=False, stop_after_samples=None):
+    col = Collector()
+    runner = GraspRunner(device, controller, SafetyLimits.for_device(params),
+                         RunnerCfg(realtime=realtime), [col])
+    if stop_after_samples is not None:
+        def stopper(item, n=stop_after_samples):
+            if isinstance(item, RunnerSample) and len(col.of(RunnerSample)) == n:
+                runner.request_stop()
+        runner.add_listener(stopper)
+    runner.request_trial(request)
+    assert runner.wait_idle(60.0)
+    runner.close()
+    return col
+
+
+def test_stop_takes_effect_within_one_control_period(sim, params):
+    col = _run(sim, HoldController(_force_all(4.0)), params, TrialRequest(TASK, 3.0, trial=1),
+               realtime=True, stop_after_samples=5)
+    samples = col.of(RunnerSample)
+    # The stop arrived after the 5th sample; no further policy command was sent.
+    assert len(samples) <= 6
+    result = col.of(TrialResult)[-1]
+    assert result.status == "stopped"
+    kinds = [e.kind for e in col.of(RunnerEvent)]
+    assert "operator_stop" in kinds
+
+
+class _NanPolicy:
+    name, version = "nan", "1"
+
+    def __init__(self, after: int) -> None:
+        self.after, self.n = after, 0
+
+    def reset(self) -> None:
+        self.n = 0
+
+    def __call__(self, obs):
+        self.n += 1
+        a = np.zeros(N_ACTUATORS, dtype=np.float32)
+        if self.n > self.after:
+            a[1] = np.nan
+        return a
+
+
+def test_nan_action_safe_stops(sim, params):
+    ctl = LearnedController(_NanPolicy(after=3), params)  # type: ignore[arg-type]
+    col = _run(sim, ctl, params, TrialRequest(TASK, 2.0, trial=2))
+    result = col.of(TrialResult)[-1]
+    assert result.status == "safety_stopped" and "finite" in result.stop_reason
+    assert len(col.of(RunnerSample)) == 3
+    assert any(e.kind == "safety_stop" for e in col.of(RunnerEvent))
+
+
+def test_out_of_range_force_safe_stops(sim, params):
+    col = _run(sim, HoldController(_force_all(20.0)), params, TrialRequest(TASK, 2.0, trial=3))
+    result = col.of(TrialResult)[-1]
+    assert result.status == "safety_stopped" and "outside" in result.stop_reason
+    assert col.of(RunnerSample) == []         # never sent to the device
+
+
+def test_patient_limit_lowers_device_limit(params):
+    limits = SafetyLimits.for_device(params, (3.0, 3.0, 3.0, 3.0, 3.0, 0.1))
+    assert limits.force_max[1] == 3.0
+    with pytest.raises(ValueError, match="exceeds"):
+        SafetyLimits.for_device(params, (30.0, 3.0, 3.0, 3.0, 3.0, 0.1))
+
+
+def test_device_fault_safe_stops(params):
+    emu = EmulatorProcess(EmulatorConfig(seed=4, link=Path(f"/tmp/exoglove-runner-{os.getpid()}")))
+    emu.start()
+    dev = SerialDevice(SerialConfig(emu.port, kind="emulator"))
+    try:
+        col = Collector()
+        runner = GraspRunner(dev, HoldController(_force_all(2.0)),
+                             SafetyLimits.for_device(params), RunnerCfg(), [col])
+
+        def unplug(item):
+            if isinstance(item, RunnerSample) and len(col.of(RunnerSample)) == 4:
+                emu.unplug()
+        runner.add_listener(unplug)
+        runner.request_trial(TrialRequest(TASK, 5.0, trial=4))
+        assert runner.wait_idle(30.0)
+        runner.close()
+        result = col.of(TrialResult)[-1]
+        assert result.status == "safety_stopped"
+        assert "lost" in result.stop_reason
+        assert any(e.kind == "fault" for e in col.of(RunnerEvent))
+        # The emulated firmware released on its own watchdog (no valid command for 300 ms).
+        assert emu.wait_for("watchdog", timeout_s=5.0)
+    finally:
+        dev.close()
+        emu.stop()
+        time.sleep(0.1)
