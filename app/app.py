@@ -239,7 +239,7 @@ class ExoGloveApp:
     def _on_ClientJoined(self, req: rq.ClientJoined) -> None:
         client = req.handle
         view = ClientView(client, self.params, self.submit, self.hub.objects_for,
-                          locked=self.gate.required)
+                          locked=self.gate.required, stop_now=self.request_stop_now)
         with self._lock:
             self.views[req.client_id] = view
         if not self.gate.required:
@@ -416,7 +416,7 @@ class ExoGloveApp:
     def _on_ChooseGrasp(self, req: rq.ChooseGrasp) -> None:
         view = self.views.get(req.client_id)
         if view is not None and req.grasp in GRASP_TYPES:
-            view.show_objects(req.grasp, self.hub.objects_for(req.grasp))
+            view.show_objects(req.grasp)
 
     def _check_task(self, grasp: str, obj: str) -> str | None:
         if self.state.patient is None:
@@ -425,7 +425,7 @@ class ExoGloveApp:
             return "A grasp is already running."
         if self.state.alarms:
             return "Acknowledge the alarm first."
-        if grasp not in GRASP_TYPES or obj not in self.hub.objects_for(grasp):
+        if grasp not in GRASP_TYPES or obj not in {n for n, _ in self.hub.objects_for(grasp)}:
             return f"'{obj}' is not an object for the {grasp} grasp."
         return None
 

@@ -41,10 +41,12 @@ class DeviceHub:
         return self.sim_device().info
 
     @staticmethod
-    def objects_for(grasp: str) -> tuple[str, ...]:
+    def objects_for(grasp: str) -> tuple[tuple[str, str], ...]:
+        """(name, label for the therapist) of each catalogue object for a grasp type."""
         from sim.objects import OBJECTS
 
-        return tuple(name for name, spec in OBJECTS.items() if spec.grasp == grasp)
+        return tuple((name, f"{spec.label} ({spec.mass_kg * 1000:.0f} g)")
+                     for name, spec in OBJECTS.items() if spec.grasp == grasp)
 
     @staticmethod
     def object_display(name: str) -> ObjectDisplay:

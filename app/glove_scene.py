@@ -47,6 +47,9 @@ class GloveScene:
         self._tips: dict[str, list[viser.MeshHandle]] = {}
         self._object: viser.MeshHandle | None = None
         self._object_key: tuple | None = None
+        self._shown: dict[str, np.ndarray] = {}
+        self._tip_rgb: dict[str, tuple[int, ...]] = {}
+        self._lift = 0.0
         self._hand = scene.add_frame(root, show_axes=False, position=(0.0, 0.0, HAND_HEIGHT_M))
         for part in glove_parts(params):
             frame = _frame_of(part)
@@ -54,7 +57,7 @@ class GloveScene:
                 self._frames[frame] = scene.add_frame(f"{root}/{frame}", show_axes=False)
             handle = scene.add_mesh_simple(
                 f"{root}/{frame}/{part.name}", part.mesh.vertices * MM, part.mesh.faces,
-                color=COLORS[part.kind])
+                color=COLORS[part.kind], cast_shadow=False, receive_shadow=False)
             if part.name.endswith("distal_finger") and part.digit in ("thumb", "index"):
                 self._tips.setdefault(part.digit, []).append(handle)
         scene.add_grid("/ground", width=0.6, height=0.6, cell_size=0.05)
@@ -64,13 +67,21 @@ class GloveScene:
         self._label.text = text
 
     def show(self, pose: GlovePose, hand_lift_m: float = 0.0) -> None:
+        """Move the links; only transforms that changed are sent (the bases never move)."""
         with self._atomic():
-            self._hand.position = (0.0, 0.0, HAND_HEIGHT_M + hand_lift_m)
+            if abs(hand_lift_m - self._lift) > 1e-5:
+                self._lift = hand_lift_m
+                self._hand.position = (0.0, 0.0, HAND_HEIGHT_M + hand_lift_m)
             for name, tf in pose.links.items():
                 frame = self._frames.get(name)
-                if frame is not None:
-                    frame.wxyz = wxyz_of(tf[:3, :3])
-                    frame.position = tuple(float(v) for v in tf[:3, 3] * MM)
+                if frame is None:
+                    continue
+                last = self._shown.get(name)
+                if last is not None and np.allclose(last, tf, atol=1e-6):
+                    continue
+                self._shown[name] = tf
+                frame.wxyz = wxyz_of(tf[:3, :3])
+                frame.position = tuple(float(v) for v in tf[:3, 3] * MM)
 
     def show_contact(self, fingertip_force_n: tuple[float, float], full_scale_n: float) -> None:
         """Colour the thumb and index fingertips from skin colour to red with contact force."""
@@ -78,6 +89,9 @@ class GloveScene:
             a = float(np.clip(force / full_scale_n, 0.0, 1.0))
             rgb = tuple(int(round((1 - a) * c0 + a * c1))
                         for c0, c1 in zip(COLORS["finger"], CONTACT_COLOR, strict=True))
+            if self._tip_rgb.get(digit) == rgb:
+                continue
+            self._tip_rgb[digit] = rgb
             for handle in self._tips.get(digit, []):
                 handle.color = rgb
 
@@ -95,7 +109,7 @@ class GloveScene:
                 mesh = object_mesh(shape, size_m)
                 self._object = self._scene.add_mesh_simple(
                     "/glove/object", mesh.vertices, mesh.faces, color=COLORS["object"],
-                    opacity=0.85)
+                    opacity=0.85, cast_shadow=False, receive_shadow=False)
         if self._object is not None:
             self._object.position = position_m
             self._object.wxyz = wxyz

@@ -35,11 +35,14 @@ def _label(name: str) -> str:
 
 class ClientView:
     def __init__(self, client: viser.ClientHandle, params: GloveParams, submit: Submit,
-                 objects_for: Callable[[str], Sequence[str]], locked: bool) -> None:
+                 objects_for: Callable[[str], Sequence[tuple[str, str]]], locked: bool,
+                 stop_now: Callable[[], None]) -> None:
         self.client = client
+        self._stop_now = stop_now
         self.params = params
         self._submit = submit
         self._objects_for = objects_for
+        self._object_names: dict[str, str] = {}
         self.unlocked = False
         self.scene: GloveScene | None = None
         self._prompt: list = []
@@ -102,7 +105,7 @@ class ClientView:
         self.status_md = gui.add_markdown("")
         self.stop_btn = gui.add_button("Stop", color="red", icon=viser.Icon.HAND_STOP,
                                        hint="Stops any grasp at once and opens the glove")
-        self.stop_btn.on_click(lambda _e: self._send(rq.Stop))
+        self.stop_btn.on_click(lambda _e: self._stop())
         self.control_btn = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
         self.control_btn.on_click(lambda _e: self._send(rq.TakeControl))
         self.alarm_md = gui.add_markdown("", visible=False)
@@ -111,6 +114,12 @@ class ClientView:
                                                      alarm_id=self._alarm_id))
         self._alarm_id = 0
         self.message_md = gui.add_markdown("")
+
+    def _stop(self) -> None:
+        # Stop sets the runners' stop events at once (thread-safe, no device access), then
+        # queues the request that logs it and updates the state.
+        self._stop_now()
+        self._send(rq.Stop)
 
     def show_state(self, s: AppState) -> None:
         if not self.unlocked:
@@ -201,12 +210,12 @@ class ClientView:
     def _build_grasp(self, gui: viser.GuiApi) -> None:
         self.grasp_dd = gui.add_dropdown("Grasp type", options=GRASP_TYPES,
                                          initial_value="cylinder")
-        self.object_dd = gui.add_dropdown("Object", options=tuple(self._objects_for("cylinder")))
+        self.object_dd = gui.add_dropdown("Object", options=self._object_options("cylinder"))
         self.grasp_dd.on_update(lambda _e: self._send(rq.ChooseGrasp, grasp=self.grasp_dd.value))
         self.grasp_md = gui.add_markdown(GRASPS["cylinder"].label)
         self.preview_btn = gui.add_button("Preview in simulation", icon=viser.Icon.PLAYER_PLAY)
         self.preview_btn.on_click(lambda _e: self._send(
-            rq.Preview, grasp=self.grasp_dd.value, object_name=self.object_dd.value))
+            rq.Preview, grasp=self.grasp_dd.value, object_name=self._object_name()))
         self.run_btn = gui.add_button("Run on glove", color="green", icon=viser.Icon.HAND_FINGER)
         self.run_btn.on_click(lambda _e: self._confirm_run())
         self.result_md = gui.add_markdown("")
@@ -228,15 +237,23 @@ class ClientView:
                   {"label": "torque (N·m)", "scale": "tq", "side": 1}),
             aspect=1.4)
 
-    def show_objects(self, grasp: str, objects: Sequence[str]) -> None:
-        self.object_dd.options = tuple(objects)
+    def _object_options(self, grasp: str) -> tuple[str, ...]:
+        pairs = self._objects_for(grasp)
+        self._object_names = {label: name for name, label in pairs}
+        return tuple(label for _, label in pairs)
+
+    def _object_name(self) -> str:
+        return self._object_names.get(self.object_dd.value, self.object_dd.value)
+
+    def show_objects(self, grasp: str) -> None:
+        self.object_dd.options = self._object_options(grasp)
         self.grasp_md.content = GRASPS[grasp].label
 
     def _confirm_run(self) -> None:
-        grasp, obj = self.grasp_dd.value, self.object_dd.value
+        grasp, obj, label = self.grasp_dd.value, self._object_name(), self.object_dd.value
         with self.client.gui.add_modal("Start the glove?") as modal:
             self.client.gui.add_markdown(
-                f"The glove will close the patient's hand around the **{obj}** "
+                f"The glove will close the patient's hand around the **{label}** "
                 f"(**{grasp}** grasp). Check the patient is ready and the object is in the "
                 "hand. **Stop** opens the glove at any time.")
             go = self.client.gui.add_button("Yes, start the glove", color="green")

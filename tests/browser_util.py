@@ -32,3 +32,17 @@ def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0,
             return
         time.sleep(0.05)
     raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+def field(page, label: str):
+    """The input (or textarea) next to a viser widget label."""
+    return page.locator(
+        f"xpath=//*[normalize-space(text())='{label}']/ancestor::div"
+        f"[.//input[not(@type='hidden')] or .//textarea][1]"
+        f"//*[self::textarea or self::input[not(@type='hidden')]]").first
+
+
+def choose(page, label: str, option: str) -> None:
+    """Pick an option of a viser dropdown."""
+    page.get_by_role("combobox", name=label).click()
+    page.get_by_role("option", name=option, exact=True).click()
