@@ -66,7 +66,7 @@ def main() -> None:
                 page.get_by_role("button", name="Preview in simulation").click()
                 t_start = time.monotonic()
                 wait_until(lambda: app.state.trial.phase == "running", what="running")
-                wait_until(lambda: app.sim_runner.counters.periods >= 10 * (k + 1),
+                wait_until(lambda k=k: app.sim_runner.counters.periods >= 10 * (k + 1),
                            timeout_s=30, what="grasp under way")
                 time.sleep(1.5)                      # mid-grasp
                 # Resolve the button first: a role query walks the whole accessibility tree.
