@@ -27,6 +27,7 @@ class EmulatorConfig:
     telemetry_hz: int | None = None  # None: the firmware default (glove_params, 10 Hz)
     link: Path | None = None        # symlink kept pointing at the current pseudo-terminal
     device_id: str = "EXOGLOVE-EMU-001"
+    reveal_truth: bool = False      # tests only: emit the hidden calibration truth (`truth`)
 
     def argv(self) -> list[str]:
         args = ["--seed", str(self.seed), "--object-at", str(self.object_at),
@@ -35,6 +36,8 @@ class EmulatorConfig:
             args += ["--telemetry-hz", str(self.telemetry_hz)]
         if self.link is not None:
             args += ["--link", str(self.link)]
+        if self.reveal_truth:
+            args.append("--reveal-truth")
         return args
 
 
@@ -84,6 +87,12 @@ class EmulatorProcess:
         if not readies:
             raise RuntimeError("emulator not started")
         return readies[-1]["port"]
+
+    def truth(self) -> dict[str, Any]:
+        """The plant's hidden calibration truth (tests only; needs `reveal_truth=True`)."""
+        if not self.config.reveal_truth:
+            raise RuntimeError("start the emulator with EmulatorConfig(reveal_truth=True)")
+        return self.wait_for("truth", timeout_s=1.0)
 
     def unplug(self) -> None:
         """Pull the virtual cable: the emulator closes its pseudo-terminal."""

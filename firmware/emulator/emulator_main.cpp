@@ -2,7 +2,8 @@
 // firmware's real rates. Prints one JSON line per event on stdout; the first is
 //   {"event": "ready", "port": "/dev/pts/N", ...}
 // Options: --seed N  --object-at F  --telemetry-hz N  --link PATH (symlink to the port)
-//          --device-id ID. Signals: SIGUSR1 unplugs the link (closes the pty), SIGUSR2 plugs a
+//          --device-id ID  --reveal-truth (tests only: print the hidden calibration truth as
+//          a {"event": "truth", ...} line before "ready"). Signals: SIGUSR1 unplugs the link (closes the pty), SIGUSR2 plugs a
 // new one in (new port, same link symlink), SIGINT/SIGTERM exit.
 #include <fcntl.h>
 #include <poll.h>
@@ -126,6 +127,23 @@ bool update_link(const std::string& link, const std::string& target) {
   return ::rename(tmp.c_str(), link.c_str()) == 0;
 }
 
+// Test-only: the hidden ground truth a calibration must recover, as one JSON line.
+void print_truth(exo::emu::Plant& plant) {
+  using exo::emu::Plant;
+  std::printf("{\"event\": \"truth\", \"force_per_amp\": [");
+  for (int i = 0; i < exo::kNAxes; ++i)
+    std::printf("%s%.9g", i ? ", " : "", plant.axis(i).force_per_amp);
+  std::printf("], \"force_quadratic_per_a\": [");
+  for (int i = 0; i < exo::kNAxes; ++i)
+    std::printf("%s%.9g", i ? ", " : "", plant.axis(i).force_quadratic);
+  std::printf("], \"cmc_lever_m\": %.9g, \"fsr_us_per_n\": %.9g, \"fsr_curvature_per_n\": %.9g, "
+              "\"fsr_break_n\": %.9g, \"fsr_noise_rel\": %.9g, \"load_cell_noise_n\": %.9g, "
+              "\"current_noise_a\": %.9g}\n",
+              Plant::kCmcLeverM, Plant::kFsrUsPerN, Plant::kFsrCurvaturePerN, Plant::kFsrBreakN,
+              plant.config().fsr_noise, Plant::kLoadCellNoiseN, plant.config().current_noise_a);
+  std::fflush(stdout);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -133,6 +151,7 @@ int main(int argc, char** argv) {
   std::string link;
   std::string device_id = "EXOGLOVE-EMU-001";
   int telemetry_hz = 0;
+  bool reveal_truth = false;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -144,6 +163,7 @@ int main(int argc, char** argv) {
     else if (a == "--telemetry-hz") telemetry_hz = std::atoi(next());
     else if (a == "--link") link = next();
     else if (a == "--device-id") device_id = next();
+    else if (a == "--reveal-truth") reveal_truth = true;
     else { std::fprintf(stderr, "exo_emulator: unknown option %s\n", a.c_str()); return 2; }
   }
   if (!(cfg.object_at > 0.05 && cfg.object_at <= 1.5)) {
@@ -163,6 +183,7 @@ int main(int argc, char** argv) {
   if (!pty.open_new()) { std::perror("exo_emulator: pseudo-terminal"); return 1; }
   if (!update_link(link, pty.path)) { std::perror("exo_emulator: --link"); return 1; }
   exo::emu::Plant plant(cfg);
+  if (reveal_truth) print_truth(plant);
   EmuHal hal(plant, pty);
   uint32_t boot_id = uint32_t(mono_us() ^ (uint64_t(getpid()) << 16));
   exo::Firmware fw(hal, device_id.c_str(), boot_id);

@@ -108,7 +108,7 @@ class Plant {
   // Fingertip force: actuator load through the linkage (Eq. 18), or a calibration weight
   // placed on the sensor.
   double fingertip_n(int sensor) const {
-    if (weight_g_[sensor] > 0) return weight_g_[sensor] * 9.81e-3;
+    if (weight_g_[sensor] > 0) return weight_g_[sensor] * 9.80665e-3;  // standard gravity
     int axis = sensor;  // thumb FSR on the thumb digit, index FSR on the index digit
     return axes_[axis].load * force_ratio(axis);
   }
@@ -116,7 +116,7 @@ class Plant {
     std::normal_distribution<double> n(0.0, cfg_.fsr_noise);
     double f = fingertip_n(sensor);
     // Hidden FSR truth: conductance rises a little faster than linearly with force.
-    double g_us = f <= 0.05 ? 0.0 : 70.0 * f * (1.0 + 0.08 * f) * (1.0 + n(rng_));
+    double g_us = f <= kFsrBreakN ? 0.0 : true_fsr_us(f) * (1.0 + n(rng_));
     if (g_us <= 0) return adc(0);
     double r = 1e6 / g_us;
     double v = params::kFsrSupplyV * params::kFsrPulldownOhm / (params::kFsrPulldownOhm + r);
@@ -125,7 +125,7 @@ class Plant {
   // Load cell at the fingertip at angle theta: Eq. 18 (F_lc = F_m R(p) cos theta) for the
   // digits, Eq. 19 (tau = F_lc cos theta r) for the thumb CMC.
   double load_cell_n(int axis) {
-    std::normal_distribution<double> n(0.0, 0.01);
+    std::normal_distribution<double> n(0.0, kLoadCellNoiseN);
     double c = std::cos(load_cell_angle_[axis]);
     double f = is_linear(axis) ? axes_[axis].load * force_ratio(axis) * c
                                : axes_[axis].load / (kCmcLeverM * (c > 0.05 ? c : 0.05));
@@ -133,6 +133,14 @@ class Plant {
   }
   // Thumb CMC lever: 0.35 N*m gives the 4.07 N of Sec. 3.2 at the fingertip.
   static constexpr double kCmcLeverM = 0.35 / 4.07;
+  // Hidden FSR truth: conductance (uS) = kFsrUsPerN F (1 + kFsrCurvaturePerN F) above the
+  // break force; load-cell noise (N rms).
+  static constexpr double kFsrUsPerN = 70.0;
+  static constexpr double kFsrCurvaturePerN = 0.08;
+  static constexpr double kFsrBreakN = 0.05;
+  static constexpr double kLoadCellNoiseN = 0.01;
+  static double true_fsr_us(double f) { return kFsrUsPerN * f * (1.0 + kFsrCurvaturePerN * f); }
+  const PlantConfig& config() const { return cfg_; }
   void set_weight_g(int sensor, double g) { weight_g_[sensor] = g; }
   void set_load_cell_angle(int axis, double rad) { load_cell_angle_[axis] = rad; }
 
