@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,6 +21,16 @@ FloatArray = NDArray[np.float64]
 GRAVITY_M_S2 = 9.80665
 OUTLIER_Z = 4.0           # robust z-score (MAD) above which a point is flagged
 MIN_POINTS = 6
+TABLE_POINTS = 16         # firmware CAL_TABLE holds at most 16 points (protocol.json)
+
+# Current -> force models, linear in their coefficients: the paper's straight line, or one
+# with a quadratic term (motor force rising a little faster than current, as gearbox
+# efficiency climbs with load); "auto" keeps the quadratic term only where BIC says so.
+ForceModel = Literal["linear", "quadratic", "auto"]
+# FSR models of conductance G against force F: power law G = c F^n, or conductance
+# proportional to force with a curvature term G = c F (1 + k F); "auto" keeps the one with
+# the smaller residual on the fitting set (both have two coefficients).
+FsrModel = Literal["power_law", "linear_quadratic", "auto"]
 
 
 class CalibrationError(ValueError):
@@ -40,9 +51,11 @@ class FitQuality:
 
 @dataclass(frozen=True)
 class LinearCalibration:
-    """output = gain * current + offset, clipped at 0 (a motor pushing backwards is 0 force).
+    """output = gain * I + quadratic * I^2 + offset, clipped at 0 (a motor pushing backwards
+    is 0 force). Linear in its coefficients; quadratic is 0 for the paper's straight line.
 
     kind: "current_force" (N per A, linear actuators) or "current_torque" (N·m per A).
+    current_range_a: the currents the fit saw (lowest, highest).
     """
 
     kind: str
@@ -50,29 +63,95 @@ class LinearCalibration:
     gain: float
     offset: float
     quality: FitQuality
+    quadratic: float = 0.0
+    current_range_a: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def unit(self) -> str:
+        return "N·m" if self.kind == "current_torque" else "N"
+
+    def raw(self, current_a: ArrayLike) -> FloatArray:
+        i = np.asarray(current_a, dtype=float)
+        return self.gain * i + self.quadratic * i * i + self.offset
 
     def __call__(self, current_a: ArrayLike) -> FloatArray:
-        return np.maximum(self.gain * np.asarray(current_a, dtype=float) + self.offset, 0.0)
+        return np.maximum(self.raw(current_a), 0.0)
 
     def current_for(self, output: ArrayLike) -> FloatArray:
         """Inverse: the current that produces a force or torque (for the current loop)."""
-        return (np.asarray(output, dtype=float) - self.offset) / self.gain
+        y = np.asarray(output, dtype=float) - self.offset
+        if abs(self.quadratic) < 1e-12:
+            return y / self.gain
+        disc = np.maximum(self.gain ** 2 + 4.0 * self.quadratic * y, 0.0)
+        return (-self.gain + np.sqrt(disc)) / (2.0 * self.quadratic)
+
+    def table(self, max_current_a: float | None = None, n_points: int = TABLE_POINTS
+              ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Piecewise-linear current (A) -> force table for the firmware (CAL_TABLE), from 0 A
+        to max_current_a (default 1.25 x the highest fitted current). Beyond its last point
+        the firmware extends the last segment."""
+        hi = 1.25 * self.current_range_a[1] if max_current_a is None else max_current_a
+        if not (math.isfinite(hi) and hi > 0):
+            raise CalibrationError(f"max_current_a must be a positive current, got {hi}")
+        if not 2 <= n_points <= TABLE_POINTS:
+            raise CalibrationError(f"n_points must be 2..{TABLE_POINTS}, got {n_points}")
+        x = np.linspace(0.0, hi, n_points)
+        y = self.raw(x)
+        if np.any(np.diff(y) <= 0):
+            raise CalibrationError(f"the fitted {self.actuator} curve does not rise over "
+                                   f"0-{hi:.3f} A: it cannot be inverted for the current loop")
+        return tuple(float(v) for v in x), tuple(float(v) for v in y)
 
 
 @dataclass(frozen=True)
 class FsrCalibration:
-    """FSR conductance G = c * F^n (the FSR-402 is close to conductance proportional to force),
-    read through a divider: V = Vcc * Rpd / (Rpd + R_fsr)."""
+    """FSR conductance against force, read through a divider: V = Vcc * Rpd / (Rpd + R_fsr).
+
+    model "power_law": G = c * F^n; "linear_quadratic": G = c * F * (1 + k * F) (the FSR-402
+    is close to conductance proportional to force; k bends it). c_siemens is in S/N^n.
+    """
 
     sensor: str
     c_siemens: float
     n: float
     circuit: SensorParams
     quality: FitQuality
+    model: str = "power_law"
+    curvature_per_n: float = 0.0
+
+    def conductance_s(self, force_n: ArrayLike) -> FloatArray:
+        """Forward model: conductance (S) at a force."""
+        f = np.maximum(np.asarray(force_n, dtype=float), 0.0)
+        if self.model == "linear_quadratic":
+            return self.c_siemens * f * (1.0 + self.curvature_per_n * f)
+        return self.c_siemens * f ** self.n
+
+    def force_from_conductance(self, g_s: ArrayLike) -> FloatArray:
+        g = np.maximum(np.asarray(g_s, dtype=float), 0.0)
+        if self.model == "linear_quadratic":
+            k = self.curvature_per_n
+            if abs(k) < 1e-12:
+                return g / self.c_siemens
+            disc = np.maximum(1.0 + 4.0 * k * g / self.c_siemens, 0.0)
+            return (np.sqrt(disc) - 1.0) / (2.0 * k)
+        return (g / self.c_siemens) ** (1.0 / self.n)
 
     def force_n(self, adc: ArrayLike) -> FloatArray:
         g = fsr_conductance(np.asarray(adc, dtype=float), self.circuit)
-        return np.where(g > 0, (np.maximum(g, 0.0) / self.c_siemens) ** (1.0 / self.n), 0.0)
+        return np.where(g > 0, self.force_from_conductance(g), 0.0)
+
+    def table(self, n_points: int = TABLE_POINTS
+              ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Conductance (uS) -> force (N) table for the firmware, 0 to the FSR's range (denser at
+        low forces, where the curve bends most)."""
+        if not 2 <= n_points <= TABLE_POINTS:
+            raise CalibrationError(f"n_points must be 2..{TABLE_POINTS}, got {n_points}")
+        f = self.circuit.fsr_force_max_n * np.linspace(0.0, 1.0, n_points) ** 1.5
+        g_us = self.conductance_s(f) * 1e6
+        if np.any(np.diff(g_us) <= 0):
+            raise CalibrationError(f"the fitted {self.sensor} FSR curve turns over below "
+                                   f"{self.circuit.fsr_force_max_n} N")
+        return tuple(float(v) for v in g_us), tuple(float(v) for v in f)
 
 
 # --- helpers ---------------------------------------------------------------------------
@@ -91,12 +170,27 @@ def _same_len(**arrays: FloatArray) -> int:
     return next(iter(lens.values()))
 
 
-def _robust_outliers(residual: FloatArray) -> NDArray[np.bool_]:
-    med = np.median(residual)
-    mad = np.median(np.abs(residual - med)) * 1.4826
+def _robust_outliers(residual: FloatArray, magnitude: FloatArray | None = None
+                     ) -> NDArray[np.bool_]:
+    """Points whose residual lies more than OUTLIER_Z robust deviations (MAD) from the median.
+    With magnitude (the readings), residuals are first divided by a noise model
+    sqrt(a + b * magnitude^2) fitted to them: an absolute floor (a load cell's, an ADC's)
+    plus a part proportional to the reading, so small readings are not flagged for their
+    larger relative noise."""
+    r = residual
+    if magnitude is not None and len(r) >= 12:
+        rough = _robust_outliers(r)
+        m2 = np.asarray(magnitude, float) ** 2
+        a = np.stack([np.ones_like(m2), m2], axis=1)[~rough]
+        coef, *_ = np.linalg.lstsq(a, (r[~rough] - np.median(r[~rough])) ** 2, rcond=None)
+        var = np.maximum(coef[0], 0.0) + np.maximum(coef[1], 0.0) * m2
+        if np.all(var > 1e-24):
+            r = r / np.sqrt(var)
+    med = np.median(r)
+    mad = np.median(np.abs(r - med)) * 1.4826
     if mad <= 1e-12:
-        return np.zeros(len(residual), bool)
-    return np.abs(residual - med) / mad > OUTLIER_Z
+        return np.zeros(len(r), bool)
+    return np.abs(r - med) / mad > OUTLIER_Z
 
 
 def mape_pct(predicted: ArrayLike, measured: ArrayLike) -> float:
@@ -107,9 +201,19 @@ def mape_pct(predicted: ArrayLike, measured: ArrayLike) -> float:
     return float(np.mean(np.abs(p[keep] - m[keep]) / np.abs(m[keep])) * 100.0)
 
 
-def _fit_scaled_linear(current: FloatArray, scale: FloatArray, measured: FloatArray
-                       ) -> tuple[float, float, NDArray[np.bool_]]:
-    """Fit measured = (gain * I + offset) * scale, then refit without flagged outliers."""
+def _bic(weighted_residual: FloatArray, n_coef: int) -> float:
+    n = len(weighted_residual)
+    rss = max(float(np.sum(weighted_residual ** 2)), 1e-300)
+    return n * math.log(rss / n) + n_coef * math.log(n)
+
+
+def _fit_scaled_linear(current: FloatArray, scale: FloatArray, measured: FloatArray,
+                       model: ForceModel = "linear"
+                       ) -> tuple[float, float, NDArray[np.bool_], float]:
+    """Fit measured = (gain * I + quadratic * I^2 + offset) * scale, then refit without
+    flagged outliers. Returns gain, offset, outlier mask, quadratic."""
+    if model not in ("linear", "quadratic", "auto"):
+        raise CalibrationError(f"model must be linear, quadratic or auto, got {model!r}")
     if len(current) < MIN_POINTS:
         raise CalibrationError(f"need at least {MIN_POINTS} points to fit, got {len(current)}")
     if np.ptp(current) < 1e-6:
@@ -119,19 +223,37 @@ def _fit_scaled_linear(current: FloatArray, scale: FloatArray, measured: FloatAr
     # Relative residuals (each row divided by its reading, floored): load-cell noise grows
     # with force, and MAPE, the reported error, is relative too.
     w = 1.0 / np.maximum(np.abs(measured), 0.02 * np.max(np.abs(measured)))
-    a = np.stack([current * scale, scale], axis=1)
-    if np.linalg.matrix_rank(a) < 2:
+    cols = [current * scale, scale]
+    distinct = len(np.unique(np.round(current, 6)))
+    if model == "quadratic" and distinct < 3:
+        raise CalibrationError("a quadratic fit needs at least three different currents")
+    if model == "auto" and distinct < 3:
+        model = "linear"
+    if model != "linear":
+        cols.append(current * current * scale)
+    a = np.stack(cols, axis=1)
+    if np.linalg.matrix_rank(a) < a.shape[1]:
         raise CalibrationError("degenerate points: current and geometry are collinear")
     sol, *_ = np.linalg.lstsq(a * w[:, None], measured * w, rcond=None)
-    out = _robust_outliers((measured - a @ sol) * w)
+    out = _robust_outliers(measured - a @ sol, np.abs(measured))
     if np.count_nonzero(~out) < MIN_POINTS:
         raise CalibrationError("too many outliers: fewer than the minimum points remain")
-    if np.any(out):
-        keep = ~out
-        sol, *_ = np.linalg.lstsq(a[keep] * w[keep, None], measured[keep] * w[keep], rcond=None)
-    if sol[0] <= 0:
+    keep = ~out
+    sol, *_ = np.linalg.lstsq(a[keep] * w[keep, None], measured[keep] * w[keep], rcond=None)
+    if model == "auto":
+        lin, *_ = np.linalg.lstsq(a[keep, :2] * w[keep, None], measured[keep] * w[keep],
+                                  rcond=None)
+        r_lin = (measured[keep] - a[keep, :2] @ lin) * w[keep]
+        r_quad = (measured[keep] - a[keep] @ sol) * w[keep]
+        if _bic(r_lin, 2) <= _bic(r_quad, 3):
+            sol = np.append(lin, 0.0)
+    quad = float(sol[2]) if len(sol) > 2 else 0.0
+    hi = float(np.max(current[keep]))
+    # The slope is linear in current: positive at 0 A and at the highest current means it
+    # rises over the whole fitted range.
+    if sol[0] <= 0 or sol[0] + 2.0 * quad * hi <= 0:
         raise CalibrationError("force does not rise with current: check the wiring and load cell")
-    return float(sol[0]), float(sol[1]), out
+    return float(sol[0]), float(sol[1]), out, quad
 
 
 # --- current -> force, Eq. 18 ----------------------------------------------------------
@@ -160,20 +282,30 @@ class ForceSamples:
         return force_ratio(link, limits, self.stroke_mm) * np.cos(self.angle_rad)
 
 
+def _current_range(current: FloatArray, out: NDArray[np.bool_]) -> tuple[float, float]:
+    kept = current[~out]
+    return float(np.min(kept)), float(np.max(kept))
+
+
 def fit_current_force(link: LinkageParams, limits: JointLimits, fit: ForceSamples,
-                      validate: ForceSamples) -> LinearCalibration:
+                      validate: ForceSamples, model: ForceModel = "linear"
+                      ) -> LinearCalibration:
     """Actuator force per current from load-cell readings through Eq. 18."""
     s_fit = fit.scale(link, limits)
-    gain, offset, out = _fit_scaled_linear(fit.current_a, s_fit, fit.load_cell_n)
-    s_val = validate.scale(link, limits)
+    gain, offset, out, quad = _fit_scaled_linear(fit.current_a, s_fit, fit.load_cell_n, model)
     if len(validate.current_a) < 1:
         raise CalibrationError("the validation set is empty")
-    pred = np.maximum(gain * validate.current_a + offset, 0.0) * s_val
+    s_val = validate.scale(link, limits)
+    cal = LinearCalibration("current_force", link.digit, gain, offset,
+                            FitQuality(0.0, 0.0, 0, 0, (), ""), quad,
+                            _current_range(fit.current_a, out))
+    pred = cal(validate.current_a) * s_val
     q = FitQuality(mape_pct(pred, validate.load_cell_n),
                    float(np.max(np.abs(pred - validate.load_cell_n))),
                    int(np.count_nonzero(~out)), len(validate.current_a),
                    tuple(int(i) for i in np.flatnonzero(out)), "N at the load cell")
-    return LinearCalibration("current_force", link.digit, gain, offset, q)
+    return LinearCalibration("current_force", link.digit, gain, offset, q, quad,
+                             cal.current_range_a)
 
 
 # --- current -> torque, Eq. 19 ---------------------------------------------------------
@@ -202,17 +334,24 @@ class TorqueSamples:
 
 
 def fit_current_torque(fit: TorqueSamples, validate: TorqueSamples,
-                       actuator: str = "thumb_cmc") -> LinearCalibration:
+                       actuator: str = "thumb_cmc", model: ForceModel = "linear"
+                       ) -> LinearCalibration:
     """Rotary actuator torque per current; the load cell reads tau / (r cos theta)."""
     s_fit = 1.0 / (fit.lever_m * np.cos(fit.angle_rad))
-    gain, offset, out = _fit_scaled_linear(fit.current_a, s_fit, fit.load_cell_n)
+    gain, offset, out, quad = _fit_scaled_linear(fit.current_a, s_fit, fit.load_cell_n, model)
+    if len(validate.current_a) < 1:
+        raise CalibrationError("the validation set is empty")
     s_val = 1.0 / (validate.lever_m * np.cos(validate.angle_rad))
-    pred = np.maximum(gain * validate.current_a + offset, 0.0) * s_val
+    cal = LinearCalibration("current_torque", actuator, gain, offset,
+                            FitQuality(0.0, 0.0, 0, 0, (), ""), quad,
+                            _current_range(fit.current_a, out))
+    pred = cal(validate.current_a) * s_val
     q = FitQuality(mape_pct(pred, validate.load_cell_n),
                    float(np.max(np.abs(pred - validate.load_cell_n))),
                    int(np.count_nonzero(~out)), len(validate.current_a),
                    tuple(int(i) for i in np.flatnonzero(out)), "N at the load cell")
-    return LinearCalibration("current_torque", actuator, gain, offset, q)
+    return LinearCalibration("current_torque", actuator, gain, offset, q, quad,
+                             cal.current_range_a)
 
 
 # --- FSR -------------------------------------------------------------------------------
@@ -240,14 +379,52 @@ def weights_to_force_n(mass_g: ArrayLike) -> FloatArray:
     return np.asarray(mass_g, dtype=float) * 1e-3 * GRAVITY_M_S2
 
 
+def _fit_fsr_power_law(force: FloatArray, g: FloatArray
+                       ) -> tuple[float, float, float, NDArray[np.bool_], float]:
+    """log G = log c + n log F. Returns c, n, k (0), outliers, relative RSS."""
+    x, y = np.log(force), np.log(g)
+    a = np.stack([np.ones_like(x), x], axis=1)
+    sol, *_ = np.linalg.lstsq(a, y, rcond=None)
+    out = _robust_outliers(y - a @ sol, force)
+    if not (np.any(out) and np.count_nonzero(~out) >= 4):
+        out = np.zeros(len(x), bool)
+    sol, *_ = np.linalg.lstsq(a[~out], y[~out], rcond=None)
+    rss = float(np.sum((y[~out] - a[~out] @ sol) ** 2))
+    return float(math.exp(sol[0])), float(sol[1]), 0.0, out, rss
+
+
+def _fit_fsr_linear_quadratic(force: FloatArray, g: FloatArray
+                              ) -> tuple[float, float, float, NDArray[np.bool_], float]:
+    """G = c F + c k F^2 with relative residuals. Returns c, n (1), k, outliers, relative RSS."""
+    a = np.stack([force, force * force], axis=1) / g[:, None]
+    ones = np.ones_like(g)
+    sol, *_ = np.linalg.lstsq(a, ones, rcond=None)
+    out = _robust_outliers(ones - a @ sol, force)
+    if not (np.any(out) and np.count_nonzero(~out) >= 4):
+        out = np.zeros(len(g), bool)
+    sol, *_ = np.linalg.lstsq(a[~out], ones[~out], rcond=None)
+    rss = float(np.sum((ones[~out] - a[~out] @ sol) ** 2))
+    c = float(sol[0])
+    if c <= 0:
+        return 1.0, 1.0, 0.0, out, math.inf
+    return c, 1.0, float(sol[1]) / c, out, rss
+
+
 def fit_fsr(sensor: str, circuit: SensorParams, fit_adc: ArrayLike, fit_force_n: ArrayLike,
-            val_adc: ArrayLike, val_force_n: ArrayLike) -> FsrCalibration:
-    """Fit log G = log c + n log F on loaded readings (the paper's 25-200 g weights)."""
+            val_adc: ArrayLike, val_force_n: ArrayLike, model: FsrModel = "power_law"
+            ) -> FsrCalibration:
+    """Fit the FSR's conductance against force on loaded readings (the paper's 25-200 g
+    weights), in the conductance domain the divider gives (not a polynomial in ADC counts)."""
+    if model not in ("power_law", "linear_quadratic", "auto"):
+        raise CalibrationError(f"model must be power_law, linear_quadratic or auto, "
+                               f"got {model!r}")
     adc, force = _arr("fit_adc", fit_adc), _arr("fit_force_n", fit_force_n)
     vadc, vforce = _arr("val_adc", val_adc), _arr("val_force_n", val_force_n)
     _same_len(fit_adc=adc, fit_force_n=force)
     _same_len(val_adc=vadc, val_force_n=vforce)
     full = adc_full_scale(circuit)
+    if len(vadc) < 1:
+        raise CalibrationError("the validation set is empty")
     if np.any((adc < 0) | (adc > full)) or np.any((vadc < 0) | (vadc > full)):
         raise CalibrationError(f"ADC readings must lie in [0, {full}]")
     if np.any(force <= 0) or np.any(vforce <= 0):
@@ -260,18 +437,22 @@ def fit_fsr(sensor: str, circuit: SensorParams, fit_adc: ArrayLike, fit_force_n:
         raise CalibrationError("need at least two different weights to fit the FSR")
     if len(adc) < 4:
         raise CalibrationError(f"need at least 4 readings to fit the FSR, got {len(adc)}")
-    x, y = np.log(force), np.log(fsr_conductance(adc, circuit))
-    a = np.stack([np.ones_like(x), x], axis=1)
-    sol, *_ = np.linalg.lstsq(a, y, rcond=None)
-    out = _robust_outliers(y - a @ sol)
-    if np.any(out) and np.count_nonzero(~out) >= 4:
-        sol, *_ = np.linalg.lstsq(a[~out], y[~out], rcond=None)
-    if sol[1] <= 0:
+    g = fsr_conductance(adc, circuit)
+    fits = {}
+    if model in ("power_law", "auto"):
+        fits["power_law"] = _fit_fsr_power_law(force, g)
+    if model in ("linear_quadratic", "auto"):
+        fits["linear_quadratic"] = _fit_fsr_linear_quadratic(force, g)
+    chosen = min(fits, key=lambda m: fits[m][4])
+    c, n, k, out, rss = fits[chosen]
+    if not math.isfinite(rss) or n <= 0:
         raise CalibrationError("FSR reading does not rise with force: check the sensor")
-    cal = FsrCalibration(sensor, float(math.exp(sol[0])), float(sol[1]), circuit,
-                         FitQuality(0.0, 0.0, 0, 0, (), "N"))
+    cal = FsrCalibration(sensor, c, n, circuit, FitQuality(0.0, 0.0, 0, 0, (), "N"), chosen, k)
+    if chosen == "linear_quadratic" and 1.0 + 2.0 * k * circuit.fsr_force_max_n <= 0:
+        raise CalibrationError(f"the fitted FSR curve turns over below "
+                               f"{circuit.fsr_force_max_n} N: check the weights and sensor")
     pred = cal.force_n(vadc)
     q = FitQuality(mape_pct(pred, vforce), float(np.max(np.abs(pred - vforce))),
                    int(np.count_nonzero(~out)), len(vadc),
                    tuple(int(i) for i in np.flatnonzero(out)), "N at the fingertip")
-    return FsrCalibration(sensor, cal.c_siemens, cal.n, circuit, q)
+    return FsrCalibration(sensor, c, n, circuit, q, chosen, k)
