@@ -1,0 +1,208 @@
+"""`exoglove calibrate`: run one guided calibration (paper Sec. 3.1-3.2) from the command line,
+store it as a new version in the session database and send it to the glove.
+
+  exoglove calibrate --glove emulator --procedure current-force --digit index
+  exoglove calibrate --glove /dev/ttyACM0 --procedure fsr --digit thumb --operator "A. Tech"
+
+On the emulator the simulated bench mounts the load cell and places the weights, and every
+prompt takes its suggested value. On a real glove each prompt waits for the technician
+(Enter confirms, a number answers, "cancel" stops and opens the glove).
+"""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from glove.calibration_procedure import (
+    PROCEDURES,
+    CalibrationProcedure,
+    InputKind,
+    Phase,
+    ProcedureState,
+)
+from glove.calibration_rig import EmulatorRig, HardwareRig
+from glove.params import DIGITS
+from glove.serial_device import SerialConfig, SerialDevice
+from sessions.store import DEFAULT_DB_PATH, SessionStore
+
+DEFAULT_TARGET = {"current-force": "middle", "fsr": "index", "current-torque": "thumb_cmc"}
+
+
+@dataclass(frozen=True)
+class CalibrateConfig:
+    glove: str                 # "emulator" or a serial port
+    procedure: str
+    digit: str | None
+    db: str
+    operator: str
+    json: bool = False
+    seed: int = 1
+    auto: bool | None = None   # None: auto on the emulator, interactive on hardware
+    apply: bool = True
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    ps = subparsers.add_parser(
+        "calibrate", help="run a guided calibration, store it and apply it to the glove",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ps.add_argument("--glove", required=True, metavar="emulator|PORT",
+                    help="'emulator' (launches one) or the glove's serial port")
+    ps.add_argument("--procedure", required=True, choices=PROCEDURES)
+    ps.add_argument("--digit", default=None,
+                    help="current-force: thumb/index/middle/ring/little (default middle, as in"
+                         " the paper); fsr: thumb/index (default index)")
+    ps.add_argument("--db", default=str(DEFAULT_DB_PATH),
+                    help=f"session database (default: {DEFAULT_DB_PATH}, or $EXOGLOVE_DB)")
+    ps.add_argument("--operator", default=None, help="who calibrates (default: login name)")
+    ps.add_argument("--seed", type=int, default=1, help="emulator plant seed (hidden truth)")
+    mode = ps.add_mutually_exclusive_group()
+    mode.add_argument("--auto", dest="auto", action="store_true", default=None,
+                      help="answer every prompt with its suggested value")
+    mode.add_argument("--interactive", dest="auto", action="store_false",
+                      help="ask at every prompt, even on the emulator")
+    ps.add_argument("--no-apply", dest="apply", action="store_false",
+                    help="store the calibration but do not send it to the glove")
+    ps.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    ps.set_defaults(func=_main)
+
+
+def _main(args: argparse.Namespace) -> int:
+    cfg = CalibrateConfig(glove=args.glove, procedure=args.procedure, digit=args.digit,
+                          db=args.db, operator=args.operator or _login(), json=args.json,
+                          seed=args.seed, auto=args.auto, apply=args.apply)
+    return run_calibrate(cfg)
+
+
+def _login() -> str:
+    try:
+        return getpass.getuser()
+    except (OSError, KeyError):
+        return "technician"
+
+
+def resolve_target(procedure: str, digit: str | None) -> str:
+    target = digit or DEFAULT_TARGET[procedure]
+    allowed = {"current-force": DIGITS, "fsr": ("thumb", "index"),
+               "current-torque": ("thumb_cmc", "thumb")}[procedure]
+    if target not in allowed:
+        raise ValueError(f"--digit for {procedure} must be one of {', '.join(allowed)}, "
+                         f"got {target!r}")
+    return target
+
+
+def build_procedure(procedure: str, target: str, device: Any, rig: Any) -> CalibrationProcedure:
+    if procedure == "current-force":
+        return CalibrationProcedure.current_force(device, rig, target)
+    if procedure == "current-torque":
+        return CalibrationProcedure.current_torque(device, rig)
+    return CalibrationProcedure.fsr(device, rig, target)
+
+
+def _ask(state: ProcedureState) -> float | bool | None | str:
+    e = state.expects
+    while True:
+        if e.kind is InputKind.CONFIRM:
+            text = input("  Enter to confirm, or 'cancel': ").strip()
+            return "cancel" if text == "cancel" else True
+        hint = f" [{e.suggested:g}]" if e.suggested is not None else ""
+        text = input(f"  {e.unit}{hint}: ").strip()
+        if text == "cancel":
+            return text
+        if not text and e.suggested is not None:
+            return e.suggested
+        try:
+            return float(text)
+        except ValueError:
+            print(f"  a number in {e.unit}, please (or 'cancel')")
+
+
+def _auto(state: ProcedureState) -> float | bool | None | str:
+    e = state.expects
+    if e.kind is InputKind.NUMBER:
+        if e.suggested is None:
+            raise ValueError(f"step {state.title!r} has no suggested value: run it with "
+                             "--interactive")
+        return e.suggested
+    return True if e.kind is InputKind.CONFIRM else None
+
+
+def drive(proc: CalibrationProcedure, answer: Callable[[ProcedureState], Any],
+          say: Callable[[str], None]) -> ProcedureState:
+    """Run the step machine to its end, answering prompts with `answer`."""
+    shown = -1
+    try:
+        while not proc.state.finished:
+            s = proc.state
+            if s.step_index != shown:
+                say(f"[{s.step_index}/{s.n_steps}] {s.title}: {s.instruction}")
+                shown = s.step_index
+            value = None if s.expects.kind is InputKind.NONE else answer(s)
+            if value == "cancel":
+                proc.cancel()
+                break
+            try:
+                proc.advance(value)
+            except ValueError as exc:  # a refused answer: ask again
+                say(f"  {exc}")
+    except KeyboardInterrupt:
+        proc.cancel()
+        raise
+    return proc.state
+
+
+def run_calibrate(cfg: CalibrateConfig) -> int:
+    target = resolve_target(cfg.procedure, cfg.digit)
+    emu = None
+    if cfg.glove == "emulator":
+        from firmware.emulator_process import EmulatorConfig, EmulatorProcess
+
+        emu = EmulatorProcess(EmulatorConfig(seed=cfg.seed))
+        port, kind = emu.start(), "emulator"
+    else:
+        port, kind = cfg.glove, "hardware"
+    say: Callable[[str], None] = (lambda m: print(m, file=sys.stderr)) if cfg.json else print
+    try:
+        with SerialDevice(SerialConfig(port, kind=kind)) as device:
+            rig = EmulatorRig(device) if emu is not None else HardwareRig(device)
+            proc = build_procedure(cfg.procedure, target, device, rig)
+            auto = (emu is not None) if cfg.auto is None else cfg.auto
+            state = drive(proc, _auto if auto else _ask, say)
+            if state.phase is not Phase.DONE:
+                print(f"exoglove calibrate: {state.phase.value}: {state.message or state.instruction}",
+                      file=sys.stderr)
+                return 1
+            info = device.info
+            with SessionStore(cfg.db) as store:
+                record = proc.save(store, info.identity, cfg.operator, info.firmware_version)
+            if cfg.apply:
+                proc.apply(device)
+            _report(proc, record, info.identity, cfg)
+    finally:
+        if emu is not None:
+            emu.stop()
+    return 0
+
+
+def _report(proc: CalibrationProcedure, record: Any, identity: str, cfg: CalibrateConfig) -> None:
+    res = proc.result()
+    q = res.quality
+    out = {"procedure": res.procedure, "target": res.target, "glove": identity,
+           "calibration_id": record.id, "version": record.version, "kind": record.kind,
+           "applied": cfg.apply, "mape_pct": q.mape_pct, "max_error": q.max_error,
+           "max_error_units": q.units, "noise_floor_pct": res.noise_floor_pct,
+           "n_fit": q.n_fit, "n_validate": q.n_validate, "outliers": list(q.outliers),
+           "model": res.model, "table_target": res.table_target,
+           "table_x": list(res.table_x), "table_y": list(res.table_y),
+           "plot": asdict(res.plot)}
+    if cfg.json:
+        print(json.dumps(out, allow_nan=False))
+        return
+    print(res.summary())
+    print(f"stored as {record.kind} version {record.version} for glove {identity} "
+          f"(id {record.id})" + ("; sent to the glove" if cfg.apply else ""))
