@@ -100,6 +100,8 @@ class ExoGloveApp:
         self.hub = DeviceHub(self.params, cfg.policy_path)
         self._alarm_seq = 0
         self._live: _Live | None = None
+        self._calibration = None
+        self._calibration_saved = False
         self._trial_source: str | None = None
         self.stop_clicked_at: float | None = None
         self.server = start_server(cfg.host, cfg.port)
@@ -219,6 +221,9 @@ class ExoGloveApp:
         if isinstance(req, tuple) and req and req[0] == "runner":
             self._on_runner(req[1], req[2])
             return
+        if isinstance(req, tuple) and req and req[0] == "calibration":
+            self._on_calibration_update(req[1])
+            return
         handler = getattr(self, f"_on_{type(req).__name__}", None)
         if handler is None:
             raise TypeError(f"unknown request {req!r}")
@@ -280,6 +285,11 @@ class ExoGloveApp:
         self._refresh_patients([view])
         self._refresh_review([view])
         view.show_pose(glove_pose(self.params, {}))
+        if self.state.glove.connected:
+            view.show_calibration_active(self._calibration_table(self.state.glove.identity))
+        if self._calibration is not None:
+            st = self._calibration.proc.state
+            view.show_calibration(st, None, "", self._calibration_saved)
         self.animator.refresh()
 
     def _on_TakeControl(self, req: rq.TakeControl) -> None:
@@ -446,6 +456,8 @@ class ExoGloveApp:
             problem = "Confirm before the glove moves."
         if problem is None and (self.glove_runner is None or not self.state.glove.connected):
             problem = "Connect the glove first (Glove tab)."
+        if problem is None and self._calibration is not None and not self._calibration.finished:
+            problem = "A calibration is running on the glove."
         if problem is None and not self.state.calibration.valid:
             problem = "The glove has no valid calibration: calibrate it first (Glove tab)."
         if problem:
@@ -498,7 +510,12 @@ class ExoGloveApp:
                                     peak_force_n=item.peak_force, duration_s=item.duration_s,
                                     stop_reason=item.stop_reason).result(timeout=10.0)
             self._live = None
-            self._set(trial=TrialStatus(), result=item, result_source=source)
+            done = {"completed": "The grasp ended and the glove opened.",
+                    "stopped": "Stopped. The glove opened.",
+                    "safety_stopped": f"Stopped for safety: {item.stop_reason}",
+                    "failed": f"The grasp could not start: {item.stop_reason}"}
+            self._set(trial=TrialStatus(), result=item, result_source=source,
+                      message=done.get(item.status, ""))
             self._refresh_review()
 
     # --- glove connection -------------------------------------------------------------------------
@@ -514,10 +531,20 @@ class ExoGloveApp:
         except (OSError, RuntimeError, ValueError) as exc:
             self._set(glove=GloveStatus(detail=str(exc)), message=f"Could not connect: {exc}")
             return
+        self.store.register_glove(status.identity, status.firmware)
+        applied: list[str] = []
+        try:
+            applied = self._apply_calibrations(device, status.identity)
+        except (SessionStoreError, RuntimeError, ValueError) as exc:
+            self.raise_alarm(f"The stored calibration could not be sent to the glove: {exc}")
         self.glove_runner = self._make_runner(device, "glove")
         self._set(glove=status, message=f"Glove connected on {status.port}. It will not move "
-                                        "until you start a grasp.",
+                                        "until you start a grasp."
+                                        + (f" Calibration sent: {len(applied)} table(s)."
+                                           if applied else ""),
                   calibration=self._calibration_status(status.identity))
+        for v in self._views_snapshot():
+            v.show_calibration_active(self._calibration_table(status.identity))
         self._log_event("operator_action", f"glove connected on {status.port}")
 
     def _on_DisconnectGlove(self, req: rq.DisconnectGlove) -> None:
@@ -527,6 +554,9 @@ class ExoGloveApp:
         self._set(glove=GloveStatus(), calibration=CalibrationStatus())
 
     def _disconnect_glove(self) -> None:
+        if self._calibration is not None:
+            self._calibration.close()
+            self._calibration = None
         if self.glove_runner is not None:
             self.glove_runner.request_stop()
             self.glove_runner.wait_idle(5.0)
@@ -535,15 +565,60 @@ class ExoGloveApp:
         self.hub.disconnect_glove()
 
     def _calibration_status(self, identity: str) -> CalibrationStatus:
+        """Valid when the linear actuators have a current->force calibration (digits without
+        their own use the middle finger's, as the paper calibrated the middle finger for all
+        five identical motors) and the thumb CMC has its current->torque calibration."""
+        from glove.calibration_procedure import describe_active
+
         try:
             active = self.store.active_calibrations(identity)
         except SessionStoreError:
             return CalibrationStatus()
-        if not active:
-            return CalibrationStatus()
-        newest = max(active.values(), key=lambda c: c.created_at)
-        kinds = ", ".join(f"{k} v{c.version}" for k, c in sorted(active.items()))
-        return CalibrationStatus(kinds, _epoch(newest.created_at), True)
+        entries = describe_active(active)
+        if not entries:
+            return CalibrationStatus("none")
+        force = [e for e in entries if e.kind == "current_force"]
+        torque = [e for e in entries if e.kind == "current_torque"]
+        missing = ([] if force else ["actuator force"]) + ([] if torque else ["thumb torque"])
+        parts = [f"{k.replace('_', ' ')} v{active[k].version}" for k in sorted(active)]
+        label = ", ".join(parts) + (f" — missing: {', '.join(missing)}" if missing else "")
+        used = force + torque
+        oldest = min(_epoch(e.calibrated_at) for e in used) if used else None
+        return CalibrationStatus(label, oldest, not missing)
+
+    def _apply_calibrations(self, device, identity: str) -> list[str]:
+        """Send the active tables to the firmware; linear digits without their own
+        current->force table get the middle finger's (else any calibrated digit's)."""
+        from glove.calibration_procedure import apply_calibrations, apply_table
+
+        active = self.store.active_calibrations(identity)
+        applied = apply_calibrations(device, active)
+        force = active.get("current_force")
+        own = dict(force.coefficients.get("actuators", {})) if force is not None else {}
+        if own:
+            donor = own.get("middle") or next(iter(own.values()))
+            for i, digit in enumerate(DIGITS):
+                if digit not in own:
+                    apply_table(device, i, tuple(donor["table_x"]), tuple(donor["table_y"]))
+                    applied.append(f"current_force:{digit} (shared) v{force.version}")
+        return applied
+
+    def _calibration_table(self, identity: str) -> str:
+        from app.state import age_words
+        from glove.calibration_procedure import describe_active
+
+        try:
+            entries = describe_active(self.store.active_calibrations(identity))
+        except SessionStoreError:
+            entries = []
+        if not entries:
+            return "This glove has no calibration yet: run the procedures below."
+        rows = ["| what | for | version | held-out MAPE | age |", "|---|---|---|---|---|"]
+        for e in entries:
+            mape = "—" if e.mape_pct is None else f"{e.mape_pct:.1f} %"
+            rows.append(f"| {e.kind.replace('_', ' ')} | {e.target} | v{e.version} | {mape} | "
+                        f"{age_words(_epoch(e.calibrated_at))} |")
+        return "\n".join(rows)
 
     # --- review ----------------------------------------------------------------------------------
     def _refresh_review(self, views: list[ClientView] | None = None) -> None:
@@ -627,8 +702,62 @@ class ExoGloveApp:
         view.show_angles(pose)
         self.last_model_pose = pose
 
+    # --- calibration -------------------------------------------------------------------------
     def _on_CalibrationAction(self, req: rq.CalibrationAction) -> None:
-        self._set(message="Calibration procedures are not available in this build.")
+        if not self._needs_control(req):
+            return
+        cal = self._calibration
+        if req.action == "start":
+            problem = None
+            if self.hub.glove is None or not self.state.glove.connected:
+                problem = "Connect the glove first."
+            elif self.state.trial.phase != "idle":
+                problem = "Wait for the grasp to end."
+            elif cal is not None and not cal.finished:
+                problem = "A calibration is already running."
+            if problem:
+                self._set(message=problem)
+                return
+            from app.calibration_session import CalibrationSession
+
+            self._calibration_saved = False
+            self._calibration = CalibrationSession(
+                req.procedure, req.target, self.hub.glove, self.state.glove.kind == "emulator",
+                lambda u: self.submit(("calibration", u)))
+            self._log_event("operator_action", f"calibration started: {req.procedure} "
+                                               f"{req.target}")
+        elif cal is None:
+            self._set(message="No calibration is running.")
+        elif req.action == "next":
+            cal.answer(req.value)
+        elif req.action == "cancel":
+            cal.cancel()
+            self._log_event("operator_action", "calibration cancelled")
+        elif req.action == "save":
+            g = self.state.glove
+            rec = cal.proc.save(self.store, g.identity, self.cfg.operator, g.firmware)
+            self._apply_calibrations(self.hub.glove, g.identity)
+            self._calibration_saved = True
+            self._log_event("operator_action", f"calibration saved and applied: {rec.kind} "
+                                               f"v{rec.version} ({cal.proc.target})")
+            self._set(calibration=self._calibration_status(g.identity),
+                      message=f"Calibration {rec.kind} v{rec.version} saved and applied.")
+            self._on_calibration_update(None)
+
+    def _on_calibration_update(self, update) -> None:
+        cal = self._calibration
+        if cal is None:
+            return
+        state = update.state if update is not None else cal.proc.state
+        result = update.result if update is not None else None
+        if result is None:
+            try:
+                result = cal.proc.result()
+            except ValueError:
+                result = None
+        error = update.error if update is not None else ""
+        for v in self._views_snapshot():
+            v.show_calibration(state, result, error, self._calibration_saved)
 
 
 TICK_S = 0.25

@@ -112,5 +112,6 @@ class PoseFromSliders(Request):
 @dataclass(frozen=True)
 class CalibrationAction(Request):
     action: str = ""          # start, next, cancel, save
-    procedure: str = ""
+    procedure: str = ""       # current-force, current-torque, fsr
+    target: str = ""          # digit, thumb_cmc, or FSR sensor
     value: float | None = None
