@@ -15,7 +15,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 
@@ -214,6 +214,13 @@ class SynthesisCfg:
     them off; the result always says whether they hold."""
     max_iter: int = 300
     tol: float = 1e-9
+    starts: int = 3
+    """Local SLSQP runs per digit: from the given design, then from seeded perturbations of
+    it (the problem has many local minima); the best feasible run wins."""
+    start_spread: float = 0.25
+    seed: int = 0
+    workers: int = 2
+    """Processes for the (digit, start) runs; 1 runs them in this process."""
 
 
 @dataclass(frozen=True)
@@ -329,15 +336,53 @@ def synthesize_digit(link: LinkageParams, limits: JointLimits, target_rad: Float
         iterations=int(res.nit), seconds=time.perf_counter() - t0)
 
 
+def start_points(link: LinkageParams, cfg: SynthesisCfg) -> list[LinkageParams]:
+    """The given design and `starts - 1` seeded perturbations of it, clipped to the bounds."""
+    rng = np.random.default_rng(cfg.seed + DIGITS.index(link.digit))
+    out = [link]
+    for _ in range(cfg.starts - 1):
+        values = {}
+        for n in design_fields(link):
+            lo, hi = cfg.bounds.of(n)
+            v = getattr(link, n) * (1 + cfg.start_spread * rng.uniform(-1, 1))
+            values[n] = float(np.clip(v, lo, hi))
+        out.append(link.with_design(**values))
+    return out
+
+
+def _best(runs: list[DigitSynthesis]) -> DigitSynthesis:
+    return min(runs, key=lambda r: (not r.constraints_ok, r.objective))
+
+
+def _run_one(job: tuple) -> DigitSynthesis:
+    link, limits, angles, weights, cfg = job
+    return synthesize_digit(link, limits, angles, weights, cfg)
+
+
 def synthesize(params: GloveParams, landmarks: Landmarks, cfg: SynthesisCfg | None = None,
                on_digit: Callable[[DigitSynthesis], None] | None = None) -> SynthesisResult:
     """Synthesize all five digits against the landmarks, starting from `params`."""
+    cfg = cfg or SynthesisCfg()
     t0 = time.perf_counter()
-    out: dict[str, DigitSynthesis] = {}
+    jobs = []
     for digit in DIGITS:
         angles, weights = landmarks.digit(digit)
-        out[digit] = synthesize_digit(params.digit(digit), params.joint_limits, angles,
-                                      weights, cfg)
+        jobs += [(start, params.joint_limits, angles, weights, cfg)
+                 for start in start_points(params.digit(digit), cfg)]
+    if cfg.workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn, not fork: the caller may hold threads (a server, torch) that fork would copy.
+        with ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
+            runs = list(pool.map(_run_one, jobs))
+    else:
+        runs = [_run_one(j) for j in jobs]
+    out: dict[str, DigitSynthesis] = {}
+    for digit in DIGITS:
+        mine = [r for r in runs if r.digit == digit]
+        best = _best(mine)
+        out[digit] = replace(best, seconds=sum(r.seconds for r in mine))
         if on_digit is not None:
             on_digit(out[digit])
     return SynthesisResult(out, landmarks.name, time.perf_counter() - t0)
