@@ -9,11 +9,10 @@ animator thread pushes interpolated poses to the scenes at 30 Hz.
 from __future__ import annotations
 
 import logging
-import os
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +74,6 @@ class _Live:
     """The trial being shown live: buffers for the plot and the scene."""
 
     source: str
-    trial_id: int | None
     session_trial: int | None
     t: list[float] = field(default_factory=list)
     planned: list[list[float]] = field(default_factory=list)
@@ -102,6 +100,8 @@ class ExoGloveApp:
         self._live: _Live | None = None
         self._calibration = None
         self._calibration_saved = False
+        self._session_key: tuple[str, str] | None = None
+        self._replay_cache: tuple[int, object] | None = None
         self._trial_source: str | None = None
         self.stop_clicked_at: float | None = None
         self.server = start_server(cfg.host, cfg.port)
@@ -253,7 +253,6 @@ class ExoGloveApp:
     def _on_ClientLeft(self, req: rq.ClientLeft) -> None:
         with self._lock:
             self.views.pop(req.client_id, None)
-            remaining = [v for v in self.views.values() if v.unlocked]
         if self.state.controller == req.client_id:
             # Documented rule: a grasp never runs unattended. If the browser in control goes
             # away mid-trial, the trial is stopped and the glove opens.
@@ -262,7 +261,6 @@ class ExoGloveApp:
                 self._log_event("operator_action", "browser in control disconnected: "
                                                    "trial stopped")
             self._set(controller=None)
-        del remaining
 
     def _on_Unlock(self, req: rq.Unlock) -> None:
         view = self.views.get(req.client_id)
@@ -310,8 +308,7 @@ class ExoGloveApp:
     def _stop_all(self, why: str) -> None:
         self.request_stop_now()
         if self.state.trial.phase == "running":
-            self._set(trial=self.state.trial.__class__(**{**self.state.trial.__dict__,
-                                                          "phase": "stopping"}),
+            self._set(trial=replace(self.state.trial, phase="stopping"),
                       message=f"Stopping: {why}")
         self._log_event("operator_action", f"stop: {why}")
 
@@ -400,7 +397,7 @@ class ExoGloveApp:
             raise ValueError("choose a patient first")
         kind = "sim" if source == "sim" else self.state.glove.kind
         key = (self.state.patient, kind)
-        if self.state.session_id is not None and getattr(self, "_session_key", None) == key:
+        if self.state.session_id is not None and self._session_key == key:
             return self.state.session_id
         self._end_session()
         info = self.hub.sim_info() if source == "sim" else self.hub.glove_info()
@@ -472,7 +469,7 @@ class ExoGloveApp:
         seed = int(time.time() * 1000) % 1_000_000
         trial_id = self.recorder.start_trial(sid, grasp, obj, policy_name=controller.name,
                                              policy_version=controller.version, seed=seed).id
-        self._live = _Live(source, None, trial_id)
+        self._live = _Live(source, trial_id)
         self._limits_changed()
         runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed),
                                           self.cfg.trial_duration_s, trial=trial_id))
@@ -667,7 +664,7 @@ class ExoGloveApp:
         view = self.views.get(req.client_id)
         if view is None or req.trial_id <= 0:
             return
-        cache = getattr(self, "_replay_cache", None)
+        cache = self._replay_cache
         if cache is None or cache[0] != req.trial_id:
             cache = (req.trial_id, trial_samples(self.store, req.trial_id))
             self._replay_cache = cache
@@ -787,6 +784,3 @@ def run_app(cfg: AppConfig) -> None:
     finally:
         app.stop()
 
-
-def access_code_from_env() -> str | None:
-    return os.environ.get("EXOGLOVE_ACCESS_CODE") or None
