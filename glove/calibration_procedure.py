@@ -259,10 +259,13 @@ class SweepPlan:
 
 
 # Paper Sec. 3.1: 135 fit / 90 validation pairs at three angles; 64 / 48 at two for the thumb.
-LINEAR_PLAN = SweepPlan(angles_deg=(0.0, 20.0, 40.0), levels=5, fit_levels=(0, 2, 4),
-                        fit_samples=15, validate_samples=15)
-ROTARY_PLAN = SweepPlan(angles_deg=(0.0, 30.0), levels=7, fit_levels=(0, 2, 4, 6),
-                        fit_samples=8, validate_samples=8)
+# Many levels with few readings each: the current reading's error is shared by the readings
+# of one level, so distinct levels, not repeats, make a fit (and its validation) trustworthy.
+LINEAR_PLAN = SweepPlan(angles_deg=(0.0, 20.0, 40.0), levels=10, fit_levels=(0, 2, 4, 6, 8),
+                        fit_samples=9, validate_samples=6, sample_spacing_s=0.05)
+ROTARY_PLAN = SweepPlan(angles_deg=(0.0, 30.0), levels=14,
+                        fit_levels=(0, 1, 3, 5, 7, 9, 11, 13), fit_samples=4,
+                        validate_samples=4, sample_spacing_s=0.05)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,304 @@
+"""Calibration procedures on the emulator, end to end: the fits recover the plant's hidden truth,
+reach its noise floor, are stored as versions and applied, and the firmware then uses them."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from firmware.emulator_process import EmulatorConfig, EmulatorProcess
+from glove import protocol as p
+from glove.calibration import adc_full_scale, fsr_conductance, mape_pct, weights_to_force_n
+from glove.calibration_procedure import (
+    CalibrationProcedure,
+    InputKind,
+    Phase,
+    SweepPlan,
+    apply_calibrations,
+    describe_active,
+)
+from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig, HardwareRig
+from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, GraspTask, Mode
+from glove.kinematics import force_ratio
+from glove.serial_device import SerialConfig, SerialDevice
+from sessions.store import SessionStore
+
+INDEX, CMC = 1, 5
+SEED = 1  # index: true gain 8 % above the firmware's nominal, so uncalibrated force is off
+
+
+@pytest.fixture
+def emulator():
+    emu = EmulatorProcess(EmulatorConfig(seed=SEED, reveal_truth=True))
+    emu.start()
+    yield emu
+    emu.stop()
+
+
+@pytest.fixture
+def device(emulator):
+    # The build box is shared: tolerate a scheduling hiccup longer than the default 0.5 s.
+    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator", silence_timeout_s=2.0))
+    yield dev
+    dev.close()
+
+
+@pytest.fixture
+def store(tmp_path):
+    with SessionStore(tmp_path / "sessions.db") as s:
+        yield s
+
+
+def run_to_review(proc: CalibrationProcedure) -> None:
+    """Answer every prompt as the emulated technician: the suggested values."""
+    while proc.state.phase is not Phase.REVIEW:
+        s = proc.state
+        assert not s.finished, s.message
+        proc.advance(s.expects.suggested if s.expects.kind is InputKind.NUMBER else None)
+
+
+def true_force(truth: dict, axis: int, current_a: np.ndarray) -> np.ndarray:
+    k, q = truth["force_per_amp"][axis], truth["force_quadratic_per_a"][axis]
+    i = np.asarray(current_a, float)
+    return k * (i + q * i * i)
+
+
+def one(axis: int, mode: Mode, value: float = 0.0) -> Command:
+    sp = [ActuatorSetpoint(Mode.OFF)] * N_ACTUATORS
+    sp[axis] = ActuatorSetpoint(mode, value)
+    return Command(tuple(sp))
+
+
+def delivered_force_n(device: SerialDevice, params, setpoint_n: float
+                      ) -> tuple[float, float]:
+    """Press the index on the load cell (angle 0) at a force setpoint. Returns the actuator
+    force the load cell shows through Eq. 18, and the force the glove reports."""
+    device.sim_set(p.SimKind.LOAD_CELL_ANGLE_RAD, INDEX, 0.0)
+    device.reset(GraspTask("cylinder", "calibration"))
+    cmd = one(INDEX, Mode.FORCE, setpoint_n)
+    for _ in range(80):  # close onto the load cell and settle (the 2 Hz loop: about 3 s)
+        device.step(cmd)
+    forces, reported = [], []
+    for _ in range(10):
+        reported.append(device.step(cmd).force[INDEX])
+        pos, _, lc = device.calibration_data(p.CalKind.LOAD_CELL_SAMPLE, INDEX)
+        ratio = float(force_ratio(params.digit("index"), params.joint_limits, pos * 1e3)[0])
+        forces.append(lc / ratio)
+    device.stop()
+    return float(np.mean(forces)), float(np.mean(reported))
+
+
+@pytest.mark.slow
+def test_current_force_recovers_truth_stores_applies_and_firmware_uses_it(
+        emulator, device, store, params):
+    truth = emulator.truth()
+    before, reported = delivered_force_n(device, params, 5.0)
+    # Uncalibrated, the glove reports its setpoint, but the nominal table is off for this plant.
+    assert abs(reported - 5.0) / 5.0 < 0.03
+    assert abs(before - 5.0) / 5.0 > 0.06
+
+    proc = CalibrationProcedure.current_force(device, EmulatorRig(device), "index")
+    run_to_review(proc)
+    res = proc.result()
+    cal = res.calibration
+    assert res.quality.n_fit + len(res.quality.outliers) == 135
+    assert res.quality.n_validate == 90
+    # Recovery: within 5 % of the hidden truth over the calibrated current range.
+    i = np.linspace(*cal.current_range_a, 60)
+    rel = np.abs(cal(i) - true_force(truth, INDEX, i)) / true_force(truth, INDEX, i)
+    assert rel.max() < 0.05, rel.max()
+    # Noise floor: the true curve's MAPE on the same held-out readings.
+    val = [q for q in proc.points if q.subset == "validate"]
+    cur = np.array([q.current_a for q in val])
+    scale = force_ratio(params.digit("index"), params.joint_limits,
+                        np.array([q.position * 1e3 for q in val])) * np.cos(
+        [q.angle_rad for q in val])
+    lc = np.array([q.load_cell_n for q in val])
+    floor = mape_pct(true_force(truth, INDEX, cur) * scale, lc)
+    assert res.quality.mape_pct <= 1.2 * floor, (res.quality.mape_pct, floor)
+    assert res.noise_floor_pct is not None and res.noise_floor_pct <= 2 * floor
+    assert len(res.plot.points) == 225 and res.plot.curve_x[0] == 0.0
+
+    proc.advance()  # accept
+    assert proc.state.phase is Phase.DONE
+    rec = proc.save(store, device.info.identity, "tester", device.info.firmware_version)
+    assert rec.kind == "current_force" and rec.version == 1 and rec.active
+    assert rec.coefficients["actuators"]["index"]["n_validate"] == 90
+    proc.apply()
+    table = device.calibration_data(p.CalKind.TABLE_READ, INDEX)
+    assert table[len(table) // 2:] == pytest.approx(res.table_y, rel=1e-6)
+
+    # The firmware now closes its force loop and converts observations through the new table:
+    # the setpoint lands on the real force, and the reported force is the real force.
+    after, reported = delivered_force_n(device, params, 5.0)
+    assert abs(after - 5.0) / 5.0 < 0.03, after
+    assert abs(reported - after) / after < 0.03, (reported, after)
+
+
+@pytest.mark.slow
+def test_current_torque_recovers_truth_at_noise_floor(emulator, device, store):
+    truth = emulator.truth()
+    assert truth["cmc_lever_m"] == pytest.approx(EMULATOR_CMC_LEVER_M)
+    proc = CalibrationProcedure.current_torque(device, EmulatorRig(device))
+    run_to_review(proc)
+    res = proc.result()
+    cal = res.calibration
+    assert res.quality.n_fit + len(res.quality.outliers) == 64
+    assert res.quality.n_validate == 48
+    i = np.linspace(*cal.current_range_a, 60)
+    rel = np.abs(cal(i) - true_force(truth, CMC, i)) / true_force(truth, CMC, i)
+    assert rel.max() < 0.05, rel.max()
+    val = [q for q in proc.points if q.subset == "validate"]
+    cur = np.array([q.current_a for q in val])
+    lc = np.array([q.load_cell_n for q in val])
+    pred = true_force(truth, CMC, cur) / (truth["cmc_lever_m"] * np.cos([q.angle_rad
+                                                                         for q in val]))
+    floor = mape_pct(pred, lc)
+    assert res.quality.mape_pct <= 1.2 * floor, (res.quality.mape_pct, floor)
+    proc.advance()
+    rec = proc.save(store, device.info.identity, "tester")
+    assert rec.kind == "current_torque" and rec.error_unit == "N·m"
+    proc.apply()
+    table = device.calibration_data(p.CalKind.TABLE_READ, CMC)
+    assert table[len(table) // 2:] == pytest.approx(res.table_y, rel=1e-6)
+
+
+def _true_fsr_force(truth: dict, g_us: np.ndarray) -> np.ndarray:
+    a, b = truth["fsr_us_per_n"], truth["fsr_curvature_per_n"]
+    return (np.sqrt(1.0 + 4.0 * b * g_us / a) - 1.0) / (2.0 * b)
+
+
+def _fsr_adc_of_force(truth: dict, circuit, force_n: np.ndarray) -> np.ndarray:
+    g = truth["fsr_us_per_n"] * force_n * (1 + truth["fsr_curvature_per_n"] * force_n) * 1e-6
+    v = circuit.fsr_supply_v * g * circuit.fsr_pulldown_ohm / (1 + g * circuit.fsr_pulldown_ohm)
+    return v / circuit.adc_ref_v * adc_full_scale(circuit)
+
+
+def test_fsr_recovers_truth_within_0_1_n_and_firmware_uses_it(emulator, device, store,
+                                                             params):
+    truth = emulator.truth()
+    c = params.sensors
+    proc = CalibrationProcedure.fsr(device, EmulatorRig(device), "index")
+    assert proc.state.expects.kind is InputKind.CONFIRM
+    run_to_review(proc)
+    res = proc.result()
+    cal = res.calibration
+    assert (res.quality.n_fit + len(res.quality.outliers), res.quality.n_validate) == (120, 80)
+    probe = np.linspace(weights_to_force_n(25.0), weights_to_force_n(200.0), 40)
+    got = cal.force_n(_fsr_adc_of_force(truth, c, probe))
+    assert np.max(np.abs(got - probe)) < 0.1
+    val = [q for q in proc.points if q.subset == "validate"]
+    g_us = fsr_conductance(np.array([q.raw for q in val], float), c) * 1e6
+    floor = mape_pct(_true_fsr_force(truth, g_us), weights_to_force_n([q.mass_g for q in val]))
+    assert res.quality.mape_pct <= 1.2 * floor, (res.quality.mape_pct, floor)
+
+    def fingertip_error_n(mass_g: float) -> float:
+        device.sim_set(p.SimKind.FSR_WEIGHT_G, INDEX, mass_g)
+        time.sleep(0.1)
+        readings = []
+        for _ in range(10):
+            device.step(Command.all(Mode.OFF))
+            readings.append(device.observation().fingertip_force_n[INDEX])
+        device.sim_set(p.SimKind.FSR_WEIGHT_G, INDEX, 0.0)
+        return abs(float(np.mean(readings)) - float(weights_to_force_n(mass_g)))
+
+    before = fingertip_error_n(200.0)
+    proc.advance()
+    proc.save(store, device.info.identity, "tester")
+    proc.apply()
+    after = fingertip_error_n(200.0)
+    assert after < 0.03 and after < before / 2, (before, after)
+
+
+def test_saved_versions_carry_other_sensors_and_reapply_after_restart(
+        emulator, device, store):
+    identity = device.info.identity
+    for sensor in ("thumb", "index"):
+        proc = CalibrationProcedure.fsr(device, EmulatorRig(device), sensor)
+        run_to_review(proc)
+        proc.advance()
+        proc.save(store, identity, "tester")
+    active = store.active_calibrations(identity)
+    assert active["fsr"].version == 2
+    assert set(active["fsr"].coefficients["sensors"]) == {"thumb", "index"}
+    assert [h.version for h in store.calibration_history(identity, "fsr")] == [1, 2]
+    # A freshly booted firmware has its default tables: a session re-sends the active ones.
+    applied = apply_calibrations(device, active)
+    assert applied == ["fsr:index v2", "fsr:thumb v2"]
+    want = active["fsr"].coefficients["sensors"]["thumb"]
+    assert device.calibration_data(p.CalKind.TABLE_READ, 6)[:len(want["table_x"])] == \
+        pytest.approx(want["table_x"], rel=1e-6)
+    ages = describe_active(active)
+    assert {(a.kind, a.target) for a in ages} == {("fsr", "thumb"), ("fsr", "index")}
+    assert all(0 <= a.age_s < 600 for a in ages)
+
+
+def test_inputs_are_checked_and_cancel_opens_the_glove(device):
+    proc = CalibrationProcedure.current_force(device, EmulatorRig(device), "index")
+    with pytest.raises(ValueError, match="no input|confirmation"):
+        proc.advance(3.0)
+    proc.advance()
+    s = proc.state
+    assert s.expects.kind is InputKind.NUMBER and s.expects.unit == "deg"
+    for bad in (95.0, float("nan"), "ten", True):
+        with pytest.raises(ValueError):
+            proc.advance(bad)
+        assert proc.state == s  # refused answers change nothing
+    proc.advance(0.0)
+    assert proc.state.phase is Phase.MEASURING and proc.state.expects.kind is InputKind.NONE
+    worker = threading.Thread(target=proc.advance)
+    worker.start()
+    time.sleep(1.0)  # mid-approach
+    proc.cancel()
+    worker.join(timeout=10)
+    assert proc.state.phase is Phase.CANCELLED and proc.state.finished
+    with pytest.raises(ValueError, match="no result"):
+        proc.result()
+    with pytest.raises(ValueError):
+        proc.advance()
+    assert device.telemetry.mode[INDEX] in (Mode.RELEASE, Mode.OFF)
+
+
+QUICK = SweepPlan(angles_deg=(0.0, 30.0), levels=3, fit_levels=(0, 2), fit_samples=3,
+                  validate_samples=2)
+
+
+def test_repeated_angle_fails_with_a_clear_message(device):
+    proc = CalibrationProcedure.current_force(device, EmulatorRig(device), "middle",
+                                              plan=QUICK)
+    proc.advance()
+    proc.advance(10.0)
+    while proc.state.expects.kind is InputKind.NONE:
+        proc.advance()
+    proc.advance(11.0)  # the second angle repeats the first
+    assert proc.state.phase is Phase.FAILED
+    assert "repeats an earlier angle" in proc.state.message
+    with pytest.raises(ValueError, match="no result"):
+        proc.result()
+
+
+@pytest.mark.slow
+def test_hardware_rig_takes_typed_load_cell_readings(device):
+    """On a bench without a streamed load cell the technician types each reading while the
+    glove keeps pressing (here the emulator's load cell stands in for the technician)."""
+    rig = HardwareRig(device)
+    proc = CalibrationProcedure.current_force(device, rig, "middle", plan=QUICK)
+    typed = 0
+    while not proc.state.finished and proc.state.phase is not Phase.REVIEW:
+        s = proc.state
+        if s.expects.kind is InputKind.NUMBER and s.expects.unit == "N":
+            time.sleep(0.4)  # a technician reading the display; the glove must hold on
+            assert device.telemetry.mode[2] == Mode.FORCE
+            proc.advance(device.calibration_data(p.CalKind.LOAD_CELL_SAMPLE, 2)[2])
+            typed += 1
+        elif s.expects.kind is InputKind.NUMBER:  # the technician mounts at this angle
+            device.sim_set(p.SimKind.LOAD_CELL_ANGLE_RAD, 2, np.radians(s.expects.suggested))
+            proc.advance(s.expects.suggested)
+        else:
+            proc.advance()
+    assert proc.state.phase is Phase.REVIEW, proc.state.message
+    assert typed == QUICK.n_fit + QUICK.n_validate
+    assert proc.result().quality.mape_pct < 10.0
