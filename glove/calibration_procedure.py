@@ -177,13 +177,26 @@ class CalibrationResult:
     plot: PlotData
     details: Mapping[str, Any] = field(default_factory=dict)
 
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """What a technician should look at before accepting."""
+        q, out = self.quality, []
+        if self.noise_floor_pct is not None and q.mape_pct > 2.0 * self.noise_floor_pct + 0.5:
+            out.append(f"the fit misses the readings by more than their own scatter "
+                       f"({q.mape_pct:.1f} % against {self.noise_floor_pct:.1f} %): check "
+                       f"that the load cell or weights sat firmly")
+        if len(q.outliers) > 0.05 * (q.n_fit + len(q.outliers)):
+            out.append(f"{len(q.outliers)} readings were flagged as outliers and left out")
+        return tuple(out)
+
     def summary(self) -> str:
         q = self.quality
         floor = "" if self.noise_floor_pct is None else \
             f" (reading scatter {self.noise_floor_pct:.2f} %)"
-        return (f"{self.procedure} {self.target}: held-out MAPE {q.mape_pct:.2f} %{floor}, "
+        text = (f"{self.procedure} {self.target}: held-out MAPE {q.mape_pct:.2f} %{floor}, "
                 f"max error {q.max_error:.3f} {q.units}, {q.n_fit} fit / {q.n_validate} "
                 f"validation pairs, {len(q.outliers)} outliers, model {self.model}")
+        return text + "".join(f". Warning: {w}" for w in self.warnings)
 
     def coefficients(self) -> dict[str, Any]:
         """This target's entry in the stored coefficients (JSON numbers, lists, strings)."""
@@ -727,6 +740,9 @@ class CalibrationProcedure:
                                           float(cal(q.current_a)), subset,
                                           f"{math.degrees(q.angle_rad):.0f}°",
                                           subset == "fit" and j in out))
+        if lever_m is not None:
+            vs = [q for q in plot_pts if q.subset == "validate"]
+            details["max_error_nm"] = max(abs(q.measured - q.fitted) for q in vs)
         tx, ty = cal.table()
         cx = np.linspace(0.0, tx[-1], 40)
         plot = PlotData("motor current (A)", y_label, tuple(plot_pts),
@@ -848,12 +864,10 @@ class _Holder:
 
 def _max_error_in_store_units(res: CalibrationResult) -> float:
     """The store keeps max_error in N (current_force, fsr) or N·m (current_torque); the fits
-    report it at the load cell. Convert the load-cell error of Eq. 19 to torque."""
-    q = res.quality
+    report it at the load cell, so the torque fit's is taken on the torques of Eq. 19."""
     if res.kind == "current_torque":
-        return q.max_error * float(res.details["lever_m"]) * \
-            math.cos(math.radians(min(res.details["angles_deg"])))
-    return q.max_error
+        return float(res.details["max_error_nm"])
+    return res.quality.max_error
 
 
 def apply_table(device: CalibrationDevice, target: int, x: tuple[float, ...],

@@ -121,6 +121,7 @@ def test_current_force_recovers_truth_stores_applies_and_firmware_uses_it(
     assert res.quality.mape_pct <= 1.2 * floor, (res.quality.mape_pct, floor)
     assert res.noise_floor_pct is not None and res.noise_floor_pct <= 2 * floor
     assert len(res.plot.points) == 225 and res.plot.curve_x[0] == 0.0
+    assert res.warnings == ()
 
     proc.advance()  # accept
     assert proc.state.phase is Phase.DONE
@@ -161,6 +162,9 @@ def test_current_torque_recovers_truth_at_noise_floor(emulator, device, store):
     proc.advance()
     rec = proc.save(store, device.info.identity, "tester")
     assert rec.kind == "current_torque" and rec.error_unit == "N·m"
+    assert rec.max_error == pytest.approx(res.details["max_error_nm"]) and rec.max_error < 0.01
+    assert rec.coefficients["actuators"]["thumb_cmc"]["lever_m"] == pytest.approx(
+        EMULATOR_CMC_LEVER_M)
     proc.apply()
     table = device.calibration_data(p.CalKind.TABLE_READ, CMC)
     assert table[len(table) // 2:] == pytest.approx(res.table_y, rel=1e-6)
