@@ -6,10 +6,13 @@ import time
 from collections.abc import Callable
 
 
-def open_app(browser, port: int, width: int = 1400, height: int = 900):
+def open_app(browser, port: int, width: int = 1200, height: int = 820):
+    """Open the app. Headless WebGL renders in software, so a busy 2-core machine can take
+    seconds per frame: generous timeouts, and a viewport no larger than needed."""
     page = browser.new_page(viewport={"width": width, "height": height})
+    page.set_default_timeout(90_000)
     page.goto(f"http://127.0.0.1:{port}/", wait_until="domcontentloaded")
-    page.wait_for_selector("text=Patient", timeout=30_000)
+    page.wait_for_selector("text=Patient", timeout=90_000)
     dismiss_webgl_toast(page)
     return page
 

@@ -65,6 +65,6 @@ def test_locked_browser_sees_only_the_prompt(gated_app, chromium, artifacts_dir,
     # Right code: the app appears.
     field(page, "Access code").fill(CODE)
     page.get_by_role("button", name="Unlock").click()
-    page.get_by_role("button", name="Stop").wait_for(timeout=20_000)
+    page.get_by_role("button", name="Stop").wait_for(timeout=60_000)
     assert view.unlocked
     assert CODE not in caplog.text and "not-the-code" not in caplog.text

@@ -51,8 +51,9 @@ def test_fsr_calibration_from_the_panel(app, chromium, artifacts_dir):
     page.get_by_text("held-out MAPE").first.wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "calibration_fsr_review.png"))
     page.get_by_role("button", name="Save and apply").click()
-    wait_until(lambda: "fsr" in app.store.active_calibrations(app.state.glove.identity),
-               timeout_s=15, what="calibration stored")
+    # "Saved and applied" appears once the app has stored the version and the firmware
+    # read its table back.
+    page.get_by_text("Saved and applied.", exact=True).wait_for(timeout=30_000)
     rec = app.store.active_calibrations(app.state.glove.identity)["fsr"]
     entry = rec.coefficients["sensors"]["index"]
     # The firmware now holds exactly the stored table (float32).
@@ -60,4 +61,3 @@ def test_fsr_calibration_from_the_panel(app, chromium, artifacts_dir):
     n = len(entry["table_x"])
     assert back[:n] == pytest.approx(entry["table_x"], rel=1e-5)
     assert back[n:] == pytest.approx(entry["table_y"], rel=1e-5)
-    page.get_by_text("Saved and applied.", exact=True).wait_for(timeout=10_000)

@@ -53,8 +53,7 @@ def _tab(page, name: str) -> None:
 
 def test_preview_run_stop_review(app, chromium, artifacts_dir):
     page = open_app(chromium, app.port)
-    # 1. Create a patient.
-    _tab(page, "Patient")
+    # 1. Create a patient (the Patient tab is open at start).
     page.get_by_text("New patient").click()
     field(page, "Patient code").fill("P-0042")
     _click(page, "Create patient")
