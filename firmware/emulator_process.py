@@ -3,6 +3,10 @@
 The emulator prints one JSON line per event on stdout; the first is `ready` with the
 pseudo-terminal's path. `EmulatorProcess` reads them on a thread, so tests and the bench can
 wait for events (watchdog, released, stall, ...) and pull the virtual cable (unplug/replug).
+
+Fault injection goes out of band, on the emulator's stdin (`--control-stdin`), as a bench
+fixture would be wired: the host's serial link is left alone. `reset_firmware`,
+`stall_telemetry`, `jam` and `pin_sensor` each wait for the emulator's `injected` event.
 """
 
 from __future__ import annotations
@@ -18,6 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from firmware.build import emulator_path
+from glove.protocol import SimKind
+
+N_AXES = 6
+FSR_TARGET_FIRST = 6  # SENSOR_PIN targets: 0-5 current sense per actuator, 6-7 the FSRs
 
 
 @dataclass(frozen=True)
@@ -30,7 +38,7 @@ class EmulatorConfig:
 
     def argv(self) -> list[str]:
         args = ["--seed", str(self.seed), "--object-at", str(self.object_at),
-                "--device-id", self.device_id]
+                "--device-id", self.device_id, "--control-stdin"]
         if self.telemetry_hz is not None:
             args += ["--telemetry-hz", str(self.telemetry_hz)]
         if self.link is not None:
@@ -48,8 +56,8 @@ class EmulatorProcess:
     def start(self, timeout_s: float = 10.0) -> str:
         """Build if needed, launch, and return the pseudo-terminal path once it is ready."""
         exe = emulator_path()
-        self._proc = subprocess.Popen([str(exe), *self.config.argv()], stdout=subprocess.PIPE,
-                                      text=True, bufsize=1)
+        self._proc = subprocess.Popen([str(exe), *self.config.argv()], stdin=subprocess.PIPE,
+                                      stdout=subprocess.PIPE, text=True, bufsize=1)
         threading.Thread(target=self._read_events, daemon=True, name="emulator-events").start()
         return self.wait_for("ready", timeout_s=timeout_s)["port"]
 
@@ -95,6 +103,50 @@ class EmulatorProcess:
         self._signal(signal.SIGUSR2)
         return self.wait_for("ready", timeout_s=timeout_s, after=n)["port"]
 
+    # --- fault injection (out of band, on stdin) -------------------------------------------
+    def inject(self, kind: int, target: int = 0, value: float = 0.0,
+               timeout_s: float = 5.0) -> dict[str, Any]:
+        """Apply a SimKind setting out of band; returns the emulator's `injected` event.
+        Raises ValueError if the emulator refused it."""
+        if self._proc is None or self._proc.poll() is not None or self._proc.stdin is None:
+            raise RuntimeError("emulator is not running")
+        n = len(self.events)
+        self._proc.stdin.write(f"sim {int(kind)} {int(target)} {float(value)!r}\n")
+        self._proc.stdin.flush()
+        ev = self.wait_for("injected", timeout_s=timeout_s, after=n)
+        if not ev["ok"]:
+            raise ValueError(f"emulator refused injection kind {kind} target {target} "
+                             f"value {value}")
+        return ev
+
+    def reset_firmware(self, link_gap_s: float = 0.0) -> dict[str, Any]:
+        """Restart the firmware core (new boot id, disarmed, RESET until a HELLO). With
+        link_gap_s > 0 the link also drops for that long, as a native-USB board re-enumerates.
+        Returns the `reset` event (detail_us holds the new boot id)."""
+        n = len(self.events)
+        self.inject(SimKind.RESET_FIRMWARE, 0, link_gap_s)
+        return self.wait_for("reset", after=n)
+
+    def stall_telemetry(self, seconds: float) -> None:
+        """No TELEMETRY frames for `seconds` (0 ends a stall); the link stays up."""
+        self.inject(SimKind.TELEMETRY_STALL_S, 0, seconds)
+
+    def jam(self, axis: int, jammed: bool = True) -> None:
+        """Seize (or free) an actuator's lead screw where it is."""
+        if not 0 <= axis < N_AXES:
+            raise ValueError(f"axis must be 0..{N_AXES - 1}, got {axis}")
+        self.inject(SimKind.JAM, axis, 1.0 if jammed else 0.0)
+
+    def pin_sensor(self, target: int, pinned: bool = True) -> None:
+        """Pin a current sense (0-5) or FSR (6-7: thumb, index) reading at ADC full scale."""
+        if not 0 <= target < FSR_TARGET_FIRST + 2:
+            raise ValueError(f"target must be 0..{FSR_TARGET_FIRST + 1}, got {target}")
+        self.inject(SimKind.SENSOR_PIN, target, 1.0 if pinned else 0.0)
+
+    def events_named(self, name: str, after: int = 0) -> list[dict[str, Any]]:
+        with self._cond:
+            return [e for e in self.events[after:] if e["event"] == name]
+
     def _signal(self, sig: int) -> None:
         if self._proc is None or self._proc.poll() is not None:
             raise RuntimeError("emulator is not running")
@@ -103,6 +155,11 @@ class EmulatorProcess:
     def stop(self) -> None:
         if self._proc is None:
             return
+        if self._proc.stdin is not None:
+            try:
+                self._proc.stdin.close()
+            except OSError:
+                pass
         if self._proc.poll() is None:
             self._proc.send_signal(signal.SIGTERM)
             try:

@@ -2,8 +2,11 @@
 // firmware's real rates. Prints one JSON line per event on stdout; the first is
 //   {"event": "ready", "port": "/dev/pts/N", ...}
 // Options: --seed N  --object-at F  --telemetry-hz N  --link PATH (symlink to the port)
-//          --device-id ID. Signals: SIGUSR1 unplugs the link (closes the pty), SIGUSR2 plugs a
-// new one in (new port, same link symlink), SIGINT/SIGTERM exit.
+//          --device-id ID  --control-stdin. Signals: SIGUSR1 unplugs the link (closes the pty),
+// SIGUSR2 plugs a new one in (new port, same link symlink), SIGINT/SIGTERM exit.
+// Fault injection (SimKind 10-13: firmware reset, telemetry stall, jammed actuator, sensor
+// pinned at full scale) arrives as SIM_SET over the link or, with --control-stdin, as lines
+// `sim KIND TARGET VALUE` on stdin: out of band, as a bench fixture would wire it.
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
@@ -18,6 +21,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <ctime>
+#include <memory>
 #include <string>
 
 #include "../core/firmware.hpp"
@@ -71,6 +75,12 @@ class EmuHal : public exo::Hal {
   void drive(int axis, float duty, bool enable) override { plant_.drive(axis, duty, enable); }
   void write(const uint8_t* data, size_t n) override {
     if (pty_.master < 0) return;  // unplugged
+    // Telemetry stall: drop TELEMETRY frames (COBS code byte, then the type byte, never 0).
+    if (n >= 2 && data[0] >= 2 && data[1] == uint8_t(exo::proto::MsgType::TELEMETRY) &&
+        mono_us() < mute_telemetry_until_us) {
+      ++telemetry_muted;
+      return;
+    }
     ssize_t w = ::write(pty_.master, data, n);
     if (w != ssize_t(n)) ++tx_dropped;
   }
@@ -92,6 +102,24 @@ class EmuHal : public exo::Hal {
         if (!(value > 0) || value > 60) return false;
         unplug_for_s = value;
         return true;
+      case exo::proto::SimKind::RESET_FIRMWARE:
+        if (!(value >= 0) || value > 60) return false;
+        reset_pending = true;  // done by the main loop: the core may be mid-call here
+        reset_link_gap_s = value;
+        return true;
+      case exo::proto::SimKind::TELEMETRY_STALL_S:
+        if (!(value >= 0) || value > 60) return false;
+        mute_telemetry_until_us = value > 0 ? mono_us() + uint64_t(double(value) * 1e6) : 0;
+        return true;
+      case exo::proto::SimKind::JAM:
+        if (target >= exo::kNAxes || !(value == 0 || value == 1)) return false;
+        plant_.axis(target).jammed = value == 1;
+        return true;
+      case exo::proto::SimKind::SENSOR_PIN:
+        if (target >= exo::kNAxes + exo::kNFsr || !(value == 0 || value == 1)) return false;
+        if (target < exo::kNAxes) plant_.axis(target).sense_stuck_high = value == 1;
+        else plant_.set_fsr_stuck_high(target - exo::kNAxes, value == 1);
+        return true;
     }
     return false;
   }
@@ -103,6 +131,10 @@ class EmuHal : public exo::Hal {
     std::fflush(stdout);
   }
   uint32_t tx_dropped = 0;
+  uint32_t telemetry_muted = 0;
+  uint64_t mute_telemetry_until_us = 0;
+  bool reset_pending = false;
+  float reset_link_gap_s = 0;
   float unplug_for_s = 0;
   uint64_t prev_poll_us = 0;  // when the main loop last called Firmware::poll()
 
@@ -126,6 +158,51 @@ bool update_link(const std::string& link, const std::string& target) {
   return ::rename(tmp.c_str(), link.c_str()) == 0;
 }
 
+void apply_telemetry_rate(exo::Firmware& fw, int telemetry_hz) {
+  if (telemetry_hz <= 0) return;
+  // As if the host had sent SET_TELEMETRY: apply through the protocol itself.
+  exo::proto::SetTelemetry m;
+  m.rate_hz = uint16_t(telemetry_hz);
+  uint8_t buf[exo::proto::kMaxWireBytes];
+  size_t n = exo::proto::build_frame(m, 0, buf, sizeof(buf));
+  fw.on_rx(buf, n);
+  fw.poll();
+}
+
+uint32_t new_boot_id() { return uint32_t(mono_us() ^ (uint64_t(getpid()) << 16)); }
+
+// Out-of-band control on stdin: `sim KIND TARGET VALUE` lines.
+struct StdinControl {
+  bool enabled = false;
+  std::string line;
+  void poll_lines(EmuHal& hal) {
+    if (!enabled) return;
+    char buf[256];
+    for (;;) {
+      ssize_t n = ::read(0, buf, sizeof(buf));
+      if (n <= 0) {
+        if (n == 0) enabled = false;  // EOF: the controlling process went away
+        return;
+      }
+      for (ssize_t k = 0; k < n; ++k) {
+        if (buf[k] != '\n') { if (line.size() < 200) line += buf[k]; continue; }
+        handle(hal);
+        line.clear();
+      }
+    }
+  }
+  void handle(EmuHal& hal) {
+    unsigned kind = 0, target = 0;
+    float value = 0;
+    bool ok = std::sscanf(line.c_str(), "sim %u %u %f", &kind, &target, &value) == 3 &&
+              kind < 256 && target < 256 && hal.sim_set(uint8_t(kind), uint8_t(target), value);
+    std::printf("{\"event\": \"injected\", \"kind\": %u, \"target\": %u, \"value\": %g, "
+                "\"ok\": %s, \"t_us\": %llu}\n",
+                kind, target, double(value), ok ? "true" : "false", (unsigned long long)mono_us());
+    std::fflush(stdout);
+  }
+};
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -133,6 +210,7 @@ int main(int argc, char** argv) {
   std::string link;
   std::string device_id = "EXOGLOVE-EMU-001";
   int telemetry_hz = 0;
+  StdinControl control;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -144,6 +222,7 @@ int main(int argc, char** argv) {
     else if (a == "--telemetry-hz") telemetry_hz = std::atoi(next());
     else if (a == "--link") link = next();
     else if (a == "--device-id") device_id = next();
+    else if (a == "--control-stdin") control.enabled = true;
     else { std::fprintf(stderr, "exo_emulator: unknown option %s\n", a.c_str()); return 2; }
   }
   if (!(cfg.object_at > 0.05 && cfg.object_at <= 1.5)) {
@@ -164,17 +243,9 @@ int main(int argc, char** argv) {
   if (!update_link(link, pty.path)) { std::perror("exo_emulator: --link"); return 1; }
   exo::emu::Plant plant(cfg);
   EmuHal hal(plant, pty);
-  uint32_t boot_id = uint32_t(mono_us() ^ (uint64_t(getpid()) << 16));
-  exo::Firmware fw(hal, device_id.c_str(), boot_id);
-  if (telemetry_hz > 0) {
-    // As if the host had sent SET_TELEMETRY: apply through the protocol itself.
-    exo::proto::SetTelemetry m;
-    m.rate_hz = uint16_t(telemetry_hz);
-    uint8_t buf[exo::proto::kMaxWireBytes];
-    size_t n = exo::proto::build_frame(m, 0, buf, sizeof(buf));
-    fw.on_rx(buf, n);
-    fw.poll();
-  }
+  auto fw = std::make_unique<exo::Firmware>(hal, device_id.c_str(), new_boot_id());
+  apply_telemetry_rate(*fw, telemetry_hz);
+  if (control.enabled) fcntl(0, F_SETFL, fcntl(0, F_GETFL) | O_NONBLOCK);
   print_ready(pty, link, device_id.c_str());
 
   const uint64_t plant_dt_us = 1000;  // 1 kHz plant integration
@@ -182,6 +253,19 @@ int main(int argc, char** argv) {
   uint64_t replug_at = 0;
   uint8_t rx[512];
   while (!g_stop) {
+    control.poll_lines(hal);
+    if (hal.reset_pending) {
+      // The core restarts as after power-up: new boot id, disarmed, RESET until a HELLO. The
+      // motor drivers lose their enable at once; the fingers stay where they are (no
+      // back-drive). A native-USB board also drops off the bus for a while.
+      hal.reset_pending = false;
+      for (int i = 0; i < exo::kNAxes; ++i) plant.drive(i, 0.0f, false);
+      uint32_t boot_id = new_boot_id();
+      fw = std::make_unique<exo::Firmware>(hal, device_id.c_str(), boot_id);
+      apply_telemetry_rate(*fw, telemetry_hz);
+      hal.event("reset", -1, mono_us(), boot_id);
+      if (hal.reset_link_gap_s > 0) hal.unplug_for_s = hal.reset_link_gap_s;
+    }
     if (hal.unplug_for_s > 0) {
       replug_at = mono_us() + uint64_t(hal.unplug_for_s * 1e6f);
       hal.unplug_for_s = 0;
@@ -205,7 +289,7 @@ int main(int argc, char** argv) {
       int r = ::poll(&p, 1, timeout_ms);
       if (r > 0 && (p.revents & POLLIN)) {
         ssize_t n = ::read(pty.master, rx, sizeof(rx));
-        if (n > 0) fw.on_rx(rx, size_t(n));
+        if (n > 0) fw->on_rx(rx, size_t(n));
       }
     } else {
       usleep(1000);
@@ -216,7 +300,7 @@ int main(int argc, char** argv) {
       plant_t += plant_dt_us;
     }
     uint64_t poll_at = mono_us();
-    fw.poll();
+    fw->poll();
     hal.prev_poll_us = poll_at;
   }
   pty.close_all();

@@ -25,6 +25,7 @@ struct AxisPlant {
   double pos_max = 0;          // mechanical end stop (closing)
   double stop_k = 0;
   bool sense_stuck_high = false;  // fault injection: VPROPI shorted to the rail
+  bool jammed = false;            // fault injection: the lead screw seized where it is
   // State.
   double x = 0, v = 0, amps = 0, load = 0;
 
@@ -37,6 +38,12 @@ struct AxisPlant {
     double volts = enable ? duty * params::kSupplyV : 0.0;
     double kv = params::kSupplyV / speed_noload;
     double r = params::kSupplyV / i_stall;
+    if (jammed) {  // locked rotor: no motion, stall current for the applied voltage
+      v = 0;
+      amps = enable ? volts / r : 0.0;
+      load = x > contact_at ? contact_k * (x - contact_at) : 0.0;
+      return;
+    }
     amps = enable ? (volts - kv * v) / r : 0.0;
     double drive = true_force(amps);
     double fric = force_per_amp * i_friction * std::tanh(v / (0.02 * speed_noload));
@@ -113,6 +120,7 @@ class Plant {
     return axes_[axis].load * force_ratio(axis);
   }
   uint16_t fsr_adc(int sensor) {
+    if (fsr_stuck_high_[sensor]) return kAdcFullScale;  // fault injection: FSR shorted
     std::normal_distribution<double> n(0.0, cfg_.fsr_noise);
     double f = fingertip_n(sensor);
     // Hidden FSR truth: conductance rises a little faster than linearly with force.
@@ -135,6 +143,7 @@ class Plant {
   static constexpr double kCmcLeverM = 0.35 / 4.07;
   void set_weight_g(int sensor, double g) { weight_g_[sensor] = g; }
   void set_load_cell_angle(int axis, double rad) { load_cell_angle_[axis] = rad; }
+  void set_fsr_stuck_high(int sensor, bool on) { fsr_stuck_high_[sensor] = on; }
 
  private:
   static uint16_t adc(double counts) {
@@ -149,6 +158,7 @@ class Plant {
   bool enable_[kNAxes] = {};
   double weight_g_[kNFsr] = {};
   double load_cell_angle_[kNAxes] = {};
+  bool fsr_stuck_high_[kNFsr] = {};
 };
 
 }  // namespace exo::emu
