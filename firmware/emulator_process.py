@@ -12,6 +12,7 @@ fixture would be wired: the host's serial link is left alone. `reset_firmware`,
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -22,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from firmware.build import emulator_path
-from glove.protocol import SimKind
+from glove.protocol import SPEC, SimKind
 
 N_AXES = 6
 FSR_TARGET_FIRST = 6  # SENSOR_PIN targets: 0-5 current sense per actuator, 6-7 the FSRs
@@ -35,6 +36,15 @@ class EmulatorConfig:
     telemetry_hz: int | None = None  # None: the firmware default (glove_params, 10 Hz)
     link: Path | None = None        # symlink kept pointing at the current pseudo-terminal
     device_id: str = "EXOGLOVE-EMU-001"
+
+    def __post_init__(self) -> None:
+        hz_max = SPEC.telemetry_hz_max
+        if self.telemetry_hz is not None and not 1 <= self.telemetry_hz <= hz_max:
+            raise ValueError(f"telemetry_hz must be in 1..{hz_max}, got {self.telemetry_hz}")
+        if not (math.isfinite(self.object_at) and 0.05 < self.object_at <= 1.5):
+            raise ValueError(f"object_at must be in (0.05, 1.5], got {self.object_at}")
+        if not 0 <= self.seed < 2**32:
+            raise ValueError(f"seed must be in 0..{2**32 - 1}, got {self.seed}")
 
     def argv(self) -> list[str]:
         args = ["--seed", str(self.seed), "--object-at", str(self.object_at),

@@ -225,6 +225,11 @@ int main(int argc, char** argv) {
     else if (a == "--control-stdin") control.enabled = true;
     else { std::fprintf(stderr, "exo_emulator: unknown option %s\n", a.c_str()); return 2; }
   }
+  if (telemetry_hz < 0 || telemetry_hz > int(exo::proto::kTelemetryHzMax)) {
+    std::fprintf(stderr, "exo_emulator: --telemetry-hz must be in 1..%d, got %d\n",
+                 int(exo::proto::kTelemetryHzMax), telemetry_hz);
+    return 2;
+  }
   if (!(cfg.object_at > 0.05 && cfg.object_at <= 1.5)) {
     std::fprintf(stderr, "exo_emulator: --object-at must be in (0.05, 1.5], got %g\n", cfg.object_at);
     return 2;
