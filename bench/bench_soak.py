@@ -146,6 +146,7 @@ class AppPath:
         self.samples = 0
         self.stats = PathStats()
         self.trial_ids: list[int] = []
+        self.alarms: list[str] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="soak-app", daemon=True)
 
@@ -180,8 +181,10 @@ class AppPath:
             while app.state.trial.phase != "idle" and time.monotonic() < deadline:
                 time.sleep(0.05)
             self.stats.trials += 1
-            if app.state.alarms:
-                break   # a real fault: stop the loop, the report shows it
+            for alarm in app.state.alarms:   # counted in the outcomes; the soak goes on
+                self.alarms.append(alarm.message)
+                app.submit(rq.AcknowledgeAlarm(client_id=-1, alarm_id=alarm.id))
+            app.wait_idle()
 
     def start(self) -> None:
         self._thread.start()
@@ -214,6 +217,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--trial-s", type=float, default=4.0, help="length of one grasp")
     ap.add_argument("--hz", type=int, default=100, help="control and telemetry rate")
     ap.add_argument("--browsers", type=int, default=2, help="Chromium pages watching the app")
+    ap.add_argument("--browser-nice", type=int, default=0,
+                    help="niceness for the Chromium processes (default 0: same priority, as "
+                         "with the browser on the app's own machine)")
     ap.add_argument("--port", type=int, default=8620)
     ap.add_argument("--rss-bound-mb", type=float, default=64.0)
     ap.add_argument("--miss-bound-pct", type=float, default=1.0)
@@ -239,6 +245,8 @@ def main(argv: list[str] | None = None) -> int:
             page.goto(f"http://127.0.0.1:{app_path.app.port}/", wait_until="domcontentloaded")
             page.wait_for_selector("text=Patient", timeout=120_000)
             pages.append(page)
+        if args.browser_nice:
+            _renice_children(args.browser_nice)
     t0 = time.monotonic()
     control.start()
     app_path.start()
@@ -277,12 +285,12 @@ def main(argv: list[str] | None = None) -> int:
         f"10 Hz deadline misses < {args.miss_bound_pct:g} % of periods":
             app_path.stats.misses < args.miss_bound_pct / 100 * max(1, app_path.stats.periods),
         f"{args.browsers} browsers watching to the end": views >= args.browsers,
-        "no grasp ended in a fault": not app_path.app.state.alarms and set(
+        "no grasp ended in a fault": not app_path.alarms and set(
             control.stats.statuses) <= {"completed"} and set(app_path.stats.statuses)
         <= {"completed"},
     }
     print(f"soak: {elapsed:.0f} s, control at {args.hz} Hz, app at 10 Hz with "
-          f"{args.browsers} browser(s); machine load {os.getloadavg()[0]:.1f} "
+          f"{args.browsers} browser(s) at nice {args.browser_nice}; machine load {os.getloadavg()[0]:.1f} "
           f"on {os.cpu_count()} CPUs")
     print(f"{'figure':<34} {'100 Hz path':>14} {'app (10 Hz)':>14}")
     table = [
@@ -303,6 +311,8 @@ def main(argv: list[str] | None = None) -> int:
     ]
     for name, a, b in table:
         print(f"{name:<34} {a!s:>14} {b!s:>14}")
+    for message in sorted(set(app_path.alarms)):
+        print(f"app alarm ({app_path.alarms.count(message)}x): {message}")
     print(f"RSS: {rss_trace[0]:.0f} MB at start, {rss_warm or rss_trace[0]:.0f} MB after "
           f"warm-up, {rss_end:.0f} MB at the end: growth {growth:+.1f} MB "
           f"(max {max(rss_trace):.0f} MB)")
@@ -317,6 +327,29 @@ def main(argv: list[str] | None = None) -> int:
     control.close()
     app_path.close()
     return 0 if all(checks.values()) else 1
+
+
+def _renice_children(nice: int) -> None:
+    """Lower the priority of every Chromium process this one started (Linux /proc)."""
+    me = os.getpid()
+    parents = {me}
+    for _ in range(4):   # playwright driver -> chromium -> its zygotes and renderers
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            if ppid in parents and int(entry.name) not in parents:
+                parents.add(int(entry.name))
+    for pid in parents - {me}:
+        try:
+            if "chrom" in Path(f"/proc/{pid}/comm").read_text():
+                os.setpriority(os.PRIO_PROCESS, pid, nice)
+        except OSError:
+            pass
 
 
 def _fmt(statuses: dict[str, int]) -> str:

@@ -45,7 +45,9 @@ def run_cpp(scale: int, seed: int) -> list[Row]:
     crashed = proc.returncode != 0 and (sanitizer or proc.returncode < 0)
     note = ("sanitizer report: " + proc.stderr[-500:]) if sanitizer else (
         "" if proc.returncode == 0 else f"exit {proc.returncode}")
-    rows = [Row(f"C++ {name}", int(n), 0, dt / max(1, len(counts))) for name, n in counts]
+    # One process runs all four targets: its time goes on the first row.
+    rows = [Row(f"C++ {name}", int(n), 0, dt if k == 0 else 0.0)
+            for k, (name, n) in enumerate(counts)]
     if rows:
         rows[-1].failures = n_fail + int(crashed)
         rows[-1].note = note

@@ -89,8 +89,15 @@ def test_link_lost_mid_grasp_stops_alarms_logs_and_the_firmware_releases(tmp_pat
 
 # --- 2. firmware reset mid-grasp -----------------------------------------------------------
 
+def _past_the_silence_window(app) -> None:
+    """Past 20 device frames, a restarted device (seq from 0) stays invisible to the host
+    for longer than its 0.5 s silence timeout (see the xfail below)."""
+    wait_until(lambda: app.hub.glove.telemetry_count >= 20, what="20 telemetry frames")
+
+
 def test_firmware_reset_mid_grasp_stops_and_nothing_moves_until_rearmed(app, emulator):
     trial = start_glove_trial(app, emulator.port)
+    _past_the_silence_window(app)
     old_boot = app.hub.glove._boot_id  # type: ignore[union-attr]
     reset = emulator.reset_firmware()
     assert reset["detail_us"] != old_boot
@@ -121,6 +128,7 @@ def test_firmware_reset_mid_grasp_stops_and_nothing_moves_until_rearmed(app, emu
                    "(fix: glove/protocol.py Receiver, see report)")
 def test_firmware_reset_is_reported_as_a_reset(app, emulator):
     trial = start_glove_trial(app, emulator.port)
+    _past_the_silence_window(app)
     emulator.reset_firmware()
     wait_trial_ended(app)
     assert app.state.result is not None
@@ -134,6 +142,7 @@ def test_firmware_reset_is_reported_as_a_reset(app, emulator):
                    "(fix: app/devices.py, see report)")
 def test_after_a_firmware_reset_the_reconnected_glove_reports_reset(app, emulator):
     start_glove_trial(app, emulator.port)
+    _past_the_silence_window(app)
     emulator.reset_firmware()
     wait_trial_ended(app)
     connect_glove(app, emulator.port)
