@@ -154,9 +154,9 @@ class AppPath:
         app, rq = self.app, self.rq
         app.submit(rq.CreatePatient(client_id=-1, code="P-0200"))
         app.wait_idle()
-        app.store.register_glove(EMULATOR_ID, "1.0.0")
-        app.store.add_calibration(EMULATOR_ID, "current_force", {"source": "soak"},
-                                  operator="soak")
+        from tests.drill_util import store_nominal_calibration
+
+        store_nominal_calibration(app.store, EMULATOR_ID)
         app.submit(rq.ConnectGlove(client_id=-1, port="emulator"))
         app.wait_idle(30)
         if not app.state.glove.connected or app.glove_runner is None:

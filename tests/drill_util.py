@@ -4,6 +4,7 @@ the app itself starts a glove given on the command line."""
 
 from __future__ import annotations
 
+import datetime as dt
 import itertools
 import os
 from dataclasses import dataclass, field
@@ -18,8 +19,25 @@ from tests.browser_util import wait_until
 
 EMULATOR_ID = EmulatorConfig().device_id
 PATIENT = "P-0901"
-# A stand-in calibration record: RunOnGlove needs a valid one for the glove's identity.
-CALIBRATION = {"x_a": [0.0, 0.75], "y_n": [0.0, 25.0], "source": "safety drill"}
+
+
+def _entry(target: int, y_max: float) -> dict[str, object]:
+    """A stored table entry holding the firmware's nominal line (stall current -> force)."""
+    now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    return {"model": "linear", "table_target": target, "table_x": [0.0, 0.75],
+            "table_y": [0.0, y_max], "mape_pct": 10.0, "max_error": 0.5, "n_fit": 135,
+            "n_validate": 90, "calibrated_at": now, "source": "safety drill stand-in"}
+
+
+def store_nominal_calibration(store, identity: str = EMULATOR_ID) -> None:
+    """Stand-in calibration records (RunOnGlove needs force and torque ones): the middle
+    finger's current->force, shared by the linear digits, and the thumb CMC's torque."""
+    store.register_glove(identity, "1.0.0")
+    store.add_calibration(identity, "current_force", {"actuators": {"middle": _entry(2, 25.0)}},
+                          operator="drill", mape_pct=10.0, n_fit=135, n_validate=90)
+    store.add_calibration(identity, "current_torque",
+                          {"actuators": {"thumb_cmc": _entry(5, 0.6)}}, operator="drill",
+                          mape_pct=10.0, n_fit=135, n_validate=90)
 _ports = itertools.count(8400 + (os.getpid() % 50) * 10)
 
 
@@ -67,9 +85,7 @@ def prepare_patient_and_calibration(app: ExoGloveApp, identity: str = EMULATOR_I
     app.submit(rq.CreatePatient(client_id=-1, code=PATIENT))
     assert app.wait_idle()
     assert app.state.patient == PATIENT, app.state.message
-    app.store.register_glove(identity, "1.0.0")
-    app.store.add_calibration(identity, "current_force", CALIBRATION, operator="drill",
-                              mape_pct=10.0, n_fit=135, n_validate=90)
+    store_nominal_calibration(app.store, identity)
 
 
 def connect_glove(app: ExoGloveApp, port: str) -> None:

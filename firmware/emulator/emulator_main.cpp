@@ -2,8 +2,10 @@
 // firmware's real rates. Prints one JSON line per event on stdout; the first is
 //   {"event": "ready", "port": "/dev/pts/N", ...}
 // Options: --seed N  --object-at F  --telemetry-hz N  --link PATH (symlink to the port)
-//          --device-id ID  --control-stdin. Signals: SIGUSR1 unplugs the link (closes the pty),
-// SIGUSR2 plugs a new one in (new port, same link symlink), SIGINT/SIGTERM exit.
+//          --device-id ID  --control-stdin  --reveal-truth (tests only: print the hidden
+//          calibration truth as a {"event": "truth", ...} line before "ready"). Signals:
+//          SIGUSR1 unplugs the link (closes the pty), SIGUSR2 plugs a new one in (new port,
+//          same link symlink), SIGINT/SIGTERM exit.
 // Fault injection (SimKind 10-13: firmware reset, telemetry stall, jammed actuator, sensor
 // pinned at full scale) arrives as SIM_SET over the link or, with --control-stdin, as lines
 // `sim KIND TARGET VALUE` on stdin: out of band, as a bench fixture would wire it.
@@ -203,6 +205,23 @@ struct StdinControl {
   }
 };
 
+// Test-only: the hidden ground truth a calibration must recover, as one JSON line.
+void print_truth(exo::emu::Plant& plant) {
+  using exo::emu::Plant;
+  std::printf("{\"event\": \"truth\", \"force_per_amp\": [");
+  for (int i = 0; i < exo::kNAxes; ++i)
+    std::printf("%s%.9g", i ? ", " : "", plant.axis(i).force_per_amp);
+  std::printf("], \"force_quadratic_per_a\": [");
+  for (int i = 0; i < exo::kNAxes; ++i)
+    std::printf("%s%.9g", i ? ", " : "", plant.axis(i).force_quadratic);
+  std::printf("], \"cmc_lever_m\": %.9g, \"fsr_us_per_n\": %.9g, \"fsr_curvature_per_n\": %.9g, "
+              "\"fsr_break_n\": %.9g, \"fsr_noise_rel\": %.9g, \"load_cell_noise_n\": %.9g, "
+              "\"current_noise_a\": %.9g}\n",
+              Plant::kCmcLeverM, Plant::kFsrUsPerN, Plant::kFsrCurvaturePerN, Plant::kFsrBreakN,
+              plant.config().fsr_noise, Plant::kLoadCellNoiseN, plant.config().current_noise_a);
+  std::fflush(stdout);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -211,6 +230,7 @@ int main(int argc, char** argv) {
   std::string device_id = "EXOGLOVE-EMU-001";
   int telemetry_hz = 0;
   StdinControl control;
+  bool reveal_truth = false;
   for (int i = 1; i < argc; ++i) {
     std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -223,6 +243,7 @@ int main(int argc, char** argv) {
     else if (a == "--link") link = next();
     else if (a == "--device-id") device_id = next();
     else if (a == "--control-stdin") control.enabled = true;
+    else if (a == "--reveal-truth") reveal_truth = true;
     else { std::fprintf(stderr, "exo_emulator: unknown option %s\n", a.c_str()); return 2; }
   }
   if (telemetry_hz < 0 || telemetry_hz > int(exo::proto::kTelemetryHzMax)) {
@@ -247,6 +268,7 @@ int main(int argc, char** argv) {
   if (!pty.open_new()) { std::perror("exo_emulator: pseudo-terminal"); return 1; }
   if (!update_link(link, pty.path)) { std::perror("exo_emulator: --link"); return 1; }
   exo::emu::Plant plant(cfg);
+  if (reveal_truth) print_truth(plant);
   EmuHal hal(plant, pty);
   auto fw = std::make_unique<exo::Firmware>(hal, device_id.c_str(), new_boot_id());
   apply_telemetry_rate(*fw, telemetry_hz);
