@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
-from glove.device import GraspTask
+from glove.device import DeviceError, GraspTask
 from glove.params import default_params
 from glove.serial_device import SerialConfig, SerialDevice
 from policy.runner import GraspRunner, RunnerCfg, RunnerSample, TrialRequest, TrialResult
@@ -79,6 +79,7 @@ class ControlPath:
         self.recorder = Recorder(self.store)
         self.stats = PathStats()
         self.trial_ids: list[int] = []
+        self.link_losses: list[str] = []
         self._trial: int | None = None
         self.runner = GraspRunner(self.device, scripted_controller(params),
                                   SafetyLimits.for_device(params),
@@ -111,6 +112,14 @@ class ControlPath:
             self._trial = None
             self.stats.trials += 1
             k += 1
+            if self.device.lost_reason is not None:   # a real fault: counted, then reconnect
+                self.link_losses.append(self.device.lost_reason)
+                while not self._stop.is_set():
+                    try:
+                        self.device.reconnect()
+                        break
+                    except DeviceError:
+                        time.sleep(0.5)
 
     def start(self) -> None:
         self._thread.start()
@@ -147,6 +156,9 @@ class AppPath:
         self.stats = PathStats()
         self.trial_ids: list[int] = []
         self.alarms: list[str] = []
+        self.refusals: list[str] = []
+        self.runners: list[GraspRunner] = []
+        self.reconnects = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="soak-app", daemon=True)
 
@@ -164,6 +176,8 @@ class AppPath:
         app.glove_runner.add_listener(self._listen)
 
     def _listen(self, item: object) -> None:
+        if self.app.glove_runner is not None and self.app.glove_runner not in self.runners:
+            self.runners.append(self.app.glove_runner)
         if isinstance(item, RunnerSample):
             self.samples += 1
         elif isinstance(item, TrialResult):
@@ -172,15 +186,25 @@ class AppPath:
     def _loop(self) -> None:
         app, rq = self.app, self.rq
         while not self._stop.is_set():
+            if not app.state.glove.connected:      # after a real fault: reconnect, go on
+                self.reconnects += 1
+                app.submit(rq.ConnectGlove(client_id=-1, port="emulator"))
+                app.wait_idle(30)
+                if app.glove_runner is not None:
+                    app.glove_runner.add_listener(self._listen)
             app.submit(rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar",
                                      confirmed=True))
             app.wait_idle()
-            if app.state.trial.trial_id is not None:
+            started = app.state.trial.phase != "idle" and app.state.trial.trial_id is not None
+            if started:
                 self.trial_ids.append(app.state.trial.trial_id)
+            else:                                  # refused: noted, retried shortly
+                self.refusals.append(app.state.message)
+                time.sleep(0.5)
             deadline = time.monotonic() + 60
             while app.state.trial.phase != "idle" and time.monotonic() < deadline:
                 time.sleep(0.05)
-            self.stats.trials += 1
+            self.stats.trials += int(started)
             for alarm in app.state.alarms:   # counted in the outcomes; the soak goes on
                 self.alarms.append(alarm.message)
                 app.submit(rq.AcknowledgeAlarm(client_id=-1, alarm_id=alarm.id))
@@ -193,10 +217,11 @@ class AppPath:
         self._stop.set()
         self._thread.join(60)
         self.app.recorder.flush()
-        c = self.app.glove_runner.counters if self.app.glove_runner else None
-        if c is not None:
-            self.stats.periods, self.stats.misses = c.periods, c.deadline_misses
-            self.stats.max_late_ms = c.max_lateness_s * 1e3
+        for runner in self.runners:
+            c = runner.counters
+            self.stats.periods += c.periods
+            self.stats.misses += c.deadline_misses
+            self.stats.max_late_ms = max(self.stats.max_late_ms, c.max_lateness_s * 1e3)
         self.stats.samples = self.samples
 
     def close(self) -> None:
@@ -285,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
         f"10 Hz deadline misses < {args.miss_bound_pct:g} % of periods":
             app_path.stats.misses < args.miss_bound_pct / 100 * max(1, app_path.stats.periods),
         f"{args.browsers} browsers watching to the end": views >= args.browsers,
-        "no grasp ended in a fault": not app_path.alarms and set(
+        "no grasp ended in a fault": not app_path.alarms and not control.link_losses and set(
             control.stats.statuses) <= {"completed"} and set(app_path.stats.statuses)
         <= {"completed"},
     }
@@ -313,6 +338,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<34} {a!s:>14} {b!s:>14}")
     for message in sorted(set(app_path.alarms)):
         print(f"app alarm ({app_path.alarms.count(message)}x): {message}")
+    for reason in sorted(set(control.link_losses)):
+        print(f"100 Hz link lost ({control.link_losses.count(reason)}x): {reason}")
+    if app_path.reconnects:
+        print(f"app glove reconnected {app_path.reconnects}x; refusals: "
+              f"{sorted(set(app_path.refusals))}")
     print(f"RSS: {rss_trace[0]:.0f} MB at start, {rss_warm or rss_trace[0]:.0f} MB after "
           f"warm-up, {rss_end:.0f} MB at the end: growth {growth:+.1f} MB "
           f"(max {max(rss_trace):.0f} MB)")
