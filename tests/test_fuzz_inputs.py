@@ -164,7 +164,8 @@ def no_hang(monkeypatch):
     signal.signal(signal.SIGALRM, old)
 
 
-COMMANDS = ["serve", "kinematics", "synthesize", "emulator", "evaluate", "train", "export"]
+COMMANDS = ["serve", "kinematics", "synthesize", "emulator", "evaluate", "train", "export",
+            "calibrate"]
 
 
 def _run_cli(argv, capsys) -> tuple[int, str]:
@@ -177,7 +178,8 @@ def _run_cli(argv, capsys) -> tuple[int, str]:
 
 
 REQUIRED = {"kinematics": ["--digit", "index", "--stroke", "1"],
-            "export": ["--session", "1", "--out", "/tmp/exoglove-never"]}
+            "export": ["--session", "1", "--out", "/tmp/exoglove-never"],
+            "calibrate": ["--glove", "/dev/does-not-exist", "--procedure", "fsr"]}
 
 
 @pytest.mark.parametrize("cmd", COMMANDS)
@@ -220,6 +222,11 @@ BAD_OPTIONS = [
      "/nonexistent.db"),
     ("export", ["--session", "1"], "--out"),
     ("export", ["--format", "xml", "--session", "1", "--out", "/tmp/x"], "--format"),
+    ("calibrate", ["--glove", "emulator", "--procedure", "guess"], "--procedure"),
+    ("calibrate", ["--glove", "/dev/does-not-exist", "--procedure", "fsr", "--no-apply"],
+     "/dev/does-not-exist"),
+    ("calibrate", ["--glove", "emulator", "--procedure", "current-force", "--digit", "pinky"],
+     "pinky"),
 ]
 
 
