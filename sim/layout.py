@@ -36,16 +36,16 @@ FINGER_DENSITY = 1100.0
 HOUSING_HALF_M = (0.022, 0.006, 0.005)
 LINK_PLATE_HALF_T_M = 0.0015
 
-# Pinch point of precision grasps (hand frame, m): where the opposed thumb tip meets the
-# index fingertip at about 60 % of its stroke.
-PINCH_POINT_M = (0.022, 0.025, -0.070)
+# Precision grasps: the object sits where thumb and index tips, each near this fraction of
+# its stroke, are the object's width apart (sim.scene.PinchGeometry).
+PINCH_STROKE_FRACTION = 0.6
 # Paper bowl: rim wall height (nominal bowl) and how far its top edge rises above the
 # pinch point (m).
 BOWL_WALL_HEIGHT_M = 0.040
 BOWL_RIM_ABOVE_PINCH_M = 0.008
 # Power grasps: x of the object's centre in front of the palm (m).
 POWER_GRASP_X_M = 0.010
-# Power grasps: gap between the palm and the object at the start (m).
-POWER_GRASP_GAP_M = 0.002
+# Power grasps: gap between the palm and the object at the start (m): just touching.
+POWER_GRASP_GAP_M = 0.0005
 # The thumb preshape stops this far (m) short of the object.
 THUMB_PRESHAPE_CLEARANCE_M = 0.004

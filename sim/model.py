@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from glove.params import DIGITS, FINGERS, GloveParams
+from glove.params import DIGITS, GloveParams
 from sim import layout
 from sim.coupling import DigitCoupling, fit_coupling
 from sim.objects import ObjectSpec
@@ -71,7 +71,9 @@ class SimCfg:
     """Wrist lift travel: the human lifts the hand this far and holds it."""
     hand_height_m: float = 0.30
     """Height of the hand frame above the floor before the lift."""
-    abduction_kp_nm_per_rad: float = 3.0
+    abduction_kp_nm_per_rad: float = 30.0
+    """Stiff passive abduction (paper Sec. 4.1.1: "set with high stiffness"); in the
+    handshake pose the object's weight loads these joints."""
     position_kp_n_per_m: float = 10000.0
     """Gain of the position loop of position-held digits (saturates at the 13 N limit)."""
     cmc_position_kp_nm_per_rad: float = 2.0
@@ -247,7 +249,8 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
     a('</default>')
     a('<default class="object"><geom contype="0" conaffinity="3" condim="4" '
       'solref="0.006 1" solimp="0.95 0.99 0.001" material="object"/></default>')
-    a('<default class="support"><geom contype="2" conaffinity="0" condim="3" '
+    # priority 2: the support's own friction applies (the pen holder's walls are slippery).
+    a('<default class="support"><geom contype="2" conaffinity="0" condim="3" priority="2" '
       'friction="0.6 0.005 0.0001" material="support"/></default>')
     a('</default>')
 
@@ -394,5 +397,3 @@ def compile_model(params: GloveParams, obj: ObjectSpec, patient: PatientProfile 
                   cfg: SimCfg | None = None) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(build_mjcf(params, obj, patient, cfg))
 
-
-FINGER_NAMES = FINGERS
