@@ -301,6 +301,7 @@ class DDPGAgent:
         self._pairs_src = list(self.actor.net.parameters()) + list(self.critics.parameters())
         self._pairs_dst = (list(self.actor_target.net.parameters())
                            + list(self.critics_target.parameters()))
+        self._critic_pairs_src = list(self.critics.parameters())
 
     @property
     def obs_size(self) -> int:
@@ -339,8 +340,20 @@ class DDPGAgent:
         obs_n = self.actor.norm(batch["obs"])
         return -self.critics[0](obs_n, torch.tanh(self.actor.net(obs_n))).mean()
 
-    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-        """One critic step, and (every policy_delay) one actor step and target update."""
+    def bc_update(self, batch: dict[str, torch.Tensor]) -> float:
+        """One behaviour-cloning step of the actor toward the batch's actions (used once, to
+        start the actor from the demonstrations of a warm start); targets follow exactly."""
+        obs_n = self.actor.norm(batch["obs"])
+        loss = ((torch.tanh(self.actor.net(obs_n)) - self._unit(batch["action"])) ** 2).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.actor_opt.step()
+        self.actor_target.net.load_state_dict(self.actor.net.state_dict())
+        return float(loss.detach())
+
+    def update(self, batch: dict[str, torch.Tensor], actor: bool = True) -> dict[str, float]:
+        """One critic step, and (every policy_delay, unless `actor` is False) one actor step
+        and target update."""
         c = self.cfg
         loss_q = self.critic_loss(batch)
         self.critic_opt.zero_grad(set_to_none=True)
@@ -350,6 +363,11 @@ class DDPGAgent:
         self.critic_opt.step()
         self.updates += 1
         out = {"critic_loss": float(loss_q.detach())}
+        if not actor:
+            with torch.no_grad():
+                n = len(self._critic_pairs_src)
+                torch._foreach_lerp_(self._pairs_dst[-n:], self._critic_pairs_src, c.tau)
+            return out
         if self.updates % c.policy_delay == 0:
             self.critics.requires_grad_(False)
             loss_a = self.actor_loss(batch)

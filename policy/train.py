@@ -74,6 +74,12 @@ class TrainCfg:
     warm_start_steps: int = 0
     warm_start_noise: float = 0.1
     """Gaussian noise std (per action half-width) added to the demonstrations."""
+    bc_updates: int = 0
+    """After the warm start: this many behaviour-cloning steps start the actor from the
+    demonstrations (then plain DDPG updates)."""
+    critic_warmup_updates: int = 0
+    """The first this-many DDPG updates train the critic only, so the actor is not pushed
+    around by a critic that has not yet learned anything."""
     eval_every: int = 10_000
     eval_episodes: int = 10
     """Per object on the grasp env, in total elsewhere."""
@@ -283,6 +289,7 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
         getattr(d, "reset", lambda: None)()
     noise.reset()
     update_credit = 0.0
+    bc_done = step > cfg.warm_start_steps
     last_losses: dict[str, float] = {}
     recent_success: deque[bool] = deque(maxlen=100)
     next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
@@ -336,10 +343,18 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
             if is_async:
                 envs.step_async(action)  # type: ignore[attr-defined]
             # Updates on the data so far; with async envs they overlap the simulation.
+            if (cfg.bc_updates > 0 and not bc_done and demos
+                    and step >= cfg.warm_start_steps):
+                for _ in range(cfg.bc_updates):
+                    last_losses = {"bc_loss": agent.bc_update(
+                        buffer.sample(cfg.ddpg.batch_size, rng))}
+                bc_done = True
             if len(buffer) >= cfg.learning_starts:
                 update_credit += cfg.updates_per_step * cfg.n_envs
                 while update_credit >= 1.0:
-                    last_losses = agent.update(buffer.sample(cfg.ddpg.batch_size, rng))
+                    last_losses = agent.update(
+                        buffer.sample(cfg.ddpg.batch_size, rng),
+                        actor=agent.updates >= cfg.critic_warmup_updates)
                     update_credit -= 1.0
             if is_async:
                 nobs, rew, term, trunc, info = envs.step_wait()  # type: ignore[attr-defined]

@@ -70,3 +70,53 @@ def test_bad_config_is_refused(tmp_path):
         run_train(_cfg(tmp_path, steps=0))
     with pytest.raises(ValueError, match="warm_start"):
         run_train(replace(_cfg(tmp_path), warm_start_steps=10))
+
+
+def test_warm_start_with_behaviour_cloning_starts_from_the_demonstrator(tmp_path):
+    """A constant demonstrator, cloned for a few hundred steps, is what the actor does."""
+    cfg = _cfg(tmp_path, steps=400, learning_starts=10_000, warm_start="tests.test_train:Half",
+               warm_start_steps=300, warm_start_noise=0.0, bc_updates=500, eval_every=400,
+               ddpg=DDPGCfg(hidden=(32, 32), batch_size=64, obs_norm=False))
+    res = run_train(cfg)
+    actor = load_policy(res.policy_path).actor
+    import gymnasium as gym
+    env = gym.make("Pendulum-v1")
+    obs, _ = env.reset(seed=9)
+    seen = [obs]
+    for _ in range(63):
+        seen.append(env.step(np.array([1.0]))[0])
+    with torch.no_grad():
+        a = actor(torch.as_tensor(np.array(seen), dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(a, 1.0, atol=0.1)
+
+
+class Half:
+    """Demonstrator for the test above: always +1 N·m (half of Pendulum's +-2 box)."""
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.array([1.0], dtype=np.float32)
+
+
+def test_exoglove_train_cli_trains_the_grasp_env_and_writes_its_record(tmp_path):
+    """A few hundred steps on the real grasp environment through the CLI entry point."""
+    import json
+
+    from app.cli import main
+
+    out = tmp_path / "grasp.pt"
+    rc = main(["train", "--steps", "120", "--seed", "2", "--out", str(out), "--eval-every",
+               "120", "--eval-episodes", "1", "--sync", "--no-progress", "--no-warm-start"])
+    assert rc == 0
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["command"].startswith("exoglove train --steps 120 --seed 2")
+    assert rec["steps"] == 120 and rec["seed"] == 2
+    assert set(rec["evals"][0]["success"]) >= {"glue_jar", "pen", "heavy_box"}
+    assert "load_avg" in rec["machine_before"]
+    from policy.checkpoint import load_grasp_policy
+    pol = load_grasp_policy(out)
+    assert pol.meta.env_id == "exoglove/Grasp-v0"
+    from glove.params import default_params
+    assert pol.meta.glove_version == default_params().version
