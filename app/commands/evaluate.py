@@ -6,12 +6,14 @@ import argparse
 import json
 from dataclasses import dataclass
 
-CONTROLLERS = ("scripted",)
+CONTROLLERS = ("ddpg", "scripted")
 
 
 @dataclass(frozen=True)
 class EvaluateConfig:
-    controller: str = "scripted"
+    controller: str = "ddpg"
+    policy: str | None = None
+    """Policy file for the ddpg controller (None: the shipped checkpoint)."""
     episodes: int = 10
     seed: int = 0
     objects: tuple[str, ...] = ()
@@ -23,8 +25,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "evaluate", help="success rate per object of a controller in simulation",
         description="Run N randomized episodes per Table 3 object and print the strict "
                     "lift-and-hold success rate, peak force, slip and force smoothness.")
-    p.add_argument("--controller", choices=CONTROLLERS, default="scripted",
-                   help="built-in controller to evaluate (default: scripted)")
+    p.add_argument("--controller", choices=CONTROLLERS, default="ddpg",
+                   help="controller to evaluate (default: ddpg, the learned policy)")
+    p.add_argument("--policy", default=None, metavar="PATH",
+                   help="policy checkpoint for --controller ddpg (default: the shipped "
+                        "policy/checkpoints/ddpg_grasp.pt)")
     p.add_argument("--episodes", type=int, default=10, help="episodes per object")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--object", action="append", dest="objects", default=None,
@@ -34,13 +39,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _main(args: argparse.Namespace) -> int:
-    cfg = EvaluateConfig(controller=args.controller, episodes=args.episodes, seed=args.seed,
+    if args.policy is not None and args.controller != "ddpg":
+        raise ValueError("--policy applies to --controller ddpg only")
+    cfg = EvaluateConfig(controller=args.controller, policy=args.policy,
+                         episodes=args.episodes, seed=args.seed,
                          objects=tuple(args.objects or ()), json=args.json)
     print(run_evaluate(cfg))
     return 0
 
 
-def make_controller(name: str):  # noqa: ANN201 - a controller is any callable
+def make_controller(name: str, policy: str | None = None):  # noqa: ANN201 - any callable
+    if name == "ddpg":
+        from policy.learned import LearnedPolicy
+        return LearnedPolicy.from_path(policy)
     if name == "scripted":
         from policy.scripted import ScriptedController
         return ScriptedController()
@@ -52,6 +63,10 @@ def run_evaluate(cfg: EvaluateConfig) -> str:
     from policy.evaluate import evaluate, format_table
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {cfg.episodes}")
-    result = evaluate(make_controller(cfg.controller), episodes=cfg.episodes, seed=cfg.seed,
+    from sim.objects import object_spec
+    for name in cfg.objects:
+        object_spec(name)  # an unknown object is refused before a policy is loaded
+    result = evaluate(make_controller(cfg.controller, cfg.policy), episodes=cfg.episodes,
+                      seed=cfg.seed,
                       objects=cfg.objects or None, name=cfg.controller)
     return json.dumps(result.to_dict(), indent=2) if cfg.json else format_table(result)
