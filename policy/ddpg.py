@@ -57,6 +57,11 @@ class DDPGCfg:
     target_noise_clip: float = 0.5
     policy_delay: int = 1
     """TD3: update the actor and targets every `policy_delay` critic updates."""
+    demo_bc_weight: float = 0.0
+    """DDPG from demonstrations (Nair et al. 2018): weight of a Q-filtered behaviour-cloning
+    term on demonstration samples: the actor is pulled toward a demonstrated action only
+    where the critic rates that action above the actor's own. The policy term is then
+    -Q / mean|Q| (as in TD3+BC) so the weight is scale-free. 0: off, plain DDPG."""
 
     def validate(self) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -73,6 +78,8 @@ class DDPGCfg:
                              f"{self.buffer_size}")
         if self.noise not in ("gaussian", "ou"):
             raise ValueError(f"noise must be 'gaussian' or 'ou', got {self.noise!r}")
+        if self.demo_bc_weight < 0:
+            raise ValueError(f"demo_bc_weight must be >= 0, got {self.demo_bc_weight}")
         if self.noise_std < 0 or self.target_noise < 0 or self.target_noise_clip < 0:
             raise ValueError("noise standard deviations and clips must be >= 0")
         if self.policy_delay < 1:
@@ -236,6 +243,18 @@ class ReplayBuffer:
             "done": torch.from_numpy(self.done[idx]),
         }
 
+    def sample_range(self, batch_size: int, rng: np.random.Generator, end: int
+                     ) -> dict[str, torch.Tensor] | None:
+        """A batch from the first `end` transitions (None while fewer are stored)."""
+        if self.size < end or end < 1:
+            return None
+        idx = rng.integers(0, end, size=batch_size)
+        return {"obs": torch.from_numpy(self.obs[idx]),
+                "action": torch.from_numpy(self.action[idx]),
+                "reward": torch.from_numpy(self.reward[idx]),
+                "next_obs": torch.from_numpy(self.next_obs[idx]),
+                "done": torch.from_numpy(self.done[idx])}
+
     def state_dict(self) -> dict[str, Any]:
         n = self.size
         return {"capacity": self.capacity, "pos": self.pos, "size": n,
@@ -336,9 +355,20 @@ class DDPGAgent:
         a = self._unit(batch["action"])
         return sum(((q(obs_n, a) - y) ** 2).mean() for q in self.critics)  # type: ignore[return-value]
 
-    def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    def actor_loss(self, batch: dict[str, torch.Tensor],
+                   demo: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         obs_n = self.actor.norm(batch["obs"])
-        return -self.critics[0](obs_n, torch.tanh(self.actor.net(obs_n))).mean()
+        q = self.critics[0](obs_n, torch.tanh(self.actor.net(obs_n)))
+        w = self.cfg.demo_bc_weight
+        if w <= 0 or demo is None:
+            return -q.mean()
+        loss = -q.mean() / q.abs().mean().detach().clamp_min(1e-6)
+        d_obs = self.actor.norm(demo["obs"])
+        pi = torch.tanh(self.actor.net(d_obs))
+        a_demo = self._unit(demo["action"])
+        with torch.no_grad():
+            better = (self.critics[0](d_obs, a_demo) > self.critics[0](d_obs, pi)).float()
+        return loss + w * (((pi - a_demo) ** 2).sum(-1) * better).mean()
 
     def bc_update(self, batch: dict[str, torch.Tensor]) -> float:
         """One behaviour-cloning step of the actor toward the batch's actions (used once, to
@@ -351,7 +381,8 @@ class DDPGAgent:
         self.actor_target.net.load_state_dict(self.actor.net.state_dict())
         return float(loss.detach())
 
-    def update(self, batch: dict[str, torch.Tensor], actor: bool = True) -> dict[str, float]:
+    def update(self, batch: dict[str, torch.Tensor], actor: bool = True,
+               demo: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
         """One critic step, and (every policy_delay, unless `actor` is False) one actor step
         and target update."""
         c = self.cfg
@@ -370,7 +401,7 @@ class DDPGAgent:
             return out
         if self.updates % c.policy_delay == 0:
             self.critics.requires_grad_(False)
-            loss_a = self.actor_loss(batch)
+            loss_a = self.actor_loss(batch, demo)
             self.actor_opt.zero_grad(set_to_none=True)
             loss_a.backward()
             self.actor_opt.step()

@@ -77,6 +77,10 @@ class TrainCfg:
     bc_updates: int = 0
     """After the warm start: this many behaviour-cloning steps start the actor from the
     demonstrations (then plain DDPG updates)."""
+    obs_norm_steps: int = 0
+    """Update the observation normalizer's statistics only during the first this-many
+    transitions, then freeze them (0: update all along). Frozen statistics keep the
+    actor's input mapping, and so a cloned demonstrator, from drifting under it."""
     critic_warmup_updates: int = 0
     """The first this-many DDPG updates train the critic only, so the actor is not pushed
     around by a critic that has not yet learned anything."""
@@ -290,6 +294,11 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
     noise.reset()
     update_credit = 0.0
     bc_done = step > cfg.warm_start_steps
+    # The warm start's transitions are the buffer's first ones (it never wraps over them
+    # while buffer_size exceeds the run): demonstrations for the Q-filtered BC term.
+    n_demo = min(cfg.warm_start_steps, cfg.ddpg.buffer_size)
+    use_demo = (cfg.ddpg.demo_bc_weight > 0 and n_demo > 0
+                and cfg.ddpg.buffer_size >= cfg.steps)
     last_losses: dict[str, float] = {}
     recent_success: deque[bool] = deque(maxlen=100)
     next_eval = (step // cfg.eval_every + 1) * cfg.eval_every
@@ -352,9 +361,11 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
             if len(buffer) >= cfg.learning_starts:
                 update_credit += cfg.updates_per_step * cfg.n_envs
                 while update_credit >= 1.0:
+                    demo = (buffer.sample_range(cfg.ddpg.batch_size, rng, n_demo)
+                            if use_demo else None)
                     last_losses = agent.update(
                         buffer.sample(cfg.ddpg.batch_size, rng),
-                        actor=agent.updates >= cfg.critic_warmup_updates)
+                        actor=agent.updates >= cfg.critic_warmup_updates, demo=demo)
                     update_credit -= 1.0
             if is_async:
                 nobs, rew, term, trunc, info = envs.step_wait()  # type: ignore[attr-defined]
@@ -375,7 +386,8 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
                         recent_success.append(bool(fi["is_success"][i]))
                     episodes += 1
             buffer.add(obs, action, rew, real_next, term)
-            agent.actor.norm.update(obs)
+            if cfg.obs_norm_steps <= 0 or step < cfg.obs_norm_steps:
+                agent.actor.norm.update(obs)
             obs = nobs
             step += cfg.n_envs
             bar.update(cfg.n_envs)

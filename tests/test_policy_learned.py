@@ -85,3 +85,25 @@ def test_controller_needs_a_task_and_a_known_grasp(random_policy_path):
     with pytest.raises(ValueError, match="grasp"):
         ctrl.reset(GraspTask("fist", "small_box"))
     assert ctrl.name == "ddpg" and ctrl.version.startswith("ddpg-")
+
+
+def test_exoglove_evaluate_takes_a_policy_file_and_refuses_a_foreign_one(
+        random_policy_path, tmp_path, capsys):
+    import json
+
+    from app.cli import main
+    from policy.checkpoint import load_policy
+
+    assert main(["evaluate", "--policy", str(random_policy_path), "--episodes", "1",
+                 "--object", "pen", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["controller"] == "ddpg" and set(out["objects"]) == {"pen"}
+    # The same weights, labelled as trained for another glove: refused with a clear line.
+    pol = load_policy(random_policy_path)
+    from dataclasses import replace
+    other = save_policy(tmp_path / "other.pt", pol.actor,
+                        replace(pol.meta, glove_version="someone-elses-glove"))
+    assert main(["evaluate", "--policy", str(other), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "someone-elses-glove" in err and "retrain" in err
+    assert main(["evaluate", "--controller", "scripted", "--policy", str(other)]) == 2
