@@ -31,7 +31,7 @@ class DDPGCfg:
 
     hidden: tuple[int, ...] = (128, 128)
     """Hidden layer widths of actor and critic (ReLU)."""
-    actor_lr: float = 1e-3
+    actor_lr: float = 3e-4
     critic_lr: float = 1e-3
     gamma: float = 0.95
     """Discount per control step (10 Hz: 0.95 looks about 2 s ahead, half an episode)."""

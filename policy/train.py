@@ -9,7 +9,7 @@ order whatever the timing, so a run is reproducible from its seed.
 Periodically the actor is evaluated deterministically (no noise) on fixed evaluation seeds:
 per object on the grasp env (strict success rate), by mean return elsewhere. The best
 evaluated actor is written to `out` (a policy file, see `policy.checkpoint`); the resumable
-training state goes beside it (`<out>.state.pt`).
+training state goes beside it (`<out>.state`).
 
 The replay buffer can be warm-started with episodes of a demonstration controller (the
 scripted baseline, with exploration noise); the learner is DDPG all the same, off-policy
@@ -50,11 +50,11 @@ DEFAULT_POLICY_PATH = Path(__file__).parent / "checkpoints" / "ddpg_grasp.pt"
 class TrainCfg:
     """One training run."""
 
-    steps: int = 150_000
+    steps: int = 40_000
     """Environment transitions in total (all envs together)."""
     seed: int = 0
     out: Path = Path("runs/ddpg_grasp.pt")
-    """Where the best evaluated policy goes; the training state goes to <out>.state.pt."""
+    """Where the best evaluated policy goes; the training state goes to <out>.state."""
     env_id: str = GRASP_ENV_ID
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     n_envs: int = 1
@@ -67,25 +67,25 @@ class TrainCfg:
     """Transitions with uniform random actions at the start (after any warm start)."""
     updates_per_step: float = 1.0
     """Gradient updates per environment transition (fractions accumulate)."""
-    warm_start: str = ""
+    warm_start: str = "scripted"
     """Demonstration controller for the first `warm_start_steps`: "scripted" or
     "module:factory" (called with no arguments, returning `__call__(obs) -> action` with
     an optional `reset()`). Empty: none."""
-    warm_start_steps: int = 0
+    warm_start_steps: int = 4_000
     warm_start_noise: float = 0.1
     """Gaussian noise std (per action half-width) added to the demonstrations."""
-    bc_updates: int = 0
+    bc_updates: int = 2_000
     """After the warm start: this many behaviour-cloning steps start the actor from the
     demonstrations (then plain DDPG updates)."""
-    obs_norm_steps: int = 0
+    obs_norm_steps: int = 4_000
     """Update the observation normalizer's statistics only during the first this-many
     transitions, then freeze them (0: update all along). Frozen statistics keep the
     actor's input mapping, and so a cloned demonstrator, from drifting under it."""
-    critic_warmup_updates: int = 0
+    critic_warmup_updates: int = 3_000
     """The first this-many DDPG updates train the critic only, so the actor is not pushed
     around by a critic that has not yet learned anything."""
-    eval_every: int = 10_000
-    eval_episodes: int = 10
+    eval_every: int = 5_000
+    eval_episodes: int = 5
     """Per object on the grasp env, in total elsewhere."""
     eval_seed: int = 1_000_000
     """Evaluation episodes use seeds eval_seed + i, the same for every run and every eval."""
@@ -112,7 +112,7 @@ class TrainCfg:
 
     @property
     def state_path(self) -> Path:
-        return Path(str(self.out) + ".state.pt")
+        return Path(str(self.out) + ".state")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

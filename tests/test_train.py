@@ -16,7 +16,8 @@ from policy.train import TrainCfg, run_train
 def _cfg(tmp_path, **kw) -> TrainCfg:
     base = dict(steps=600, seed=4, out=tmp_path / "pend.pt", env_id="Pendulum-v1",
                 n_envs=1, async_envs=False, learning_starts=200, eval_every=300,
-                eval_episodes=1, checkpoint_every=300, progress=False,
+                eval_episodes=1, checkpoint_every=300, progress=False, warm_start="",
+                warm_start_steps=0, bc_updates=0, critic_warmup_updates=0, obs_norm_steps=0,
                 ddpg=DDPGCfg(hidden=(32, 32), batch_size=64, buffer_size=5000))
     base.update(kw)
     return TrainCfg(**base)
@@ -120,3 +121,23 @@ def test_exoglove_train_cli_trains_the_grasp_env_and_writes_its_record(tmp_path)
     assert pol.meta.env_id == "exoglove/Grasp-v0"
     from glove.params import default_params
     assert pol.meta.glove_version == default_params().version
+
+
+def test_train_cli_defaults_are_the_shipped_recipe():
+    """`exoglove train` with no flags is TrainCfg() (the recipe of the shipped policy), and
+    the recorded command line reproduces a run's config."""
+    import argparse
+
+    from app.commands.train import command_line, config_from_args, register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(["train", "--out", "x.pt"])
+    cfg = config_from_args(args)
+    assert replace(cfg, out=TrainCfg().out) == TrainCfg()
+    assert command_line(cfg) == "exoglove train --steps 40000 --seed 0 --out x.pt"
+    td3 = config_from_args(parser.parse_args(["train", "--td3", "--sync", "--seed", "3"]))
+    assert td3.ddpg.algorithm == "td3" and not td3.async_envs
+    assert command_line(td3).endswith("--sync --td3")
+    again = config_from_args(parser.parse_args(command_line(td3).split()[1:]))
+    assert again == td3

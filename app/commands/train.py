@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="no scripted-baseline episodes in the replay buffer at the start")
     p.add_argument("--stop-at-goal", action="store_true",
                    help="stop at the first evaluation with every object at the goal")
-    p.add_argument("--resume", action="store_true", help="continue from <out>.state.pt")
+    p.add_argument("--resume", action="store_true", help="continue from <out>.state")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_main)
 
