@@ -141,6 +141,13 @@ def run_bench(episodes: int = 20, seed: int = 0, policy_path: Path | None = None
                           f"{rec.get('machine_before', {}).get('load_avg', '?')}")
     policy = LearnedPolicy.from_path(policy_path)
     p50, p99 = inference_latency(LearnedController(policy))
+    obs_v = np.random.default_rng(0).random((256, policy.actor.obs_size)).astype(np.float32)
+    times = []
+    for i in range(4000):
+        t0 = time.perf_counter()
+        policy(obs_v[i % 256])
+        times.append(time.perf_counter() - t0)
+    a50, a99 = _percentiles_ms(times)
     s50, s99 = inference_latency(_ScriptedRunnerController())
     ours = evaluate(policy, episodes=episodes, seed=seed, name="ddpg")
     base = evaluate(ScriptedController(), episodes=episodes, seed=seed, name="scripted")
@@ -167,6 +174,7 @@ def run_bench(episodes: int = 20, seed: int = 0, policy_path: Path | None = None
         + ([f"{peer_wall:.0f} s*"] if peer else []))
     row("inference p50 per step (ms)", [f"{p50:.3f}", f"{s50:.3f}"] + (["-"] if peer else []))
     row("inference p99 per step (ms)", [f"{p99:.3f}", f"{s99:.3f}"] + (["-"] if peer else []))
+    row("  actor alone p50 / p99 (ms)", [f"{a50:.3f}/{a99:.3f}", "-"] + (["-"] if peer else []))
     results = [ours, base] + ([peer] if peer else [])
     for i, o in enumerate(ours.objects):
         row(f"success {o.object} ({o.grasp})",
