@@ -31,7 +31,7 @@ class DDPGCfg:
 
     hidden: tuple[int, ...] = (128, 128)
     """Hidden layer widths of actor and critic (ReLU)."""
-    actor_lr: float = 3e-4
+    actor_lr: float = 3e-5
     critic_lr: float = 1e-3
     gamma: float = 0.95
     """Discount per control step (10 Hz: 0.95 looks about 2 s ahead, half an episode)."""
@@ -57,7 +57,7 @@ class DDPGCfg:
     target_noise_clip: float = 0.5
     policy_delay: int = 1
     """TD3: update the actor and targets every `policy_delay` critic updates."""
-    demo_bc_weight: float = 0.0
+    demo_bc_weight: float = 1.0
     """DDPG from demonstrations (Nair et al. 2018): weight of a Q-filtered behaviour-cloning
     term on demonstration samples: the actor is pulled toward a demonstrated action only
     where the critic rates that action above the actor's own. The policy term is then

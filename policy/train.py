@@ -50,7 +50,7 @@ DEFAULT_POLICY_PATH = Path(__file__).parent / "checkpoints" / "ddpg_grasp.pt"
 class TrainCfg:
     """One training run."""
 
-    steps: int = 40_000
+    steps: int = 30_000
     """Environment transitions in total (all envs together)."""
     seed: int = 0
     out: Path = Path("runs/ddpg_grasp.pt")
@@ -72,9 +72,9 @@ class TrainCfg:
     "module:factory" (called with no arguments, returning `__call__(obs) -> action` with
     an optional `reset()`). Empty: none."""
     warm_start_steps: int = 4_000
-    warm_start_noise: float = 0.1
+    warm_start_noise: float = 0.05
     """Gaussian noise std (per action half-width) added to the demonstrations."""
-    bc_updates: int = 2_000
+    bc_updates: int = 4_000
     """After the warm start: this many behaviour-cloning steps start the actor from the
     demonstrations (then plain DDPG updates)."""
     obs_norm_steps: int = 4_000

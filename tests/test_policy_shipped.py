@@ -30,9 +30,8 @@ def test_shipped_policy_is_small_and_fits_this_build():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 4 goal not met: the shipped policy (the behaviour-cloned start that DDPG "
-    "fine-tuning did not improve on) is below the scripted baseline on water_bottle, "
-    "tennis_ball, orange, pen (bench_policy, 20 episodes: 15/55/80/55 % vs 45/95/90/60 %). "
+    "issue 4 goal not met: the shipped policy is below the scripted baseline on glue_jar, "
+    "water_bottle, paper_bowl (bench_policy, 20 episodes: 90/35/15 % vs 100/45/25 %). "
     "strict: remove this marker once a retrained policy passes."))
 def test_shipped_policy_succeeds_at_least_as_often_as_scripted_on_every_object():
     ours = evaluate(LearnedPolicy.from_path(), episodes=EPISODES, seed=0, name="ddpg")

@@ -77,7 +77,7 @@ def test_warm_start_with_behaviour_cloning_starts_from_the_demonstrator(tmp_path
     """A constant demonstrator, cloned for a few hundred steps, is what the actor does."""
     cfg = _cfg(tmp_path, steps=400, learning_starts=10_000, warm_start="tests.test_train:Half",
                warm_start_steps=300, warm_start_noise=0.0, bc_updates=500, eval_every=400,
-               ddpg=DDPGCfg(hidden=(32, 32), batch_size=64, obs_norm=False))
+               ddpg=DDPGCfg(hidden=(32, 32), batch_size=64, obs_norm=False, actor_lr=1e-3))
     res = run_train(cfg)
     actor = load_policy(res.policy_path).actor
     import gymnasium as gym
@@ -135,7 +135,7 @@ def test_train_cli_defaults_are_the_shipped_recipe():
     args = parser.parse_args(["train", "--out", "x.pt"])
     cfg = config_from_args(args)
     assert replace(cfg, out=TrainCfg().out) == TrainCfg()
-    assert command_line(cfg) == "exoglove train --steps 40000 --seed 0 --out x.pt"
+    assert command_line(cfg) == "exoglove train --steps 30000 --seed 0 --out x.pt"
     td3 = config_from_args(parser.parse_args(["train", "--td3", "--sync", "--seed", "3"]))
     assert td3.ddpg.algorithm == "td3" and not td3.async_envs
     assert command_line(td3).endswith("--sync --td3")
