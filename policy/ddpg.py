@@ -8,7 +8,9 @@ to the actor's action and clips into the box.
 
 TD3's three fixes (Fujimoto et al. 2018) are available behind flags of `DDPGCfg`: twin
 critics with the minimum target, target policy smoothing, delayed actor updates. With all
-three off (the default) this is plain DDPG, the algorithm the app names.
+three off (the default) this is DDPG, the algorithm the app names. One addition is on by
+default: a Q-filtered behaviour-cloning term on demonstration transitions (DDPG from
+demonstrations, Nair et al. 2018; `demo_bc_weight`, inert without demonstrations).
 """
 
 from __future__ import annotations
