@@ -8,7 +8,9 @@ to the actor's action and clips into the box.
 
 TD3's three fixes (Fujimoto et al. 2018) are available behind flags of `DDPGCfg`: twin
 critics with the minimum target, target policy smoothing, delayed actor updates. With all
-three off (the default) this is plain DDPG, the algorithm the app names.
+three off (the default) this is DDPG, the algorithm the app names. One addition is on by
+default: a Q-filtered behaviour-cloning term on demonstration transitions (DDPG from
+demonstrations, Nair et al. 2018; `demo_bc_weight`, inert without demonstrations).
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ class DDPGCfg:
 
     hidden: tuple[int, ...] = (128, 128)
     """Hidden layer widths of actor and critic (ReLU)."""
-    actor_lr: float = 1e-3
+    actor_lr: float = 3e-5
     critic_lr: float = 1e-3
     gamma: float = 0.95
     """Discount per control step (10 Hz: 0.95 looks about 2 s ahead, half an episode)."""
@@ -57,6 +59,11 @@ class DDPGCfg:
     target_noise_clip: float = 0.5
     policy_delay: int = 1
     """TD3: update the actor and targets every `policy_delay` critic updates."""
+    demo_bc_weight: float = 1.0
+    """DDPG from demonstrations (Nair et al. 2018): weight of a Q-filtered behaviour-cloning
+    term on demonstration samples: the actor is pulled toward a demonstrated action only
+    where the critic rates that action above the actor's own. The policy term is then
+    -Q / mean|Q| (as in TD3+BC) so the weight is scale-free. 0: off, plain DDPG."""
 
     def validate(self) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -73,6 +80,8 @@ class DDPGCfg:
                              f"{self.buffer_size}")
         if self.noise not in ("gaussian", "ou"):
             raise ValueError(f"noise must be 'gaussian' or 'ou', got {self.noise!r}")
+        if self.demo_bc_weight < 0:
+            raise ValueError(f"demo_bc_weight must be >= 0, got {self.demo_bc_weight}")
         if self.noise_std < 0 or self.target_noise < 0 or self.target_noise_clip < 0:
             raise ValueError("noise standard deviations and clips must be >= 0")
         if self.policy_delay < 1:
@@ -236,6 +245,18 @@ class ReplayBuffer:
             "done": torch.from_numpy(self.done[idx]),
         }
 
+    def sample_range(self, batch_size: int, rng: np.random.Generator, end: int
+                     ) -> dict[str, torch.Tensor] | None:
+        """A batch from the first `end` transitions (None while fewer are stored)."""
+        if self.size < end or end < 1:
+            return None
+        idx = rng.integers(0, end, size=batch_size)
+        return {"obs": torch.from_numpy(self.obs[idx]),
+                "action": torch.from_numpy(self.action[idx]),
+                "reward": torch.from_numpy(self.reward[idx]),
+                "next_obs": torch.from_numpy(self.next_obs[idx]),
+                "done": torch.from_numpy(self.done[idx])}
+
     def state_dict(self) -> dict[str, Any]:
         n = self.size
         return {"capacity": self.capacity, "pos": self.pos, "size": n,
@@ -301,6 +322,7 @@ class DDPGAgent:
         self._pairs_src = list(self.actor.net.parameters()) + list(self.critics.parameters())
         self._pairs_dst = (list(self.actor_target.net.parameters())
                            + list(self.critics_target.parameters()))
+        self._critic_pairs_src = list(self.critics.parameters())
 
     @property
     def obs_size(self) -> int:
@@ -335,12 +357,36 @@ class DDPGAgent:
         a = self._unit(batch["action"])
         return sum(((q(obs_n, a) - y) ** 2).mean() for q in self.critics)  # type: ignore[return-value]
 
-    def actor_loss(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    def actor_loss(self, batch: dict[str, torch.Tensor],
+                   demo: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         obs_n = self.actor.norm(batch["obs"])
-        return -self.critics[0](obs_n, torch.tanh(self.actor.net(obs_n))).mean()
+        q = self.critics[0](obs_n, torch.tanh(self.actor.net(obs_n)))
+        w = self.cfg.demo_bc_weight
+        if w <= 0 or demo is None:
+            return -q.mean()
+        loss = -q.mean() / q.abs().mean().detach().clamp_min(1e-6)
+        d_obs = self.actor.norm(demo["obs"])
+        pi = torch.tanh(self.actor.net(d_obs))
+        a_demo = self._unit(demo["action"])
+        with torch.no_grad():
+            better = (self.critics[0](d_obs, a_demo) > self.critics[0](d_obs, pi)).float()
+        return loss + w * (((pi - a_demo) ** 2).sum(-1) * better).mean()
 
-    def update(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
-        """One critic step, and (every policy_delay) one actor step and target update."""
+    def bc_update(self, batch: dict[str, torch.Tensor]) -> float:
+        """One behaviour-cloning step of the actor toward the batch's actions (used once, to
+        start the actor from the demonstrations of a warm start); targets follow exactly."""
+        obs_n = self.actor.norm(batch["obs"])
+        loss = ((torch.tanh(self.actor.net(obs_n)) - self._unit(batch["action"])) ** 2).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.actor_opt.step()
+        self.actor_target.net.load_state_dict(self.actor.net.state_dict())
+        return float(loss.detach())
+
+    def update(self, batch: dict[str, torch.Tensor], actor: bool = True,
+               demo: dict[str, torch.Tensor] | None = None) -> dict[str, float]:
+        """One critic step, and (every policy_delay, unless `actor` is False) one actor step
+        and target update."""
         c = self.cfg
         loss_q = self.critic_loss(batch)
         self.critic_opt.zero_grad(set_to_none=True)
@@ -350,9 +396,14 @@ class DDPGAgent:
         self.critic_opt.step()
         self.updates += 1
         out = {"critic_loss": float(loss_q.detach())}
+        if not actor:
+            with torch.no_grad():
+                n = len(self._critic_pairs_src)
+                torch._foreach_lerp_(self._pairs_dst[-n:], self._critic_pairs_src, c.tau)
+            return out
         if self.updates % c.policy_delay == 0:
             self.critics.requires_grad_(False)
-            loss_a = self.actor_loss(batch)
+            loss_a = self.actor_loss(batch, demo)
             self.actor_opt.zero_grad(set_to_none=True)
             loss_a.backward()
             self.actor_opt.step()
