@@ -37,7 +37,7 @@ def calibrated_db(tmp_path_factory):
 
 @pytest.fixture()
 def app(calibrated_db, tmp_path):
-    a = ExoGloveApp(AppConfig(port=8190, db_path=str(calibrated_db), policy_path="scripted",
+    a = ExoGloveApp(AppConfig(port=8190, db_path=str(calibrated_db),
                               export_dir=str(tmp_path / "exports"))).start()
     yield a
     a.stop()

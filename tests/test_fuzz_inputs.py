@@ -210,9 +210,7 @@ BAD_OPTIONS = [
     ("emulator", ["--object-at", "nan", "--duration-s", "0.5"], "--object-at"),
     ("emulator", ["--telemetry-hz", "0", "--duration-s", "0.5"], "--telemetry-hz"),
     ("emulator", ["--telemetry-hz", "1000", "--duration-s", "0.5"], "--telemetry-hz"),
-    pytest.param("emulator", ["--duration-s", "-1"], "--duration-s", marks=pytest.mark.xfail(
-        strict=True, reason="app/commands/emulator.py accepts a negative --duration-s and "
-        "exits 0 at once (fix: refuse duration_s <= 0 in run_emulator, see report)")),
+    ("emulator", ["--duration-s", "-1"], "--duration-s"),
     ("evaluate", ["--controller", "oracle"], "--controller"),
     ("evaluate", ["--episodes", "0"], "--episodes"),
     ("evaluate", ["--episodes", "1", "--object", "anvil"], "anvil"),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import signal
 import time
 from dataclasses import dataclass
@@ -53,6 +54,10 @@ def run_emulator(cfg: EmulatorCmdConfig) -> int:
     """Build the emulator if needed, launch it, print its port and then its events."""
     from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 
+    if cfg.duration_s is not None and not (math.isfinite(cfg.duration_s)
+                                           and cfg.duration_s > 0):
+        raise ValueError(f"--duration-s must be a positive number of seconds, got "
+                         f"{cfg.duration_s}")
     if not 0.05 < cfg.object_at <= 1.5:
         raise ValueError(f"--object-at must be in (0.05, 1.5], got {cfg.object_at}")
     # SIGTERM ends the command like Ctrl-C, so the emulator process is stopped too.
