@@ -41,3 +41,12 @@ def chromium() -> Iterator[object]:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield browser
         browser.close()
+
+
+@pytest.fixture(scope="session")
+def firmware_built() -> Path:
+    """Build the firmware host targets (the emulator) once, before an app connects to it:
+    on a fresh clone the first build takes a minute or more."""
+    from firmware.build import build_firmware
+
+    return build_firmware()

@@ -13,7 +13,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
-def app(tmp_path):
+def app(tmp_path, firmware_built):
     a = ExoGloveApp(AppConfig(port=8210, db_path=str(tmp_path / "s.db"),
                               policy_path="scripted")).start()
     yield a
@@ -25,7 +25,8 @@ def test_fsr_calibration_from_the_panel(app, chromium, artifacts_dir):
     page.get_by_role("tab", name="Glove").click()
     choose(page, "Glove port", "emulator")
     page.get_by_role("button", name="Connect glove", exact=True).click()
-    wait_until(lambda: app.state.glove.connected, timeout_s=30, what="glove connected")
+    wait_until(lambda: app.state.glove.connected, timeout_s=60,
+               what=f"glove connected ({app.state.message})")
     page.get_by_text("no calibration yet").wait_for(timeout=10_000)
     assert not app.state.calibration.valid
     choose(page, "Procedure", "Fingertip sensor (FSR)")

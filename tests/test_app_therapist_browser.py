@@ -18,7 +18,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
-def calibrated_db(tmp_path_factory):
+def calibrated_db(tmp_path_factory, firmware_built):
     """A technician calibrated the emulated glove beforehand: the middle finger's current->
     force (shared by the five identical linear actuators, as in the paper) and the thumb's
     current->torque, with the real procedures on two emulators of the same glove."""
@@ -36,7 +36,7 @@ def calibrated_db(tmp_path_factory):
 
 
 @pytest.fixture()
-def app(calibrated_db, tmp_path):
+def app(calibrated_db, tmp_path, firmware_built):
     a = ExoGloveApp(AppConfig(port=8190, db_path=str(calibrated_db),
                               export_dir=str(tmp_path / "exports"))).start()
     yield a
@@ -76,7 +76,8 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     _tab(page, "Glove")
     choose(page, "Glove port", "emulator")
     _click(page, "Connect glove")
-    wait_until(lambda: app.state.glove.connected, timeout_s=30, what="glove connected")
+    wait_until(lambda: app.state.glove.connected, timeout_s=60,
+               what=f"glove connected ({app.state.message})")
     page.get_by_text("— connected").first.wait_for(timeout=10_000)
     assert app.glove_runner is not None and app.state.calibration.valid
     page.screenshot(path=str(artifacts_dir / "therapist_3_glove_connected.png"))
