@@ -53,7 +53,8 @@ class AppConfig:
     glove: str | None = None              # connect at start: "emulator" or a serial port
     access_code: str | None = field(default=None, repr=False)
     operator: str = "therapist"
-    trial_duration_s: float = 4.0
+    trial_duration_s: float = 4.0         # one grasp (the environment's episode, 4 s)
+    glove_trial_duration_s: float | None = None   # on the glove; None: trial_duration_s
     export_dir: str = str(Path("~/exoglove-exports").expanduser())
     policy_path: str | None = None
     realtime: bool = True
@@ -471,8 +472,10 @@ class ExoGloveApp:
                                              policy_version=controller.version, seed=seed).id
         self._live = _Live(source, trial_id)
         self._limits_changed()
-        runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed),
-                                          self.cfg.trial_duration_s, trial=trial_id))
+        duration = self.cfg.trial_duration_s if source == "sim" else (
+            self.cfg.glove_trial_duration_s or self.cfg.trial_duration_s)
+        runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed), duration,
+                                          trial=trial_id))
         self._set(trial=TrialStatus("running", source, grasp, obj, trial_id, time.time()),
                   message="")
         self.animator.set_source(source)

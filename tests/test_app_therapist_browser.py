@@ -38,7 +38,7 @@ def calibrated_db(tmp_path_factory, firmware_built):
 @pytest.fixture()
 def app(calibrated_db, tmp_path, firmware_built):
     # A long grasp, so that Stop lands mid-grasp even when the software-rendered page is slow.
-    a = ExoGloveApp(AppConfig(port=8190, db_path=str(calibrated_db), trial_duration_s=15.0,
+    a = ExoGloveApp(AppConfig(port=8190, db_path=str(calibrated_db), glove_trial_duration_s=15.0,
                               export_dir=str(tmp_path / "exports"))).start()
     yield a
     a.stop()
