@@ -214,9 +214,10 @@ class SynthesisCfg:
     them off; the result always says whether they hold."""
     max_iter: int = 300
     tol: float = 1e-9
-    starts: int = 3
+    starts: int = 1
     """Local SLSQP runs per digit: from the given design, then from seeded perturbations of
-    it (the problem has many local minima); the best feasible run wins."""
+    it (the problem has many local minima); the best feasible run wins. One start keeps a
+    full synthesis inside its 30 s budget on two cores; more find better optima slower."""
     start_spread: float = 0.25
     seed: int = 0
     workers: int = 2

@@ -21,6 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--params", default=None, help="starting glove parameter file (TOML)")
     p.add_argument("--no-rack-constraints", action="store_true",
                    help="do not enforce Eqs. 14-15 (still reported)")
+    p.add_argument("--starts", type=int, default=1,
+                   help="SLSQP starts per digit (more: better optima, slower; default 1)")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_run)
 
@@ -37,7 +39,9 @@ def _design(d: DigitSynthesis) -> dict[str, float]:
 def _run(args: argparse.Namespace) -> int:
     params = load_params(args.params) if args.params else default_params()
     landmarks = load_landmarks(args.landmarks)
-    cfg = SynthesisCfg(rack_constraints=not args.no_rack_constraints)
+    if not 1 <= args.starts <= 50:
+        raise ValueError(f"--starts must be in 1..50, got {args.starts}")
+    cfg = SynthesisCfg(rack_constraints=not args.no_rack_constraints, starts=args.starts)
     bar = tqdm(total=len(DIGITS), desc="synthesis", unit="digit",
                disable=not sys.stderr.isatty(), file=sys.stderr)
     res = synthesize(params, landmarks, cfg, on_digit=lambda d: (bar.set_postfix_str(d.digit),
