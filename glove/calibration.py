@@ -287,25 +287,31 @@ def _current_range(current: FloatArray, out: NDArray[np.bool_]) -> tuple[float, 
     return float(np.min(kept)), float(np.max(kept))
 
 
+def _fit_and_validate(kind: str, actuator: str, fit_current: FloatArray,
+                      fit_scale: FloatArray, fit_load: FloatArray, val_current: FloatArray,
+                      val_scale: FloatArray, val_load: FloatArray, model: ForceModel
+                      ) -> LinearCalibration:
+    """Fit load = output(I) * scale (Eq. 18 or 19), then score it on the held-out set."""
+    gain, offset, out, quad = _fit_scaled_linear(fit_current, fit_scale, fit_load, model)
+    if len(val_current) < 1:
+        raise CalibrationError("the validation set is empty")
+    rng = _current_range(fit_current, out)
+    cal = LinearCalibration(kind, actuator, gain, offset, FitQuality(0.0, 0.0, 0, 0, (), ""),
+                            quad, rng)
+    pred = cal(val_current) * val_scale
+    q = FitQuality(mape_pct(pred, val_load), float(np.max(np.abs(pred - val_load))),
+                   int(np.count_nonzero(~out)), len(val_current),
+                   tuple(int(i) for i in np.flatnonzero(out)), "N at the load cell")
+    return LinearCalibration(kind, actuator, gain, offset, q, quad, rng)
+
+
 def fit_current_force(link: LinkageParams, limits: JointLimits, fit: ForceSamples,
                       validate: ForceSamples, model: ForceModel = "linear"
                       ) -> LinearCalibration:
     """Actuator force per current from load-cell readings through Eq. 18."""
-    s_fit = fit.scale(link, limits)
-    gain, offset, out, quad = _fit_scaled_linear(fit.current_a, s_fit, fit.load_cell_n, model)
-    if len(validate.current_a) < 1:
-        raise CalibrationError("the validation set is empty")
-    s_val = validate.scale(link, limits)
-    cal = LinearCalibration("current_force", link.digit, gain, offset,
-                            FitQuality(0.0, 0.0, 0, 0, (), ""), quad,
-                            _current_range(fit.current_a, out))
-    pred = cal(validate.current_a) * s_val
-    q = FitQuality(mape_pct(pred, validate.load_cell_n),
-                   float(np.max(np.abs(pred - validate.load_cell_n))),
-                   int(np.count_nonzero(~out)), len(validate.current_a),
-                   tuple(int(i) for i in np.flatnonzero(out)), "N at the load cell")
-    return LinearCalibration("current_force", link.digit, gain, offset, q, quad,
-                             cal.current_range_a)
+    return _fit_and_validate("current_force", link.digit, fit.current_a,
+                             fit.scale(link, limits), fit.load_cell_n, validate.current_a,
+                             validate.scale(link, limits), validate.load_cell_n, model)
 
 
 # --- current -> torque, Eq. 19 ---------------------------------------------------------
@@ -337,21 +343,11 @@ def fit_current_torque(fit: TorqueSamples, validate: TorqueSamples,
                        actuator: str = "thumb_cmc", model: ForceModel = "linear"
                        ) -> LinearCalibration:
     """Rotary actuator torque per current; the load cell reads tau / (r cos theta)."""
-    s_fit = 1.0 / (fit.lever_m * np.cos(fit.angle_rad))
-    gain, offset, out, quad = _fit_scaled_linear(fit.current_a, s_fit, fit.load_cell_n, model)
-    if len(validate.current_a) < 1:
-        raise CalibrationError("the validation set is empty")
-    s_val = 1.0 / (validate.lever_m * np.cos(validate.angle_rad))
-    cal = LinearCalibration("current_torque", actuator, gain, offset,
-                            FitQuality(0.0, 0.0, 0, 0, (), ""), quad,
-                            _current_range(fit.current_a, out))
-    pred = cal(validate.current_a) * s_val
-    q = FitQuality(mape_pct(pred, validate.load_cell_n),
-                   float(np.max(np.abs(pred - validate.load_cell_n))),
-                   int(np.count_nonzero(~out)), len(validate.current_a),
-                   tuple(int(i) for i in np.flatnonzero(out)), "N at the load cell")
-    return LinearCalibration("current_torque", actuator, gain, offset, q, quad,
-                             cal.current_range_a)
+    return _fit_and_validate("current_torque", actuator, fit.current_a,
+                             1.0 / (fit.lever_m * np.cos(fit.angle_rad)), fit.load_cell_n,
+                             validate.current_a,
+                             1.0 / (validate.lever_m * np.cos(validate.angle_rad)),
+                             validate.load_cell_n, model)
 
 
 # --- FSR -------------------------------------------------------------------------------
