@@ -217,7 +217,7 @@ class SerialDevice:
             now = time.monotonic()
             if not data:
                 if now - self._last_rx_s > self.config.silence_timeout_s:
-                    self._link_lost(f"device silent for {now - self._last_rx_s:.2f} s")
+                    self._link_lost(f"no telemetry for {now - self._last_rx_s:.2f} s")
                     return
                 continue
             frames = self._rx.feed(data)
