@@ -24,7 +24,7 @@ from app.devices import DeviceHub
 from app.server import start_server
 from app.state import Alarm, AppState, CalibrationStatus, GloveStatus, TrialStatus
 from app.view import ClientView
-from glove.device import ACTUATORS, N_ACTUATORS, GraspTask
+from glove.device import ACTUATORS, N_ACTUATORS, Fault, GraspTask
 from glove.grasps import GRASP_TYPES
 from glove.hand_pose import glove_pose
 from glove.params import DIGITS, GloveParams, default_params, load_params
@@ -546,6 +546,12 @@ class ExoGloveApp:
         for v in self._views_snapshot():
             v.show_calibration_active(self._calibration_table(status.identity))
         self._log_event("operator_action", f"glove connected on {status.port}")
+        if device.observation().faults & Fault.RESET:
+            self._log_event("fault", f"glove {status.identity} reports RESET: its firmware "
+                                     "restarted since it was last connected (it comes back "
+                                     "disarmed; stored calibrations were sent again)")
+            self._set(message=self.state.message + " Its firmware restarted since it was "
+                                                   "last connected.")
 
     def _on_DisconnectGlove(self, req: rq.DisconnectGlove) -> None:
         if not self._needs_control(req):

@@ -30,6 +30,9 @@ class DeviceHub:
             else load_controller(policy_path, params)
         self._sim: GloveDevice | None = None
         self._glove: _Glove | None = None
+        # Boot id per glove identity at its last connection: a new one on reconnect means the
+        # firmware restarted in between, which the new link then reports as Fault.RESET.
+        self._boot_ids: dict[str, int] = {}
 
     # --- simulation -------------------------------------------------------------------------
     def sim_device(self) -> GloveDevice:
@@ -75,12 +78,15 @@ class DeviceHub:
             port = emulator.start()
             kind = "emulator"
         try:
-            device = SerialDevice(SerialConfig(port, kind=kind))
+            device = SerialDevice(SerialConfig(port, kind=kind,
+                                               known_boot_ids=dict(self._boot_ids)))
         except Exception:
             if emulator is not None:
                 emulator.stop()
             raise
         info = device.info
+        if device.boot_id is not None:
+            self._boot_ids[info.identity] = device.boot_id
         status = GloveStatus(kind, port, True, info.identity, info.firmware_version,
                              "connected")
         self._glove = _Glove(device, status, emulator)

@@ -60,7 +60,7 @@ def _encode_lines(name: str, ftype: str, count: int) -> list[str]:
 
 def _decode_lines(name: str, ftype: str, count: int) -> list[str]:
     if ftype == "str":
-        return [f"  r.bytes(reinterpret_cast<uint8_t*>(m.{name}), {count});"]
+        return [f"  r.text(m.{name}, {count});"]
     if count == 1:
         return [f"  m.{name} = r.{ftype}();"]
     return [f"  for (int i = 0; i < {count}; ++i) m.{name}[i] = r.{ftype}();"]

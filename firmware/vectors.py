@@ -58,6 +58,25 @@ def _hb(seq: int) -> bytes:
     return p.encode_frame(p.Heartbeat(), seq)
 
 
+RESET = p.FAULT_BITS["RESET"]
+
+
+def _tele(seq: int, faults: int) -> bytes:
+    zeros6, zeros2 = (0,) * 6, (0,) * 2
+    return p.encode_frame(p.Telemetry(
+        time_us=seq, state=0, faults=faults, last_cmd_seq=0, mode=zeros6, position=zeros6,
+        current_a=zeros6, force=zeros6, speed=zeros6, fsr_raw=zeros2, fsr_n=zeros2,
+        rx_frames=0, drop_crc=0, drop_malformed=0, drop_oversized=0, drop_replayed=0,
+        overruns=0), seq)
+
+
+def _bad_id_hello() -> bytes:
+    """A CRC-valid HELLO_REPLY whose device_id holds a NUL, a space and a non-ASCII byte."""
+    good = p.cobs_decode(p.encode_frame(p.HelloReply(device_id="EXO-1"), 0)[:-1])
+    body = good[:8] + b"EXO\x00\xff 1\x00" + bytes(8) + good[8 + 16:-2]
+    return p.cobs_encode(body + p.crc16(body).to_bytes(2, "little")) + b"\0"
+
+
 def _streams() -> list[tuple[str, str, bytes, dict[str, int]]]:
     good = p.encode_frame(p.CommandMsg(mode=(2,) * 6, setpoint=(0.005,) * 6), 5)
     corrupt = bytearray(good)
@@ -81,6 +100,10 @@ def _streams() -> list[tuple[str, str, bytes, dict[str, int]]]:
         ("device", "wrong_direction", wrong_dir + _hb(1), dict(rx=1, malformed=1)),
         ("device", "hello_restarts_window", _hb(100) + p.encode_frame(p.Hello(protocol_version=1), 3)
          + _hb(4) + _hb(4), dict(rx=3, replayed=1)),
+        ("host", "reset_telemetry_restarts_window", _tele(500, 0) + _tele(501, 0)
+         + _tele(0, RESET) + _tele(1, RESET) + _tele(2, 0) + _tele(0, 0),
+         dict(rx=5, replayed=1)),
+        ("host", "device_id_not_text", _bad_id_hello() + _tele(1, 0), dict(rx=1, malformed=1)),
         ("device", "split_garbage", b"\x01\x02\x03" + b"\0" + _hb(1), dict(rx=1, malformed=1)),
     ]
 

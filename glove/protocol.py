@@ -175,6 +175,11 @@ def _check_value(where: str, f: FieldSpec, v: Any) -> None:
         raise ProtocolError(f"{where}: expected 0..{(1 << _INT_BITS[f.type]) - 1}, got {v}")
 
 
+def _is_text(data: bytes, max_bytes: int) -> bool:
+    """A str field's content: at most max_bytes of printable ASCII, no spaces (0x21-0x7E)."""
+    return len(data) <= max_bytes and all(0x21 <= b <= 0x7E for b in data)
+
+
 def payload(msg: Any) -> bytes:
     """The message's payload bytes; raises ProtocolError naming a bad field."""
     spec = spec_of(msg)
@@ -183,9 +188,9 @@ def payload(msg: Any) -> bytes:
         v = getattr(msg, f.name)
         where = f"{spec.name}.{f.name}"
         if f.type == "str":
-            if not isinstance(v, str) or not v.isascii() or " " in v or len(v) > f.count:
-                raise ProtocolError(f"{where}: expected ASCII without spaces, at most {f.count} "
-                                    f"bytes, got {v!r}")
+            if not isinstance(v, str) or not _is_text(v.encode("utf-8"), f.count):
+                raise ProtocolError(f"{where}: expected printable ASCII without spaces, at "
+                                    f"most {f.count} bytes, got {v!r}")
             values.append(v.encode("ascii"))
         elif f.count == 1:
             _check_value(where, f, v)
@@ -200,7 +205,8 @@ def payload(msg: Any) -> bytes:
 
 
 def decode_payload(type_id: int, data: bytes) -> Any:
-    """Decode one payload; raises ProtocolError (unknown type, wrong size, non-finite float)."""
+    """Decode one payload; raises ProtocolError (unknown type, wrong size, non-finite float,
+    bad text)."""
     spec = SPEC.by_id(type_id)
     if spec is None:
         raise ProtocolError(f"unknown message type {type_id}")
@@ -211,7 +217,11 @@ def decode_payload(type_id: int, data: bytes) -> Any:
     kwargs: dict[str, Any] = {}
     for f in spec.fields:
         if f.type == "str":
-            kwargs[f.name] = flat.pop(0).rstrip(b"\0").decode("ascii", errors="replace")
+            text = flat.pop(0).rstrip(b"\0")
+            if not _is_text(text, f.count):
+                raise ProtocolError(f"{spec.name}.{f.name}: expected printable ASCII without "
+                                    f"spaces then NUL padding, got {text!r}")
+            kwargs[f.name] = text.decode("ascii")
             continue
         vals = flat[:f.count]
         del flat[:f.count]
@@ -379,13 +389,19 @@ class Receiver:
         except ProtocolError:
             self.stats.drop_malformed += 1
             return None
-        hello = self.receiver == "device" and type_id == MsgType.HELLO
-        if not (self.seq.fresh(seq) or hello):
+        if not (self.seq.fresh(seq) or self._restarts_window(type_id, msg)):
             self.stats.drop_replayed += 1
             return None
         self.seq.last = seq
         self.stats.rx_frames += 1
         return seq, msg
+
+    def _restarts_window(self, type_id: int, msg: Any) -> bool:
+        """A new session counts its seq from 0 again: the host's HELLO on the device side, a
+        TELEMETRY carrying the RESET fault (the firmware restarted) on the host side."""
+        if self.receiver == "device":
+            return type_id == MsgType.HELLO
+        return type_id == MsgType.TELEMETRY and bool(msg.faults & FAULT_BITS["RESET"])
 
 
 # --- canonical text (shared test vectors) ---------------------------------------------------

@@ -19,7 +19,8 @@ import glob
 import os
 import threading
 import time
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import serial
@@ -79,6 +80,9 @@ class SerialConfig:
     keepalive_hold_s: float = 0.5   # ... but only this long after the last step(): a hung
     #                                 runner still lets the firmware watchdog release
     release_timeout_s: float = 6.0  # reset(): wait this long for the fingers to open
+    # Boot id each device identity reported at its last connection (kept by whoever opens
+    # the port again): a different one now means the firmware restarted in between.
+    known_boot_ids: Mapping[str, int] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not 1 <= self.telemetry_hz <= p.SPEC.telemetry_hz_max:
@@ -162,7 +166,9 @@ class SerialDevice:
         if reply.n_actuators != N_ACTUATORS:
             raise DeviceError(f"device reports {reply.n_actuators} actuators, expected "
                               f"{N_ACTUATORS}")
-        if self._boot_id is not None and reply.boot_id != self._boot_id:
+        known = (self._boot_id if self._boot_id is not None
+                 else self.config.known_boot_ids.get(reply.device_id))
+        if known is not None and reply.boot_id != known:
             self._reset_seen = True  # the firmware restarted while we were away
         self._boot_id = reply.boot_id
         self._hello = reply
@@ -335,6 +341,11 @@ class SerialDevice:
     def telemetry(self) -> Any:
         """The latest raw TELEMETRY message (currents, FSR counts, link counters)."""
         return self._telemetry
+
+    @property
+    def boot_id(self) -> int | None:
+        """The boot id of the firmware at the last handshake (None before one)."""
+        return self._boot_id
 
     @property
     def telemetry_count(self) -> int:

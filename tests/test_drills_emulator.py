@@ -85,15 +85,17 @@ def test_telemetry_stall_then_resume_keeps_the_link(rig):
 def test_reset_gives_a_new_boot_id_disarmed_with_the_reset_flag(rig):
     emu, dev = rig
     dev.reset(GraspTask("cylinder", "glue_jar"))
-    # Past 20 frames, the restarted device needs longer than the host's 0.5 s silence
-    # timeout to count its seq back above the last one the host accepted.
+    # Past 20 frames, the restarted device's seq (from 0 again) lies behind the host's replay
+    # window: its RESET fault is what lets its telemetry through, with the link still up.
     _wait_frames(dev, 20)
     old = dev._boot_id
     ev = emu.reset_firmware()
     assert ev["detail_us"] != old
-    with pytest.raises(DeviceError):      # the host's window no longer matches: silence
-        for _ in range(20):
-            dev.step(Command.all(Mode.OFF))
+    deadline = time.monotonic() + 2.0
+    while not dev.step(Command.all(Mode.OFF)).faults & Fault.RESET:
+        assert time.monotonic() < deadline, "no RESET within 2 s of the restart"
+    assert dev.lost_reason is None
+    assert dev.observation().faults & Fault.NOT_ARMED
     dev.reconnect()
     obs = dev.observation()
     assert obs.faults & Fault.RESET and obs.faults & Fault.NOT_ARMED

@@ -90,8 +90,8 @@ def test_link_lost_mid_grasp_stops_alarms_logs_and_the_firmware_releases(tmp_pat
 # --- 2. firmware reset mid-grasp -----------------------------------------------------------
 
 def _past_the_silence_window(app) -> None:
-    """Past 20 device frames, a restarted device (seq from 0) stays invisible to the host
-    for longer than its 0.5 s silence timeout (see the xfail below)."""
+    """Past 20 device frames, a restarted device's seq (from 0 again) lies behind the host's
+    replay window: only the RESET fault it reports lets its frames through."""
     wait_until(lambda: app.hub.glove.telemetry_count >= 20, what="20 telemetry frames")
 
 
@@ -101,7 +101,7 @@ def test_firmware_reset_mid_grasp_stops_and_nothing_moves_until_rearmed(app, emu
     old_boot = app.hub.glove._boot_id  # type: ignore[union-attr]
     reset = emulator.reset_firmware()
     assert reset["detail_us"] != old_boot
-    _assert_stopped_with_alarm(trial, "fault")
+    _assert_stopped_with_alarm(trial, "safety_stop")
     # The restarted core is disarmed: it never drives an actuator again on its own.
     after = len(emulator.events)
     app.submit(rq.AcknowledgeAlarm(client_id=-1, alarm_id=app.state.alarms[0].id))
@@ -122,10 +122,6 @@ def test_firmware_reset_mid_grasp_stops_and_nothing_moves_until_rearmed(app, emu
     assert acked, "acknowledging the alarm is stored"
 
 
-@pytest.mark.xfail(strict=True, reason="the host cannot see a firmware reset while the link "
-                   "stays up: the restarted device's seq starts at 0 and every frame is "
-                   "dropped as a replay, so the host reports silence, not a reset "
-                   "(fix: glove/protocol.py Receiver, see report)")
 def test_firmware_reset_is_reported_as_a_reset(app, emulator):
     trial = start_glove_trial(app, emulator.port)
     _past_the_silence_window(app)
@@ -136,17 +132,16 @@ def test_firmware_reset_is_reported_as_a_reset(app, emulator):
     del trial
 
 
-@pytest.mark.xfail(strict=True, reason="app reconnect builds a new SerialDevice, which has "
-                   "no memory of the old boot id, and the HELLO clears the firmware's RESET "
-                   "flag: after the app reconnects nothing says the firmware restarted "
-                   "(fix: app/devices.py, see report)")
 def test_after_a_firmware_reset_the_reconnected_glove_reports_reset(app, emulator):
-    start_glove_trial(app, emulator.port)
+    trial = start_glove_trial(app, emulator.port)
     _past_the_silence_window(app)
     emulator.reset_firmware()
     wait_trial_ended(app)
     connect_glove(app, emulator.port)
     assert app.hub.glove.observation().faults & Fault.RESET  # type: ignore[union-attr]
+    restarted = [e for e in trial.events() if e.kind == "fault" and "RESET" in e.detail]
+    assert restarted, "the reconnect that finds a restarted firmware is logged"
+    assert "restarted" in app.state.message
 
 
 # --- 3. telemetry stalls while the link stays up -------------------------------------------

@@ -12,10 +12,8 @@ Case counts are bounded here; `bench/fuzz_long.py` runs the same properties far 
 from __future__ import annotations
 
 import os
-import string
 import struct
 
-import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -30,7 +28,7 @@ def fuzz_settings(default: int) -> settings:
 
 
 _BITS = {"u8": 8, "u16": 16, "u32": 32, "u64": 64}
-_ID_CHARS = string.ascii_letters + string.digits + "-_."
+_ID_CHARS = "".join(map(chr, range(0x21, 0x7F)))  # a str field: printable ASCII, no space
 
 
 def _field(f: p.FieldSpec) -> st.SearchStrategy:
@@ -108,15 +106,9 @@ def test_crc_valid_frames_are_accepted_whole_or_counted_once(frame, receiver):
     for seq, msg in got:
         spec = p.spec_of(msg)
         assert spec.sender != receiver
-        if not any(f.type == "str" for f in spec.fields):   # str: see the xfail below
-            assert p.encode_frame(msg, seq) == wire     # accepted means exactly what was sent
+        assert p.encode_frame(msg, seq) == wire     # accepted means exactly what was sent
 
 
-@pytest.mark.xfail(strict=True, reason="decode_payload accepts a str field (HELLO_REPLY."
-                   "device_id) holding NULs, spaces or non-ASCII bytes (decoded with "
-                   "errors='replace'), which the encoder refuses and the session store then "
-                   "refuses as a glove identity (fix: glove/protocol.py decode_payload, see "
-                   "report)")
 def test_a_device_id_the_encoder_would_refuse_is_dropped_as_malformed():
     body = bytearray(p.encode_frame(p.HelloReply(device_id="EXO-1"), 0))
     raw = p.cobs_decode(bytes(body[:-1]))[3:-2]

@@ -308,3 +308,23 @@ def test_a_firmware_restart_is_reported_after_reconnect():
             second.stop()
     finally:
         first.stop()
+
+
+def test_a_new_link_reports_reset_when_the_boot_id_differs_from_the_known_one():
+    from pathlib import Path
+    emu = EmulatorProcess(EmulatorConfig(link=Path(f"/tmp/exoglove-boot-{os.getpid()}")))
+    port = emu.start()
+    try:
+        first = SerialDevice(SerialConfig(port, kind="emulator"))
+        identity, boot = first.info.identity, first.boot_id
+        first.close()
+        assert boot is not None
+        for known, reset in ((boot, False), (boot ^ 1, True)):
+            dev = SerialDevice(SerialConfig(port, kind="emulator",
+                                            known_boot_ids={identity: known}))
+            try:
+                assert bool(dev.observation().faults & Fault.RESET) is reset
+            finally:
+                dev.close()
+    finally:
+        emu.stop()

@@ -3,6 +3,7 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <type_traits>
 
 #include "generated/protocol_spec.hpp"
 
@@ -84,9 +85,10 @@ class Receiver {
     uint8_t type = dec_[0];
     uint16_t seq = uint16_t(dec_[1] | (dec_[2] << 8));
     if (sent_by_host(type) != device_side_) { bump(stats_.drop_malformed); return; }
-    bool fresh = seq_.fresh(seq) || (device_side_ && type == uint8_t(MsgType::HELLO));
+    bool fresh = seq_.fresh(seq);
     Reader r(dec_ + 3, n - kFrameOverhead);
     bool ok = dispatch(MsgType(type), r, [&](const auto& msg) {
+      fresh = fresh || restarts_window(msg);
       if (!fresh) return;
       seq_.accept(seq);
       ++stats_.rx_frames;
@@ -94,6 +96,20 @@ class Receiver {
     });
     if (!ok) { bump(stats_.drop_malformed); return; }
     if (!fresh) bump(stats_.drop_replayed);
+  }
+
+  // A new session counts its seq from 0 again: the host's HELLO on the device side, a
+  // TELEMETRY carrying the RESET fault (the firmware restarted) on the host side.
+  template <class Msg>
+  bool restarts_window(const Msg& msg) const {
+    if constexpr (std::is_same_v<Msg, Hello>) {
+      return device_side_;
+    } else if constexpr (std::is_same_v<Msg, Telemetry>) {
+      return !device_side_ && (msg.faults & fault::RESET) != 0;
+    } else {
+      (void)msg;
+      return false;
+    }
   }
 
   bool device_side_;

@@ -39,7 +39,8 @@ class Writer {
   bool ok_ = true;
 };
 
-// Reads past the end or non-finite floats mark the reader bad; values read then are zero.
+// Reads past the end, non-finite floats or bad text mark the reader bad; values read then
+// are zero.
 class Reader {
  public:
   Reader(const uint8_t* buf, size_t len) : buf_(buf), len_(len) {}
@@ -67,6 +68,14 @@ class Reader {
     return v;
   }
   void bytes(uint8_t* p, size_t n) { get(p, n); }
+  // A text field: printable ASCII without spaces (0x21-0x7E), then NUL padding to n bytes.
+  void text(char* p, size_t n) {
+    get(reinterpret_cast<uint8_t*>(p), n);
+    size_t k = 0;
+    while (k < n && p[k] >= 0x21 && p[k] <= 0x7E) ++k;
+    while (k < n && p[k] == 0) ++k;
+    if (k != n) { ok_ = false; std::memset(p, 0, n); }
+  }
   // True when every read succeeded and the payload was consumed exactly.
   bool done() const { return ok_ && pos_ == len_; }
   bool ok() const { return ok_; }

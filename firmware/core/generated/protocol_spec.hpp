@@ -279,7 +279,7 @@ inline void encode(const HelloReply& m, Writer& w) {
 inline bool decode(Reader& r, HelloReply& m) {
   m.protocol_version = r.u16();
   for (int i = 0; i < 3; ++i) m.firmware_version[i] = r.u8();
-  r.bytes(reinterpret_cast<uint8_t*>(m.device_id), 16);
+  r.text(m.device_id, 16);
   m.boot_id = r.u32();
   m.n_actuators = r.u8();
   m.control_hz = r.u16();
