@@ -28,6 +28,7 @@ from glove.device import ACTUATORS, N_ACTUATORS, Fault, GraspTask
 from glove.grasps import GRASP_TYPES
 from glove.hand_pose import glove_pose
 from glove.params import DIGITS, GloveParams, default_params, load_params
+from glove.realtime import tune_interpreter_for_latency
 from policy.runner import (
     GraspRunner,
     RunnerCfg,
@@ -786,7 +787,9 @@ def _epoch(iso: str) -> float:
 
 
 def run_app(cfg: AppConfig) -> None:
-    app = ExoGloveApp(cfg).start()
+    app = ExoGloveApp(cfg)
+    tune_interpreter_for_latency()
+    app.start()
     print(f"ExoGlove running at http://{cfg.host}:{app.port}  (Ctrl+C to stop)", flush=True)
     try:
         threading.Event().wait()

@@ -30,9 +30,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from bench.stall_probe import StallProbe
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove.device import DeviceError, GraspTask
 from glove.params import default_params
+from glove.realtime import tune_interpreter_for_latency
 from glove.serial_device import SerialConfig, SerialDevice
 from policy.runner import GraspRunner, RunnerCfg, RunnerSample, TrialRequest, TrialResult
 from policy.safety import SafetyLimits
@@ -243,8 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hz", type=int, default=100, help="control and telemetry rate")
     ap.add_argument("--browsers", type=int, default=2, help="Chromium pages watching the app")
     ap.add_argument("--browser-nice", type=int, default=0,
-                    help="niceness for the Chromium processes (default 0: same priority, as "
-                         "with the browser on the app's own machine)")
+                    help="niceness for every Chromium thread (default 0: the priority a "
+                         "browser on the app's machine has; Chromium run as root raises its "
+                         "GPU process to -8 by itself, which a clinic user cannot)")
     ap.add_argument("--port", type=int, default=8620)
     ap.add_argument("--rss-bound-mb", type=float, default=64.0)
     ap.add_argument("--miss-bound-pct", type=float, default=1.0)
@@ -270,8 +273,10 @@ def main(argv: list[str] | None = None) -> int:
             page.goto(f"http://127.0.0.1:{app_path.app.port}/", wait_until="domcontentloaded")
             page.wait_for_selector("text=Patient", timeout=120_000)
             pages.append(page)
-        if args.browser_nice:
-            _renice_children(args.browser_nice)
+        _renice_children(args.browser_nice)
+    tune_interpreter_for_latency()   # as `exoglove serve` does once the app is built
+    # Baseline in the same run: how often the machine itself holds off a top-priority sleeper.
+    stall_probe = StallProbe(args.duration_s, late_ms=500.0 / args.hz)
     t0 = time.monotonic()
     control.start()
     app_path.start()
@@ -288,6 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     app_path.finish()
     elapsed = time.monotonic() - t0
     views = len(app_path.app.views)
+    machine = stall_probe.result()
 
     c_rec, a_rec = control.recorder.stats, app_path.app.recorder.stats
     c_rows = rows_in(control.store, control.trial_ids)
@@ -333,6 +339,8 @@ def main(argv: list[str] | None = None) -> int:
         ("deadline misses (> half a period)", control.stats.misses, app_path.stats.misses),
         ("max lateness, ms", f"{control.stats.max_late_ms:.1f}",
          f"{app_path.stats.max_late_ms:.1f}"),
+        ("baseline: machine stalls / max, ms", f"{machine['stalls']} / "
+         f"{machine['max_late_ms']:.1f}", "—"),
     ]
     for name, a, b in table:
         print(f"{name:<34} {a!s:>14} {b!s:>14}")
@@ -346,6 +354,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"RSS: {rss_trace[0]:.0f} MB at start, {rss_warm or rss_trace[0]:.0f} MB after "
           f"warm-up, {rss_end:.0f} MB at the end: growth {growth:+.1f} MB "
           f"(max {max(rss_trace):.0f} MB)")
+    print(f"baseline: a process at nice {machine['nice']} sleeping 1 ms, {machine['wakeups']} "
+          f"times during the soak, woke more than {500.0 / args.hz:g} ms late "
+          f"{machine['stalls']} times (max {machine['max_late_ms']:.1f} ms): stalls the "
+          "machine imposes on any process, whatever the control code does")
     for name, ok in checks.items():
         print(f"  [{'ok' if ok else 'FAIL'}] {name}")
     for page in pages:
@@ -360,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _renice_children(nice: int) -> None:
-    """Lower the priority of every Chromium process this one started (Linux /proc)."""
+    """Set the niceness of every thread of every Chromium process this one started."""
     me = os.getpid()
     parents = {me}
     for _ in range(4):   # playwright driver -> chromium -> its zygotes and renderers
@@ -376,10 +388,12 @@ def _renice_children(nice: int) -> None:
                 parents.add(int(entry.name))
     for pid in parents - {me}:
         try:
-            if "chrom" in Path(f"/proc/{pid}/comm").read_text():
-                os.setpriority(os.PRIO_PROCESS, pid, nice)
+            if "chrom" not in Path(f"/proc/{pid}/comm").read_text():
+                continue
+            for task in Path(f"/proc/{pid}/task").iterdir():   # niceness is per thread
+                os.setpriority(os.PRIO_PROCESS, int(task.name), nice)
         except OSError:
-            pass
+            pass  # the process ended meanwhile
 
 
 def _fmt(statuses: dict[str, int]) -> str:

@@ -24,6 +24,7 @@ from typing import Any
 
 from firmware.build import emulator_path
 from glove.protocol import SPEC, SimKind
+from glove.realtime import raise_priority
 
 N_AXES = 6
 FSR_TARGET_FIRST = 6  # SENSOR_PIN targets: 0-5 current sense per actuator, 6-7 the FSRs
@@ -71,6 +72,7 @@ class EmulatorProcess:
         exe = emulator_path()
         self._proc = subprocess.Popen([str(exe), *self.config.argv()], stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE, text=True, bufsize=1)
+        raise_priority(pid=self._proc.pid)  # it stands in for a microcontroller of its own
         threading.Thread(target=self._read_events, daemon=True, name="emulator-events").start()
         return self.wait_for("ready", timeout_s=timeout_s)["port"]
 

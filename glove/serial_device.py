@@ -39,6 +39,7 @@ from glove.device import (
     Mode,
     Observation,
 )
+from glove.realtime import raise_priority
 
 TEENSY_USB_VID = 0x16C0  # PJRC
 
@@ -214,6 +215,7 @@ class SerialDevice:
     def _read_loop(self) -> None:
         ser = self._ser
         assert ser is not None
+        raise_priority()  # telemetry is what step() waits for: read it without delay
         while not self._stop.is_set():
             try:
                 data = ser.read(max(1, ser.in_waiting))

@@ -26,6 +26,7 @@ from glove.device import (
     Mode,
     Observation,
 )
+from glove.realtime import CONTROL_NICE, raise_priority
 from policy.safety import SafetyLimits, Violation, check_command, check_observation
 
 log = logging.getLogger(__name__)
@@ -90,6 +91,7 @@ class RunnerCfg:
     period_s: float = 0.1          # paper: 10 Hz
     realtime: bool = True          # pace the loop to wall time (False: as fast as possible)
     release_timeout_s: float = 3.0
+    nice: int | None = CONTROL_NICE  # the control thread's niceness (None: leave it)
 
 
 Listener = Callable[[object], None]
@@ -103,6 +105,8 @@ class GraspRunner:
         cfg = cfg or RunnerCfg()
         if not (math.isfinite(cfg.period_s) and 0.001 <= cfg.period_s <= 1.0):
             raise ValueError(f"period_s must be in [0.001, 1.0], got {cfg.period_s}")
+        if cfg.nice is not None and not -20 <= cfg.nice <= 19:
+            raise ValueError(f"nice must be in -20..19 or None, got {cfg.nice}")
         self.device = device
         self.controller = controller
         self.limits = limits
@@ -157,6 +161,8 @@ class GraspRunner:
                 log.exception("runner listener failed")
 
     def _loop(self) -> None:
+        if self.cfg.realtime and self.cfg.nice is not None:
+            raise_priority(self.cfg.nice)
         while not self._shutdown.is_set():
             req = self._requests.get()
             if req is None:

@@ -1,0 +1,56 @@
+"""Scheduling priority for the threads and processes that keep the glove's deadlines.
+
+On a shared two-core machine a browser rendering the 3D scene in software can starve the
+control loop; the control thread, the serial reader and the emulated firmware (which stands
+in for a microcontroller of its own) therefore ask for a higher priority than the rest. Linux
+only, and only with the right to (root or CAP_SYS_NICE); without it they keep the default
+and say so once in the log.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import os
+import sys
+import threading
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+CONTROL_NICE = -10  # the niceness the deadline-bound threads and processes ask for
+_warned = threading.Event()
+
+
+def raise_priority(nice: int = CONTROL_NICE, pid: int | None = None) -> bool:
+    """Set the niceness of this thread (pid None) or of process `pid`; False if refused."""
+    if not -20 <= nice <= 19:
+        raise ValueError(f"nice must be in -20..19, got {nice}")
+    target = threading.get_native_id() if pid is None else pid
+    try:
+        os.setpriority(os.PRIO_PROCESS, target, nice)
+    except (PermissionError, OSError, AttributeError) as exc:
+        if not _warned.is_set():
+            _warned.set()
+            log.warning("could not raise scheduling priority to nice %d (%s): deadline-bound "
+                        "threads run at the default priority", nice, exc)
+        return False
+    return True
+
+
+SWITCH_INTERVAL_S = 0.001  # CPython's default 5 ms lets a busy thread hold a waker that long
+
+
+def tune_interpreter_for_latency() -> None:
+    """For a long-running process that hosts control loops beside a busy server (the app):
+    hand the GIL over sooner, and move everything alive after start-up (the loaded libraries,
+    meshes, the policy) out of the garbage collector's reach, so a full collection scans only
+    what was made since, instead of pausing every thread for up to 100 ms (measured in
+    `bench/bench_soak.py`)."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    gc.collect()
+    gc.freeze()
+    # Every thread, not just the control loops: a thread that holds the GIL at the default
+    # priority while a browser takes the core would keep a raised control thread waiting.
+    for task in Path("/proc/self/task").iterdir():
+        raise_priority(pid=int(task.name))
