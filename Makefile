@@ -14,6 +14,9 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 serve: $(STAMP)
+	@# The emulator behind "Connect emulator" (seconds when up to date); without cmake/g++ the
+	@# app still serves the simulation.
+	$(BIN)/python -m firmware.build exo_emulator || echo "emulator not built (needs cmake, g++)"
 	$(BIN)/exoglove serve $(ARGS)
 
 lint: $(STAMP)

@@ -30,9 +30,11 @@ def _run(cmd: list[str], cwd: Path) -> None:
         raise FirmwareBuildError(f"{' '.join(cmd)} failed (exit {proc.returncode}):\n{tail}")
 
 
-@lru_cache(maxsize=1)
-def build_firmware(jobs: int = 2) -> Path:
-    """Configure and build; returns the build directory holding the executables."""
+@lru_cache(maxsize=4)
+def build_firmware(jobs: int = 2, target: str | None = None) -> Path:
+    """Configure and build (every target, or one of TARGETS); returns the build directory."""
+    if target is not None and target not in TARGETS:
+        raise ValueError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
     for tool in ("cmake", "make"):
         if shutil.which(tool) is None:
             raise FirmwareBuildError(f"{tool} not found: install it (apt-get install cmake g++)")
@@ -42,14 +44,17 @@ def build_firmware(jobs: int = 2) -> Path:
         if not (BUILD_DIR / "Makefile").exists():
             _run(["cmake", "-S", str(FIRMWARE_DIR), "-B", str(BUILD_DIR),
                   "-DCMAKE_BUILD_TYPE=RelWithDebInfo"], FIRMWARE_DIR)
-        _run(["cmake", "--build", str(BUILD_DIR), "--", f"-j{jobs}"], FIRMWARE_DIR)
+        only = ["--target", target] if target else []
+        _run(["cmake", "--build", str(BUILD_DIR), *only, "--", f"-j{jobs}"], FIRMWARE_DIR)
     return BUILD_DIR
 
 
 def emulator_path() -> Path:
     """The emulator executable, built if needed."""
-    return build_firmware() / "exo_emulator"
+    return build_firmware(target="exo_emulator") / "exo_emulator"
 
 
 if __name__ == "__main__":
-    print(build_firmware())
+    import sys
+
+    print(build_firmware(target=sys.argv[1] if len(sys.argv) > 1 else None))

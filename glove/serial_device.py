@@ -39,6 +39,7 @@ from glove.device import (
     Mode,
     Observation,
 )
+from glove.grasps import grasp_type
 from glove.realtime import raise_priority
 
 TEENSY_USB_VID = 0x16C0  # PJRC
@@ -378,9 +379,16 @@ class SerialDevice:
                            commanded=self._last_command)
 
     def reset(self, task: GraspTask) -> Observation:
-        """Arm, open every finger at the safe speed, and return once all actuators are off."""
-        del task  # the real glove has nothing to randomize
+        """Arm, open every finger at the safe speed, and return once all actuators are off.
+
+        On the emulator the task also places the object: only the digits the grasp closes in
+        FORCE meet it; those it holds in POSITION close freely, as a patient's fingers do
+        that curl out of the way (a real glove has nothing to set)."""
         self._check_link()
+        if self.config.kind == "emulator":
+            control = grasp_type(task.grasp).control
+            for axis, mode in enumerate(control):
+                self.sim_set(p.SimKind.DIGIT_FREE, axis, 1.0 if mode == Mode.POSITION else 0.0)
         self._request(p.Arm())
         self._armed = True
         self._reset_seen = False

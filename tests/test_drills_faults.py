@@ -160,10 +160,9 @@ def test_telemetry_stall_is_detected_and_the_watchdog_releases(app, emulator):
 
 # --- 4. a motor stalls -------------------------------------------------------------------
 
-@pytest.mark.parametrize("emulator", [{"object_at": 1.0}], indirect=True)
 def test_jammed_actuator_is_a_stall_fault_and_a_safety_stop(app, emulator):
-    # Tip grasp: middle, ring and little close in POSITION mode to 0.8 of their stroke
-    # (object_at 1.0 keeps the emulated object out of their way).
+    # Tip grasp: middle, ring and little close in POSITION mode to 0.8 of their stroke (on
+    # the emulator nothing lies in their way, so only the jam can stall one).
     trial = start_glove_trial(app, emulator.port, grasp="tip", object_name="small_box",
                               min_samples=1)
     n = len(emulator.events)

@@ -178,6 +178,25 @@ def test_calibration_table_upload_and_fsr_weight(device):
     device.stop()
 
 
+def test_on_the_emulator_only_the_digits_a_grasp_closes_in_force_meet_the_object(device):
+    from glove.grasps import grasp_type
+    from glove.kinematics import stroke_range
+
+    params = default_params()
+    target_m = 0.8 * stroke_range(params.digit("middle"), params.joint_limits).max_mm / 1e3
+    reached = {}
+    for grasp in ("tip", "cylinder"):   # tip holds the middle finger in POSITION at 0.8
+        device.reset(GraspTask(grasp, "small_box" if grasp == "tip" else "glue_jar"))
+        for _ in range(30):
+            obs = device.step(one(MIDDLE, Mode.POSITION, target_m))
+        reached[grasp] = (obs.position[MIDDLE], obs.force[MIDDLE])
+        device.stop()
+    assert grasp_type("tip").control[MIDDLE] == Mode.POSITION
+    (tip_m, tip_n), (jar_m, jar_n) = reached["tip"], reached["cylinder"]
+    assert tip_m == pytest.approx(target_m, abs=3e-4) and tip_n < 1.0, reached  # nothing there
+    assert jar_n > 5.0 and jar_m < tip_m, reached                         # the jar is
+
+
 def test_host_closing_the_port_makes_the_firmware_release_within_300_ms(emulator):
     dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
     dev.reset(TASK)
@@ -328,3 +347,4 @@ def test_a_new_link_reports_reset_when_the_boot_id_differs_from_the_known_one():
                 dev.close()
     finally:
         emu.stop()
+

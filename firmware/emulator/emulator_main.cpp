@@ -104,6 +104,10 @@ class EmuHal : public exo::Hal {
         if (!(value > 0) || value > 60) return false;
         unplug_for_s = value;
         return true;
+      case exo::proto::SimKind::DIGIT_FREE:
+        if (target >= exo::kNAxes || !(value == 0 || value == 1)) return false;
+        plant_.set_object_in_way(target, value == 0);
+        return true;
       case exo::proto::SimKind::RESET_FIRMWARE:
         if (!(value >= 0) || value > 60) return false;
         reset_pending = true;  // done by the main loop: the core may be mid-call here

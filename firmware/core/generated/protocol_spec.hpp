@@ -68,6 +68,7 @@ enum class SimKind : uint8_t {
   FSR_WEIGHT_G = 0,
   LOAD_CELL_ANGLE_RAD = 1,
   UNPLUG_S = 2,
+  DIGIT_FREE = 3,
   RESET_FIRMWARE = 10,
   TELEMETRY_STALL_S = 11,
   JAM = 12,
@@ -219,7 +220,7 @@ inline bool decode(Reader& r, CalRequest& m) {
   return r.done();
 }
 
-// emulator only (SimKind); hardware answers UNSUPPORTED. Fault injection (10-13): RESET_FIRMWARE value = s the USB link is away (0: stays up); TELEMETRY_STALL_S value = s without telemetry (0 ends it); JAM target axis, value 1 jams, 0 frees; SENSOR_PIN target 0-5 current sense or 6-7 FSR pinned at full scale (1) or freed (0)
+// emulator only (SimKind); hardware answers UNSUPPORTED. DIGIT_FREE target axis, value 1: no object in that digit's way (it closes freely to its end stop; a digit the grasp holds in POSITION), 0: the object back at --object-at. Fault injection (10-13): RESET_FIRMWARE value = s the USB link is away (0: stays up); TELEMETRY_STALL_S value = s without telemetry (0 ends it); JAM target axis, value 1 jams, 0 frees; SENSOR_PIN target 0-5 current sense or 6-7 FSR pinned at full scale (1) or freed (0)
 struct SimSet {
   static constexpr MsgType kType = MsgType::SIM_SET;
   static constexpr size_t kPayloadBytes = 6;
