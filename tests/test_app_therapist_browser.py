@@ -98,7 +98,9 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     # 4. Stop mid-grasp: motion stops, the glove opens.
     _click(page, "Stop")
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=15, what="trial ended")
-    assert app.state.result.status == "stopped" and app.state.result_source == "glove"
+    assert app.state.result.status == "stopped" and app.state.result_source == "glove", (
+        app.state.result, [(e.kind, e.detail) for e in app.store.events(
+            session_id=app.state.session_id)])
     n_at_stop = len(samples)
     page.get_by_text("GLOVE) — stopped").wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "therapist_4_glove_stopped.png"))
