@@ -3,8 +3,8 @@
 A policy file holds only what inference needs (the actor's weights, its observation
 normalizer, the action box) and the facts that decide whether it fits a glove: the
 observation layout, the glove parameter version and the sim version it was trained on.
-Loading refuses a policy trained for another observation layout or glove version, with a
-message that says what differs and what to do. The training state for resuming (critics,
+Loading refuses a policy trained for another observation layout, glove version or sim
+version, with a message that says what differs and what to do. The training state for resuming (critics,
 targets, optimisers, replay buffer, random states) lives in a separate, larger file.
 
 Both are plain `torch.save` dictionaries read with `weights_only=True`: loading a file
@@ -125,9 +125,11 @@ def save_policy(path: str | Path, actor: Actor, meta: PolicyMeta) -> Path:
 
 
 def load_policy(path: str | Path, *, expect_obs_layout: str | None = None,
-                expect_glove_version: str | None = None) -> LoadedPolicy:
+                expect_glove_version: str | None = None,
+                expect_sim_version: str | None = None) -> LoadedPolicy:
     """Load a policy file. With `expect_*` given, refuse a policy trained for a different
-    observation layout or glove parameter version (CheckpointError says which)."""
+    observation layout, glove parameter version or sim version (CheckpointError says
+    which)."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"policy checkpoint {path} does not exist")
@@ -148,6 +150,11 @@ def load_policy(path: str | Path, *, expect_obs_layout: str | None = None,
             f"{path} was trained for glove parameters version {blob['glove_version']!r}, "
             f"but this glove is version {expect_glove_version!r}; retrain it with "
             f"`exoglove train` for this glove")
+    if expect_sim_version is not None and blob["sim_version"] != expect_sim_version:
+        raise CheckpointError(
+            f"{path} was trained on sim version {blob['sim_version']!r}, but this build's "
+            f"sim is version {expect_sim_version!r} (its grasp dynamics differ); retrain "
+            f"it with `exoglove train`")
     cfg = DDPGCfg.from_dict(blob["ddpg_cfg"])
     low = np.array(blob["action_low"], dtype=np.float32)
     high = np.array(blob["action_high"], dtype=np.float32)
@@ -167,10 +174,11 @@ def load_policy(path: str | Path, *, expect_obs_layout: str | None = None,
 
 
 def load_grasp_policy(path: str | Path, glove_version_: str | None = None) -> LoadedPolicy:
-    """Load a policy for this build's grasp observation and a glove parameter version
-    (default: the packaged parameters')."""
+    """Load a policy for this build's grasp observation and sim, and a glove parameter
+    version (default: the packaged parameters')."""
     return load_policy(path, expect_obs_layout=grasp_obs_layout(),
-                       expect_glove_version=glove_version_ or glove_version())
+                       expect_glove_version=glove_version_ or glove_version(),
+                       expect_sim_version=sim_version())
 
 
 def save_train_state(path: str | Path, state: dict[str, Any]) -> Path:

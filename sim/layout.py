@@ -43,6 +43,10 @@ PINCH_STROKE_FRACTION = 0.6
 # pinch point (m).
 BOWL_WALL_HEIGHT_M = 0.040
 BOWL_RIM_ABOVE_PINCH_M = 0.008
+# Paper bowl: its turn (rad, about world z through the pinch, negative = away from the
+# thumb's metacarpal and the palm) relative to lying straight along the pinch axis. At
+# -35 deg no part of the bowl starts inside the hand for the whole +-15 % size range.
+BOWL_TURN_RAD = -0.6109
 # Power grasps: x of the object's centre in front of the palm (m).
 POWER_GRASP_X_M = 0.010
 # Power grasps: gap between the palm and the object at the start (m): just touching.

@@ -53,8 +53,11 @@ class PatientProfile:
 class SimCfg:
     """Physics settings of the grasp scene."""
 
-    timestep_s: float = 0.002
-    """Physics step (issue: 2 ms or less)."""
+    timestep_s: float = 0.001
+    """Physics step (issue: 2 ms or less). NOTE: at 2 ms the light objects (8-13 g bowl,
+    pen, matchbox) now and then blew up in the pinch ("Nan, Inf or huge value in QACC",
+    or thrown metres away): about 1 episode in 20 on those under the scripted grasp.
+    At 1 ms none did in 180 episodes; it costs about twice the simulation time."""
     impratio: float = 10.0
     """Elliptic-cone friction-to-normal impedance ratio: stiff friction, little creep."""
     noslip_iterations: int = 2

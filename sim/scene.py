@@ -58,11 +58,17 @@ def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement
     yaw = math.atan2(ax_w[1], ax_w[0])
     quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
     if spec.name == "paper_bowl":
-        # The bowl's rim wall (at +x of the bowl frame after the turn) sits in the pinch.
+        # The bowl's rim wall (at +x of the bowl frame after the turn) sits in the pinch;
+        # the bowl is turned about the pinch by BOWL_TURN_RAD so that its far side clears
+        # the thumb's metacarpal and the palm (straight along the pinch, 120 mm of bowl
+        # started 5-11 mm inside them and the contact solver threw it out of the hand).
+        yaw += layout.BOWL_TURN_RAD
+        quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         r, hh = spec.size_m
         rim_top = layout.BOWL_RIM_ABOVE_PINCH_M + hh - spec_bowl_wall_height(spec)
         c = np.asarray(center)
-        c_w_off = -r * ax_w  # bowl centre behind its near wall, along the pinch
+        # Bowl centre behind its pinched wall, level with the pinch.
+        c_w_off = -r * np.array([math.cos(yaw), math.sin(yaw), 0.0])
         off_h = HAND_ROT.T @ c_w_off
         return Placement((float(c[0] + off_h[0]), float(c[1] + rim_top),
                           float(c[2] + off_h[2])), quat)

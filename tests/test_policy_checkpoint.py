@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import torch
 
+import sim
 from policy.checkpoint import (
     CheckpointError,
     PolicyMeta,
+    grasp_obs_layout,
+    load_grasp_policy,
     load_policy,
     save_policy,
+    sim_version,
 )
 from policy.ddpg import Actor, DDPGCfg
 
@@ -50,6 +56,20 @@ def test_policy_for_another_glove_or_observation_is_refused(tmp_path):
         load_policy(path, expect_glove_version="glove-2")
     with pytest.raises(CheckpointError, match="observation layout 'grasp:test-layout'"):
         load_policy(path, expect_obs_layout="grasp:other")
+    with pytest.raises(CheckpointError, match="sim version 'sim-1'.*'sim-2'"):
+        load_policy(path, expect_sim_version="sim-2")
+    assert load_policy(path, expect_sim_version="sim-1").meta.sim_version == "sim-1"
+
+
+def test_this_builds_sim_is_versioned_and_the_grasp_loader_checks_it(tmp_path):
+    assert sim_version() == sim.SIM_VERSION != "unversioned"
+    actor, meta = _actor_and_meta(DDPGCfg(hidden=(8,)))
+    meta = replace(meta, obs_layout=grasp_obs_layout(), sim_version="unversioned")
+    path = save_policy(tmp_path / "old.pt", actor, meta)
+    with pytest.raises(CheckpointError, match="sim version 'unversioned'"):
+        load_grasp_policy(path, "glove-1")
+    save_policy(path, actor, replace(meta, sim_version=sim.SIM_VERSION))
+    assert load_grasp_policy(path, "glove-1").meta.sim_version == sim.SIM_VERSION
 
 
 def test_unreadable_or_foreign_files_are_refused(tmp_path):

@@ -119,3 +119,23 @@ def test_randomization_keeps_inertia_consistent() -> None:
     assert np.allclose(np.sort(scene.model.body_inertia[b]), np.sort(spec.inertia_diag()),
                        rtol=1e-6)
     assert scene.model.geom("object_geom").size[0] == pytest.approx(spec.size_m[0])
+
+
+@pytest.mark.parametrize("name", OBJECT_NAMES)
+def test_every_object_starts_clear_of_the_hand_over_its_size_range(name: str) -> None:
+    """No hand geom starts inside the object, smallest to largest (+-15 %): an object that
+    starts inside the hand is thrown out of it by the contact solver (the paper bowl was
+    placed 5-11 mm into the thumb's metacarpal and the palm before sim version 2)."""
+    spec = object_spec(name)
+    scene = GraspScene(P, spec)
+    m, d = scene.model, scene.data
+    hand = [g for g in range(m.ngeom) if m.geom_contype[g] == 1 and m.geom_bodyid[g] != 0
+            and m.body(m.geom_bodyid[g]).rootid == m.body("hand").rootid]
+    obj = np.flatnonzero(m.geom_bodyid == m.body("object").id)
+    assert hand and obj.size
+    for s in (0.85, 1.0, 1.15):
+        scene.reset(grasp_type(spec.grasp), s, 1.0)
+        gaps = [mujoco.mj_geomDistance(m, d, int(a), int(b), 0.05, None)
+                for a in hand for b in obj]
+        assert min(gaps) > 0.0, (s, min(gaps))
+        assert not scene.digits_touching().any()
