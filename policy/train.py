@@ -7,7 +7,8 @@ simulation and the learning overlap. Transitions, updates and evaluations happen
 order whatever the timing, so a run is reproducible from its seed.
 
 Periodically the actor is evaluated deterministically (no noise) on fixed evaluation seeds:
-per object on the grasp env (strict success rate), by mean return elsewhere. The best
+per object on the grasp env (strict success rate), by mean return elsewhere, and once
+right after behaviour cloning, so DDPG has to beat its own start to replace it. The best
 evaluated actor is written to `out` (a policy file, see `policy.checkpoint`); the resumable
 training state goes beside it (`<out>.state`).
 
@@ -85,7 +86,9 @@ class TrainCfg:
     """The first this-many DDPG updates train the critic only, so the actor is not pushed
     around by a critic that has not yet learned anything."""
     eval_every: int = 5_000
-    eval_episodes: int = 5
+    eval_after_bc: bool = True
+    """Also evaluate the actor right after behaviour cloning (a candidate for `out`)."""
+    eval_episodes: int = 10
     """Per object on the grasp env, in total elsewhere."""
     eval_seed: int = 1_000_000
     """Evaluation episodes use seeds eval_seed + i, the same for every run and every eval."""
@@ -352,12 +355,14 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
             if is_async:
                 envs.step_async(action)  # type: ignore[attr-defined]
             # Updates on the data so far; with async envs they overlap the simulation.
+            eval_bc = False
             if (cfg.bc_updates > 0 and not bc_done and demos
                     and step >= cfg.warm_start_steps):
                 for _ in range(cfg.bc_updates):
                     last_losses = {"bc_loss": agent.bc_update(
                         buffer.sample(cfg.ddpg.batch_size, rng))}
                 bc_done = True
+                eval_bc = cfg.eval_after_bc
             if len(buffer) >= cfg.learning_starts:
                 update_credit += cfg.updates_per_step * cfg.n_envs
                 while update_credit >= 1.0:
@@ -389,6 +394,10 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
             if cfg.obs_norm_steps <= 0 or step < cfg.obs_norm_steps:
                 agent.actor.norm.update(obs)
             obs = nobs
+            if eval_bc:
+                # The cloned actor, before any DDPG update of it, competes for `out` too:
+                # DDPG must improve on its behaviour-cloning start to replace it.
+                do_eval()
             step += cfg.n_envs
             bar.update(cfg.n_envs)
             if step >= next_eval:

@@ -79,6 +79,8 @@ def test_warm_start_with_behaviour_cloning_starts_from_the_demonstrator(tmp_path
                warm_start_steps=300, warm_start_noise=0.0, bc_updates=500, eval_every=400,
                ddpg=DDPGCfg(hidden=(32, 32), batch_size=64, obs_norm=False, actor_lr=1e-3))
     res = run_train(cfg)
+    # The cloned actor is evaluated (a candidate for the kept policy) before any DDPG update.
+    assert [e.step for e in res.evals] == [300, 400]
     actor = load_policy(res.policy_path).actor
     import gymnasium as gym
     env = gym.make("Pendulum-v1")
