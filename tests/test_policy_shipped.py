@@ -30,8 +30,9 @@ def test_shipped_policy_is_small_and_fits_this_build():
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "issue 4 goal not met: the shipped policy is below the scripted baseline on glue_jar, "
-    "water_bottle, paper_bowl (bench_policy, 20 episodes: 90/35/15 % vs 100/45/25 %). "
+    "issue 4 goal not met: the shipped policy (sim 2) is below the scripted baseline on "
+    "orange here (3 episodes: 2/3 vs 3/3) and in bench_policy (20 episodes) on orange and "
+    "pen (90/45 % vs 95/65 %), above it on paper_bowl (30 vs 20 %). "
     "strict: remove this marker once a retrained policy passes."))
 def test_shipped_policy_succeeds_at_least_as_often_as_scripted_on_every_object():
     ours = evaluate(LearnedPolicy.from_path(), episodes=EPISODES, seed=0, name="ddpg")
