@@ -44,9 +44,9 @@ SWITCH_INTERVAL_S = 0.001  # CPython's default 5 ms lets a busy thread hold a wa
 def tune_interpreter_for_latency() -> None:
     """For a long-running process that hosts control loops beside a busy server (the app):
     hand the GIL over sooner, and move everything alive after start-up (the loaded libraries,
-    meshes, the policy) out of the garbage collector's reach, so a full collection scans only
-    what was made since, instead of pausing every thread for up to 100 ms (measured in
-    `bench/bench_soak.py`)."""
+    meshes, the policy) out of the garbage collector's reach. A full collection then scans
+    only what was made since (under a thousand objects in the soak) rather than the start-up
+    heap, whose full collections paused every thread for 15-100 ms here."""
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     gc.collect()
     gc.freeze()
