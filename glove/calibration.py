@@ -375,17 +375,23 @@ def weights_to_force_n(mass_g: ArrayLike) -> FloatArray:
     return np.asarray(mass_g, dtype=float) * 1e-3 * GRAVITY_M_S2
 
 
+def _lstsq_without_outliers(a: FloatArray, y: FloatArray, force: FloatArray
+                           ) -> tuple[FloatArray, NDArray[np.bool_], float]:
+    """Least squares, outliers flagged on its residuals, then refitted without them (unless
+    fewer than four points would remain). Returns the solution, the outliers, the RSS."""
+    sol, *_ = np.linalg.lstsq(a, y, rcond=None)
+    out = _robust_outliers(y - a @ sol, force)
+    if not (np.any(out) and np.count_nonzero(~out) >= 4):
+        out = np.zeros(len(y), bool)
+    sol, *_ = np.linalg.lstsq(a[~out], y[~out], rcond=None)
+    return sol, out, float(np.sum((y[~out] - a[~out] @ sol) ** 2))
+
+
 def _fit_fsr_power_law(force: FloatArray, g: FloatArray
                        ) -> tuple[float, float, float, NDArray[np.bool_], float]:
     """log G = log c + n log F. Returns c, n, k (0), outliers, relative RSS."""
     x, y = np.log(force), np.log(g)
-    a = np.stack([np.ones_like(x), x], axis=1)
-    sol, *_ = np.linalg.lstsq(a, y, rcond=None)
-    out = _robust_outliers(y - a @ sol, force)
-    if not (np.any(out) and np.count_nonzero(~out) >= 4):
-        out = np.zeros(len(x), bool)
-    sol, *_ = np.linalg.lstsq(a[~out], y[~out], rcond=None)
-    rss = float(np.sum((y[~out] - a[~out] @ sol) ** 2))
+    sol, out, rss = _lstsq_without_outliers(np.stack([np.ones_like(x), x], axis=1), y, force)
     return float(math.exp(sol[0])), float(sol[1]), 0.0, out, rss
 
 
@@ -393,13 +399,7 @@ def _fit_fsr_linear_quadratic(force: FloatArray, g: FloatArray
                               ) -> tuple[float, float, float, NDArray[np.bool_], float]:
     """G = c F + c k F^2 with relative residuals. Returns c, n (1), k, outliers, relative RSS."""
     a = np.stack([force, force * force], axis=1) / g[:, None]
-    ones = np.ones_like(g)
-    sol, *_ = np.linalg.lstsq(a, ones, rcond=None)
-    out = _robust_outliers(ones - a @ sol, force)
-    if not (np.any(out) and np.count_nonzero(~out) >= 4):
-        out = np.zeros(len(g), bool)
-    sol, *_ = np.linalg.lstsq(a[~out], ones[~out], rcond=None)
-    rss = float(np.sum((ones[~out] - a[~out] @ sol) ** 2))
+    sol, out, rss = _lstsq_without_outliers(a, np.ones_like(g), force)
     c = float(sol[0])
     if c <= 0:
         return 1.0, 1.0, 0.0, out, math.inf
