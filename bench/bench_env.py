@@ -68,10 +68,14 @@ def _paired(env: GraspEnv, record: list[tuple[np.ndarray, np.ndarray]], repeats:
 
 
 def run_bench(episodes: int = 10, steps: int = 400, seed: int = 0) -> str:
-    lines = ["environment speed: control steps/s (each 50 x 2 ms of physics); raw = the same",
+    env = GraspEnv()
+    env.reset(seed=seed)
+    sc = env.scene
+    assert sc is not None
+    lines = [f"environment speed: control steps/s (each {sc.frame_skip} x "
+             f"{sc.model.opt.timestep * 1e3:g} ms of physics); raw = the same",
              "mj_step calls from the same recorded states, same model, timed back to back",
              f"{'object':<13} {'raw mj_step':>12} {'env.step':>10} {'overhead':>9}"]
-    env = GraspEnv()
     overheads = []
     for obj in ("tennis_ball", "water_bottle", "pen", "small_box"):
         record = _record(env, obj, steps)
