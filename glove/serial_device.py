@@ -1,8 +1,9 @@
 """`SerialDevice`: the `GloveDevice` over USB serial (a Teensy 4.1, or the emulator's pty).
 
 Threads: a reader decodes telemetry and replies as they arrive; a keep-alive sends HEARTBEAT
-while armed and no frame went out for `keepalive_s`, for at most `keepalive_hold_s` after the
-last step (it bridges a slow step, not a hung runner). `step()` sends a COMMAND and returns the first
+while armed and no COMMAND or HEARTBEAT (the frames the firmware's watchdog counts: a
+CAL_REQUEST, PING or SIM_SET does not feed it) went out for `keepalive_s`, for at most
+`keepalive_hold_s` after the last step (it bridges a slow step, not a hung runner). `step()` sends a COMMAND and returns the first
 telemetry that reflects it (the device applies commands at its next control tick and reports
 at its telemetry rate, so one telemetry period later). A closed port (unplugged cable) or a
 device silent for `silence_timeout_s` raises `LinkLostError`; the firmware's own 300 ms
@@ -43,6 +44,8 @@ from glove.grasps import grasp_type
 from glove.realtime import raise_priority
 
 TEENSY_USB_VID = 0x16C0  # PJRC
+# What resets the firmware's 300 ms watchdog while armed (firmware/core/firmware.cpp).
+_FEEDS_WATCHDOG = (p.CommandMsg, p.Heartbeat)
 
 
 @dataclass(frozen=True)
@@ -78,7 +81,7 @@ class SerialConfig:
     reply_timeout_s: float = 1.0
     write_timeout_s: float = 0.25
     silence_timeout_s: float = 0.5  # no telemetry for this long: link lost
-    keepalive_s: float = 0.1        # heartbeat after this long without a frame sent ...
+    keepalive_s: float = 0.1        # heartbeat after this long without COMMAND/HEARTBEAT ...
     keepalive_hold_s: float = 0.5   # ... but only this long after the last step(): a hung
     #                                 runner still lets the firmware watchdog release
     release_timeout_s: float = 6.0  # reset(): wait this long for the fingers to open
@@ -114,7 +117,7 @@ class SerialDevice:
         self._telemetry: Any = None
         self._telemetry_count = 0
         self._last_rx_s = 0.0
-        self._last_tx_s = 0.0
+        self._last_feed_s = 0.0  # when the last frame that feeds the watchdog went out
         self._replies: list[tuple[float, Any]] = []
         self._hello: Any = None
         self._boot_id: int | None = None
@@ -248,10 +251,11 @@ class SerialDevice:
                 self._cond.notify_all()
 
     def _keepalive_loop(self) -> None:
+        raise_priority()  # a heartbeat late by a CPU hog's time slice can trip the watchdog
         while not self._stop.wait(self.config.keepalive_s / 2):
             now = time.monotonic()
             if self._armed and self._lost is None and (
-                    now - self._last_tx_s >= self.config.keepalive_s) and (
+                    now - self._last_feed_s >= self.config.keepalive_s) and (
                     now - self._last_step_s <= self.config.keepalive_hold_s):
                 try:
                     self._send(p.Heartbeat())
@@ -267,6 +271,8 @@ class SerialDevice:
             seq = self._seq
             self._seq = (self._seq + 1) & 0xFFFF
             self._write(ser, p.encode_frame(msg, seq))
+            if isinstance(msg, _FEEDS_WATCHDOG):
+                self._last_feed_s = time.monotonic()
         return seq
 
     def _write(self, ser: serial.Serial, data: bytes) -> None:
@@ -279,7 +285,6 @@ class SerialDevice:
         except (serial.SerialException, OSError) as exc:
             self._link_lost(f"write failed ({exc})")
             raise LinkLostError(f"serial link to {self.config.port} lost: {exc}") from exc
-        self._last_tx_s = time.monotonic()
 
     def _mark(self) -> float:
         return time.monotonic()

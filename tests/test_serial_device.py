@@ -154,6 +154,22 @@ def test_keepalive_bridges_a_slow_step_but_not_a_hung_runner(device, emulator):
     device.stop()
 
 
+def test_keepalive_is_not_held_off_by_frames_the_watchdog_ignores(device, emulator):
+    """A step, then 0.45 s of load-cell requests (as a calibration reads them): CAL_REQUEST
+    does not feed the firmware's watchdog, so the keep-alive must still send HEARTBEAT."""
+    device.reset(TASK)
+    cmd = one(INDEX, Mode.POSITION, 0.003)
+    device.step(cmd)
+    n = len(emulator.events)
+    end = time.monotonic() + 0.45
+    while time.monotonic() < end:
+        device.calibration_data(p.CalKind.LOAD_CELL_SAMPLE, INDEX)
+        time.sleep(0.03)
+    assert device.step(cmd).faults == Fault.NONE
+    assert not [e for e in emulator.events[n:] if e.get("event") == "watchdog"]
+    device.stop()
+
+
 def test_clamped_commands_are_flagged(device):
     device.reset(TASK)
     obs = device.step(one(INDEX, Mode.FORCE, 40.0))  # above the 13 N limit
