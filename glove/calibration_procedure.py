@@ -13,8 +13,11 @@ Procedures: current-force of one linear actuator (Eq. 18: a current sweep pressi
 cell at three angles the technician enters; 135 fit / 90 validation pairs), current-torque of
 the thumb CMC (Eq. 19: two angles and the lever; 64 / 48), and FSR (25, 50, 100, 200 g, each
 placed five times). Steps that expect no input do the device work when advanced (a few
-seconds each: run them off the UI thread); `cancel()` may be called from any thread and
-releases the glove.
+seconds each: run them off the UI thread) and must be advanced at once: the glove stays
+armed and pressing between them. While armed, the procedure commands the glove about every
+telemetry period, as the GraspRunner does; should the firmware's 300 ms watchdog release
+it anyway (a host stall), the procedure fails with `state.faults` holding HEARTBEAT_TIMEOUT.
+`cancel()` may be called from any thread and releases the glove.
 """
 
 from __future__ import annotations
@@ -113,6 +116,7 @@ class ProcedureState:
     n_fit: int                 # pairs collected so far
     n_validate: int
     message: str = ""          # the last warning or the reason it failed
+    faults: Fault = Fault.NONE  # the glove's faults that ended it (FAILED)
 
     @property
     def finished(self) -> bool:
@@ -305,7 +309,9 @@ class _Cancelled(Exception):
 
 
 class _Failed(Exception):
-    pass
+    def __init__(self, message: str, faults: Fault = Fault.NONE) -> None:
+        super().__init__(message)
+        self.faults = faults
 
 
 Prompt = tuple[Phase, str, str, ExpectedInput]
@@ -475,17 +481,18 @@ class CalibrationProcedure:
             self._safe_stop()
             self._set(Phase.FAILED, "Calibration failed",
                       f"{exc} Nothing was saved. Check the set-up and start again.", NONE,
-                      message=str(exc))
+                      message=str(exc),
+                      faults=exc.faults if isinstance(exc, _Failed) else Fault.NONE)
             return
         self._set(phase, title, text, expects)
 
     def _set(self, phase: Phase, title: str, text: str, expects: ExpectedInput,
-             message: str = "") -> None:
+             message: str = "", faults: Fault = Fault.NONE) -> None:
         fit = sum(1 for q in self.points if q.subset == "fit")
         self._state = ProcedureState(self.procedure, self.target,
                                      min(self._state.step_index + 1, self._n_steps),
                                      self._n_steps, phase, title, text, expects, fit,
-                                     len(self.points) - fit, message)
+                                     len(self.points) - fit, message, faults)
 
     def _safe_stop(self) -> None:
         try:
@@ -597,7 +604,6 @@ class CalibrationProcedure:
             yield (Phase.MEASURING, f"Angle {k + 1} of {n_ang} done",
                    "Opening the finger so the load cell can be moved.", NONE)
             self._release(axis)
-        self._safe_stop()
         result = self._fit_sweep(axis, prm, lever_m)
         self._result = result
         yield (Phase.REVIEW, "Check the fit", result.summary() + ". Confirm to accept it, or "
@@ -618,15 +624,25 @@ class CalibrationProcedure:
     def _telemetry_checked(self, axis: int) -> Any:
         t = self.device.telemetry
         faults = Fault(t.faults) & FAULTS_THAT_END
+        if faults & Fault.HEARTBEAT_TIMEOUT:
+            raise _Failed("the glove's 300 ms link watchdog released it (HEARTBEAT_TIMEOUT): "
+                          "no command reached it in time, so this computer stalled or the "
+                          "link is slow.", faults)
         if faults:
             raise _Failed(f"the glove reported {faults!r} on the "
-                          f"{'thumb CMC' if axis == ROTARY else 'actuator'}")
+                          f"{'thumb CMC' if axis == ROTARY else 'actuator'}", faults)
         return t
+
+    def _press(self, axis: int, cmd: Command) -> Any:
+        """One control period of the hold: command (this feeds the watchdog), check faults."""
+        self.device.step(cmd)
+        return self._telemetry_checked(axis)
 
     def _hold_and_sample(self, axis: int, setpoint: float, target_a: float, plan: SweepPlan,
                          n: int, approach: bool) -> Generator[LoadCellSample | None]:
         """Press at the setpoint until the current settles, then read n pairs (None: the
-        technician must read this one)."""
+        technician must read this one), commanding before each: a step returns after one
+        telemetry period, so the glove is fed at that rate, as a grasp's control loop does."""
         cmd = _one(axis, Mode.FORCE, setpoint)
         rotary = axis == ROTARY
         still = 0.005 if rotary else 1e-4          # rad/s, m/s
@@ -636,8 +652,7 @@ class CalibrationProcedure:
         pos_max = self._position_max(axis)
         while True:
             self._check_cancel()
-            self.device.step(cmd)
-            t = self._telemetry_checked(axis)
+            t = self._press(axis, cmd)
             recent = [*recent[-4:], (float(t.current_a[axis]), float(t.speed[axis]))]
             elapsed = time.monotonic() - t0
             if t.position[axis] >= 0.98 * pos_max:
@@ -652,13 +667,10 @@ class CalibrationProcedure:
             if elapsed > limit_s:
                 raise _Failed(f"the current did not settle at {target_a * 1e3:.0f} mA within "
                               f"{limit_s:.0f} s: is the load cell mounted firmly?")
-        last_step = time.monotonic()
         for _ in range(n):
             self._check_cancel()
-            if time.monotonic() - last_step > 0.15:
-                self.device.step(cmd)
-                self._telemetry_checked(axis)
-                last_step = time.monotonic()
+            pressed = time.monotonic()
+            self._press(axis, cmd)
             if self.rig.manual_load_cell:
                 yield None
                 continue
@@ -667,7 +679,7 @@ class CalibrationProcedure:
                 raise _Failed(f"the load cell reads {s.load_cell_n:.3f} N while pressed: "
                               "check its cable and tare")
             yield s
-            time.sleep(plan.sample_spacing_s)
+            time.sleep(max(0.0, pressed + plan.sample_spacing_s - time.monotonic()))
 
     def _manual_sample(self, axis: int, load_cell_n: float) -> LoadCellSample:
         if not isinstance(self.rig, HardwareRig):
@@ -682,12 +694,15 @@ class CalibrationProcedure:
         return stroke_range(prm.digit(digit), prm.joint_limits).max_mm * 1e-3
 
     def _release(self, axis: int) -> None:
+        """Open the finger, then disarm: nothing is held (so nothing need feed the watchdog)
+        while the technician moves the load cell; the next angle arms again."""
         deadline = time.monotonic() + 10.0
         cmd = _one(axis, Mode.RELEASE)
         while True:
             self._check_cancel()
             self.device.step(cmd)
             if self.device.telemetry.mode[axis] == Mode.OFF:
+                self.device.stop()
                 return
             if time.monotonic() > deadline:
                 raise _Failed("the actuator did not open within 10 s")

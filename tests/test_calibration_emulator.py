@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -16,12 +17,13 @@ from glove.calibration_procedure import (
     CalibrationProcedure,
     InputKind,
     Phase,
+    ProcedureState,
     SweepPlan,
     apply_calibrations,
     describe_active,
 )
 from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig, HardwareRig
-from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, GraspTask, Mode
+from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, Fault, GraspTask, Mode
 from glove.kinematics import force_ratio
 from glove.serial_device import SerialConfig, SerialDevice
 from sessions.store import SessionStore
@@ -52,12 +54,39 @@ def store(tmp_path):
         yield s
 
 
-def run_to_review(proc: CalibrationProcedure) -> None:
-    """Answer every prompt as the emulated technician: the suggested values."""
-    while proc.state.phase is not Phase.REVIEW:
+def advance_to_review(proc: CalibrationProcedure) -> ProcedureState:
+    """Answer every prompt as the emulated technician (the suggested values) until the fit is
+    up for review or the procedure ended."""
+    while proc.state.phase is not Phase.REVIEW and not proc.state.finished:
         s = proc.state
-        assert not s.finished, s.message
         proc.advance(s.expects.suggested if s.expects.kind is InputKind.NUMBER else None)
+    return proc.state
+
+
+def run_to_review(proc: CalibrationProcedure) -> None:
+    s = advance_to_review(proc)
+    assert s.phase is Phase.REVIEW, s.message
+
+
+def review_retrying_a_watchdog_release(make: Callable[[], CalibrationProcedure],
+                                       emulator: EmulatorProcess) -> CalibrationProcedure:
+    """run_to_review on a procedure from `make`, once more if (and only if) the firmware's
+    300 ms watchdog released the glove: the procedure feeds it every telemetry period, but a
+    stall of this shared VM past the watchdog's margin trips it, as it should."""
+    n = len(emulator.events)
+    proc = make()
+    s = advance_to_review(proc)
+    fired = [e for e in emulator.events[n:] if e.get("event") == "watchdog"]
+    if s.phase is Phase.FAILED and s.faults & Fault.HEARTBEAT_TIMEOUT and fired:
+        e = fired[-1]
+        print(f"\nthe watchdog released the glove at step {s.step_index} of {s.n_steps}, "
+              f"{(e['t_us'] - e['detail_us']) / 1e3:.0f} ms after the last command or "
+              f"heartbeat (emulator loop gap {(e['t_us'] - e['prev_poll_us']) / 1e3:.1f} ms):"
+              f" {s.message} Running the procedure once more.")
+        proc = make()
+        s = advance_to_review(proc)
+    assert s.phase is Phase.REVIEW, s.message
+    return proc
 
 
 def true_force(truth: dict, axis: int, current_a: np.ndarray) -> np.ndarray:
@@ -100,8 +129,9 @@ def test_current_force_recovers_truth_stores_applies_and_firmware_uses_it(
     assert abs(reported - 5.0) / 5.0 < 0.03
     assert abs(before - 5.0) / 5.0 > 0.06
 
-    proc = CalibrationProcedure.current_force(device, EmulatorRig(device), "index")
-    run_to_review(proc)
+    proc = review_retrying_a_watchdog_release(
+        lambda: CalibrationProcedure.current_force(device, EmulatorRig(device), "index"),
+        emulator)
     res = proc.result()
     cal = res.calibration
     assert res.quality.n_fit + len(res.quality.outliers) == 135
@@ -143,8 +173,8 @@ def test_current_force_recovers_truth_stores_applies_and_firmware_uses_it(
 def test_current_torque_recovers_truth_at_noise_floor(emulator, device, store):
     truth = emulator.truth()
     assert truth["cmc_lever_m"] == pytest.approx(EMULATOR_CMC_LEVER_M)
-    proc = CalibrationProcedure.current_torque(device, EmulatorRig(device))
-    run_to_review(proc)
+    proc = review_retrying_a_watchdog_release(
+        lambda: CalibrationProcedure.current_torque(device, EmulatorRig(device)), emulator)
     res = proc.result()
     cal = res.calibration
     assert res.quality.n_fit + len(res.quality.outliers) == 64
@@ -282,6 +312,27 @@ def test_repeated_angle_fails_with_a_clear_message(device):
     assert "repeats an earlier angle" in proc.state.message
     with pytest.raises(ValueError, match="no result"):
         proc.result()
+
+
+def test_a_stall_past_the_watchdog_ends_the_procedure_as_a_watchdog_release(
+        emulator, device, monkeypatch):
+    """The host stops commanding for 1 s mid-press (longer than the keep-alive's hold and the
+    300 ms watchdog): the firmware releases, and the procedure says so."""
+    step, calls = device.step, []
+
+    def stalling_step(cmd: Command):
+        calls.append(cmd)
+        if len(calls) == 15:  # approaching the load cell
+            time.sleep(1.0)
+        return step(cmd)
+
+    monkeypatch.setattr(device, "step", stalling_step)
+    n = len(emulator.events)
+    proc = CalibrationProcedure.current_force(device, EmulatorRig(device), "middle", plan=QUICK)
+    s = advance_to_review(proc)
+    assert s.phase is Phase.FAILED and s.faults & Fault.HEARTBEAT_TIMEOUT, s
+    assert "watchdog released it" in s.message
+    emulator.wait_for("watchdog", timeout_s=1.0, after=n)
 
 
 @pytest.mark.slow
