@@ -239,11 +239,14 @@ def test_fsr_recovers_truth_within_0_1_n_and_firmware_uses_it(emulator, device, 
         device.sim_set(p.SimKind.FSR_WEIGHT_G, INDEX, 0.0)
         return abs(float(np.mean(readings)) - float(weights_to_force_n(mass_g)))
 
-    before = fingertip_error_n(200.0)
+    # 100 g: where the firmware's uncalibrated line (80 uS per N) is furthest from the
+    # plant's curved truth (about 0.055 N off; at 200 g the two cross and differ by 0.025 N,
+    # twice the calibrated error only by a hair).
+    before = fingertip_error_n(100.0)
     proc.advance()
     proc.save(store, device.info.identity, "tester")
     proc.apply()
-    after = fingertip_error_n(200.0)
+    after = fingertip_error_n(100.0)
     assert after < 0.03 and after < before / 2, (before, after)
 
 
