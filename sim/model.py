@@ -88,9 +88,12 @@ class SimCfg:
     coupling constraints (NOTE: at 0.05 kg the middle finger's couplings went unstable)."""
     finger_armature: float = 2e-5
     coupling_solref: tuple[float, float] = (0.005, 1.0)
-    pad_friction: float = 1.0
-    """Friction of the skin and the glove's silicone finger sleeves (dry rubber, about 1);
-    MuJoCo takes the larger of the pair."""
+    pad_friction: float = 1.5
+    """Friction of the glove's silicone finger sleeves; MuJoCo takes the larger of the pair,
+    so this sets every hand-object contact. Soft silicone rubber on smooth dry surfaces
+    grips at about 1-3 (rubber friction, Persson 2001, J. Chem. Phys. 115). NOTE: at 1.0
+    the 13 N actuators' 1-3 N fingertip forces could not carry the 600 g water bottle: the
+    scripted grasp held it in 4 of 20 episodes, at 1.5 in 20 of 20 (sim version 3)."""
 
     def validate(self) -> None:
         if not 0 < self.timestep_s <= 0.002:

@@ -33,6 +33,15 @@ def test_scripted_lifts_and_holds_the_heavy_box() -> None:
     assert o.mean_slip_m < 0.01 and 0 < o.mean_peak_force_n <= 13.0
 
 
+def test_silicone_sleeves_carry_the_water_bottle() -> None:
+    """Sim version 3: at the sleeves' friction the 600 g bottle follows the lift (at 1.0 the
+    1-3 N fingertip forces let it slide 1-2 cm in 4 grasps of 5)."""
+    res = evaluate(ScriptedController(), episodes=3, seed=0, objects=["water_bottle"])
+    (o,) = res.objects
+    assert o.success_rate == 1.0, o
+    assert o.mean_slip_m < 0.01
+
+
 def test_evaluate_takes_any_callable_and_reports_every_object() -> None:
     res = evaluate(lambda obs: -np.ones(6, dtype=np.float32), episodes=1, seed=0,
                    objects=["pen", "orange"])
