@@ -2,6 +2,8 @@
 
 The procedure's `advance()` drives the glove (seconds of current sweeps), so a worker thread
 runs it; the app loop only enqueues answers and renders the snapshots the worker posts back.
+Steps that expect no input are the device work itself: the worker advances them at once (the
+glove is armed and pressing between them), so only input steps wait for the operator.
 While a procedure runs, the glove is the calibration's: no grasp can start.
 """
 
@@ -12,6 +14,8 @@ import queue
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+
+from glove.calibration_procedure import InputKind
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +56,7 @@ class CalibrationSession:
         else:
             self.proc = CalibrationProcedure.fsr(device, rig, target)
         self._post = post
-        self._answers: queue.Queue[object] = queue.Queue()
+        self._answers: queue.Queue[tuple[object, object]] = queue.Queue()
         self._thread = threading.Thread(target=self._work, name="calibration", daemon=True)
         self._thread.start()
         self._publish()
@@ -62,11 +66,12 @@ class CalibrationSession:
         return self.proc.state.finished
 
     def answer(self, value: float | None) -> None:
-        self._answers.put(value)
+        """Answer the step shown now; an answer to a step that has passed is dropped."""
+        self._answers.put((self.proc.state, value))
 
     def cancel(self) -> None:
         self.proc.cancel()           # thread-safe: opens the glove at the safe speed
-        self._answers.put(_STOP)
+        self._answers.put((None, _STOP))
 
     def close(self) -> None:
         self.cancel()
@@ -82,23 +87,32 @@ class CalibrationSession:
         self._post(CalibrationUpdate(state, result, error))
 
     def _work(self) -> None:
-        while True:
-            value = self._answers.get()
-            if value is _STOP or self.proc.state.finished:
-                self._publish()
+        """Advance step by step: input steps on the operator's answer, the others at once."""
+        while not (state := self.proc.state).finished:
+            value = None
+            if state.expects.kind is not InputKind.NONE:
+                asked, value = self._answers.get()
+                if value is _STOP:
+                    self._publish()
+                    return
+                if asked is not self.proc.state:
+                    continue         # a double click, or a click on a step that has passed
+            if not self._advance(value):
                 return
-            try:
-                self.proc.advance(value)       # type: ignore[arg-type]
-                self._publish()
-            except ValueError as exc:         # a value the step does not accept
-                self._publish(str(exc))
-            except Exception as exc:  # noqa: BLE001 - device trouble ends the procedure
-                log.exception("calibration step failed")
-                self.proc.cancel()
-                self._publish(f"The calibration stopped: {exc}")
-                return
-            if self.proc.state.finished:
-                return
+
+    def _advance(self, value: object) -> bool:
+        """Run one step and post the new state. False when the procedure had to stop."""
+        try:
+            self.proc.advance(value)       # type: ignore[arg-type]
+            self._publish()
+        except ValueError as exc:         # a value the step does not accept (or cancelled)
+            self._publish("" if self.proc.state.finished else str(exc))
+        except Exception as exc:  # noqa: BLE001 - device trouble ends the procedure
+            log.exception("calibration step failed")
+            self.proc.cancel()
+            self._publish(f"The calibration stopped: {exc}")
+            return False
+        return True
 
 
 _STOP = object()

@@ -344,12 +344,12 @@ class ClientView:
             self.cal_step_md.content = error
             self.cal_result_md.content = ""
             return
-        busy = state.phase == Phase.MEASURING and state.expects.kind == InputKind.NONE
+        busy = not state.finished and state.expects.kind == InputKind.NONE  # the glove works
         progress = f"step {min(state.step_index + 1, state.n_steps)} of {state.n_steps}"
         lines = [f"**{state.title}** ({progress}, {state.n_fit} fit / {state.n_validate} "
                  f"check pairs)", "", state.instruction]
         if busy:
-            lines.append("\n_Measuring… the glove is moving._")
+            lines.append("\n_Working… the glove moves on its own; Cancel stops it._")
         if state.message or error:
             lines.append(f"\n**Note:** {error or state.message}")
         self.cal_step_md.content = "\n".join(lines)
