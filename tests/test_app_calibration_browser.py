@@ -1,7 +1,9 @@
-"""The calibration panel in real Chromium: an FSR calibration on the emulated glove, from
-start to a stored version the firmware holds."""
+"""The calibration panel in real Chromium: an FSR and a current-force calibration on the
+emulated glove, from start to a stored version the firmware holds."""
 
 from __future__ import annotations
+
+import time
 
 import pytest
 
@@ -58,6 +60,55 @@ def test_fsr_calibration_from_the_panel(app, chromium, artifacts_dir):
     rec = app.store.active_calibrations(app.state.glove.identity)["fsr"]
     entry = rec.coefficients["sensors"]["index"]
     # The firmware now holds exactly the stored table (float32).
+    back = app.hub.glove.calibration_data(p.CalKind.TABLE_READ, int(entry["table_target"]))
+    n = len(entry["table_x"])
+    assert back[:n] == pytest.approx(entry["table_x"], rel=1e-5)
+    assert back[n:] == pytest.approx(entry["table_y"], rel=1e-5)
+
+
+def test_current_force_calibration_from_the_panel(app, chromium, artifacts_dir):
+    """The sweep steps expect no input: the panel shows their progress with no Next button and
+    the app presses through them on its own; only the set-up, the angles and the fit wait."""
+    from glove.calibration_procedure import InputKind, Phase
+
+    page = open_app(chromium, app.port)
+    page.get_by_role("tab", name="Glove").click()
+    choose(page, "Glove port", "emulator")
+    page.get_by_role("button", name="Connect glove", exact=True).click()
+    wait_until(lambda: app.state.glove.connected, timeout_s=60,
+               what=f"glove connected ({app.state.message})")
+    choose(page, "Procedure", "Actuator force (current → force)")
+    choose(page, "Actuator or sensor", "index")
+    page.get_by_role("button", name="Start calibration").click()
+    wait_until(lambda: app._calibration is not None, what="procedure started")
+    saw_progress = False
+    deadline = time.monotonic() + 150
+    while not (st := app._calibration.proc.state).finished:
+        assert time.monotonic() < deadline, f"stuck at {st.title!r}"
+        if st.expects.kind is InputKind.NONE:
+            if not saw_progress and page.get_by_text("Working…").count():
+                assert not page.get_by_role("button", name="Next").first.is_visible()
+                page.screenshot(path=str(artifacts_dir / "calibration_force_sweep.png"))
+                saw_progress = True
+            page.wait_for_timeout(300)
+            continue
+        name = "Accept this fit" if st.phase == Phase.REVIEW else \
+            "Next" if st.expects.kind is InputKind.NUMBER else "Done, next"
+        button = page.get_by_role("button", name=name, exact=True)
+        if button.count() and button.first.is_visible():
+            button.first.click()   # an angle goes in as the suggested value the panel shows
+            wait_until(lambda st=st: app._calibration.proc.state is not st, timeout_s=30,
+                       what=f"step {st.title!r} answered")
+        else:
+            page.wait_for_timeout(200)
+    assert st.phase == Phase.DONE, st.message
+    assert saw_progress, "the panel never showed a sweep step in progress"
+    page.get_by_text("held-out MAPE").first.wait_for(timeout=10_000)
+    page.get_by_role("button", name="Save and apply").click()
+    page.get_by_text("Saved and applied.", exact=True).wait_for(timeout=30_000)
+    rec = app.store.active_calibrations(app.state.glove.identity)["current_force"]
+    entry = rec.coefficients["actuators"]["index"]
+    assert entry["n_fit"] == 135 and entry["n_validate"] == 90
     back = app.hub.glove.calibration_data(p.CalKind.TABLE_READ, int(entry["table_target"]))
     n = len(entry["table_x"])
     assert back[:n] == pytest.approx(entry["table_x"], rel=1e-5)
