@@ -22,8 +22,16 @@ def app(tmp_path, firmware_built):
     a.stop()
 
 
-def test_fsr_calibration_from_the_panel(app, chromium, artifacts_dir):
-    page = open_app(chromium, app.port)
+@pytest.fixture()
+def page(app, chromium):
+    """The app in a tab that closes after the test: a tab left open would reconnect to the
+    next test's app (same port) and take control of it first."""
+    pg = open_app(chromium, app.port)
+    yield pg
+    pg.close()
+
+
+def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
     page.get_by_role("tab", name="Glove").click()
     choose(page, "Glove port", "emulator")
     page.get_by_role("button", name="Connect glove", exact=True).click()
@@ -66,12 +74,11 @@ def test_fsr_calibration_from_the_panel(app, chromium, artifacts_dir):
     assert back[n:] == pytest.approx(entry["table_y"], rel=1e-5)
 
 
-def test_current_force_calibration_from_the_panel(app, chromium, artifacts_dir):
+def test_current_force_calibration_from_the_panel(app, page, artifacts_dir):
     """The sweep steps expect no input: the panel shows their progress with no Next button and
     the app presses through them on its own; only the set-up, the angles and the fit wait."""
     from glove.calibration_procedure import InputKind, Phase
 
-    page = open_app(chromium, app.port)
     page.get_by_role("tab", name="Glove").click()
     choose(page, "Glove port", "emulator")
     page.get_by_role("button", name="Connect glove", exact=True).click()
