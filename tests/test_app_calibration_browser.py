@@ -115,7 +115,8 @@ def test_current_force_calibration_from_the_panel(app, page, artifacts_dir):
     page.get_by_text("Saved and applied.", exact=True).wait_for(timeout=30_000)
     rec = app.store.active_calibrations(app.state.glove.identity)["current_force"]
     entry = rec.coefficients["actuators"]["index"]
-    assert entry["n_fit"] == 135 and entry["n_validate"] == 90
+    # 135 fit pairs collected; the fit leaves out any it flags as outliers (noise-dependent).
+    assert entry["n_fit"] + len(entry["outliers"]) == 135 and entry["n_validate"] == 90
     back = app.hub.glove.calibration_data(p.CalKind.TABLE_READ, int(entry["table_target"]))
     n = len(entry["table_x"])
     assert back[:n] == pytest.approx(entry["table_x"], rel=1e-5)
