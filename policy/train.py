@@ -88,8 +88,10 @@ class TrainCfg:
     eval_every: int = 5_000
     eval_after_bc: bool = True
     """Also evaluate the actor right after behaviour cloning (a candidate for `out`)."""
-    eval_episodes: int = 10
-    """Per object on the grasp env, in total elsewhere."""
+    eval_episodes: int = 20
+    """Per object on the grasp env, in total elsewhere. NOTE: on sim version 4, selection
+    on 10 kept an actor that held all ten paper bowls of its evaluation and 17 of the
+    bench's 20 (a kicked 8 g bowl is chaotic); 20 halve that noise."""
     eval_seed: int = 1_000_000
     """Evaluation episodes use seeds eval_seed + i, the same for every run and every eval."""
     goal_success: float = 0.95
