@@ -43,8 +43,11 @@ GRASPS: dict[str, GraspType] = {
                           (F, F, F, F, F, F), (0, 0, 0, 0, 0, 0), _deg(0, 2, 0, -2, -5)),
     "sphere": GraspType("sphere", "Sphere (fingers spread around a ball)",
                         (F, F, F, F, F, F), (0, 0, 0, 0, 0, 0), _deg(0, 8, 0, -8, -12)),
+    # Tripod: ring and little rest lightly flexed (0.2), clear of the pen's shaft. NOTE: curled
+    # to 0.8 they pressed on the pen below the pinch and tipped it (sim version 3: 14 of 20
+    # scripted grasps held; at 0.2: 18 of 20).
     "tripod": GraspType("tripod", "Tripod (thumb, index and middle around a pen)",
-                        (F, F, F, P, P, F), (0, 0, 0, 0.8, 0.8, 0), _deg(0, 0, -3, -5, -8)),
+                        (F, F, F, P, P, F), (0, 0, 0, 0.2, 0.2, 0), _deg(0, 0, -3, -5, -8)),
     "lateral": GraspType("lateral", "Lateral (thumb against the side of the index)",
                          (F, F, P, P, P, F), (0, 0, 0.8, 0.8, 0.8, 0), _deg(0, 0, 0, -3, -5)),
     "tip": GraspType("tip", "Tip (thumb tip to index tip)",

@@ -11,13 +11,17 @@ from gymnasium.envs.registration import register, registry  # noqa: E402
 
 ENV_ID = "exoglove/Grasp-v0"
 
-SIM_VERSION = "3"
+SIM_VERSION = "4"
 """Version of the grasp scene's dynamics, stored in every policy checkpoint; bump it on any
 change that alters what a controller meets (geometry, placement, contact or solver
 settings). 1: the sim as merged before it was versioned ("unversioned" in old
 checkpoints). 2: the paper bowl placed clear of the hand (`layout.BOWL_TURN_RAD`) and a
 1 ms physics step (`SimCfg.timestep_s`). 3: the silicone finger sleeves grip at 1.5, not 1.0
-(`SimCfg.pad_friction`)."""
+(`SimCfg.pad_friction`). 4: the tripod's ring and little fingers rest at 0.2 of their
+stroke, not 0.8 (`glove.grasps`); the pen sits 3 mm further out
+(`layout.TRIPOD_DISTAL_SHIFT_M`); the orange and the tennis ball sit where
+`layout.POWER_GRASP_SHIFT_M` says; the paper bowl lies on the index's side of the pinch
+(`layout.BOWL_TURN_RAD`)."""
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="sim.env:GraspEnv", disable_env_checker=True)

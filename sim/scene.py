@@ -38,9 +38,10 @@ def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement
     """Object pose for its grasp type, from its size (fingers open, object within reach).
 
     Power grasps (cylinder, sphere) put the object against the palm under the MCP heads, a
-    few mm clear of it; precision grasps put it where the opposed thumb tip and the index
-    tip meet with the object's width between them (`PinchGeometry`), its thin side
-    across the pinch.
+    few mm clear of it (a ball where `layout.POWER_GRASP_SHIFT_M` says); precision grasps
+    put it where the opposed thumb tip and the index tip meet with the object's width
+    between them (`PinchGeometry`), its thin side across the pinch (the pen
+    `layout.TRIPOD_DISTAL_SHIFT_M` further out).
     """
     palm_z = layout.PALM_Z_M[0]
     upright = (1.0, 0.0, 0.0, 0.0)
@@ -48,7 +49,8 @@ def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement
         r = spec.size_m[0]
         y = 0.0 if spec.grasp == "cylinder" else 0.004
         x = layout.POWER_GRASP_X_M
-        return Placement((x, y, palm_z - r - layout.POWER_GRASP_GAP_M), upright)
+        dx, dy = layout.POWER_GRASP_SHIFT_M.get(spec.name, (0.0, 0.0))
+        return Placement((x + dx, y + dy, palm_z - r - layout.POWER_GRASP_GAP_M), upright)
     if pinch is None:
         raise ValueError("precision grasps need the hand's pinch geometry")
     width = pinch_width_m(spec)
@@ -58,20 +60,21 @@ def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement
     yaw = math.atan2(ax_w[1], ax_w[0])
     quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
     if spec.name == "paper_bowl":
-        # The bowl's rim wall (at +x of the bowl frame after the turn) sits in the pinch;
-        # the bowl is turned about the pinch by BOWL_TURN_RAD so that its far side clears
-        # the thumb's metacarpal and the palm (straight along the pinch, 120 mm of bowl
-        # started 5-11 mm inside them and the contact solver threw it out of the hand).
-        yaw += layout.BOWL_TURN_RAD
+        # The bowl's rim wall (at +x of the bowl frame after the turn) sits in the pinch
+        # with the bowl on the index's side (half a turn), swung about the pinch by
+        # BOWL_TURN_RAD so that it clears the palm and the thumb's metacarpal.
+        yaw += math.pi + layout.BOWL_TURN_RAD
         quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         r, hh = spec.size_m
         rim_top = layout.BOWL_RIM_ABOVE_PINCH_M + hh - spec_bowl_wall_height(spec)
         c = np.asarray(center)
-        # Bowl centre behind its pinched wall, level with the pinch.
+        # Bowl centre inside its pinched wall, level with the pinch.
         c_w_off = -r * np.array([math.cos(yaw), math.sin(yaw), 0.0])
         off_h = HAND_ROT.T @ c_w_off
         return Placement((float(c[0] + off_h[0]), float(c[1] + rim_top),
                           float(c[2] + off_h[2])), quat)
+    if spec.grasp == "tripod":
+        center = center + np.array([layout.TRIPOD_DISTAL_SHIFT_M, 0.0, 0.0])
     return Placement(tuple(map(float, center)), quat)  # type: ignore[arg-type]
 
 

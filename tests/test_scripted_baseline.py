@@ -42,6 +42,19 @@ def test_silicone_sleeves_carry_the_water_bottle() -> None:
     assert o.mean_slip_m < 0.01
 
 
+@pytest.mark.parametrize("name", ["orange", "tennis_ball", "pen", "paper_bowl"])
+def test_sim_4_placements_let_the_baseline_hold(name: str) -> None:
+    """Sim version 4: where each object sits in the hand (`sim.layout`) and the tripod's
+    resting ring and little fingers. On sim version 3 the baseline held 3 of these 5 oranges
+    (they sank into the hand), 4 pens (tipped over by the curled ring and little fingers or
+    the thumb) and 1 bowl (tipped by the thumb's metacarpal on its rim); the tennis ball was
+    held 19 of 20 on seeds 0-19."""
+    res = evaluate(ScriptedController(), episodes=5, seed=0, objects=[name])
+    (o,) = res.objects
+    assert o.success_rate == 1.0, o
+    assert o.mean_slip_m < 0.01
+
+
 def test_evaluate_takes_any_callable_and_reports_every_object() -> None:
     res = evaluate(lambda obs: -np.ones(6, dtype=np.float32), episodes=1, seed=0,
                    objects=["pen", "orange"])
