@@ -21,7 +21,7 @@ NOISE_EPISODES = 1
 """Allowed shortfall per object, in episodes of EPISODES. On sim version 4 the scripted
 baseline holds every object in all 20 episodes, and a grasp of the 8 g paper bowl or the
 600 g bottle can turn on a hundredth of one action (the scripted grasp holds the large bowl
-of seed 2001, and throws it when its thumb CMC command at step 2 is 0.01 instead of 0; at
+of seed 6001, and throws it when its thumb CMC command at step 2 is 0.01 instead of 0; at
 0.03 it holds again; a bottle slipped 10.5 mm where 10 is the limit). Two episodes below on
 any object fail."""
 
