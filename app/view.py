@@ -345,7 +345,7 @@ class ClientView:
             self.cal_result_md.content = ""
             return
         busy = not state.finished and state.expects.kind == InputKind.NONE  # the glove works
-        progress = f"step {min(state.step_index + 1, state.n_steps)} of {state.n_steps}"
+        progress = f"step {min(state.step_index, state.n_steps)} of {state.n_steps}"
         lines = [f"**{state.title}** ({progress}, {state.n_fit} fit / {state.n_validate} "
                  f"check pairs)", "", state.instruction]
         if busy:

@@ -107,7 +107,7 @@ class ProcedureState:
 
     procedure: str
     target: str
-    step_index: int
+    step_index: int            # the shown step's number, from 1 (0 before the first)
     n_steps: int               # planned steps, for a progress bar
     phase: Phase
     title: str

@@ -53,6 +53,8 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
             if st.phase == Phase.REVIEW else page.get_by_role("button", name="Done, next")
         if button.count() and button.first.is_visible():
             n = st.step_index
+            # The panel counts steps as the procedure (and `exoglove calibrate`) does.
+            page.get_by_text(f"step {n} of {st.n_steps},").first.wait_for(timeout=10_000)
             button.first.click()
             wait_until(lambda n=n: app._calibration.proc.state.step_index != n
                        or app._calibration.proc.state.finished, timeout_s=30, what="step")
