@@ -62,10 +62,10 @@ POWER_GRASP_X_M = 0.010
 # Power grasps: where the therapist sets a ball other than at the default spot, as a shift
 # (hand frame x toward the fingertips, y toward the thumb; m) of its centre. Measured with
 # the scripted grasp (sim version 4, seeds 0-19, 7000-7019 and 50000-50019): the 85 mm
-# orange at the default spot sank 1-2 cm into the hand as the lift began (14 of 20 held);
-# 24 mm further out the middle phalanges wrap past its equator (60 of 60). The 67 mm tennis
-# ball held 8 mm toward the thumb has the ring and little fingers under it (60 of 60, was 19
-# of 20 on seeds 0-19).
+# orange at the default spot sank 1-2 cm into the hand as the lift began (14 of 20 held on
+# seeds 0-19); 24 mm further out all 60 held, with at most 1 mm of slip. The 67 mm tennis
+# ball at the default spot was lost once in 20 (seeds 0-19); 8 mm toward the thumb all 60
+# held.
 POWER_GRASP_SHIFT_M: dict[str, tuple[float, float]] = {
     "orange": (0.024, 0.0), "tennis_ball": (0.0, 0.008)}
 # Power grasps: gap between the palm and the object at the start (m): just touching.
