@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
@@ -10,7 +11,7 @@ import torch
 
 from policy.checkpoint import load_policy, load_train_state
 from policy.ddpg import DDPGCfg
-from policy.train import TrainCfg, run_train
+from policy.train import DEFAULT_POLICY_PATH, TrainCfg, run_train
 
 
 def _cfg(tmp_path, **kw) -> TrainCfg:
@@ -126,8 +127,8 @@ def test_exoglove_train_cli_trains_the_grasp_env_and_writes_its_record(tmp_path)
 
 
 def test_train_cli_defaults_are_the_shipped_recipe():
-    """`exoglove train` with no flags is TrainCfg() (the recipe of the shipped policy), and
-    the recorded command line reproduces a run's config."""
+    """`exoglove train` with no flags is TrainCfg(), the recipe of the shipped policy but for
+    its seed (1), and the recorded command line reproduces a run's config."""
     import argparse
 
     from app.commands.train import command_line, config_from_args, register
@@ -143,3 +144,6 @@ def test_train_cli_defaults_are_the_shipped_recipe():
     assert command_line(td3).endswith("--sync --td3")
     again = config_from_args(parser.parse_args(command_line(td3).split()[1:]))
     assert again == td3
+    shipped = json.loads(DEFAULT_POLICY_PATH.with_suffix(".json").read_text())["cfg"]
+    differs = {k for k, v in TrainCfg().to_dict().items() if shipped.get(k) != v}
+    assert differs <= {"seed", "out"}, differs
