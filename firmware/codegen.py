@@ -12,7 +12,10 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from glove.params import GloveParams
 
 FIRMWARE_DIR = Path(__file__).resolve().parent
 SPEC_PATH = FIRMWARE_DIR / "protocol.json"
@@ -175,18 +178,30 @@ def protocol_header(spec: dict[str, Any]) -> str:
 
 
 def _f(x: float) -> str:
+    """A C++ `float` literal with the fewest digits that round-trip the float32 nearest `x`.
+
+    The float64 computation behind a constant may differ in its last bits between machines
+    (BLAS, libm, CPU features); its float32 almost never does, so this text is the same
+    wherever the value lands within rounding.
+    """
+    import numpy as np
+
     if not math.isfinite(x):
         raise ValueError(f"parameter must be finite, got {x}")
-    return f"{x!r}f"
+    f32 = np.float32(x)
+    if not np.isfinite(f32):
+        raise ValueError(f"parameter {x} does not fit a float32")
+    return np.format_float_positional(f32, unique=True, trim="0") + "f"
 
 
-def params_header() -> str:
+def params_header(p: GloveParams | None = None) -> str:
+    """`core/generated/glove_params.hpp` for `p` (the shipped parameters by default)."""
     import numpy as np
 
     from glove.kinematics import force_ratio, stroke_range
     from glove.params import DIGITS, default_params
 
-    p = default_params()
+    p = p or default_params()
     a, s = p.actuators, p.sensors
     strokes_m = [stroke_range(p.digit(d), p.joint_limits).max_mm / 1000.0 for d in DIGITS]
     cmc_hi = p.thumb_cmc.c1_range_rad[1]

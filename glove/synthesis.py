@@ -32,7 +32,10 @@ JOINT_NAMES: tuple[str, ...] = tuple(
                                           else ("mcp", "pip", "dip")))
 _SQRT_FLOOR = 1e-9
 _EPS_DEG = 1e-6
-_FEAS_TOL = 1e-7
+FEASIBILITY_TOL = 1e-6
+"""How far below zero a constraint margin (mm, rad or a unitless assembly ratio) may fall and
+still count as held: SLSQP stops on an active constraint within its own tolerance, and
+another machine's floating-point path moves that by far less than this."""
 
 
 class LandmarkError(ValueError):
@@ -222,6 +225,10 @@ class SynthesisCfg:
     seed: int = 0
     workers: int = 2
     """Processes for the (digit, start) runs; 1 runs them in this process."""
+    check_samples: int = 64
+    """Points along the path at which the result's constraints are checked
+    (`constraint_margins`); denser than `path_samples`, so a violation between the
+    optimizer's points shows."""
 
 
 @dataclass(frozen=True)
@@ -235,6 +242,7 @@ class DigitSynthesis:
     violated: tuple[str, ...]                   # every constraint that fails, enforced or not
     worst_constraint: str
     worst_margin: float
+    path_mcp_max_rad: float                     # the checked path: extension to this MCP angle
     iterations: int
     seconds: float
 
@@ -317,10 +325,12 @@ def synthesize_digit(link: LinkageParams, limits: JointLimits, target_rad: Float
                    options={"maxiter": cfg.max_iter, "ftol": cfg.tol})
     x = res.x
     lk, mcp_k = unpack(x)
-    ev = _evaluate(lk, limits, path(lk, mcp_k))
-    worst = int(np.argmin(ev.margins))  # reported over every constraint, enforced or not
-    enforced = np.ones(len(ev.names), bool) if cfg.rack_constraints else np.array(
-        [not n.startswith(("eq14", "eq15")) for n in ev.names])
+    top = float(np.max(mcp_k))
+    # The flag, the violations and the worst margin come from the same evaluation a user can
+    # repeat (`constraint_margins` along the recorded path), not from the optimizer's samples.
+    margins = constraint_margins(lk, limits, top, cfg.check_samples)
+    enforced = {n: cfg.rack_constraints or not n.startswith(("eq14", "eq15")) for n in margins}
+    worst = min(margins, key=margins.__getitem__)  # over every constraint, enforced or not
     e = errors_deg(x)
     rmse = np.sqrt(np.mean(e * e, axis=0))
     joint_rmse = (0.0, float(rmse[0]), float(rmse[1])) if link.is_thumb else tuple(
@@ -330,10 +340,9 @@ def synthesize_digit(link: LinkageParams, limits: JointLimits, target_rad: Float
         digit=link.digit, link=lk, landmark_strokes_mm=tuple(float(s) for s in strokes),
         joint_rmse_deg=joint_rmse,  # type: ignore[arg-type]
         objective=float(np.sum(w * np.abs(e))),
-        constraints_ok=bool(np.all((ev.margins >= -_FEAS_TOL) | ~enforced)),
-        violated=tuple(sorted({n for n, m in zip(ev.names, ev.margins, strict=True)
-                               if m < -_FEAS_TOL})),
-        worst_constraint=ev.names[worst], worst_margin=float(ev.margins[worst]),
+        constraints_ok=all(m >= -FEASIBILITY_TOL for n, m in margins.items() if enforced[n]),
+        violated=tuple(sorted(n for n, m in margins.items() if m < -FEASIBILITY_TOL)),
+        worst_constraint=worst, worst_margin=margins[worst], path_mcp_max_rad=top,
         iterations=int(res.nit), seconds=time.perf_counter() - t0)
 
 
@@ -409,7 +418,11 @@ def landmarks_from_params(params: GloveParams, mcp_rad: FloatArray,
 
 def constraint_margins(link: LinkageParams, limits: JointLimits, mcp_max_rad: float,
                        samples: int = 32) -> dict[str, float]:
-    """Smallest margin of each constraint along the path to `mcp_max_rad` (>= 0 holds)."""
+    """Smallest margin of each constraint along the path to `mcp_max_rad` (>= 0 holds).
+
+    This is the check behind `DigitSynthesis.constraints_ok` (with `path_mcp_max_rad` and
+    `SynthesisCfg.check_samples`); a margin counts as held down to -`FEASIBILITY_TOL`.
+    """
     ev = _evaluate(link, limits, np.linspace(mcp_max_rad / samples, mcp_max_rad, samples))
     out: dict[str, float] = {}
     for name, m in zip(ev.names, ev.margins, strict=True):

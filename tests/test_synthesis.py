@@ -10,6 +10,7 @@ import pytest
 
 from glove.params import DIGITS, design_fields
 from glove.synthesis import (
+    FEASIBILITY_TOL,
     JOINT_NAMES,
     LandmarkError,
     SynthesisCfg,
@@ -60,17 +61,24 @@ def test_multistart_keeps_the_best_run(params):
 
 
 def test_result_constraint_flag_is_true_to_an_independent_check(params):
-    res = synthesize(params, load_landmarks(), SynthesisCfg(starts=1, workers=1))
+    cfg = SynthesisCfg(starts=1, workers=1)
+    res = synthesize(params, load_landmarks(), cfg)
     for digit, d in res.digits.items():
-        margins = constraint_margins(d.link, params.joint_limits,
-                                     float(np.max(load_landmarks().digit(digit)[0][:, 1 if digit
-                                                                                  == "thumb" else 0])))
+        # Repeated as a user would: the same path (extension to the glove's pose at the last
+        # landmark), the same samples and the stated tolerance give the same verdict.
+        margins = constraint_margins(d.link, params.joint_limits, d.path_mcp_max_rad,
+                                     cfg.check_samples)
         assert all(np.isfinite(list(margins.values())))
-        independent_ok = all(m >= -1e-6 for m in margins.values())
-        if d.constraints_ok and not d.violated:
-            # The optimizer's flag can only be trusted if a fresh evaluation agrees.
-            assert independent_ok or min(margins.values()) > -1e-3, (digit, margins)
-    assert res.seconds < 120  # sanity bound only; speed is measured in bench/
+        held = all(m >= -FEASIBILITY_TOL for m in margins.values())
+        assert d.constraints_ok == held, (digit, margins)
+        assert set(d.violated) == {n for n, m in margins.items() if m < -FEASIBILITY_TOL}
+        # Eight times denser (the check's samples among them), no constraint changes verdict:
+        # nothing the check passes is violated between its samples.
+        dense = constraint_margins(d.link, params.joint_limits, d.path_mcp_max_rad,
+                                   8 * cfg.check_samples)
+        for name, m in margins.items():
+            assert dense[name] <= m + 1e-12
+            assert (dense[name] >= -FEASIBILITY_TOL) == (m >= -FEASIBILITY_TOL), (digit, name)
 
 
 def test_table2_margins_reported(params):
