@@ -10,6 +10,7 @@ both sides must agree on.
 
 from __future__ import annotations
 
+import binascii
 import json
 import math
 import struct
@@ -233,13 +234,17 @@ def decode_payload(type_id: int, data: bytes) -> Any:
 
 # --- framing --------------------------------------------------------------------------------
 
+# binascii.crc_hqx is CRC-16 with polynomial 0x1021, unreflected, no final xor: with init
+# 0xFFFF that is CRC-16/CCITT-FALSE. A spec naming another polynomial needs another function.
+_CRC_HQX_POLY = 0x1021
+if SPEC.crc_poly != _CRC_HQX_POLY:
+    raise ProtocolError(f"protocol.json crc.poly is {SPEC.crc_poly:#06x}; crc16 computes "
+                        f"{_CRC_HQX_POLY:#06x} only")
+
+
 def crc16(data: bytes, crc: int = SPEC.crc_init) -> int:
     """CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor)."""
-    for b in data:
-        crc ^= b << 8
-        for _ in range(8):
-            crc = ((crc << 1) ^ SPEC.crc_poly) & 0xFFFF if crc & 0x8000 else (crc << 1) & 0xFFFF
-    return crc
+    return binascii.crc_hqx(data, crc)
 
 
 def cobs_encode(data: bytes) -> bytes:

@@ -26,9 +26,22 @@ def test_model_compiles_for_every_object_and_its_grasp(name: str) -> None:
     mujoco.mj_step(scene.model, scene.data, nstep=5)
     assert np.all(np.isfinite(scene.data.qpos))
     m = scene.model
-    for site in [f"{d}_tip" for d in DIGITS]:
-        assert m.site(site).id >= 0
-    assert m.sensor("thumb_fsr").id >= 0 and m.sensor("index_fsr").id >= 0
+    # mj_name2id gives -1 for a missing name (named access raises instead, so an id >= 0
+    # check through it can never fail): check each name exists and sits where it should.
+    for d in DIGITS:
+        site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"{d}_tip")
+        assert site != -1, f"no site {d}_tip"
+        assert m.site_bodyid[site] == m.body(f"{d}_distal").id, f"{d}_tip not on {d}_distal"
+    # The FSRs are touch sensors on the thumb and index pads, read as sensordata[0:2]
+    # (GraspScene.fingertip_forces) in FINGERTIP_SENSORS order.
+    for adr, d in enumerate(("thumb", "index")):
+        sensor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"{d}_fsr")
+        assert sensor != -1, f"no sensor {d}_fsr"
+        assert m.sensor_type[sensor] == mujoco.mjtSensor.mjSENS_TOUCH
+        assert m.sensor_objtype[sensor] == mujoco.mjtObj.mjOBJ_SITE
+        assert m.sensor_objid[sensor] == mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE,
+                                                           f"{d}_pad")
+        assert m.sensor_adr[sensor] == adr and m.sensor_dim[sensor] == 1
     assert m.opt.timestep <= 0.002 and m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
 
 
