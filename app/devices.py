@@ -1,15 +1,24 @@
-"""The devices the app drives: the simulated glove for previews, and the physical glove
-(the emulator or a real Teensy on a serial port), plus the controller both run."""
+"""The devices the app drives: the simulated glove for previews (`SimDevice`, which also
+judges each grasp by `sim.outcome`'s rule and gives the 3D view its scene), and the physical
+glove (the emulator, as `EmulatorDevice`, or a real Teensy on a serial port), plus the
+controller both run."""
 
 from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
 
 from app.animator import ObjectDisplay
 from app.state import GloveStatus
 from glove.device import DeviceInfo, GloveDevice
 from glove.params import GloveParams
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from firmware.emulator_process import EmulatorProcess
+    from policy.learned import LearnedController
 
 log = logging.getLogger(__name__)
 
@@ -18,7 +27,7 @@ log = logging.getLogger(__name__)
 class _Glove:
     device: GloveDevice
     status: GloveStatus
-    emulator: object | None = None
+    emulator: EmulatorProcess | None = None
 
 
 class DeviceHub:
@@ -37,7 +46,9 @@ class DeviceHub:
     # --- simulation -------------------------------------------------------------------------
     def sim_device(self) -> GloveDevice:
         if self._sim is None:
-            self._sim = PreviewDevice(self.params)
+            from sim.device import SimDevice
+
+            self._sim = SimDevice(self.params)
         return self._sim
 
     def sim_info(self) -> DeviceInfo:
@@ -70,7 +81,7 @@ class DeviceHub:
         from glove.serial_device import SerialConfig, SerialDevice
 
         emulator = None
-        kind = "hardware"
+        kind: Literal["emulator", "hardware"] = "hardware"
         if port == "emulator":
             from firmware.emulator_process import EmulatorProcess
 
@@ -78,8 +89,13 @@ class DeviceHub:
             port = emulator.start()
             kind = "emulator"
         try:
-            device = SerialDevice(SerialConfig(port, kind=kind,
-                                               known_boot_ids=dict(self._boot_ids)))
+            config = SerialConfig(port, kind=kind, known_boot_ids=dict(self._boot_ids))
+            if emulator is not None:
+                from firmware.emulator_device import EmulatorDevice
+
+                device: SerialDevice = EmulatorDevice(config)  # it places each task's object
+            else:
+                device = SerialDevice(config)
         except Exception:
             if emulator is not None:
                 emulator.stop()
@@ -102,7 +118,7 @@ class DeviceHub:
         return self._glove.device if self._glove else None
 
     @property
-    def emulator(self):
+    def emulator(self) -> EmulatorProcess | None:
         return self._glove.emulator if self._glove else None
 
     def disconnect_glove(self) -> None:
@@ -121,66 +137,6 @@ class DeviceHub:
             self._sim.close()
 
 
-class PreviewDevice:
-    """The simulated glove for previews: `SimDevice` plus what the app shows of a grasp.
-
-    `grasp_outcome` applies the environment's strict success rule (`GraspEnvCfg`): lifted,
-    raised at least 2 cm with slip under 1 cm for the last second of the grasp.
-    `scene_snapshot` gives the object pose and hand lift in the hand frame for the 3D view.
-    """
-
-    def __init__(self, params: GloveParams) -> None:
-        from sim.device import SimDevice
-        from sim.env import GraspEnvCfg
-
-        self._dev = SimDevice(params)
-        self._cfg = GraspEnvCfg()
-        self._hold = 0
-        self._slip = 0.0
-
-    info = property(lambda self: self._dev.info)
-    control_period_s = property(lambda self: self._dev.control_period_s)
-
-    def reset(self, task):
-        self._hold, self._slip = 0, 0.0
-        return self._dev.reset(task)
-
-    def step(self, command):
-        obs = self._dev.step(command)
-        sc = self._dev.scene
-        slip = sc.vertical_slip_m()
-        self._slip = max(self._slip, slip)
-        held = sc.lifted and sc.object_raise_m() >= self._cfg.success_raise_m \
-            and slip < self._cfg.success_slip_m
-        self._hold = self._hold + 1 if held else 0
-        return obs
-
-    def stop(self):
-        return self._dev.stop()
-
-    def close(self) -> None:
-        self._dev.close()
-
-    def grasp_outcome(self) -> tuple[bool, float] | None:
-        hold_steps = int(round(self._cfg.success_hold_s / self._dev.control_period_s))
-        return self._hold >= hold_steps, self._slip
-
-    def scene_snapshot(self) -> dict:
-        import numpy as np
-        from scipy.spatial.transform import Rotation
-
-        from sim.model import HAND_ROT
-
-        sc = self._dev.scene
-        d = sc.data
-        rel = HAND_ROT.T @ (d.xpos[sc._obj_body] - d.xpos[sc._hand_body])
-        rot = HAND_ROT.T @ d.xmat[sc._obj_body].reshape(3, 3)
-        x, y, z, w = Rotation.from_matrix(rot).as_quat()
-        return {"object_pos_m": tuple(float(v) for v in rel),
-                "object_wxyz": (float(w), float(x), float(y), float(z)),
-                "hand_lift_m": float(np.asarray(sc.hand_raise_m()))}
-
-
 class ScriptedPolicy:
     """The scripted baseline in the learned policy's shape (bench-testing the app)."""
 
@@ -195,11 +151,11 @@ class ScriptedPolicy:
     def reset(self) -> None:
         self._c.reset()
 
-    def __call__(self, obs):
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self._c(obs)
 
 
-def scripted_controller(params: GloveParams):
+def scripted_controller(params: GloveParams) -> LearnedController:
     from policy.learned import LearnedController
 
     return LearnedController(ScriptedPolicy(), params)  # type: ignore[arg-type]

@@ -3,6 +3,12 @@
 The simulated glove (MuJoCo), the emulator (firmware core behind a pseudo-terminal) and the
 real glove (Teensy over USB serial) all speak this interface, so the grasp runner, the policy
 and the app never know which one they drive.
+
+Abilities only some devices have are small Protocols of their own, checked with `isinstance`
+where they are used: `Resettable` (armed for a task), `ReportsLinkLoss` (a link that can
+drop), `ReportsGraspOutcome` (a device that can judge its own grasp: the simulation) and
+`SnapshotsScene` (a device that can show its object: the simulation).
+`tests/test_device_contract.py` runs one suite over every device and checks what each claims.
 """
 
 from __future__ import annotations
@@ -10,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
-from typing import Literal, Protocol, runtime_checkable
+from typing import Literal, NamedTuple, Protocol, TypedDict, runtime_checkable
 
 from glove.params import DIGITS
 
@@ -166,3 +172,53 @@ class GloveDevice(Protocol):
         ...
 
     def close(self) -> None: ...
+
+
+# --- optional abilities ---------------------------------------------------------------------
+
+class GraspOutcome(NamedTuple):
+    """How a grasp ended by the device's own success rule (simulation: `sim.outcome`)."""
+
+    success: bool
+    max_slip_m: float   # the largest slip (Eq. 21) seen during the grasp
+
+
+class SceneSnapshot(TypedDict):
+    """What the 3D view shows of a simulated grasp, in the hand frame."""
+
+    object_pos_m: tuple[float, float, float]
+    object_wxyz: tuple[float, float, float, float]
+    hand_lift_m: float
+
+
+@runtime_checkable
+class Resettable(Protocol):
+    """Can be armed for a task: fingers open, nothing moving (what a procedure arms with)."""
+
+    def reset(self, task: GraspTask) -> Observation: ...
+
+
+@runtime_checkable
+class ReportsLinkLoss(Protocol):
+    """A device behind a link that can drop (serial): the app polls it to raise an alarm."""
+
+    @property
+    def lost_reason(self) -> str | None:
+        """Why the link was lost; None while it is up."""
+        ...
+
+
+@runtime_checkable
+class ReportsGraspOutcome(Protocol):
+    """A device that can judge the grasp it just ran (the simulation knows the object)."""
+
+    def grasp_outcome(self) -> GraspOutcome | None:
+        """The outcome since the last reset; None before any step."""
+        ...
+
+
+@runtime_checkable
+class SnapshotsScene(Protocol):
+    """A device that can show where its object is (the simulation)."""
+
+    def scene_snapshot(self) -> SceneSnapshot: ...

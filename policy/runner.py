@@ -25,6 +25,8 @@ from glove.device import (
     GraspTask,
     Mode,
     Observation,
+    ReportsGraspOutcome,
+    SnapshotsScene,
 )
 from glove.realtime import CONTROL_NICE, raise_priority
 from policy.safety import SafetyLimits, Violation, check_command, check_observation
@@ -226,9 +228,9 @@ class GraspRunner:
                 break
             t += period
             peak = max(peak, max(obs.force[:N_ACTUATORS - 1]))
-            snapshot = getattr(self.device, "scene_snapshot", None)
-            self._emit(RunnerSample(trial, t, obs, cmd,
-                                    snapshot() if callable(snapshot) else None))
+            scene = (self.device.scene_snapshot()
+                     if isinstance(self.device, SnapshotsScene) else None)
+            self._emit(RunnerSample(trial, t, obs, cmd, scene))
             self.counters.periods += 1
             if self.cfg.realtime:
                 next_tick += period
@@ -247,10 +249,10 @@ class GraspRunner:
                         time.sleep(min(left, 0.005))
         else:
             self._safe_stop(trial, t, "trial_ended", "time limit reached: releasing")
-        outcome = getattr(self.device, "grasp_outcome", None)
-        success, slip = (None, None)
-        if callable(outcome):
-            res = outcome()
+        success: bool | None = None
+        slip: float | None = None
+        if isinstance(self.device, ReportsGraspOutcome):
+            res = self.device.grasp_outcome()
             if res is not None:
                 success, slip = res
         if status != "completed":

@@ -4,37 +4,52 @@ reset(task) starts a grasp of a Table 3 object (randomized from task.seed), step
 applies one command for one 0.1 s control period, stop() releases every actuator at the
 constant safe release speed (paper Sec. 5.3). The sim-only 25 N lift starts by itself when
 thumb and index touch the object, as in the environment.
+
+Besides `GloveDevice` it is `Resettable`, `ReportsGraspOutcome` (the environment's success
+rule, `sim.outcome`) and `SnapshotsScene` (object pose and hand lift for the 3D view).
+A setpoint outside an actuator's range is clamped to it and flagged `Fault.BAD_COMMAND`, as
+the firmware does.
 """
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
 from glove.device import (
+    ACTUATORS,
     N_ACTUATORS,
     Command,
     DeviceError,
     DeviceInfo,
     Fault,
+    GraspOutcome,
     GraspTask,
     Mode,
     Observation,
+    SceneSnapshot,
 )
 from glove.grasps import grasp_type
 from glove.params import GloveParams, default_params
-from sim.model import PatientProfile, SimCfg
+from sim.env import GraspEnvCfg
+from sim.model import HAND_ROT, PatientProfile, SimCfg
 from sim.objects import check_grasp, object_spec
+from sim.outcome import OutcomeTracker
 from sim.scene import GraspScene
 
 RANDOMIZE_FRACTION = 0.15
 
 
 class SimDevice:
-    """A simulated glove; one scene per object, built on first use."""
+    """A simulated glove; one scene per object, built on first use.
+
+    success: the success rule's thresholds (`GraspEnvCfg.success_*`; the environment's
+    defaults unless given)."""
 
     def __init__(self, params: GloveParams | None = None, cfg: SimCfg | None = None,
                  patient: PatientProfile | None = None,
-                 randomize_fraction: float = RANDOMIZE_FRACTION) -> None:
+                 randomize_fraction: float = RANDOMIZE_FRACTION,
+                 success: GraspEnvCfg | None = None) -> None:
         self.params = params or default_params()
         self.cfg = cfg or SimCfg()
         self.patient = patient or PatientProfile()
@@ -44,6 +59,8 @@ class SimDevice:
         self.task: GraspTask | None = None
         self._closed = False
         self._last: Command | None = None
+        self._clamped = False
+        self._outcome = OutcomeTracker(success or GraspEnvCfg(), self.control_period_s)
 
     @property
     def info(self) -> DeviceInfo:
@@ -68,26 +85,57 @@ class SimDevice:
         self.scene.command([Mode.OFF] * N_ACTUATORS, np.zeros(N_ACTUATORS))
         self.task = task
         self._last = None
+        self._clamped = False
+        self._outcome.reset()
         return self._observe()
 
     def step(self, command: Command) -> Observation:
-        sc = self._active()
-        modes = [sp.mode for sp in command.setpoints]
-        values = np.array([sp.value for sp in command.setpoints])
-        sc.command(modes, values)
-        self._last = command
-        sc.step()
-        return self._observe()
+        return self._apply(command, judged=True)
 
     def stop(self) -> Observation:
-        return self.step(Command.release())
+        """Release; the grasp's outcome stays what it was before the release."""
+        return self._apply(Command.release(), judged=False)
 
     def close(self) -> None:
         self._closed = True
         self._scenes.clear()
         self.scene = None
 
+    # --- optional abilities -------------------------------------------------------------
+
+    def grasp_outcome(self) -> GraspOutcome | None:
+        """Success by `sim.outcome`'s rule and the largest slip since reset; None before a
+        step."""
+        if self.scene is None or self._outcome.steps == 0:
+            return None
+        return self._outcome.outcome()
+
+    def scene_snapshot(self) -> SceneSnapshot:
+        """The object's position and orientation and the hand's lift, in the hand frame."""
+        sc = self._active()
+        obj, hand = sc.data.body("object"), sc.data.body("hand")
+        rel = HAND_ROT.T @ (obj.xpos - hand.xpos)
+        rot = HAND_ROT.T @ obj.xmat.reshape(3, 3)
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).reshape(9))
+        return {"object_pos_m": (float(rel[0]), float(rel[1]), float(rel[2])),
+                "object_wxyz": (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+                "hand_lift_m": sc.hand_raise_m()}
+
     # --- helpers ------------------------------------------------------------------------
+
+    def _apply(self, command: Command, judged: bool) -> Observation:
+        """One control period of `command`; `judged`: it counts toward the grasp outcome."""
+        sc = self._active()
+        modes = [sp.mode for sp in command.setpoints]
+        values = np.array([sp.value for sp in command.setpoints])
+        self._clamped = outside_range(sc, command)
+        sc.command(modes, values)
+        self._last = command
+        sc.step()
+        if judged:
+            self._outcome.update(sc)
+        return self._observe()
 
     def _check_open(self) -> None:
         if self._closed:
@@ -105,5 +153,20 @@ class SimDevice:
         return Observation(
             time_s=float(sc.data.time), position=tuple(map(float, sc.positions())),
             force=tuple(map(float, sc.forces())), speed=tuple(map(float, sc.speeds())),
-            fingertip_force_n=(float(fsr[0]), float(fsr[1])), faults=Fault.NONE,
-            commanded=self._last)
+            fingertip_force_n=(float(fsr[0]), float(fsr[1])),
+            faults=Fault.BAD_COMMAND if self._clamped else Fault.NONE, commanded=self._last)
+
+
+def outside_range(scene: GraspScene, command: Command) -> bool:
+    """Whether a FORCE or POSITION setpoint lies outside its actuator's control range (the
+    model's `<name>_act` and `<name>_pos` ctrlrange: the device limits)."""
+    for name, sp in zip(ACTUATORS, command.setpoints, strict=True):
+        if sp.mode == Mode.FORCE:
+            lo, hi = scene.model.actuator(f"{name}_act").ctrlrange
+        elif sp.mode == Mode.POSITION:
+            lo, hi = scene.model.actuator(f"{name}_pos").ctrlrange
+        else:
+            continue
+        if not lo <= sp.value <= hi:
+            return True
+    return False

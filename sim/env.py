@@ -29,8 +29,8 @@ terminated: slip (object drop relative to the hand since contact) > 3 cm, or fin
 stroke difference between neighbouring force-controlled fingers, index to little, after
 each has touched the object or for all of them if none has: see `finger_spread_m`).
 truncated: the time limit (`GraspEnvCfg.episode_s`).
-`info["is_success"]` (final step): raised >= 2 cm with slip < 1 cm at every control step of
-the episode's last second, and not terminated.
+`info["is_success"]` (final step, the rule in `sim.outcome`): raised >= 2 cm with slip < 1 cm
+at every control step of the episode's last second, and not terminated.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ from glove.params import GloveParams, default_params
 from sim.model import PatientProfile, SimCfg
 from sim.objects import OBJECT_NAMES, check_grasp, object_spec
 from sim.observation import OBS_SIZE, ObsRanges, normalize_arrays
+from sim.outcome import OutcomeTracker
 from sim.scene import GraspScene
 
 
@@ -141,7 +142,7 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         self._renderer_model: Any = None
         self.control_period_s = 1.0 / self.params.sensors.telemetry_hz
         self.max_steps = int(round(self.cfg.episode_s / self.control_period_s))
-        self._hold_steps = int(round(self.cfg.success_hold_s / self.control_period_s))
+        self._outcome = OutcomeTracker(self.cfg, self.control_period_s)
         self.object_name = self.objects[0]
         self.grasp = object_spec(self.object_name).grasp
 
@@ -171,7 +172,7 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         self._force_mask = np.array(self._grasp_type.force_mask)
         self._fingers_force = np.flatnonzero(self._force_mask[1:5]) + 1
         self._step = 0
-        self._hold_ok = 0
+        self._outcome.reset()
         self._prev_force = self.scene.forces()[:5].copy()
         self._touched = np.zeros(5, dtype=bool)
         return self._obs(), self._info(np.zeros(5), {})
@@ -201,12 +202,10 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         terminated = bool(slip > self.cfg.slip_terminate_m
                           or spread > self.cfg.spread_terminate_m)
         truncated = bool(not terminated and self._step >= self.max_steps)
-        held = (sc.lifted and raised >= self.cfg.success_raise_m
-                and slip < self.cfg.success_slip_m)
-        self._hold_ok = self._hold_ok + 1 if held else 0
+        self._outcome.update(sc)
         info = self._info(df, r)
         info["finger_spread_m"] = spread
-        info["is_success"] = bool(truncated and self._hold_ok >= self._hold_steps)
+        info["is_success"] = bool(truncated and self._outcome.succeeded)
         return self._obs(), reward, terminated, truncated, info
 
     def finger_spread_m(self) -> float:

@@ -1,0 +1,62 @@
+"""The grasp success rule, in one place: the environment's `info["is_success"]`, and
+`SimDevice.grasp_outcome` (so the app's preview result) both follow it.
+
+A control step *holds* when the lift has started, the object is raised at least
+`GraspEnvCfg.success_raise_m` (2 cm) and its slip (Eq. 21, `GraspScene.vertical_slip_m`) is
+under `success_slip_m` (1 cm). A grasp succeeds when its last `success_hold_s` (1 s) of
+control steps all held.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+from glove.device import GraspOutcome
+
+if TYPE_CHECKING:
+    from sim.env import GraspEnvCfg
+    from sim.scene import GraspScene
+
+
+def holds(scene: GraspScene, cfg: GraspEnvCfg) -> bool:
+    """Whether this control step holds the object (lifted, raised enough, slip small)."""
+    return bool(scene.lifted and scene.object_raise_m() >= cfg.success_raise_m
+                and scene.vertical_slip_m() < cfg.success_slip_m)
+
+
+def hold_steps(cfg: GraspEnvCfg, control_period_s: float) -> int:
+    """How many consecutive holding steps make a success (1 s at 10 Hz: 10)."""
+    if not control_period_s > 0:
+        raise ValueError(f"control_period_s must be > 0, got {control_period_s}")
+    return int(round(cfg.success_hold_s / control_period_s))
+
+
+@dataclass
+class OutcomeTracker:
+    """Follows one grasp step by step: the run of holding steps and the largest slip."""
+
+    cfg: GraspEnvCfg
+    control_period_s: float
+    held_steps: int = 0
+    max_slip_m: float = 0.0
+    steps: int = 0
+
+    def reset(self) -> None:
+        self.held_steps, self.max_slip_m, self.steps = 0, 0.0, 0
+
+    def update(self, scene: GraspScene) -> bool:
+        """Account one control step (call after the scene stepped); returns whether it held."""
+        held = holds(scene, self.cfg)
+        self.held_steps = self.held_steps + 1 if held else 0
+        self.max_slip_m = max(self.max_slip_m, scene.vertical_slip_m())
+        self.steps += 1
+        return held
+
+    @property
+    def succeeded(self) -> bool:
+        """The last `success_hold_s` of steps all held."""
+        return self.held_steps >= hold_steps(self.cfg, self.control_period_s)
+
+    def outcome(self) -> GraspOutcome:
+        return GraspOutcome(self.succeeded, self.max_slip_m)
