@@ -9,6 +9,9 @@ at its telemetry rate, so one telemetry period later). A closed port (unplugged 
 device silent for `silence_timeout_s` raises `LinkLostError`; the firmware's own 300 ms
 watchdog releases the glove in that case, and `reconnect()` opens the link again on request.
 
+It speaks only the protocol: what a plant needs for a task (the emulator's object) is set
+up by whoever owns that plant (`firmware.emulator_device.EmulatorDevice`).
+
 Pseudo-terminals: pyserial ignores the baud rate, DTR/RTS ioctls fail (pyserial ignores
 EINVAL/ENOTTY), writes block once nobody reads (hence `write_timeout`), and reads raise
 `SerialException` when the other end closes.
@@ -20,7 +23,7 @@ import glob
 import os
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -40,12 +43,23 @@ from glove.device import (
     Mode,
     Observation,
 )
-from glove.grasps import grasp_type
 from glove.realtime import raise_priority
 
 TEENSY_USB_VID = 0x16C0  # PJRC
 # What resets the firmware's 300 ms watchdog while armed (firmware/core/firmware.cpp).
 _FEEDS_WATCHDOG = (p.CommandMsg, p.Heartbeat)
+# The protocol's enums are built from protocol.json at import, so a type checker sees none of
+# their members: the ones used here, looked up by name once (a KeyError at import if renamed).
+_ACK_OK = p.AckStatus["OK"]
+_STATE_ARMED = p.State["ARMED"]
+_MSG_COMMAND = p.MsgType["COMMAND"]
+_MSG_CAL_REQUEST = p.MsgType["CAL_REQUEST"]
+
+
+def _is(msg: Any, cls: type) -> bool:
+    """isinstance for the spec-built message classes. They are typed `type`, so a plain
+    isinstance would narrow `msg` to `object` and hide its fields from the type checker."""
+    return isinstance(msg, cls)
 
 
 @dataclass(frozen=True)
@@ -289,7 +303,8 @@ class SerialDevice:
     def _mark(self) -> float:
         return time.monotonic()
 
-    def _wait_reply(self, match: Any, since_s: float, timeout_s: float, what: str) -> Any:
+    def _wait_reply(self, match: Callable[[Any], bool], since_s: float, timeout_s: float,
+                    what: str) -> Any:
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while True:
@@ -306,9 +321,9 @@ class SerialDevice:
         """Send a message answered by ACK; raise DeviceError unless the status is OK."""
         mark = self._mark()
         seq = self._send(msg)
-        ack = self._wait_reply(lambda m: isinstance(m, p.Ack) and m.acked_seq == seq, mark,
+        ack = self._wait_reply(lambda m: _is(m, p.Ack) and m.acked_seq == seq, mark,
                                self.config.reply_timeout_s, f"ACK to {p.spec_of(msg).name}")
-        if ack.status != p.AckStatus.OK:
+        if ack.status != _ACK_OK:
             raise DeviceError(f"device refused {p.spec_of(msg).name}: "
                               f"{p.AckStatus(ack.status).name}")
         return ack
@@ -321,7 +336,7 @@ class SerialDevice:
                 t = self._telemetry
                 if t is not None and self._telemetry_count > after_count and (
                         cmd_seq is None or t.last_cmd_seq == cmd_seq
-                        or not t.state == p.State.ARMED):
+                        or not t.state == _STATE_ARMED):
                     return t
                 self._check_link()
                 left = deadline - time.monotonic()
@@ -385,15 +400,9 @@ class SerialDevice:
 
     def reset(self, task: GraspTask) -> Observation:
         """Arm, open every finger at the safe speed, and return once all actuators are off.
-
-        On the emulator the task also places the object: only the digits the grasp closes in
-        FORCE meet it; those it holds in POSITION close freely, as a patient's fingers do
-        that curl out of the way (a real glove has nothing to set)."""
+        The task itself means nothing to a glove (a real one has nothing to set)."""
+        del task
         self._check_link()
-        if self.config.kind == "emulator":
-            control = grasp_type(task.grasp).control
-            for axis, mode in enumerate(control):
-                self.sim_set(p.SimKind.DIGIT_FREE, axis, 1.0 if mode == Mode.POSITION else 0.0)
         self._request(p.Arm())
         self._armed = True
         self._reset_seen = False
@@ -421,8 +430,8 @@ class SerialDevice:
         self._last_step_s = time.monotonic()
         obs = self._to_observation(self._wait_telemetry(count, seq))
         with self._cond:  # an ACK to a COMMAND means it was clamped or refused
-            refused = any(t >= mark and isinstance(m, p.Ack) and m.acked_seq == seq
-                          and m.acked_type == p.MsgType.COMMAND and m.status != p.AckStatus.OK
+            refused = any(t >= mark and _is(m, p.Ack) and m.acked_seq == seq
+                          and m.acked_type == _MSG_COMMAND and m.status != _ACK_OK
                           for t, m in self._replies)
         if refused:
             obs = replace(obs, faults=obs.faults | Fault.BAD_COMMAND)
@@ -456,7 +465,7 @@ class SerialDevice:
         t0 = time.perf_counter()
         mark = self._mark()
         self._send(p.Ping(nonce=nonce))
-        self._wait_reply(lambda m: isinstance(m, p.Pong) and m.nonce == nonce, mark,
+        self._wait_reply(lambda m: _is(m, p.Pong) and m.nonce == nonce, mark,
                          self.config.reply_timeout_s, "PONG")
         return time.perf_counter() - t0
 
@@ -477,11 +486,11 @@ class SerialDevice:
         self._send(p.CalRequest(kind=int(kind), target=target, arg=float(arg)))
 
         def match(m: Any) -> bool:
-            return (isinstance(m, p.CalData) and m.kind == kind and m.target == target) or (
-                isinstance(m, p.Ack) and m.acked_type == p.MsgType.CAL_REQUEST)
+            return (_is(m, p.CalData) and m.kind == kind and m.target == target) or (
+                _is(m, p.Ack) and m.acked_type == _MSG_CAL_REQUEST)
 
         reply = self._wait_reply(match, mark, self.config.reply_timeout_s, "CAL_DATA")
-        if isinstance(reply, p.Ack):
+        if _is(reply, p.Ack):
             raise DeviceError(f"device refused CAL_REQUEST kind {kind} target {target}: "
                               f"{p.AckStatus(reply.status).name}")
         return tuple(reply.values[:reply.count])

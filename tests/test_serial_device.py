@@ -9,6 +9,7 @@ import time
 
 import pytest
 
+from firmware.emulator_device import EmulatorDevice
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove import protocol as p
 from glove.device import (
@@ -60,7 +61,7 @@ def _link_path():
 
 @pytest.fixture
 def device(emulator):
-    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    dev = EmulatorDevice(SerialConfig(emulator.port))
     yield dev
     dev.close()
 
