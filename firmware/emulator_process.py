@@ -125,6 +125,7 @@ class EmulatorProcess:
         return self.wait_for("ready", timeout_s=timeout_s, after=n)["port"]
 
     # --- fault injection (out of band, on stdin) -------------------------------------------
+    # SimKind members by name: the protocol's enums are built from protocol.json at import.
     def inject(self, kind: int, target: int = 0, value: float = 0.0,
                timeout_s: float = 5.0) -> dict[str, Any]:
         """Apply a SimKind setting out of band; returns the emulator's `injected` event.
@@ -145,24 +146,24 @@ class EmulatorProcess:
         link_gap_s > 0 the link also drops for that long, as a native-USB board re-enumerates.
         Returns the `reset` event (detail_us holds the new boot id)."""
         n = len(self.events)
-        self.inject(SimKind.RESET_FIRMWARE, 0, link_gap_s)
+        self.inject(SimKind["RESET_FIRMWARE"], 0, link_gap_s)
         return self.wait_for("reset", after=n)
 
     def stall_telemetry(self, seconds: float) -> None:
         """No TELEMETRY frames for `seconds` (0 ends a stall); the link stays up."""
-        self.inject(SimKind.TELEMETRY_STALL_S, 0, seconds)
+        self.inject(SimKind["TELEMETRY_STALL_S"], 0, seconds)
 
     def jam(self, axis: int, jammed: bool = True) -> None:
         """Seize (or free) an actuator's lead screw where it is."""
         if not 0 <= axis < N_AXES:
             raise ValueError(f"axis must be 0..{N_AXES - 1}, got {axis}")
-        self.inject(SimKind.JAM, axis, 1.0 if jammed else 0.0)
+        self.inject(SimKind["JAM"], axis, 1.0 if jammed else 0.0)
 
     def pin_sensor(self, target: int, pinned: bool = True) -> None:
         """Pin a current sense (0-5) or FSR (6-7: thumb, index) reading at ADC full scale."""
         if not 0 <= target < FSR_TARGET_FIRST + 2:
             raise ValueError(f"target must be 0..{FSR_TARGET_FIRST + 1}, got {target}")
-        self.inject(SimKind.SENSOR_PIN, target, 1.0 if pinned else 0.0)
+        self.inject(SimKind["SENSOR_PIN"], target, 1.0 if pinned else 0.0)
 
     def events_named(self, name: str, after: int = 0) -> list[dict[str, Any]]:
         with self._cond:
