@@ -21,7 +21,7 @@ from app.state import AppState, age_words
 from glove.device import ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, GRASPS
 from glove.hand_pose import GlovePose
-from glove.kinematics import stroke_range
+from glove.limits import limits_of
 from glove.params import DIGITS, GloveParams
 
 Submit = Callable[[rq.Request], None]
@@ -195,8 +195,7 @@ class ClientView:
                 force_limits=tuple(float(n.value) for n in self.new_limits)))
 
     def _device_max(self, i: int) -> float:
-        a = self.params.actuators
-        return a.rotary_torque_max_nm if i == ROTARY else a.linear_force_max_n
+        return limits_of(self.params).force_max[i]
 
     def show_patients(self, codes: Sequence[str], current: str | None, summary: str) -> None:
         if not self.unlocked:
@@ -427,13 +426,13 @@ class ClientView:
     def _build_model(self, gui: viser.GuiApi) -> None:
         gui.add_markdown("Moves the 3D model only. It never moves the glove.")
         self._sliders = []
-        for digit in DIGITS:
-            rng = stroke_range(self.params.digit(digit), self.params.joint_limits)
+        lim = limits_of(self.params)
+        for digit, stroke_m in zip(DIGITS, lim.stroke_max_m, strict=True):
             s = gui.add_slider(f"{digit.capitalize()} stroke (mm)", min=0.0,
-                               max=round(rng.max_mm, 2), step=0.05, initial_value=0.0)
+                               max=round(stroke_m * 1e3, 2), step=0.05, initial_value=0.0)
             s.on_update(lambda _e: self._pose_from_sliders())
             self._sliders.append(s)
-        lo, hi = self.params.thumb_cmc.c1_range_rad
+        lo, hi = lim.position_min[ROTARY], lim.position_max[ROTARY]
         self._cmc = gui.add_slider("Thumb CMC angle (deg)", min=math.degrees(lo),
                                    max=math.degrees(hi), step=0.5, initial_value=0.0)
         self._cmc.on_update(lambda _e: self._pose_from_sliders())

@@ -195,22 +195,20 @@ def _f(x: float) -> str:
 
 
 def params_header(p: GloveParams | None = None) -> str:
-    """`core/generated/glove_params.hpp` for `p` (the shipped parameters by default)."""
+    """`core/generated/glove_params.hpp` for `p` (the shipped parameters by default): the
+    numbers of `glove.limits.DeviceLimits` and the R(p) table of `glove.kinematics`."""
     import numpy as np
 
+    from glove.device import ROTARY
     from glove.kinematics import force_ratio, stroke_range
+    from glove.limits import limits_of
     from glove.params import DIGITS, default_params
 
     p = p or default_params()
+    lim = limits_of(p)
     a, s = p.actuators, p.sensors
-    strokes_m = [stroke_range(p.digit(d), p.joint_limits).max_mm / 1000.0 for d in DIGITS]
-    cmc_hi = p.thumb_cmc.c1_range_rad[1]
-    cmc_lo = p.thumb_cmc.c1_range_rad[0]
-    release_m_s = a.release_speed_mm_s / 1000.0
-    # The paper gives one release speed (linear); the rotary one keeps the same fraction of
-    # full speed.
-    rotary_release = a.rotary_speed_max_rad_s * a.release_speed_mm_s / a.linear_speed_max_mm_s
-    pos_max = ", ".join(_f(x) for x in [*strokes_m, cmc_hi])
+    pos_min = ", ".join(_f(x) for x in lim.position_min)
+    pos_max = ", ".join(_f(x) for x in lim.position_max)
     n_ratio = 17
     ratio_rows = []
     for d in DIGITS:
@@ -222,32 +220,32 @@ def params_header(p: GloveParams | None = None) -> str:
         _BANNER.format(src="glove/data/glove_params.toml (glove.params, glove.kinematics)"),
         "#pragma once", "", "namespace exo::params {", "",
         f'constexpr const char* kParamsVersion = "{p.version}";',
-        f"constexpr float kLinearForceMaxN = {_f(a.linear_force_max_n)};  // Sec. 4.2.2",
-        f"constexpr float kRotaryTorqueMaxNm = {_f(a.rotary_torque_max_nm)};  // Sec. 4.2.2",
-        f"constexpr float kLinearSpeedMaxMps = {_f(a.linear_speed_max_mm_s / 1000.0)};",
-        f"constexpr float kRotarySpeedMaxRadps = {_f(a.rotary_speed_max_rad_s)};",
-        f"constexpr float kLinearReleaseSpeedMps = {_f(release_m_s)};  // Sec. 5.3",
-        f"constexpr float kRotaryReleaseSpeedRadps = {_f(rotary_release)};",
+        f"constexpr float kLinearForceMaxN = {_f(lim.linear_force_max_n)};  // Sec. 4.2.2",
+        f"constexpr float kRotaryTorqueMaxNm = {_f(lim.rotary_torque_max_nm)};  // Sec. 4.2.2",
+        f"constexpr float kLinearSpeedMaxMps = {_f(lim.speed_max[0])};",
+        f"constexpr float kRotarySpeedMaxRadps = {_f(lim.speed_max[ROTARY])};",
+        f"constexpr float kLinearReleaseSpeedMps = {_f(lim.release_speed[0])};  // Sec. 5.3",
+        f"constexpr float kRotaryReleaseSpeedRadps = {_f(lim.release_speed[ROTARY])};",
         "// Stroke (m) of thumb, index, middle, ring, little from glove.kinematics.stroke_range;",
         "// thumb CMC angle (rad) from actuators.cmc_range_deg.",
-        f"constexpr float kPositionMin[6] = {{0.0f, 0.0f, 0.0f, 0.0f, 0.0f, {_f(cmc_lo)}}};",
-        f"constexpr float kPositionMax[6] = {{{pos_max}}};",
+        f"constexpr float kPositionMin[{len(lim.position_min)}] = {{{pos_min}}};",
+        f"constexpr float kPositionMax[{len(lim.position_max)}] = {{{pos_max}}};",
         "// R(p) of Eq. 18 (fingertip force per actuator newton, glove.kinematics.force_ratio)",
         "// at evenly spaced strokes from 0 to kPositionMax, per digit.",
         f"constexpr int kForceRatioSamples = {n_ratio};",
-        f"constexpr float kForceRatio[5][{n_ratio}] = {{", *ratio_rows, "};",
+        f"constexpr float kForceRatio[{len(DIGITS)}][{n_ratio}] = {{", *ratio_rows, "};",
         f"constexpr int kEncoderCpr = {a.encoder_cpr};",
         f"constexpr float kGearRatio = {_f(a.gear_ratio)};",
         f"constexpr float kSupplyV = {_f(a.supply_v)};",
-        f"constexpr float kFsrForceMaxN = {_f(s.fsr_force_max_n)};",
+        f"constexpr float kFsrForceMaxN = {_f(lim.fsr_force_max_n)};",
         f"constexpr float kFsrSupplyV = {_f(s.fsr_supply_v)};",
         f"constexpr float kFsrPulldownOhm = {_f(s.fsr_pulldown_ohm)};",
         f"constexpr int kAdcBits = {s.adc_bits};",
         f"constexpr float kAdcRefV = {_f(s.adc_ref_v)};",
         f"constexpr int kCurrentFilterOrder = {s.current_filter_order};",
         f"constexpr float kCurrentFilterCutoffHz = {_f(s.current_filter_cutoff_hz)};",
-        f"constexpr float kControlHz = {_f(s.current_loop_hz)};",
-        f"constexpr float kTelemetryHz = {_f(s.telemetry_hz)};",
+        f"constexpr float kControlHz = {_f(lim.control_hz)};",
+        f"constexpr float kTelemetryHz = {_f(lim.telemetry_hz)};",
         "", "}  // namespace exo::params", "",
     ]
     return "\n".join(lines)

@@ -16,7 +16,7 @@ import struct
 from dataclasses import dataclass, field, fields, make_dataclass
 from enum import IntEnum
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 _FORMATS = {"u8": "B", "u16": "H", "u32": "I", "u64": "Q", "f32": "f"}
 _INT_BITS = {"u8": 8, "u16": 16, "u32": 32, "u64": 64}
@@ -67,6 +67,10 @@ class ProtocolSpec:
     crc_init: int
     enums: dict[str, dict[str, int]]
     messages: tuple[MessageSpec, ...]
+    cal_target_actuator_first: int
+    """CAL_TABLE / CAL_REQUEST target of the first actuator's current table."""
+    cal_target_fsr_first: int
+    """CAL_TABLE / CAL_REQUEST target of the first FSR's conductance table."""
 
     def by_name(self, name: str) -> MessageSpec:
         for m in self.messages:
@@ -100,7 +104,9 @@ def load_spec(text: str | None = None) -> ProtocolSpec:
         telemetry_hz_max=raw["telemetry_hz_max"], n_actuators=raw["n_actuators"],
         n_fsr=raw["n_fsr"], cal_points_max=raw["cal_points_max"],
         cal_values_max=raw["cal_values_max"], crc_poly=raw["crc"]["poly"],
-        crc_init=raw["crc"]["init"], enums=raw["enums"], messages=tuple(msgs))
+        crc_init=raw["crc"]["init"], enums=raw["enums"], messages=tuple(msgs),
+        cal_target_actuator_first=raw["cal_targets"]["actuator_first"],
+        cal_target_fsr_first=raw["cal_targets"]["fsr_first"])
 
 
 SPEC = load_spec()
@@ -108,11 +114,59 @@ PROTOCOL_VERSION = SPEC.version
 MAX_FRAME_BYTES = SPEC.max_frame_bytes
 MAX_ENCODED_BYTES = MAX_FRAME_BYTES + MAX_FRAME_BYTES // 254 + 1
 
-MsgType = IntEnum("MsgType", {m.name: m.id for m in SPEC.messages})  # type: ignore[misc]
-State = IntEnum("State", SPEC.enums["State"])  # type: ignore[misc]
-AckStatus = IntEnum("AckStatus", SPEC.enums["AckStatus"])  # type: ignore[misc]
-CalKind = IntEnum("CalKind", SPEC.enums["CalKind"])  # type: ignore[misc]
-SimKind = IntEnum("SimKind", SPEC.enums["SimKind"])  # type: ignore[misc]
+if TYPE_CHECKING:
+    # The enums are built from the spec at import; these declarations only name their
+    # members for the type checker (tests/test_protocol.py checks they match the spec).
+    class MsgType(IntEnum):
+        HELLO: int
+        ARM: int
+        COMMAND: int
+        HEARTBEAT: int
+        STOP: int
+        SET_TELEMETRY: int
+        CAL_TABLE: int
+        CAL_REQUEST: int
+        SIM_SET: int
+        PING: int
+        HELLO_REPLY: int
+        TELEMETRY: int
+        ACK: int
+        CAL_DATA: int
+        PONG: int
+
+    class State(IntEnum):
+        DISARMED: int
+        ARMED: int
+        RELEASING: int
+
+    class AckStatus(IntEnum):
+        OK: int
+        NOT_ARMED: int
+        BAD_VALUE: int
+        UNSUPPORTED: int
+        BAD_STATE: int
+        CLAMPED: int
+
+    class CalKind(IntEnum):
+        TABLE_READ: int
+        LOAD_CELL_SAMPLE: int
+        FSR_SAMPLE: int
+
+    class SimKind(IntEnum):
+        FSR_WEIGHT_G: int
+        LOAD_CELL_ANGLE_RAD: int
+        UNPLUG_S: int
+        DIGIT_FREE: int
+        RESET_FIRMWARE: int
+        TELEMETRY_STALL_S: int
+        JAM: int
+        SENSOR_PIN: int
+else:
+    MsgType = IntEnum("MsgType", {m.name: m.id for m in SPEC.messages})
+    State = IntEnum("State", SPEC.enums["State"])
+    AckStatus = IntEnum("AckStatus", SPEC.enums["AckStatus"])
+    CalKind = IntEnum("CalKind", SPEC.enums["CalKind"])
+    SimKind = IntEnum("SimKind", SPEC.enums["SimKind"])
 FAULT_BITS: dict[str, int] = dict(SPEC.enums["Fault"])
 MODE_VALUES: dict[str, int] = dict(SPEC.enums["Mode"])
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from glove.device import ROTARY
 from sim.env import GraspEnv, GraspEnvCfg
 from sim.objects import OBJECT_NAMES, object_spec
 
@@ -61,7 +62,7 @@ def run_episode(env: GraspEnv, controller: Controller, seed: int, obj: str
     while True:
         obs, r, term, trunc, info = env.step(np.asarray(controller(obs), dtype=np.float32))
         ret += r
-        peak = max(peak, float(np.max(info["force"][:5])))
+        peak = max(peak, float(np.max(info["force"][:ROTARY])))
         slip = max(slip, float(info["slip_m"]))
         rates.append(float(np.mean(np.abs(info["force_rate_n_s"]))))
         if term or trunc:

@@ -18,8 +18,8 @@ import torch
 
 from glove.device import ACTUATORS, ActuatorSetpoint, Command, GraspTask, Mode, Observation
 from glove.grasps import grasp_type
-from glove.kinematics import stroke_range
-from glove.params import DIGITS, GloveParams, default_params
+from glove.limits import limits_of
+from glove.params import GloveParams, default_params
 from policy.checkpoint import LoadedPolicy, load_grasp_policy
 from policy.train import DEFAULT_POLICY_PATH
 
@@ -52,23 +52,6 @@ class LearnedPolicy:
             return self.actor(x).numpy()
 
 
-_LIMITS: dict[int, tuple[GloveParams, tuple[tuple[float, ...], tuple[float, ...]]]] = {}
-
-
-def _limits(params: GloveParams) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """Maximum force and position per actuator (ACTUATORS order) of a glove (cached per
-    parameter object: GloveParams is not hashable)."""
-    hit = _LIMITS.get(id(params))
-    if hit is not None and hit[0] is params:
-        return hit[1]
-    act = params.actuators
-    fmax = [act.linear_force_max_n] * len(DIGITS) + [act.rotary_torque_max_nm]
-    pmax = [stroke_range(params.digit(d), params.joint_limits).max_mm * 1e-3 for d in DIGITS]
-    pmax.append(params.thumb_cmc.c1_range_rad[1])
-    _LIMITS[id(params)] = (params, (tuple(fmax), tuple(pmax)))
-    return tuple(fmax), tuple(pmax)
-
-
 def action_to_command(action: np.ndarray, grasp: str, params: GloveParams) -> Command:
     """The command the grasp environment applies for `action` (Box(-1, 1), ACTUATORS
     order): FORCE digits get (a + 1) / 2 of their maximum force (the paper's sigmoid times
@@ -78,7 +61,8 @@ def action_to_command(action: np.ndarray, grasp: str, params: GloveParams) -> Co
     if not np.all(np.isfinite(a)):
         raise ValueError(f"action must be finite, got {a}")
     g = grasp_type(grasp)
-    fmax, pmax = _limits(params)
+    lim = limits_of(params)
+    fmax, pmax = lim.force_max, lim.position_max
     sps = []
     for i, mode in enumerate(g.control):
         if mode == Mode.FORCE:

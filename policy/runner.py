@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from glove.device import (
-    N_ACTUATORS,
+    ROTARY,
     Command,
     DeviceError,
     GloveDevice,
@@ -26,6 +26,7 @@ from glove.device import (
     Mode,
     Observation,
 )
+from glove.limits import TRIAL_S
 from glove.realtime import CONTROL_NICE, raise_priority
 from policy.safety import SafetyLimits, Violation, check_command, check_observation
 
@@ -75,7 +76,7 @@ class TrialResult:
 @dataclass(frozen=True)
 class TrialRequest:
     task: GraspTask
-    duration_s: float = 4.0
+    duration_s: float = TRIAL_S
     trial: int = 0
 
 
@@ -225,7 +226,7 @@ class GraspRunner:
                 self._safe_stop(trial, t, "fault", reason)
                 break
             t += period
-            peak = max(peak, max(obs.force[:N_ACTUATORS - 1]))
+            peak = max(peak, max(obs.force[:ROTARY]))
             snapshot = getattr(self.device, "scene_snapshot", None)
             self._emit(RunnerSample(trial, t, obs, cmd,
                                     snapshot() if callable(snapshot) else None))

@@ -8,9 +8,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from glove.device import ACTUATORS, ROTARY, Command, Fault, Mode, Observation
-from glove.kinematics import stroke_range
-from glove.params import DIGITS, GloveParams
+from glove.device import ACTUATORS, Command, Fault, Mode, Observation
+from glove.limits import force_unit, limits_of
+from glove.params import GloveParams
 
 # Faults after which the runner must not go on commanding motion.
 STOP_FAULTS = (Fault.HEARTBEAT_TIMEOUT | Fault.OVER_FORCE | Fault.OVER_POSITION | Fault.STALL
@@ -30,8 +30,8 @@ class SafetyLimits:
     def for_device(params: GloveParams, patient_force_max: tuple[float, ...] | None = None
                    ) -> SafetyLimits:
         """The device's limits, lowered (never raised) by a patient's force limits."""
-        dev = tuple([params.actuators.linear_force_max_n] * len(DIGITS)
-                    + [params.actuators.rotary_torque_max_nm])
+        lim = limits_of(params)
+        dev = lim.force_max
         if patient_force_max is not None:
             if len(patient_force_max) != len(ACTUATORS):
                 raise ValueError(f"patient force limits must have {len(ACTUATORS)} entries")
@@ -42,10 +42,8 @@ class SafetyLimits:
                     raise ValueError(f"patient force limit for {name} ({p}) exceeds the "
                                      f"device's {d}")
             dev = tuple(patient_force_max)
-        hi = [stroke_range(params.digit(d), params.joint_limits).max_mm * 1e-3 for d in DIGITS]
-        lo_c, hi_c = params.thumb_cmc.c1_range_rad
-        return SafetyLimits(force_max=dev, position_min=tuple([0.0] * len(DIGITS) + [lo_c]),
-                            position_max=tuple(hi + [hi_c]))
+        return SafetyLimits(force_max=dev, position_min=lim.position_min,
+                            position_max=lim.position_max)
 
 
 @dataclass(frozen=True)
@@ -61,7 +59,7 @@ def check_command(cmd: Command, limits: SafetyLimits) -> Violation | None:
         if not math.isfinite(sp.value):
             return Violation("bad_command", f"{name}: non-finite setpoint {sp.value}")
         if sp.mode == Mode.FORCE and not 0.0 <= sp.value <= limits.force_max[i] + 1e-9:
-            unit = "N·m" if i == ROTARY else "N"
+            unit = force_unit(i)
             return Violation("bad_command", f"{name}: force {sp.value:.4g} {unit} outside "
                                             f"[0, {limits.force_max[i]:.4g}]")
         if sp.mode == Mode.POSITION and not (

@@ -12,10 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from glove.device import N_ACTUATORS
+from glove.device import ACTUATORS, FINGERTIP_SENSORS, LINEAR, N_ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, grasp_type
-from glove.params import default_params
+from glove.params import GloveParams, default_params
 from sim.observation import N_PHYSICAL, ObsRanges
+
+# The actuators of the digits that carry a fingertip sensor (thumb, index).
+_FSR_DIGITS = [ACTUATORS.index(s) for s in FINGERTIP_SENSORS]
 
 
 @dataclass(frozen=True)
@@ -38,11 +41,14 @@ class ScriptedCfg:
 class ScriptedController:
     """`__call__(obs) -> action` in the environment's [-1, 1] action space."""
 
-    def __init__(self, cfg: ScriptedCfg | None = None) -> None:
+    def __init__(self, cfg: ScriptedCfg | None = None, params: GloveParams | None = None
+                 ) -> None:
+        """params: the glove the observations come from (its stroke ranges undo the
+        normalization); the packaged parameters when None."""
         self.cfg = cfg or ScriptedCfg()
         self._close = np.asarray(self.cfg.close_fraction, dtype=float)
         self._hold = np.asarray(self.cfg.hold_fraction, dtype=float)
-        self._ranges = ObsRanges.of(default_params())
+        self._ranges = ObsRanges.of(params or default_params())
         self.reset()
 
     def reset(self) -> None:
@@ -52,21 +58,21 @@ class ScriptedController:
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=float)
         speed = obs[2 * N_ACTUATORS:3 * N_ACTUATORS] * 2.0 - 1.0   # back to [-1, 1]
-        fsr = obs[3 * N_ACTUATORS:3 * N_ACTUATORS + 2]
+        fsr = obs[3 * N_ACTUATORS:N_PHYSICAL]
         grasp = GRASP_TYPES[int(np.argmax(obs[N_PHYSICAL:]))]
         if self._t > 2:
             self._contact |= np.abs(speed) < 0.02
-        self._contact[:2] |= fsr > 0.02
+        self._contact[_FSR_DIGITS] |= fsr > 0.02
         frac = np.where(self._contact, self._hold, self._close)
         # Spread guard over the force-controlled fingers (index..little).
-        fingers = [i for i in range(1, 5) if grasp_type(grasp).force_mask[i]]
+        fingers = [i for i in LINEAR[1:] if grasp_type(grasp).force_mask[i]]
         if len(fingers) > 1:
-            pos = obs[:5] * self._ranges.span[:5] + self._ranges.low[:5]
+            pos = obs[:ROTARY] * self._ranges.span[:ROTARY] + self._ranges.low[:ROTARY]
             lead = pos[fingers] - pos[fingers].min()
             for i, ahead in zip(fingers, lead, strict=True):
                 if not self._contact[i] and ahead > self.cfg.spread_guard_m:
                     frac[i] = self.cfg.ease_fraction
         if self._t < self.cfg.thumb_delay_steps:
-            frac[5] = 0.0
+            frac[ROTARY] = 0.0
         self._t += 1
         return (2.0 * frac - 1.0).astype(np.float32)

@@ -7,6 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from glove.device import ACTUATORS, FINGERTIP_SENSORS
+from glove.limits import FORCE_UNITS as FORCE_UNITS  # units of the per-actuator arrays
+from glove.limits import POSITION_UNITS as POSITION_UNITS
+from glove.limits import SPEED_UNITS as SPEED_UNITS
 from sessions import validate as v
 from sessions.errors import NotFoundError
 from sessions.records import Session, Trial
@@ -19,11 +22,6 @@ from sessions.schema import (
     tip_col,
 )
 from sessions.store import SessionStore
-
-# Units of the per-actuator arrays, in ACTUATORS order (digits linear, thumb CMC rotary).
-FORCE_UNITS: tuple[str, ...] = tuple("N·m" if a == "thumb_cmc" else "N" for a in ACTUATORS)
-POSITION_UNITS: tuple[str, ...] = tuple("rad" if a == "thumb_cmc" else "m" for a in ACTUATORS)
-SPEED_UNITS: tuple[str, ...] = tuple("rad/s" if a == "thumb_cmc" else "m/s" for a in ACTUATORS)
 
 
 @dataclass(frozen=True)

@@ -41,9 +41,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from glove.device import N_ACTUATORS
+from glove.device import LINEAR, N_ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, grasp_type
-from glove.params import GloveParams, default_params
+from glove.limits import TRIAL_S, limits_of
+from glove.params import DIGITS, GloveParams, default_params
 from sim.model import PatientProfile, SimCfg
 from sim.objects import OBJECT_NAMES, check_grasp, object_spec
 from sim.observation import OBS_SIZE, ObsRanges, normalize_arrays
@@ -68,8 +69,9 @@ class RewardCfg:
 class GraspEnvCfg:
     """Everything the grasp environment can be configured with."""
 
-    episode_s: float = 4.0
-    """Time limit (40 control steps at 10 Hz): closing ~1-2 s, lift, a 1 s hold."""
+    episode_s: float = TRIAL_S
+    """Time limit (glove.limits.TRIAL_S, 40 control steps at 10 Hz): closing ~1-2 s, lift,
+    a 1 s hold."""
     randomize_fraction: float = 0.15
     """Object size and mass vary by +-15 % (paper Sec. 4.1.1)."""
     slip_terminate_m: float = 0.03
@@ -131,15 +133,15 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
             object_spec(o)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (N_ACTUATORS,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(0.0, 1.0, (OBS_SIZE,), dtype=np.float32)
-        act = self.params.actuators
-        self._fmax = np.array([act.linear_force_max_n] * 5 + [act.rotary_torque_max_nm])
+        self.limits = limits_of(self.params)
+        self._fmax = np.array(self.limits.force_max)
         self._ranges = ObsRanges.of(self.params)
         self._scenes: dict[str, GraspScene] = {}
         self.scene: GraspScene | None = None
         self._width, self._height = width, height
         self._renderer: Any = None
         self._renderer_model: Any = None
-        self.control_period_s = 1.0 / self.params.sensors.telemetry_hz
+        self.control_period_s = self.limits.control_period_s
         self.max_steps = int(round(self.cfg.episode_s / self.control_period_s))
         self._hold_steps = int(round(self.cfg.success_hold_s / self.control_period_s))
         self.object_name = self.objects[0]
@@ -169,12 +171,13 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         s, k = self.np_random.uniform(1 - f, 1 + f, size=2)
         self.scene.reset(self._grasp_type, float(s), float(k))
         self._force_mask = np.array(self._grasp_type.force_mask)
-        self._fingers_force = np.flatnonzero(self._force_mask[1:5]) + 1
+        fingers = np.array(LINEAR[1:])             # index..little
+        self._fingers_force = fingers[self._force_mask[fingers]]
         self._step = 0
         self._hold_ok = 0
-        self._prev_force = self.scene.forces()[:5].copy()
-        self._touched = np.zeros(5, dtype=bool)
-        return self._obs(), self._info(np.zeros(5), {})
+        self._prev_force = self.scene.forces()[:ROTARY].copy()
+        self._touched = np.zeros(len(DIGITS), dtype=bool)
+        return self._obs(), self._info(np.zeros(len(LINEAR)), {})
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.scene is None:
@@ -187,7 +190,7 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         sc.set_forces(force)
         sc.step()
         self._step += 1
-        f_now = sc.forces()[:5]
+        f_now = sc.forces()[:ROTARY]
         df = (f_now - self._prev_force) / self.control_period_s
         self._prev_force = f_now.copy()
         slip = sc.vertical_slip_m()

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from glove.device import ROTARY
+from glove.limits import limits_of
 from glove.params import DIGITS, GloveParams
 from sim import layout
 from sim.coupling import DigitCoupling, fit_coupling
@@ -204,6 +206,8 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
     patient.validate()
     cfg.validate()
     act = params.actuators
+    dev = limits_of(params)
+    cmc_range = _f(dev.position_min[ROTARY], dev.position_max[ROTARY])
     couplings = {d: fit_coupling(params.digit(d), params.joint_limits) for d in DIGITS}
     x = _Xml()
     a = x.add
@@ -247,7 +251,7 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
     a(f'<default class="dip"><joint stiffness="{patient.dip_stiffness_nm_per_rad}" '
       f'range="{_f(*lim.dip_rad)}"/></default>')
     a(f'<default class="cmc"><joint damping="{act.rotary_damping_nm_per_rad_s}" '
-      f'range="{_f(*params.thumb_cmc.c1_range_rad)}" armature="1e-4"/></default>')
+      f'range="{cmc_range}" armature="1e-4"/></default>')
     a(f'<default class="stroke"><joint type="slide" axis="1 0 0" '
       f'damping="{act.linear_damping_n_per_m_s}" armature="{cfg.stroke_armature_kg}"/>'
       '</default>')
@@ -340,18 +344,18 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
               f'polycoef="{_f(*coef)}" solref="{_f(*s)}"/>')
     a("</equality>")
 
-    fmax, tmax = act.linear_force_max_n, act.rotary_torque_max_nm
+    fmax, tmax = dev.linear_force_max_n, dev.rotary_torque_max_nm
     a("<actuator>")
     # Force actuators first, in ACTUATORS order, so ctrl[0:6] is the policy's command.
     for d in DIGITS:
         a(f'<motor name="{d}_act" joint="{d}_stroke" gear="1" ctrlrange="0 {fmax}"/>')
     a(f'<motor name="thumb_cmc_act" joint="thumb_cmc" gear="1" ctrlrange="0 {tmax}"/>')
     # Position loops (gain 0 unless the grasp mask or a Command asks for position control).
-    for d in DIGITS:
+    for d, stroke_m in zip(DIGITS, dev.stroke_max_m, strict=True):
         a(f'<position name="{d}_pos" joint="{d}_stroke" kp="0" '
-          f'ctrlrange="0 {couplings[d].stroke_max_m:.6g}" forcerange="{-fmax} {fmax}"/>')
+          f'ctrlrange="0 {stroke_m:.6g}" forcerange="{-fmax} {fmax}"/>')
     a(f'<position name="thumb_cmc_pos" joint="thumb_cmc" kp="0" '
-      f'ctrlrange="{_f(*params.thumb_cmc.c1_range_rad)}" forcerange="{-tmax} {tmax}"/>')
+      f'ctrlrange="{cmc_range}" forcerange="{-tmax} {tmax}"/>')
     for d in DIGITS:
         lo, hi = params.mounts[d].abduction_rad
         a(f'<position name="{d}_abd_pos" joint="{d}_abd" kp="{cfg.abduction_kp_nm_per_rad}" '
@@ -368,9 +372,9 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
 
 
 def _nut(x: _Xml, d: str, cfg: SimCfg, params: GloveParams, pos: str) -> None:
-    c = fit_coupling(params.digit(d), params.joint_limits)
+    stroke_m = limits_of(params).stroke_max_m[DIGITS.index(d)]
     x.add(f'<body name="{d}_nut" pos="{pos}">')
-    x.add(f'<joint name="{d}_stroke" class="stroke" range="0 {c.stroke_max_m:.6g}"/>')
+    x.add(f'<joint name="{d}_stroke" class="stroke" range="0 {stroke_m:.6g}"/>')
     x.add('<geom class="visual" type="box" size="0.004 0.004 0.003" material="glove"/>')
     x.add(f'<inertial pos="0 0 0" mass="{cfg.nut_mass_kg}" diaginertia="1e-6 1e-6 1e-6"/>')
     x.add("</body>")

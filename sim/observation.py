@@ -14,7 +14,7 @@ vector, so the grasp runner normalizes hardware data exactly as the environment 
 | 18-19 | thumb, index fingertip force (FSR)      | N     | 0             | 4 N              |
 | 20-24 | grasp type one-hot (cylinder, sphere, tripod, lateral, tip) | - |     |                  |
 
-Values outside a range are clipped.
+Values outside a range are clipped. The ranges are `glove.limits.DeviceLimits`'.
 """
 
 from __future__ import annotations
@@ -23,12 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from glove.device import N_ACTUATORS, Observation
+from glove.device import FINGERTIP_SENSORS, N_ACTUATORS, Observation
 from glove.grasps import GRASP_TYPES
-from glove.kinematics import stroke_range
-from glove.params import DIGITS, GloveParams
+from glove.limits import DeviceLimits, limits_of
+from glove.params import GloveParams
 
-N_PHYSICAL = 3 * N_ACTUATORS + 2
+N_PHYSICAL = 3 * N_ACTUATORS + len(FINGERTIP_SENSORS)
 OBS_SIZE = N_PHYSICAL + len(GRASP_TYPES)
 
 
@@ -51,20 +51,17 @@ def _ranges(params: GloveParams) -> ObsRanges:
     hit = _CACHE.get(id(params))
     if hit is not None and hit[0] is params:
         return hit[1]
-    r = _compute_ranges(params)
+    r = _compute_ranges(limits_of(params))
     _CACHE[id(params)] = (params, r)
     return r
 
 
-def _compute_ranges(params: GloveParams) -> ObsRanges:
-    act, sen = params.actuators, params.sensors
-    strokes = [stroke_range(params.digit(d), params.joint_limits).max_mm * 1e-3 for d in DIGITS]
-    c_lo, c_hi = params.thumb_cmc.c1_range_rad
-    v, w = act.linear_speed_max_mm_s * 1e-3, act.rotary_speed_max_rad_s
-    low = np.array([0.0] * 5 + [c_lo] + [0.0] * 6 + [-v] * 5 + [-w] + [0.0, 0.0])
-    high = np.array(strokes + [c_hi] + [act.linear_force_max_n] * 5
-                    + [act.rotary_torque_max_nm] + [v] * 5 + [w]
-                    + [sen.fsr_force_max_n] * 2)
+def _compute_ranges(lim: DeviceLimits) -> ObsRanges:
+    speed = np.array(lim.speed_max)
+    low = np.concatenate([lim.position_min, np.zeros(N_ACTUATORS), -speed,
+                          np.zeros(len(FINGERTIP_SENSORS))])
+    high = np.concatenate([lim.position_max, lim.force_max, speed,
+                           [lim.fsr_force_max_n] * len(FINGERTIP_SENSORS)])
     return ObsRanges(low, high - low)
 
 

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from glove.device import ACTUATORS, N_ACTUATORS, Mode
+from glove.device import ACTUATORS, FINGERTIP_SENSORS, LINEAR, N_ACTUATORS, ROTARY, Mode
 from glove.grasps import GraspType
+from glove.limits import limits_of
 from glove.params import DIGITS, GloveParams
 from sim import layout
 from sim.coupling import fit_coupling
@@ -137,10 +138,12 @@ class GraspScene:
         self.model = compile_model(params, spec, self.patient, self.cfg)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self.control_period_s = 1.0 / params.sensors.telemetry_hz
+        self.limits = limits_of(params)
+        self.control_period_s = self.limits.control_period_s
         self.frame_skip = int(round(self.control_period_s / m.opt.timestep))
-        self.stroke_max_m = np.array(
-            [fit_coupling(params.digit(d), params.joint_limits).stroke_max_m for d in DIGITS])
+        self.stroke_max_m = np.array(self.limits.stroke_max_m)
+        self._force_max = np.array(self.limits.force_max)
+        self._release_rate = np.array(self.limits.release_speed)
         jn = [f"{d}_stroke" for d in DIGITS] + ["thumb_cmc"]
         self._qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in jn])
         self._vadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in jn])
@@ -154,7 +157,7 @@ class GraspScene:
         self._u_abd = np.array([m.actuator(f"{d}_abd_pos").id for d in DIGITS])
         self._u_lift = m.actuator("lift").id
         self._abd_q = np.array([m.jnt_qposadr[m.joint(f"{d}_abd").id] for d in DIGITS])
-        self._pos_kp = np.array([self.cfg.position_kp_n_per_m] * 5
+        self._pos_kp = np.array([self.cfg.position_kp_n_per_m] * len(LINEAR)
                                 + [self.cfg.cmc_position_kp_nm_per_rad])
         # Geom classification for contact checks.
         code = np.zeros(m.ngeom, dtype=np.int8)
@@ -207,7 +210,7 @@ class GraspScene:
                 vals = (ang[0], ang[2]) if dg == "thumb" else tuple(ang)
                 for jn, v in zip(names, vals, strict=True):
                     d.joint(f"{dg}_{jn}").qpos = v
-                d.joint("thumb_cmc").qpos = self.params.thumb_cmc.c1_range_rad[1]
+                d.joint("thumb_cmc").qpos = self.limits.position_max[ROTARY]
                 mujoco.mj_kinematics(m, d)
                 # The tip capsule's end centre: one radius back from the tip site.
                 b = m.body(f"{dg}_distal").id
@@ -249,7 +252,7 @@ class GraspScene:
         """Turn the thumb CMC toward opposition as far as it goes without touching the object
         (the therapist's preshape), so closing starts from a natural opposed thumb."""
         m, d = self.model, self.data
-        q = self._qadr[5]
+        q = self._qadr[ROTARY]
         clear = layout.THUMB_PRESHAPE_CLEARANCE_M
         thumb = np.flatnonzero(self._geom_code == _CONTACT_THUMB)
         thumb = thumb[m.geom_contype[thumb] > 0]
@@ -262,7 +265,7 @@ class GraspScene:
 
     def max_position(self) -> np.ndarray:
         """Upper end of each actuator's position range (m strokes, rad CMC)."""
-        return np.append(self.stroke_max_m, self.params.thumb_cmc.c1_range_rad[1])
+        return np.array(self.limits.position_max)
 
     def _scale_object(self, s: float, k: float) -> None:
         m, g = self.model, self._obj_geoms
@@ -326,8 +329,7 @@ class GraspScene:
     def command(self, modes: list[Mode], values: list[float] | np.ndarray) -> None:
         """Per-actuator mode and setpoint (N / N·m for FORCE, m / rad for POSITION)."""
         m, d = self.model, self.data
-        act = self.params.actuators
-        fmax = np.array([act.linear_force_max_n] * 5 + [act.rotary_torque_max_nm])
+        fmax = self._force_max
         vals = np.asarray(values, dtype=float)
         for i, mode in enumerate(modes):
             u = self._u_pos[i]
@@ -381,9 +383,7 @@ class GraspScene:
         chunks = 10
         n = self.frame_skip // chunks
         dt = n * m.opt.timestep
-        act = self.params.actuators
-        rel = act.release_speed_mm_s / act.linear_speed_max_mm_s
-        rate = np.array([act.release_speed_mm_s * 1e-3] * 5 + [rel * act.rotary_speed_max_rad_s])
+        rate = self._release_rate
         idx = np.flatnonzero(self._modes == Mode.RELEASE)
         lo = self.model.actuator_ctrlrange[self._u_pos, 0]
         for _ in range(chunks):
@@ -428,7 +428,7 @@ class GraspScene:
         return f[self._u_force] + f[self._u_pos]
 
     def fingertip_forces(self) -> np.ndarray:
-        return self.data.sensordata[:2]
+        return self.data.sensordata[:len(FINGERTIP_SENSORS)]
 
     def slip_m(self) -> float:
         """Object displacement relative to the hand since thumb and index first touched it."""

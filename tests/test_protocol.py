@@ -46,6 +46,23 @@ def test_spec_enums_match_glove_device():
     assert p.SPEC.n_actuators == 6
 
 
+def test_typed_enum_declarations_name_the_spec_members():
+    """The TYPE_CHECKING declarations in glove/protocol.py list exactly the spec's members."""
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(p))
+    declared = {node.name: [a.target.id for a in node.body if isinstance(a, ast.AnnAssign)
+                            and isinstance(a.target, ast.Name)]
+                for node in ast.walk(tree) if isinstance(node, ast.ClassDef)
+                and node.name in ("MsgType", "State", "AckStatus", "CalKind", "SimKind")}
+    expected = {"MsgType": [m.name for m in p.SPEC.messages],
+                **{k: list(p.SPEC.enums[k]) for k in ("State", "AckStatus", "CalKind", "SimKind")}}
+    assert declared == expected
+    for name, members in expected.items():
+        assert [m.name for m in getattr(p, name)] == members
+
+
 @pytest.mark.parametrize("vec", _vectors("frame"), ids=lambda v: v[1])
 def test_python_decodes_each_frame_vector_and_reencodes_its_bytes(vec):
     receiver, _, hexdata, text = vec
