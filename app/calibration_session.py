@@ -15,7 +15,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from glove.calibration_procedure import InputKind
+from glove.calibration_procedure import PROCEDURE_TARGETS, InputKind
 
 log = logging.getLogger(__name__)
 
@@ -24,11 +24,7 @@ PROCEDURE_LABELS: dict[str, str] = {
     "Thumb CMC torque (current → torque)": "current-torque",
     "Fingertip sensor (FSR)": "fsr",
 }
-TARGETS: dict[str, tuple[str, ...]] = {
-    "current-force": ("thumb", "index", "middle", "ring", "little"),
-    "current-torque": ("thumb_cmc",),
-    "fsr": ("thumb", "index"),
-}
+TARGETS: dict[str, tuple[str, ...]] = PROCEDURE_TARGETS
 
 
 @dataclass(frozen=True)
@@ -42,19 +38,14 @@ class CalibrationUpdate:
 
 class CalibrationSession:
     def __init__(self, procedure: str, target: str, device, emulated: bool,
-                 post: Callable[[CalibrationUpdate], None]) -> None:
+                 post: Callable[[CalibrationUpdate], None], params=None) -> None:
         from glove.calibration_procedure import CalibrationProcedure
         from glove.calibration_rig import EmulatorRig, HardwareRig
 
         if procedure not in TARGETS or target not in TARGETS[procedure]:
             raise ValueError(f"no {procedure!r} calibration for {target!r}")
         rig = EmulatorRig(device) if emulated else HardwareRig(device)
-        if procedure == "current-force":
-            self.proc = CalibrationProcedure.current_force(device, rig, target)
-        elif procedure == "current-torque":
-            self.proc = CalibrationProcedure.current_torque(device, rig)
-        else:
-            self.proc = CalibrationProcedure.fsr(device, rig, target)
+        self.proc = CalibrationProcedure.create(procedure, target, device, rig, params=params)
         self._post = post
         self._answers: queue.Queue[tuple[object, object]] = queue.Queue()
         self._thread = threading.Thread(target=self._work, name="calibration", daemon=True)

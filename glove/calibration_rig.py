@@ -16,10 +16,16 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from glove import protocol as p
-from glove.device import ACTUATORS, FINGERTIP_SENSORS, Command, Observation
+from glove.device import (
+    ACTUATORS,
+    FINGERTIP_SENSORS,
+    N_ACTUATORS,
+    ActuatorSetpoint,
+    Command,
+    Mode,
+    Observation,
+)
 
-# Target numbering of CAL_TABLE / CAL_REQUEST (firmware/protocol.json "cal_targets").
-FSR_TABLE_FIRST = 6
 # The emulated rig's thumb CMC lever r of Eq. 19 (firmware/emulator/plant.hpp kCmcLeverM:
 # 0.35 N·m gives the 4.07 N of Sec. 3.2 at the fingertip). A technician measures it by hand.
 EMULATOR_CMC_LEVER_M = 0.35 / 4.07
@@ -69,6 +75,30 @@ def fsr_index(name: str) -> int:
         raise ValueError(f"FSR sensor must be one of {', '.join(FINGERTIP_SENSORS)}, "
                          f"got {name!r}")
     return FINGERTIP_SENSORS.index(name)
+
+
+def one_axis(axis: int, mode: Mode, value: float = 0.0) -> Command:
+    """A command that drives one actuator and leaves the others OFF."""
+    sp = [ActuatorSetpoint(Mode.OFF)] * N_ACTUATORS
+    sp[axis] = ActuatorSetpoint(mode, value)
+    return Command(tuple(sp))
+
+
+def read_table(device: CalibrationDevice, target: int
+               ) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The firmware's calibration table `target` (CAL_TABLE numbering) as (x, y)."""
+    v = device.calibration_data(p.CalKind.TABLE_READ, target)
+    n = len(v) // 2
+    return tuple(v[:n]), tuple(v[n:])
+
+
+def interp_table(x: tuple[float, ...], y: tuple[float, ...], v: float) -> float:
+    """The firmware's piecewise-linear table, linear beyond the ends (control.cpp)."""
+    i = 1
+    while i < len(x) - 1 and v > x[i]:
+        i += 1
+    t = (v - x[i - 1]) / (x[i] - x[i - 1])
+    return y[i - 1] + t * (y[i] - y[i - 1])
 
 
 def read_fsr(device: CalibrationDevice, sensor: int) -> FsrSample:

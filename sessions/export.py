@@ -21,8 +21,9 @@ import sqlite_utils
 
 from glove.device import Fault
 from sessions import validate as v
+from sessions.db import utc_now
 from sessions.schema import SCHEMA_VERSION
-from sessions.store import SessionStore, utc_now
+from sessions.store import SessionStore
 
 ExportFormat = Literal["csv", "parquet"]
 TABLES: tuple[str, ...] = ("patients", "patient_changes", "gloves", "calibrations", "sessions",

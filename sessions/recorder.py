@@ -39,11 +39,7 @@ import sqlite_utils
 
 from glove.device import Command, Mode, Observation
 from sessions import validate as v
-from sessions.errors import SessionStoreError
-from sessions.records import Trial
-from sessions.schema import SAMPLE_COLUMNS
-from sessions.store import (
-    SessionStore,
+from sessions.db import (
     check_event,
     check_trial_result,
     connect,
@@ -51,6 +47,10 @@ from sessions.store import (
     insert_event,
     write_txn,
 )
+from sessions.errors import SessionStoreError
+from sessions.records import Trial
+from sessions.schema import SAMPLE_COLUMNS
+from sessions.store import SessionStore
 
 log = logging.getLogger(__name__)
 

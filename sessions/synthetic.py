@@ -14,7 +14,8 @@ from glove.device import (
     Observation,
 )
 from glove.grasps import GRASP_TYPES, grasp_type
-from sessions.store import SessionStore, write_txn
+from sessions.db import write_txn
+from sessions.store import SessionStore
 
 STROKE_M = 0.02  # a plausible lead-screw stroke for the synthetic closing motion
 

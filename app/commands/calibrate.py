@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from glove.calibration_procedure import (
+    PROCEDURE_TARGETS,
     PROCEDURES,
     CalibrationProcedure,
     InputKind,
@@ -27,7 +28,7 @@ from glove.calibration_procedure import (
     ProcedureState,
 )
 from glove.calibration_rig import EmulatorRig, HardwareRig
-from glove.params import DIGITS
+from glove.params import GloveParams
 from glove.serial_device import SerialConfig, SerialDevice
 from sessions.store import DEFAULT_DB_PATH, SessionStore
 
@@ -88,20 +89,16 @@ def _login() -> str:
 
 def resolve_target(procedure: str, digit: str | None) -> str:
     target = digit or DEFAULT_TARGET[procedure]
-    allowed = {"current-force": DIGITS, "fsr": ("thumb", "index"),
-               "current-torque": ("thumb_cmc", "thumb")}[procedure]
+    allowed = PROCEDURE_TARGETS[procedure]
     if target not in allowed:
         raise ValueError(f"--digit for {procedure} must be one of {', '.join(allowed)}, "
                          f"got {target!r}")
     return target
 
 
-def build_procedure(procedure: str, target: str, device: Any, rig: Any) -> CalibrationProcedure:
-    if procedure == "current-force":
-        return CalibrationProcedure.current_force(device, rig, target)
-    if procedure == "current-torque":
-        return CalibrationProcedure.current_torque(device, rig)
-    return CalibrationProcedure.fsr(device, rig, target)
+def build_procedure(procedure: str, target: str, device: Any, rig: Any,
+                    params: GloveParams | None = None) -> CalibrationProcedure:
+    return CalibrationProcedure.create(procedure, target, device, rig, params=params)
 
 
 def _ask(state: ProcedureState) -> float | bool | None | str:

@@ -1,0 +1,166 @@
+"""The step types of a guided calibration: what a step shows, what it expects, how it ends.
+
+A procedure body is a generator of `Prompt`s (phase, title, instruction, expected input);
+the step machine (`glove.calibration_procedure`) sends each answer back into it. The
+procedure-to-target table `PROCEDURE_TARGETS` is the one list of what can be calibrated.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Generator
+from dataclasses import dataclass
+from enum import Enum
+from typing import TYPE_CHECKING, Any, Protocol
+
+from glove.device import ACTUATORS, FINGERTIP_SENSORS, ROTARY, Fault
+from glove.params import DIGITS
+
+if TYPE_CHECKING:
+    from glove.calibration_results import CalibrationResult
+    from glove.calibration_rig import CalibrationDevice, CalibrationRig
+    from glove.limits import DeviceLimits
+    from glove.params import GloveParams
+
+PROCEDURES = ("current-force", "current-torque", "fsr")
+STORE_KIND = {"current-force": "current_force", "current-torque": "current_torque",
+              "fsr": "fsr"}
+PROCEDURE_TARGETS: dict[str, tuple[str, ...]] = {
+    "current-force": DIGITS,                   # Eq. 18: each digit's linear actuator
+    "current-torque": (ACTUATORS[ROTARY],),    # Eq. 19: the thumb CMC rotary actuator only
+    "fsr": FINGERTIP_SENSORS,                  # Sec. 3.2: the thumb and index fingertip FSRs
+}
+"""What each procedure calibrates. "thumb" under current-torque would name the thumb's
+linear actuator, which current-force calibrates; the CMC torque is "thumb_cmc"."""
+
+FAULTS_THAT_END = (Fault.OVER_FORCE | Fault.OVER_POSITION | Fault.STALL | Fault.SENSOR_RANGE
+                   | Fault.HEARTBEAT_TIMEOUT | Fault.LINK_LOST)
+
+
+def check_target(procedure: str, target: str) -> str:
+    """`target` if `procedure` calibrates it; ValueError naming both otherwise."""
+    if procedure not in PROCEDURE_TARGETS:
+        raise ValueError(f"procedure must be one of {', '.join(PROCEDURES)}, got {procedure!r}")
+    allowed = PROCEDURE_TARGETS[procedure]
+    if target not in allowed:
+        raise ValueError(f"target for {procedure} must be one of {', '.join(allowed)}, "
+                         f"got {target!r}")
+    return target
+
+
+class InputKind(Enum):
+    NONE = "none"          # advance() with no value: the procedure works (device I/O)
+    NUMBER = "number"      # advance(value) with a number in `unit`, within [lo, hi]
+    CONFIRM = "confirm"    # advance() (or True) once the technician has done the step
+
+
+class Phase(Enum):
+    SETUP = "setup"
+    MEASURING = "measuring"
+    REVIEW = "review"      # fit done: result() is there; confirm to accept
+    DONE = "done"          # accepted: save() and apply()
+    FAILED = "failed"      # message says why; nothing was stored or applied
+    CANCELLED = "cancelled"
+
+
+@dataclass(frozen=True)
+class ExpectedInput:
+    kind: InputKind
+    unit: str = ""
+    lo: float | None = None
+    hi: float | None = None
+    suggested: float | None = None   # a sensible value (the paper's, or the emulated rig's)
+
+
+NONE = ExpectedInput(InputKind.NONE)
+CONFIRM = ExpectedInput(InputKind.CONFIRM)
+
+
+@dataclass(frozen=True)
+class ProcedureState:
+    """A snapshot for the UI."""
+
+    procedure: str
+    target: str
+    step_index: int            # the shown step's number, from 1 (0 before the first)
+    n_steps: int               # planned steps, for a progress bar
+    phase: Phase
+    title: str
+    instruction: str           # plain words for the technician
+    expects: ExpectedInput
+    n_fit: int                 # pairs collected so far
+    n_validate: int
+    message: str = ""          # the last warning or the reason it failed
+    faults: Fault = Fault.NONE  # the glove's faults that ended it (FAILED)
+
+    @property
+    def finished(self) -> bool:
+        return self.phase in (Phase.DONE, Phase.FAILED, Phase.CANCELLED)
+
+
+Prompt = tuple[Phase, str, str, ExpectedInput]
+Body = Generator[Prompt, Any, "CalibrationResult"]
+
+
+class StepCancelled(Exception):
+    """The technician cancelled: the step machine opens the glove and stores nothing."""
+
+
+class StepFailed(Exception):
+    """A step cannot go on (message for the technician; the glove's faults if any)."""
+
+    def __init__(self, message: str, faults: Fault = Fault.NONE) -> None:
+        super().__init__(message)
+        self.faults = faults
+
+
+class ProcedureContext(Protocol):
+    """What a procedure body uses of the step machine running it."""
+
+    @property
+    def device(self) -> CalibrationDevice: ...
+
+    @property
+    def rig(self) -> CalibrationRig: ...
+
+    @property
+    def params(self) -> GloveParams: ...
+
+    @property
+    def limits(self) -> DeviceLimits: ...
+
+    def check_cancel(self) -> None:
+        """Raise StepCancelled once cancel() was called."""
+        ...
+
+    def sleep(self, seconds: float) -> None:
+        """Wait, ending early (StepCancelled) on cancel."""
+        ...
+
+    def add_point(self, point: Any) -> None:
+        """Keep one collected pair (ForcePoint or FsrPoint)."""
+        ...
+
+    def review(self, result: CalibrationResult) -> None:
+        """The fit is done: `result()` returns it from now on."""
+        ...
+
+
+def check_input(e: ExpectedInput, value: Any) -> Any:
+    """The answer a step takes for `value`; ValueError for one it does not accept."""
+    if e.kind is InputKind.NONE:
+        if value is not None:
+            raise ValueError(f"this step takes no input, got {value!r}")
+        return None
+    if e.kind is InputKind.CONFIRM:
+        if value not in (None, True):
+            raise ValueError(f"this step takes a confirmation (True), got {value!r}")
+        return True
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ValueError(f"this step needs a number in {e.unit}, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"value must be a finite number in {e.unit}, got {value!r}")
+    if (e.lo is not None and v < e.lo) or (e.hi is not None and v > e.hi):
+        raise ValueError(f"value must be within [{e.lo}, {e.hi}] {e.unit}, got {v:g}")
+    return v
