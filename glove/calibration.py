@@ -384,7 +384,7 @@ def _lstsq_without_outliers(a: FloatArray, y: FloatArray, force: FloatArray
     if not (np.any(out) and np.count_nonzero(~out) >= 4):
         out = np.zeros(len(y), bool)
     sol, *_ = np.linalg.lstsq(a[~out], y[~out], rcond=None)
-    return sol, out, float(np.sum((y[~out] - a[~out] @ sol) ** 2))
+    return np.asarray(sol, dtype=np.float64), out, float(np.sum((y[~out] - a[~out] @ sol) ** 2))
 
 
 def _fit_fsr_power_law(force: FloatArray, g: FloatArray

@@ -186,23 +186,24 @@ def _arm(device: CalibrationDevice) -> None:
     reset(GraspTask("cylinder", "calibration"))
 
 
-def _telemetry_checked(device: CalibrationDevice, axis: int) -> Any:
-    t = device.telemetry
+def _telemetry_checked(ctx: ProcedureContext, axis: int) -> Any:
+    t = ctx.device.telemetry
     faults = Fault(t.faults) & FAULTS_THAT_END
     if faults & Fault.HEARTBEAT_TIMEOUT:
-        raise StepFailed("the glove's 300 ms link watchdog released it (HEARTBEAT_TIMEOUT): "
-                         "no command reached it in time, so this computer stalled or the "
-                         "link is slow.", faults)
+        watchdog_ms = ctx.limits.heartbeat_timeout_s * 1e3
+        raise StepFailed(f"the glove's {watchdog_ms:.0f} ms link watchdog released it "
+                         "(HEARTBEAT_TIMEOUT): no command reached it in time, so this "
+                         "computer stalled or the link is slow.", faults)
     if faults:
         raise StepFailed(f"the glove reported {faults!r} on the "
                          f"{'thumb CMC' if axis == ROTARY else 'actuator'}", faults)
     return t
 
 
-def _press(device: CalibrationDevice, axis: int, cmd: Command) -> Any:
+def _press(ctx: ProcedureContext, axis: int, cmd: Command) -> Any:
     """One control period of the hold: command (this feeds the watchdog), check faults."""
-    device.step(cmd)
-    return _telemetry_checked(device, axis)
+    ctx.device.step(cmd)
+    return _telemetry_checked(ctx, axis)
 
 
 def _hold_and_sample(ctx: ProcedureContext, axis: int, setpoint: float, target_a: float,
@@ -220,7 +221,7 @@ def _hold_and_sample(ctx: ProcedureContext, axis: int, setpoint: float, target_a
     pos_max = ctx.limits.position_max[axis]
     while True:
         ctx.check_cancel()
-        t = _press(ctx.device, axis, cmd)
+        t = _press(ctx, axis, cmd)
         recent = [*recent[-4:], (float(t.current_a[axis]), float(t.speed[axis]))]
         elapsed = time.monotonic() - t0
         if t.position[axis] >= 0.98 * pos_max:
@@ -238,7 +239,7 @@ def _hold_and_sample(ctx: ProcedureContext, axis: int, setpoint: float, target_a
     for _ in range(n):
         ctx.check_cancel()
         pressed = time.monotonic()
-        _press(ctx.device, axis, cmd)
+        _press(ctx, axis, cmd)
         if ctx.rig.manual_load_cell:
             yield None
             continue

@@ -54,7 +54,10 @@ def link_plate(length_mm: float, with_rack: bool) -> trimesh.Trimesh:
     if with_rack:
         parts.append(_box(0.6 * length_mm, 3.0, 2.0, PLATE_GAP_MM + PLATE_THICK_MM))
         parts[-1].apply_translation((0.2 * length_mm, 0.0, 0.0))
-    return trimesh.util.concatenate(parts)
+    mesh = trimesh.util.concatenate(parts)
+    if not isinstance(mesh, trimesh.Trimesh):  # concatenating meshes gives a mesh
+        raise TypeError(f"link plate: expected a Trimesh, got {type(mesh).__name__}")
+    return mesh
 
 
 def phalanx(length_mm: float, radius_mm: float = FINGER_RADIUS_MM) -> trimesh.Trimesh:

@@ -54,7 +54,7 @@ class LinkageParams:
 
     def with_design(self, **design: float) -> LinkageParams:
         """A copy with some design variables replaced (used by synthesis)."""
-        return replace(self, **design)
+        return replace(self, **design)  # type: ignore[arg-type]  # float fields only
 
 
 @dataclass(frozen=True)

@@ -114,53 +114,8 @@ PROTOCOL_VERSION = SPEC.version
 MAX_FRAME_BYTES = SPEC.max_frame_bytes
 MAX_ENCODED_BYTES = MAX_FRAME_BYTES + MAX_FRAME_BYTES // 254 + 1
 
-if TYPE_CHECKING:
-    # The enums are built from the spec at import; these declarations only name their
-    # members for the type checker (tests/test_protocol.py checks they match the spec).
-    class MsgType(IntEnum):
-        HELLO: int
-        ARM: int
-        COMMAND: int
-        HEARTBEAT: int
-        STOP: int
-        SET_TELEMETRY: int
-        CAL_TABLE: int
-        CAL_REQUEST: int
-        SIM_SET: int
-        PING: int
-        HELLO_REPLY: int
-        TELEMETRY: int
-        ACK: int
-        CAL_DATA: int
-        PONG: int
-
-    class State(IntEnum):
-        DISARMED: int
-        ARMED: int
-        RELEASING: int
-
-    class AckStatus(IntEnum):
-        OK: int
-        NOT_ARMED: int
-        BAD_VALUE: int
-        UNSUPPORTED: int
-        BAD_STATE: int
-        CLAMPED: int
-
-    class CalKind(IntEnum):
-        TABLE_READ: int
-        LOAD_CELL_SAMPLE: int
-        FSR_SAMPLE: int
-
-    class SimKind(IntEnum):
-        FSR_WEIGHT_G: int
-        LOAD_CELL_ANGLE_RAD: int
-        UNPLUG_S: int
-        DIGIT_FREE: int
-        RESET_FIRMWARE: int
-        TELEMETRY_STALL_S: int
-        JAM: int
-        SENSOR_PIN: int
+if TYPE_CHECKING:  # the member names, for the type checker (values: the spec)
+    from glove.protocol_types import AckStatus, CalKind, MsgType, SimKind, State
 else:
     MsgType = IntEnum("MsgType", {m.name: m.id for m in SPEC.messages})
     State = IntEnum("State", SPEC.enums["State"])

@@ -109,7 +109,8 @@ class DDPGCfg:
 
 def td3_cfg(**overrides: Any) -> DDPGCfg:
     """DDPGCfg with the three TD3 fixes switched on (Fujimoto et al. 2018 defaults)."""
-    base = dict(twin_critic=True, target_noise=0.2, target_noise_clip=0.5, policy_delay=2)
+    base: dict[str, Any] = dict(twin_critic=True, target_noise=0.2, target_noise_clip=0.5,
+                                policy_delay=2)
     base.update(overrides)
     return DDPGCfg(**base)
 
@@ -126,6 +127,13 @@ def _mlp(n_in: int, hidden: tuple[int, ...], n_out: int) -> nn.Sequential:
 class ObsNormalizer(nn.Module):
     """Standardizes observations with a running mean and variance kept in buffers, so a
     saved actor carries its normalization. `update` is called by the trainer only."""
+
+    # Buffers (registered in __init__), declared for the type checker.
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
+    scale_mean: torch.Tensor
+    scale_inv_std: torch.Tensor
 
     def __init__(self, size: int, clip: float = 5.0, enabled: bool = True) -> None:
         super().__init__()
@@ -165,6 +173,12 @@ class ObsNormalizer(nn.Module):
 
 class Actor(nn.Module):
     """mu(s): normalized observation -> MLP -> tanh -> affine into [low, high]."""
+
+    # Buffers (registered in __init__), declared for the type checker.
+    low: torch.Tensor
+    high: torch.Tensor
+    half_width: torch.Tensor
+    mid: torch.Tensor
 
     def __init__(self, obs_size: int, action_low: np.ndarray, action_high: np.ndarray,
                  hidden: tuple[int, ...] = (128, 128), obs_norm: bool = True,
@@ -319,10 +333,11 @@ class DDPGAgent:
                                            foreach=True)
         self.updates = 0
         # Target parameter pairs for the Polyak update (normalizer buffers are copied).
-        self._pairs_src = list(self.actor.net.parameters()) + list(self.critics.parameters())
-        self._pairs_dst = (list(self.actor_target.net.parameters())
-                           + list(self.critics_target.parameters()))
-        self._critic_pairs_src = list(self.critics.parameters())
+        self._pairs_src: list[torch.Tensor] = [*self.actor.net.parameters(),
+                                               *self.critics.parameters()]
+        self._pairs_dst: list[torch.Tensor] = [*self.actor_target.net.parameters(),
+                                               *self.critics_target.parameters()]
+        self._critic_pairs_src: list[torch.Tensor] = list(self.critics.parameters())
 
     @property
     def obs_size(self) -> int:

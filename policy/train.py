@@ -217,7 +217,8 @@ def evaluate_actor(actor: Actor | Callable[[np.ndarray], np.ndarray], env: gym.E
             obs, _ = env.reset(seed=seed + i, options=options)
             if hasattr(actor, "reset") and not isinstance(actor, Actor):
                 actor.reset()  # type: ignore[union-attr]
-            total, done, info = 0.0, False, {}
+            total, done = 0.0, False
+            info: dict[str, Any] = {}
             while not done:
                 obs, r, term, trunc, info = env.step(act(obs))
                 total += float(r)
@@ -242,6 +243,8 @@ def _policy_meta(cfg: TrainCfg, agent: DDPGAgent, env: gym.Env, extra: dict[str,
                  ) -> PolicyMeta:
     glove_v, sim_v = _versions(cfg.env_id)
     space = env.action_space
+    if not isinstance(space, gym.spaces.Box):
+        raise ValueError(f"DDPG needs a Box action space, {cfg.env_id} has {space}")
     return PolicyMeta(algorithm=cfg.ddpg.algorithm, env_id=cfg.env_id, obs_size=agent.obs_size,
                       action_low=tuple(map(float, space.low)),
                       action_high=tuple(map(float, space.high)),
@@ -261,7 +264,10 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
     space = eval_env.action_space
     if not isinstance(space, gym.spaces.Box):
         raise ValueError(f"DDPG needs a Box action space, {cfg.env_id} has {space}")
-    obs_size = int(np.prod(eval_env.observation_space.shape))
+    obs_shape = eval_env.observation_space.shape
+    if obs_shape is None:
+        raise ValueError(f"{cfg.env_id}: the observation space has no shape")
+    obs_size = int(np.prod(obs_shape))
     agent = DDPGAgent(obs_size, space.low, space.high, cfg.ddpg)
     buffer = ReplayBuffer(obs_size, agent.action_size, cfg.ddpg.buffer_size)
     half = (space.high - space.low) / 2.0
@@ -293,7 +299,8 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
     envs = _make_vec(cfg)
     # Seeds: fresh runs start at seed*1000 + i; a resumed run re-seeds from its step count.
     base = cfg.seed * 1000 + (step // max(cfg.n_envs, 1)) * 7919
-    obs, _ = envs.reset(seed=[base + i for i in range(cfg.n_envs)])
+    # Sync/AsyncVectorEnv take one seed per env; VectorEnv.reset is typed for one int.
+    obs, _ = envs.reset(seed=[base + i for i in range(cfg.n_envs)])  # type: ignore[arg-type]
     for d in demos:
         getattr(d, "reset", lambda: None)()
     noise.reset()

@@ -47,11 +47,13 @@ def test_spec_enums_match_glove_device():
 
 
 def test_typed_enum_declarations_name_the_spec_members():
-    """The TYPE_CHECKING declarations in glove/protocol.py list exactly the spec's members."""
+    """glove/protocol_types.py (what the type checker reads) names exactly the spec's members."""
     import ast
     import inspect
 
-    tree = ast.parse(inspect.getsource(p))
+    from glove import protocol_types
+
+    tree = ast.parse(inspect.getsource(protocol_types))
     declared = {node.name: [a.target.id for a in node.body if isinstance(a, ast.AnnAssign)
                             and isinstance(a.target, ast.Name)]
                 for node in ast.walk(tree) if isinstance(node, ast.ClassDef)
