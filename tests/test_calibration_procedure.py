@@ -134,3 +134,34 @@ def test_cli_targets():
     assert resolve_target("fsr", None) == "index"
     with pytest.raises(ValueError, match="--digit for fsr"):
         resolve_target("fsr", "ring")
+
+
+def test_one_procedure_to_target_table():
+    """current-torque calibrates the thumb CMC rotary actuator only: "thumb" is the thumb's
+    linear actuator, which current-force calibrates. The app and the CLI read one table."""
+    from app.calibration_session import TARGETS
+    from glove.calibration_procedure import PROCEDURE_TARGETS, CalibrationProcedure
+
+    assert PROCEDURE_TARGETS["current-torque"] == ("thumb_cmc",)
+    assert "thumb" in PROCEDURE_TARGETS["current-force"]
+    assert TARGETS is PROCEDURE_TARGETS
+    assert resolve_target("current-torque", None) == "thumb_cmc"
+    with pytest.raises(ValueError, match="--digit for current-torque"):
+        resolve_target("current-torque", "thumb")
+    with pytest.raises(ValueError, match="current-torque must be one of thumb_cmc"):
+        CalibrationProcedure.create("current-torque", "thumb", None, None)  # type: ignore[arg-type]
+
+
+def test_a_procedure_uses_the_gloves_own_limits():
+    """A custom parameter file reaches the procedure (its first step needs no device)."""
+    from dataclasses import replace
+
+    from glove.calibration_procedure import CalibrationProcedure, Phase
+    from glove.params import default_params
+
+    p = default_params()
+    weak = replace(p, actuators=replace(p.actuators, linear_force_max_n=9.0))
+    proc = CalibrationProcedure.create("current-force", "index", None, None,  # type: ignore[arg-type]
+                                       params=weak)
+    assert proc.state.phase is Phase.SETUP and proc.state.step_index == 1
+    assert proc.params is weak and proc.limits.force_max[1] == 9.0
