@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from glove.device import (
-    N_ACTUATORS,
+    ROTARY,
     Command,
     DeviceError,
     GloveDevice,
@@ -28,6 +28,7 @@ from glove.device import (
     ReportsGraspOutcome,
     SnapshotsScene,
 )
+from glove.limits import TRIAL_S
 from glove.realtime import CONTROL_NICE, raise_priority
 from policy.safety import SafetyLimits, Violation, check_command, check_observation
 
@@ -77,7 +78,7 @@ class TrialResult:
 @dataclass(frozen=True)
 class TrialRequest:
     task: GraspTask
-    duration_s: float = 4.0
+    duration_s: float = TRIAL_S
     trial: int = 0
 
 
@@ -227,7 +228,7 @@ class GraspRunner:
                 self._safe_stop(trial, t, "fault", reason)
                 break
             t += period
-            peak = max(peak, max(obs.force[:N_ACTUATORS - 1]))
+            peak = max(peak, max(obs.force[:ROTARY]))
             scene = (self.device.scene_snapshot()
                      if isinstance(self.device, SnapshotsScene) else None)
             self._emit(RunnerSample(trial, t, obs, cmd, scene))
