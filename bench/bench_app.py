@@ -15,8 +15,9 @@ import time
 import numpy as np
 from playwright.sync_api import sync_playwright
 
-from app.app import AppConfig, ExoGloveApp
+from app.config import AppConfig
 from app.requests import CreatePatient
+from app.wiring import build_app
 from policy.runner import RunnerEvent
 from tests.browser_util import wait_until
 from tests.conftest import CHROMIUM, CHROMIUM_ARGS
@@ -39,9 +40,9 @@ def main() -> None:
     ap.add_argument("--policy", default=None, help="checkpoint, or 'scripted'")
     args = ap.parse_args()
     tmp = tempfile.mkdtemp()
-    app = ExoGloveApp(AppConfig(port=8290, db_path=f"{tmp}/s.db", policy_path=args.policy,
-                                trial_duration_s=8.0)
-                      ).start()
+    app = build_app(AppConfig(port=8290, db_path=f"{tmp}/s.db", policy_path=args.policy,
+                              trial_duration_s=8.0)
+                    ).start()
     stop_at: list[float] = []
     app.sim_runner.add_listener(
         lambda i: stop_at.append(time.monotonic())

@@ -147,13 +147,14 @@ class AppPath:
 
     def __init__(self, work: Path, port: int, trial_s: float) -> None:
         from app import requests as rq
-        from app.app import AppConfig, ExoGloveApp
+        from app.config import AppConfig
+        from app.wiring import build_app
 
         self.rq = rq
-        self.app = ExoGloveApp(AppConfig(port=port, db_path=str(work / "soak_app.db"),
-                                         export_dir=str(work / "exports"),
-                                         policy_path="scripted",
-                                         trial_duration_s=trial_s)).start()
+        self.app = build_app(AppConfig(port=port, db_path=str(work / "soak_app.db"),
+                                       export_dir=str(work / "exports"),
+                                       policy_path="scripted",
+                                       trial_duration_s=trial_s)).start()
         self.samples = 0
         self.stats = PathStats()
         self.trial_ids: list[int] = []

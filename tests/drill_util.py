@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from app import requests as rq
-from app.app import AppConfig, ExoGloveApp
+from app.app import ExoGloveApp
+from app.config import AppConfig
+from app.wiring import build_app
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from policy.runner import RunnerSample
 from sessions.records import Event
@@ -50,7 +52,7 @@ def make_app(tmp_path: Path, **cfg: object) -> ExoGloveApp:
                              "export_dir": str(tmp_path / "exports"), "policy_path": "scripted",
                              "trial_duration_s": 12.0}
     kw.update(cfg)
-    return ExoGloveApp(AppConfig(**kw)).start()  # type: ignore[arg-type]
+    return build_app(AppConfig(**kw)).start()  # type: ignore[arg-type]
 
 
 def start_emulator(tmp_path: Path, **cfg: object) -> EmulatorProcess:

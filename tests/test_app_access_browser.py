@@ -9,7 +9,8 @@ import pytest
 
 from app import requests as rq
 from app.access import AccessConfigError, AccessGate
-from app.app import AppConfig, ExoGloveApp
+from app.config import AppConfig
+from app.wiring import build_app
 from tests.browser_util import dismiss_webgl_toast, field, wait_until
 
 pytestmark = pytest.mark.browser
@@ -35,8 +36,8 @@ def test_gate_limits_attempts():
 @pytest.fixture()
 def gated_app(tmp_path):
     # 127.0.0.2 is loopback on this machine but not the default host, so the gate applies.
-    a = ExoGloveApp(AppConfig(host="127.0.0.2", port=8230, db_path=str(tmp_path / "s.db"),
-                              access_code=CODE, policy_path="scripted")).start()
+    a = build_app(AppConfig(host="127.0.0.2", port=8230, db_path=str(tmp_path / "s.db"),
+                            access_code=CODE, policy_path="scripted")).start()
     yield a
     a.stop()
 

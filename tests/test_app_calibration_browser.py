@@ -7,7 +7,8 @@ import time
 
 import pytest
 
-from app.app import AppConfig, ExoGloveApp
+from app.config import AppConfig
+from app.wiring import build_app
 from glove import protocol as p
 from tests.browser_util import choose, open_app, wait_until
 
@@ -16,8 +17,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 @pytest.fixture()
 def app(tmp_path, firmware_built):
-    a = ExoGloveApp(AppConfig(port=8210, db_path=str(tmp_path / "s.db"),
-                              policy_path="scripted")).start()
+    a = build_app(AppConfig(port=8210, db_path=str(tmp_path / "s.db"),
+                            policy_path="scripted")).start()
     yield a
     a.stop()
 
@@ -42,11 +43,11 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
     choose(page, "Procedure", "Fingertip sensor (FSR)")
     choose(page, "Actuator or sensor", "index")
     page.get_by_role("button", name="Start calibration").click()
-    wait_until(lambda: app._calibration is not None, what="procedure started")
+    wait_until(lambda: app.calibration.session is not None, what="procedure started")
     from glove.calibration_procedure import Phase
 
     for _ in range(60):   # every placement is a confirmation on the simulated bench
-        st = app._calibration.proc.state
+        st = app.calibration.session.proc.state
         if st.phase in (Phase.DONE, Phase.FAILED, Phase.CANCELLED):
             break
         button = page.get_by_role("button", name="Accept this fit") \
@@ -56,11 +57,11 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
             # The panel counts steps as the procedure (and `exoglove calibrate`) does.
             page.get_by_text(f"step {n} of {st.n_steps},").first.wait_for(timeout=10_000)
             button.first.click()
-            wait_until(lambda n=n: app._calibration.proc.state.step_index != n
-                       or app._calibration.proc.state.finished, timeout_s=30, what="step")
+            wait_until(lambda n=n: app.calibration.session.proc.state.step_index != n
+                       or app.calibration.session.proc.state.finished, timeout_s=30, what="step")
         else:
             page.wait_for_timeout(200)
-    assert app._calibration.proc.state.phase == Phase.DONE
+    assert app.calibration.session.proc.state.phase == Phase.DONE
     page.get_by_text("held-out MAPE").first.wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "calibration_fsr_review.png"))
     page.get_by_role("button", name="Save and apply").click()
@@ -89,10 +90,10 @@ def test_current_force_calibration_from_the_panel(app, page, artifacts_dir):
     choose(page, "Procedure", "Actuator force (current → force)")
     choose(page, "Actuator or sensor", "index")
     page.get_by_role("button", name="Start calibration").click()
-    wait_until(lambda: app._calibration is not None, what="procedure started")
+    wait_until(lambda: app.calibration.session is not None, what="procedure started")
     saw_progress = False
     deadline = time.monotonic() + 150
-    while not (st := app._calibration.proc.state).finished:
+    while not (st := app.calibration.session.proc.state).finished:
         assert time.monotonic() < deadline, f"stuck at {st.title!r}"
         if st.expects.kind is InputKind.NONE:
             if not saw_progress and page.get_by_text("Working…").count():
@@ -106,7 +107,7 @@ def test_current_force_calibration_from_the_panel(app, page, artifacts_dir):
         button = page.get_by_role("button", name=name, exact=True)
         if button.count() and button.first.is_visible():
             button.first.click()   # an angle goes in as the suggested value the panel shows
-            wait_until(lambda st=st: app._calibration.proc.state is not st, timeout_s=30,
+            wait_until(lambda st=st: app.calibration.session.proc.state is not st, timeout_s=30,
                        what=f"step {st.title!r} answered")
         else:
             page.wait_for_timeout(200)

@@ -10,7 +10,8 @@ import sys
 
 import pytest
 
-from app.app import AppConfig, ExoGloveApp
+from app.config import AppConfig
+from app.wiring import build_app
 from policy.runner import RunnerSample
 from tests.browser_util import choose, field, open_app, wait_until
 
@@ -38,8 +39,8 @@ def calibrated_db(tmp_path_factory, firmware_built):
 @pytest.fixture()
 def app(calibrated_db, tmp_path, firmware_built):
     # A long grasp, so that Stop lands mid-grasp even when the software-rendered page is slow.
-    a = ExoGloveApp(AppConfig(port=8190, db_path=str(calibrated_db), glove_trial_duration_s=15.0,
-                              export_dir=str(tmp_path / "exports"))).start()
+    a = build_app(AppConfig(port=8190, db_path=str(calibrated_db), glove_trial_duration_s=15.0,
+                            export_dir=str(tmp_path / "exports"))).start()
     yield a
     a.stop()
 

@@ -1,10 +1,43 @@
-"""`exoglove serve`: the browser app (simulated glove by default)."""
+"""`exoglove serve`: the browser app (simulated glove by default).
+
+Its options are built from `AppConfig`'s fields that carry a `cli(...)` marker
+(app/config.py), so each default is written once, there. The access code is the one option
+that is not a field as such: it is read from a file or $EXOGLOVE_ACCESS_CODE, never typed.
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
+import types
+import typing
+from dataclasses import MISSING, Field, fields
 from pathlib import Path
+from typing import Any
+
+from app.config import CLI_FLAG, CLI_HELP, AppConfig
+
+_PARSERS: dict[type, type] = {str: str, int: int, float: float}
+
+
+def _cli_fields() -> list[Field[Any]]:
+    return [f for f in fields(AppConfig) if CLI_FLAG in f.metadata]
+
+
+def _parse_type(annotation: object, name: str) -> type:
+    """The argparse type of a field annotated T or T | None (T: str, int or float)."""
+    if isinstance(annotation, types.UnionType):
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        annotation = args[0] if len(args) == 1 else None
+    if not isinstance(annotation, type) or annotation not in _PARSERS:
+        raise TypeError(f"AppConfig.{name}: no command-line type for {annotation!r}")
+    return _PARSERS[annotation]
+
+
+def _default(f: Field[Any]) -> object:
+    if f.default_factory is not MISSING:
+        return f.default_factory()
+    return None if f.default is MISSING else f.default
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -12,21 +45,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Serve the ExoGlove app. On 127.0.0.1 (the default) only "
                                    "this machine can open it; any other --host needs an "
                                    "access code (see README, 'Serving on a network').")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to listen on (default 127.0.0.1, this machine only)")
-    p.add_argument("--port", type=int, default=8080, help="port (moves up if taken)")
-    p.add_argument("--db", default=str(Path("~/.local/share/exoglove/sessions.db").expanduser()),
-                   help="session database file (SQLite)")
-    p.add_argument("--glove", default=None,
-                   help="connect a glove at start: 'emulator' or a serial port such as "
-                        "/dev/ttyACM0 (it never moves until a grasp is started)")
+    hints = typing.get_type_hints(AppConfig)
+    for f in _cli_fields():
+        default = _default(f)
+        shown = "" if default is None else f" (default: {default})"
+        flag = f.metadata[CLI_FLAG]
+        p.add_argument(flag, dest=f.name, default=default,
+                       metavar=flag.removeprefix("--").replace("-", "_").upper(),
+                       type=_parse_type(hints[f.name], f.name),
+                       help=f.metadata[CLI_HELP] + shown)
     p.add_argument("--access-code-file", default=None,
                    help="file holding the access code (or set EXOGLOVE_ACCESS_CODE)")
-    p.add_argument("--operator", default=os.environ.get("USER", "therapist"),
-                   help="operator name recorded with sessions")
-    p.add_argument("--params", default=None, help="glove parameter file (TOML)")
-    p.add_argument("--policy", default=None, help="policy checkpoint (default: the shipped one)")
-    p.add_argument("--trial-seconds", type=float, default=4.0, help="length of one grasp")
     p.set_defaults(func=_run)
 
 
@@ -39,11 +68,14 @@ def _access_code(path: str | None) -> str | None:
     return os.environ.get("EXOGLOVE_ACCESS_CODE") or None
 
 
-def _run(args: argparse.Namespace) -> int:
-    from app.app import AppConfig, run_app  # heavy (viser, MuJoCo, torch): only when serving
+def config_from_args(args: argparse.Namespace) -> AppConfig:
+    """The AppConfig the parsed options describe."""
+    values = {f.name: getattr(args, f.name) for f in _cli_fields()}
+    return AppConfig(**values, access_code=_access_code(args.access_code_file))
 
-    run_app(AppConfig(host=args.host, port=args.port, db_path=args.db, glove=args.glove,
-                      access_code=_access_code(args.access_code_file), operator=args.operator,
-                      params_path=args.params, policy_path=args.policy,
-                      trial_duration_s=args.trial_seconds))
+
+def _run(args: argparse.Namespace) -> int:
+    from app.wiring import run_app  # heavy (viser, MuJoCo, torch): only when serving
+
+    run_app(config_from_args(args))
     return 0

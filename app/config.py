@@ -1,0 +1,67 @@
+"""The app's settings: one frozen dataclass, the single home of every default.
+
+`exoglove serve` builds its options from the fields that carry a `cli(...)` marker
+(app/commands/serve.py), so a default is written here and nowhere else. This module is light
+(no viser, MuJoCo or torch) so the command line can read it without starting anything.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from sessions.store import DEFAULT_DB_PATH
+
+CLI_FLAG = "cli_flag"
+CLI_HELP = "cli_help"
+
+
+def cli(flag: str, help: str) -> dict[str, Any]:
+    """Field metadata: expose this field as `exoglove serve FLAG` with `help`."""
+    return {CLI_FLAG: flag, CLI_HELP: help}
+
+
+def _login_name() -> str:
+    return os.environ.get("USER") or "therapist"
+
+
+@dataclass(frozen=True)
+class AppConfig:
+    host: str = field(default="127.0.0.1", metadata=cli(
+        "--host", "address to listen on (127.0.0.1: this machine only)"))
+    port: int = field(default=8080, metadata=cli("--port", "port (moves up if taken)"))
+    params_path: str | None = field(default=None, metadata=cli(
+        "--params", "glove parameter file (TOML)"))
+    db_path: str = field(default=str(DEFAULT_DB_PATH.expanduser()), metadata=cli(
+        "--db", "session database file (SQLite; $EXOGLOVE_DB if set)"))
+    glove: str | None = field(default=None, metadata=cli(
+        "--glove", "connect a glove at start: 'emulator' or a serial port such as "
+                   "/dev/ttyACM0 (it never moves until a grasp is started)"))
+    access_code: str | None = field(default=None, repr=False)   # serve: --access-code-file
+    operator: str = field(default_factory=_login_name, metadata=cli(
+        "--operator", "operator name recorded with sessions (the login name by default)"))
+    trial_duration_s: float = field(default=4.0, metadata=cli(
+        "--trial-seconds", "length of one grasp (the environment's episode, 4 s)"))
+    glove_trial_duration_s: float | None = None   # on the glove; None: trial_duration_s
+    export_dir: str = str(Path("~/exoglove-exports").expanduser())
+    policy_path: str | None = field(default=None, metadata=cli(
+        "--policy", "policy checkpoint (default: the shipped one; 'scripted' for the "
+                    "scripted controller)"))
+    realtime: bool = True                 # pace the runners to wall time (tests: False)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad field."""
+        if not 1 <= self.port <= 65535:
+            raise ValueError(f"port must be in 1..65535, got {self.port}")
+        if not self.host:
+            raise ValueError("host must not be empty")
+        if not 0.5 <= self.trial_duration_s <= 60.0:
+            raise ValueError(f"trial_duration_s must be in [0.5, 60], got {self.trial_duration_s}")
+        g = self.glove_trial_duration_s
+        if g is not None and not (math.isfinite(g) and 0.5 <= g <= 60.0):
+            raise ValueError(f"glove_trial_duration_s must be in [0.5, 60] or None, got {g}")
+        if not self.operator.strip() or len(self.operator) > 64:
+            raise ValueError("operator must be 1-64 characters")

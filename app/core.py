@@ -1,0 +1,104 @@
+"""What every handler shares: the wired parts, the state snapshot, the browsers' views.
+
+`Parts` is what the factory (app/wiring.py) builds once: settings, glove parameters, access
+gate, store, recorder, devices and the viser server. `AppCore` adds the immutable `AppState`
+that views render, the views themselves, the alarm list's ids and the event log. Only the
+app's loop thread calls its methods, except `views_snapshot` (the animator's thread reads it).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import viser
+
+from app import requests as rq
+from app.access import AccessGate
+from app.animator import Animator
+from app.config import AppConfig
+from app.devices import DeviceHub
+from app.state import Alarm, AppState
+from app.view import ClientView
+from glove.params import GloveParams
+from sessions.recorder import Recorder
+from sessions.store import SessionStore
+
+log = logging.getLogger(__name__)
+
+Submit = Callable[[object], None]
+
+
+@dataclass(frozen=True)
+class Parts:
+    """The app's collaborators, built once by `app.wiring.build_parts`."""
+
+    cfg: AppConfig
+    params: GloveParams
+    gate: AccessGate
+    store: SessionStore
+    recorder: Recorder
+    hub: DeviceHub
+    server: viser.ViserServer
+
+
+class AppCore:
+    """The shared state and the few services every concern uses (set, notify, log, alarm)."""
+
+    def __init__(self, parts: Parts, submit: Submit) -> None:
+        self.cfg = parts.cfg
+        self.params = parts.params
+        self.gate = parts.gate
+        self.store = parts.store
+        self.recorder = parts.recorder
+        self.hub = parts.hub
+        self.server = parts.server
+        self.submit = submit
+        self.lock = threading.Lock()          # guards `state` and `views`
+        controller = parts.hub.controller
+        self.state = AppState(policy=f"{controller.name} {controller.version}")
+        self.views: dict[int, ClientView] = {}
+        self.animator = Animator(parts.params, self.views_snapshot)
+        # The trial that events are logged against; written by Trials as one starts and ends.
+        self.event_trial_id: int | None = None
+        self._alarm_seq = 0
+
+    def set(self, **changes: object) -> None:
+        """Replace the state snapshot and show it in every unlocked browser."""
+        with self.lock:
+            self.state = self.state.with_(**changes)
+            views = [v for v in self.views.values() if v.unlocked]
+        for v in views:
+            v.show_state(self.state)
+
+    def views_snapshot(self) -> list[ClientView]:
+        """The unlocked browsers' views (any thread)."""
+        with self.lock:
+            return [v for v in self.views.values() if v.unlocked]
+
+    def needs_control(self, req: rq.Request) -> bool:
+        """True if `req` may change things: internal (client_id < 0) or from the controller."""
+        if req.client_id < 0 or self.state.controller == req.client_id:
+            return True
+        self.set(message="Another browser has control. Press 'Take control' first.")
+        return False
+
+    def log_event(self, kind: str, detail: str) -> int | None:
+        """Store an event in the current session (against the live trial); its id."""
+        if self.state.session_id is None:
+            log.info("event (no session yet) %s: %s", kind, detail)
+            return None
+        ev = self.store.log_event(self.state.session_id, kind, detail,
+                                  trial_id=self.event_trial_id)
+        return ev.id
+
+    def raise_alarm(self, message: str, kind: str = "fault") -> None:
+        """Log an event and show an alarm the operator must acknowledge."""
+        self._alarm_seq += 1
+        event_id = self.log_event(kind, message)
+        self.set(alarms=(*self.state.alarms, Alarm(self._alarm_seq, message,
+                                                   event_id=event_id)))
+        for v in self.views_snapshot():
+            v.notify("Alarm", message, color="red")

@@ -1,0 +1,99 @@
+"""Glove tab, the link: connect and disconnect the physical glove (emulator or serial port)
+and watch the link on every `Tick`.
+
+On connect the store's active calibrations are sent to the firmware and the glove's runner
+is made; nothing moves until a grasp is started. A lost link stops the glove's runner and
+raises an alarm (the firmware's watchdog opens the glove on its own).
+"""
+
+from __future__ import annotations
+
+from app import requests as rq
+from app import stored_calibrations
+from app.core import AppCore
+from app.handlers.calibration import CalibrationControl
+from app.messages import Tick
+from app.runners import Runners
+from app.state import CalibrationStatus, GloveStatus
+from app.view import ClientView
+from glove.device import Fault
+from glove.serial_device import SerialDevice
+from sessions.errors import SessionStoreError
+
+
+class GloveLink:
+    def __init__(self, core: AppCore, runners: Runners,
+                 calibration: CalibrationControl) -> None:
+        self._core = core
+        self._runners = runners
+        self._calibration = calibration
+
+    def on_connect(self, req: rq.ConnectGlove) -> None:
+        core = self._core
+        if not core.needs_control(req):
+            return
+        if core.state.trial.phase != "idle":
+            core.set(message="Wait for the grasp to end.")
+            return
+        self.disconnect()
+        try:
+            device, status = core.hub.connect_glove(req.port)
+        except (OSError, RuntimeError, ValueError) as exc:
+            core.set(glove=GloveStatus(detail=str(exc)), message=f"Could not connect: {exc}")
+            return
+        core.store.register_glove(status.identity, status.firmware)
+        applied: list[str] = []
+        try:
+            if not isinstance(device, SerialDevice):
+                raise RuntimeError(f"{type(device).__name__} takes no calibration tables")
+            applied = stored_calibrations.apply(core.store, device, status.identity)
+        except (SessionStoreError, RuntimeError, ValueError) as exc:
+            core.raise_alarm(f"The stored calibration could not be sent to the glove: {exc}")
+        self._runners.glove = self._runners.make(device, "glove")
+        core.set(glove=status, message=f"Glove connected on {status.port}. It will not move "
+                                       "until you start a grasp."
+                                       + (f" Calibration sent: {len(applied)} table(s)."
+                                          if applied else ""),
+                 calibration=stored_calibrations.status(core.store, status.identity))
+        for v in core.views_snapshot():
+            self.show_table(v)
+        core.log_event("operator_action", f"glove connected on {status.port}")
+        if isinstance(device, SerialDevice) and device.observation().faults & Fault.RESET:
+            core.log_event("fault", f"glove {status.identity} reports RESET: its firmware "
+                                    "restarted since it was last connected (it comes back "
+                                    "disarmed; stored calibrations were sent again)")
+            core.set(message=core.state.message + " Its firmware restarted since it was "
+                                                  "last connected.")
+
+    def on_disconnect(self, req: rq.DisconnectGlove) -> None:
+        if not self._core.needs_control(req):
+            return
+        self.disconnect()
+        self._core.set(glove=GloveStatus(), calibration=CalibrationStatus())
+
+    def disconnect(self) -> None:
+        """End any calibration, stop and close the glove's runner, close the link."""
+        self._calibration.close()
+        self._runners.close_glove()
+        self._core.hub.disconnect_glove()
+
+    def show_table(self, view: ClientView) -> None:
+        """The connected glove's active calibrations, in the Glove tab."""
+        identity = self._core.state.glove.identity
+        view.show_calibration_active(stored_calibrations.table(self._core.store, identity))
+
+    def on_tick(self, msg: Tick) -> None:
+        """Watch the glove link: a lost link raises an alarm the operator must acknowledge."""
+        del msg
+        core = self._core
+        dev = core.hub.glove
+        why = getattr(dev, "lost_reason", None) if dev is not None else None
+        if why and core.state.glove.connected:
+            g = core.state.glove
+            core.set(glove=GloveStatus(g.kind, g.port, False, g.identity, g.firmware,
+                                       f"link lost: {why}"))
+            if self._runners.glove is not None:
+                self._runners.glove.request_stop()
+            core.raise_alarm(f"The glove link was lost ({why}). The glove's own watchdog "
+                             "opens it within 0.3 s. Check the cable, then reconnect.",
+                             kind="link_lost")

@@ -1,0 +1,139 @@
+"""Patient tab and sessions: create, select and change a patient's limits; open a session
+for the patient on the device a grasp runs on, and close it when either changes.
+
+`Sessions` owns which session is open (and for which patient and device kind); `Patients`
+handles the patient requests and keeps the runners' limits in step with the patient's.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from app import requests as rq
+from app.core import AppCore
+from app.handlers.review import Review
+from app.runners import Runners
+from app.state import Source
+from app.view import ClientView
+from glove.device import ACTUATORS
+from sessions.errors import SessionStoreError
+
+log = logging.getLogger(__name__)
+
+
+class Sessions:
+    def __init__(self, core: AppCore) -> None:
+        self._core = core
+        self._key: tuple[str, str] | None = None    # (patient, device kind) of the open one
+
+    def ensure(self, source: Source) -> int:
+        """The open session for the current patient on `source`'s device, opened if needed."""
+        core = self._core
+        if core.state.patient is None:
+            raise ValueError("choose a patient first")
+        kind = "sim" if source == "sim" else core.state.glove.kind
+        key = (core.state.patient, kind)
+        if core.state.session_id is not None and self._key == key:
+            return core.state.session_id
+        self.end()
+        info = core.hub.sim_info() if source == "sim" else core.hub.glove_info()
+        core.store.register_glove(info.identity, info.firmware_version)
+        session = core.store.start_session(core.state.patient, info.identity,
+                                           operator=core.cfg.operator,
+                                           device_kind=kind if kind != "none" else "sim")
+        self._key = key
+        core.set(session_id=session.id)
+        return session.id
+
+    def end(self) -> None:
+        """Close the open session (its samples flushed first), if any."""
+        core = self._core
+        sid = core.state.session_id
+        if sid is not None:
+            try:
+                core.recorder.flush()
+                core.store.end_session(sid)
+            except SessionStoreError:
+                log.exception("could not end session %s", sid)
+            core.state = core.state.with_(session_id=None)
+
+
+class Patients:
+    def __init__(self, core: AppCore, runners: Runners, sessions: Sessions,
+                 review: Review) -> None:
+        self._core = core
+        self._runners = runners
+        self._sessions = sessions
+        self._review = review
+
+    def on_create(self, req: rq.CreatePatient) -> None:
+        core = self._core
+        if not core.needs_control(req):
+            return
+        limits = dict(zip(ACTUATORS, req.force_limits, strict=True)) if req.force_limits else None
+        try:
+            core.store.create_patient(req.code, req.hand_side, notes=req.notes,
+                                      force_limits=limits)
+        except SessionStoreError as exc:
+            core.set(message=f"Patient not created: {exc}")
+            return
+        self._select(req.code)
+        core.set(message=f"Patient {req.code} created.")
+
+    def on_select(self, req: rq.SelectPatient) -> None:
+        core = self._core
+        if not core.needs_control(req):
+            return
+        if core.state.trial.phase != "idle":
+            core.set(message="Wait for the grasp to end before changing patient.")
+            return
+        try:
+            core.store.get_patient(req.code)
+        except SessionStoreError as exc:
+            core.set(message=f"No such patient: {exc}")
+            return
+        self._select(req.code)
+
+    def on_update_limits(self, req: rq.UpdatePatientLimits) -> None:
+        """Change the current patient's force limits (all six, or none: () keeps them) and
+        notes; the store keeps each change with the operator's name, the runners get the
+        new limits at once. Refused while a grasp runs, like a change of patient."""
+        core = self._core
+        if not core.needs_control(req):
+            return
+        code = core.state.patient
+        if code is None:
+            core.set(message="Choose or create a patient first.")
+            return
+        if core.state.trial.phase != "idle":
+            core.set(message="Wait for the grasp to end before changing limits.")
+            return
+        try:
+            core.store.update_patient(code, changed_by=core.cfg.operator, notes=req.notes,
+                                      force_limits=req.force_limits or None)
+        except SessionStoreError as exc:
+            core.set(message=f"Limits not changed: {exc}")
+            return
+        self._runners.limits_changed()
+        self.refresh()
+        core.set(message=f"Limits of {code} updated.")
+
+    def _select(self, code: str) -> None:
+        self._sessions.end()
+        self._core.set(patient=code, session_id=None)
+        self._runners.limits_changed()
+        self.refresh()
+        self._review.refresh()
+
+    def refresh(self, views: list[ClientView] | None = None) -> None:
+        """Show the patient list and the current patient's summary."""
+        core = self._core
+        codes = [p.code for p in core.store.list_patients()]
+        summary = ""
+        if core.state.patient:
+            p = core.store.get_patient(core.state.patient)
+            lim = ", ".join(f"{a} {p.force_limit(a):g}" for a in ACTUATORS)
+            summary = (f"**{p.code}** ({p.hand_side} hand). Force limits: {lim}.  \n"
+                       f"Notes: {p.notes or '—'}")
+        for v in views or core.views_snapshot():
+            v.show_patients(codes, core.state.patient, summary)

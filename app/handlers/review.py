@@ -1,0 +1,116 @@
+"""Review and Model tabs: a patient's sessions and trends, a trial's plot and replay, the
+CSV export, and the display-only sliders that pose the 3D glove from the kinematics.
+
+Owns the replay cache (the trial last shown, so scrubbing the slider reads the store once)
+and the last model pose (what the Model tab shows; the browser test reads it).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app import requests as rq
+from app.core import AppCore
+from app.view import ClientView
+from glove.device import N_ACTUATORS
+from glove.hand_pose import GlovePose, glove_pose
+from glove.params import DIGITS
+from sessions.review import TrialSamples
+
+
+class Review:
+    def __init__(self, core: AppCore) -> None:
+        self._core = core
+        self._replay_cache: TrialSamples | None = None
+        self.last_model_pose: GlovePose | None = None
+
+    def refresh(self, views: list[ClientView] | None = None) -> None:
+        """Show the current patient's sessions, trials and trends."""
+        from sessions.review import patient_sessions, patient_trends
+
+        core = self._core
+        patient = core.state.patient
+        if not patient:
+            return
+        sessions = patient_sessions(core.store, patient)
+        trials: dict[str, int] = {}
+        lines = [f"**{patient}**: {len(sessions)} session(s)"]
+        for s in sessions:
+            lines.append(f"- session {s.session.id} ({s.session.device_kind}), "
+                         f"{s.session.started_at[:16]}: {len(s.trials)} trial(s), "
+                         f"{s.n_success} successful")
+            for t in s.trials:
+                tr = t.trial
+                mark = {True: "success", False: "no success", None: "—"}[tr.success]
+                trials[f"#{tr.id} {tr.grasp_type}/{tr.object_name} · {s.session.device_kind} · "
+                       f"{tr.status} · {mark}"] = tr.id
+        trends = patient_trends(core.store, patient)
+        rows = ["| grasp | session | success | peak force N |", "|---|---|---|---|"]
+        for p in trends:
+            rows.append(f"| {p.grasp_type} | {p.session_id} | {p.success_rate:.0%} | "
+                        f"{(p.mean_peak_force_n or 0):.2f} |")
+        for v in views or core.views_snapshot():
+            v.show_review("\n".join(lines), trials, "\n".join(rows) if trends else "")
+
+    def on_show_trial(self, req: rq.ShowTrial) -> None:
+        """Plot a stored trial planned against measured (Fig. 10) and pose its first sample."""
+        from sessions.review import trial_samples
+
+        view = self._core.views.get(req.client_id)
+        if view is None or req.trial_id <= 0:
+            return
+        s = trial_samples(self._core.store, req.trial_id)
+        if len(s.t_s) < 2:
+            view.notify("Review", "This trial has no samples.")
+            return
+        view.show_plot(s.t_rel_s, s.planned, s.measured, handle=view.review_plot)
+        view.show_replay_range(float(s.t_rel_s[-1]))
+        self._replay_cache = s
+        self.on_replay_at(rq.ReplayAt(req.client_id, req.trial_id, 0.0))
+
+    def on_replay_at(self, req: rq.ReplayAt) -> None:
+        """Pose the 3D glove as it was `t_s` into a stored trial."""
+        from sessions.review import trial_samples
+
+        view = self._core.views.get(req.client_id)
+        if view is None or req.trial_id <= 0:
+            return
+        s = self._replay_cache
+        if s is None or s.trial_id != req.trial_id:
+            s = self._replay_cache = trial_samples(self._core.store, req.trial_id)
+        if len(s.t_s) == 0:
+            return
+        k = int(np.clip(np.searchsorted(s.t_rel_s, req.t_s), 0, len(s.t_s) - 1))
+        strokes = {d: float(s.position[k, i]) * 1e3 for i, d in enumerate(DIGITS)}
+        view.show_pose(glove_pose(self._core.params, strokes,
+                                  float(s.position[k, N_ACTUATORS - 1])))
+
+    def on_export(self, req: rq.ExportPatient) -> None:
+        """Export the patient's records to the export folder and send them to the browser."""
+        from sessions.export import export
+
+        core = self._core
+        view = core.views.get(req.client_id)
+        if view is None or not core.state.patient:
+            return
+        core.recorder.flush()
+        out = Path(core.cfg.export_dir).expanduser() / f"{core.state.patient}-{int(time.time())}"
+        files = export(core.store, out, patient_code=core.state.patient)
+        view.notify("Export", f"Saved {len(files)} file(s) to {out}")
+        for f in files:
+            p = Path(f)
+            view.client.send_file_download(p.name, p.read_bytes())
+
+    def on_pose(self, req: rq.PoseFromSliders) -> None:
+        """Model tab: pose the glove from the stroke sliders (display only, nothing moves)."""
+        view = self._core.views.get(req.client_id)
+        if view is None:
+            return
+        pose = glove_pose(self._core.params, dict(zip(DIGITS, req.strokes_mm, strict=True)),
+                          req.cmc_rad)
+        view.show_pose(pose)
+        view.show_angles(pose)
+        self.last_model_pose = pose

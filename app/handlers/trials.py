@@ -1,0 +1,170 @@
+"""Grasp tab: choose a grasp and object, preview it in simulation or run it on the glove,
+and follow the trial live (plot, 3D scene, recorder) until its result arrives.
+
+Owns the live trial's buffers. Each runner's output arrives as a `RunnerMessage`: samples
+go to the recorder, the plot and the animator; safety stops and faults become alarms (glove)
+or messages (simulation); the TrialResult closes the trial in the store.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from app import requests as rq
+from app.core import AppCore
+from app.handlers.calibration import CalibrationControl
+from app.handlers.patients import Sessions
+from app.handlers.review import Review
+from app.messages import RunnerMessage
+from app.runners import Runners
+from app.state import Source, TrialStatus
+from glove.device import GraspTask
+from glove.grasps import GRASP_TYPES
+from policy.runner import GraspRunner, RunnerEvent, RunnerSample, TrialRequest, TrialResult
+
+RESULT_WORDS = {"completed": "The grasp ended and the glove opened.",
+                "stopped": "Stopped. The glove opened."}
+STORE_STATUS = {"completed": "completed", "stopped": "stopped", "safety_stopped": "stopped",
+                "failed": "stopped"}   # runner status -> the store's trial status
+
+
+@dataclass
+class _Live:
+    """The trial being shown live: buffers for the plot."""
+
+    source: Source
+    trial_id: int
+    t: list[float] = field(default_factory=list)
+    planned: list[list[float]] = field(default_factory=list)
+    measured: list[list[float]] = field(default_factory=list)
+
+
+class Trials:
+    def __init__(self, core: AppCore, runners: Runners, sessions: Sessions,
+                 calibration: CalibrationControl, review: Review) -> None:
+        self._core = core
+        self._runners = runners
+        self._sessions = sessions
+        self._calibration = calibration
+        self._review = review
+        self._live: _Live | None = None
+
+    def on_choose_grasp(self, req: rq.ChooseGrasp) -> None:
+        view = self._core.views.get(req.client_id)
+        if view is not None and req.grasp in GRASP_TYPES:
+            view.show_objects(req.grasp)
+
+    def _check_task(self, grasp: str, obj: str) -> str | None:
+        core = self._core
+        if core.state.patient is None:
+            return "Choose or create a patient first."
+        if core.state.trial.phase != "idle":
+            return "A grasp is already running."
+        if core.state.alarms:
+            return "Acknowledge the alarm first."
+        if grasp not in GRASP_TYPES or obj not in {n for n, _ in core.hub.objects_for(grasp)}:
+            return f"'{obj}' is not an object for the {grasp} grasp."
+        return None
+
+    def on_preview(self, req: rq.Preview) -> None:
+        core = self._core
+        if not core.needs_control(req):
+            return
+        problem = self._check_task(req.grasp, req.object_name)
+        if problem:
+            core.set(message=problem)
+            return
+        assert self._runners.sim is not None, "the app was not started"
+        self._start("sim", self._runners.sim, req.grasp, req.object_name)
+
+    def on_run_on_glove(self, req: rq.RunOnGlove) -> None:
+        core = self._core
+        if not core.needs_control(req):
+            return
+        runner = self._runners.glove
+        problem = self._check_task(req.grasp, req.object_name)
+        if problem is None and not req.confirmed:
+            problem = "Confirm before the glove moves."
+        if problem is None and (runner is None or not core.state.glove.connected):
+            problem = "Connect the glove first (Glove tab)."
+        if problem is None and self._calibration.running:
+            problem = "A calibration is running on the glove."
+        if problem is None and not core.state.calibration.valid:
+            problem = "The glove has no valid calibration: calibrate it first (Glove tab)."
+        if problem:
+            core.set(message=problem)
+            return
+        assert runner is not None
+        self._start("glove", runner, req.grasp, req.object_name)
+
+    def _start(self, source: Source, runner: GraspRunner, grasp: str, obj: str) -> None:
+        core = self._core
+        sid = self._sessions.ensure(source)
+        controller = core.hub.controller
+        seed = int(time.time() * 1000) % 1_000_000
+        trial_id = core.recorder.start_trial(sid, grasp, obj, policy_name=controller.name,
+                                             policy_version=controller.version, seed=seed).id
+        self._live = _Live(source, trial_id)
+        core.event_trial_id = trial_id
+        self._runners.limits_changed()
+        cfg = core.cfg
+        duration = cfg.trial_duration_s if source == "sim" else (
+            cfg.glove_trial_duration_s or cfg.trial_duration_s)
+        runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed), duration,
+                                          trial=trial_id))
+        core.set(trial=TrialStatus("running", source, grasp, obj, trial_id, time.time()),
+                 message="")
+        core.animator.set_source(source)
+        core.animator.set_object(core.hub.object_display(obj))
+
+    def on_runner(self, msg: RunnerMessage) -> None:
+        item = msg.item
+        if isinstance(item, RunnerSample):
+            self._sample(item)
+        elif isinstance(item, RunnerEvent):
+            self._event(msg.source, item)
+        elif isinstance(item, TrialResult):
+            self._result(msg.source, item)
+
+    def _sample(self, item: RunnerSample) -> None:
+        core = self._core
+        live = self._live
+        if live is None or live.trial_id != item.trial:
+            return
+        core.recorder.record(item.trial, item.observation, item.command)
+        live.t.append(item.t_s)
+        live.planned.append([sp.value for sp in item.command.setpoints])
+        live.measured.append(list(item.observation.force))
+        core.animator.push(item)
+        if len(live.t) % 2 == 0 or len(live.t) < 3:
+            t = np.array(live.t)
+            for v in core.views_snapshot():
+                v.show_plot(t, np.array(live.planned), np.array(live.measured))
+
+    def _event(self, source: Source, item: RunnerEvent) -> None:
+        core = self._core
+        if item.kind not in ("safety_stop", "fault"):
+            return
+        if source == "glove":
+            core.raise_alarm(f"The glove stopped: {item.detail}",
+                             kind="safety_stop" if item.kind == "safety_stop" else "fault")
+        else:
+            core.log_event("safety_stop", f"simulation: {item.detail}")
+            core.set(message=f"Simulation stopped: {item.detail}")
+
+    def _result(self, source: Source, item: TrialResult) -> None:
+        core = self._core
+        core.recorder.end_trial(item.trial, status=STORE_STATUS.get(item.status, "stopped"),
+                                success=item.success, slip_m=item.slip_m,
+                                peak_force_n=item.peak_force, duration_s=item.duration_s,
+                                stop_reason=item.stop_reason).result(timeout=10.0)
+        self._live = None
+        core.event_trial_id = None
+        done = {**RESULT_WORDS, "safety_stopped": f"Stopped for safety: {item.stop_reason}",
+                "failed": f"The grasp could not start: {item.stop_reason}"}
+        core.set(trial=TrialStatus(), result=item, result_source=source,
+                 message=done.get(item.status, ""))
+        self._review.refresh()

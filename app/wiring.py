@@ -1,0 +1,59 @@
+"""Builds the app once from its settings: parameters, access gate, store, recorder, devices
+(with the policy) and the viser server, then the app around them.
+
+The one place that wires the parts (`exoglove serve` calls `run_app`; tests and benches call
+`build_app`). If a part cannot be built (a bad database path, parameter file or policy), the
+ones built before it are closed again and the error names what was wrong.
+"""
+
+from __future__ import annotations
+
+import threading
+from contextlib import ExitStack
+from pathlib import Path
+
+from app.access import AccessGate
+from app.app import ExoGloveApp
+from app.config import AppConfig
+from app.core import Parts
+from app.devices import DeviceHub
+from app.server import start_server
+from glove.params import default_params, load_params
+from glove.realtime import tune_interpreter_for_latency
+from sessions.recorder import Recorder
+from sessions.store import SessionStore
+
+
+def build_parts(cfg: AppConfig) -> Parts:
+    """Validate `cfg` and build the app's collaborators (starts the recorder and server)."""
+    cfg.validate()
+    params = load_params(cfg.params_path) if cfg.params_path else default_params()
+    gate = AccessGate.for_host(cfg.host, cfg.access_code)
+    with ExitStack() as undo:
+        Path(cfg.db_path).expanduser().parent.mkdir(parents=True, exist_ok=True)
+        store = SessionStore(cfg.db_path)
+        undo.callback(store.close)
+        recorder = Recorder(store)
+        undo.callback(recorder.close)
+        hub = DeviceHub(params, cfg.policy_path)
+        undo.callback(hub.close)
+        server = start_server(cfg.host, cfg.port)
+        undo.pop_all()
+    return Parts(cfg, params, gate, store, recorder, hub, server)
+
+
+def build_app(cfg: AppConfig) -> ExoGloveApp:
+    """The app on freshly built parts; call `.start()` to run it, `.stop()` to end it."""
+    return ExoGloveApp(build_parts(cfg))
+
+
+def run_app(cfg: AppConfig) -> None:
+    """Serve until interrupted (Ctrl+C), then stop everything in order."""
+    app = build_app(cfg)
+    tune_interpreter_for_latency()
+    app.start()
+    print(f"ExoGlove running at http://{cfg.host}:{app.port}  (Ctrl+C to stop)", flush=True)
+    try:
+        threading.Event().wait()
+    finally:
+        app.stop()

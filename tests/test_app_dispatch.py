@@ -1,0 +1,83 @@
+"""The app loop's table: every request (app/requests.py) and message (app/messages.py) has a
+handler, and the table names no other type. Then the patient-limits request, which had none:
+it changes the stored limits (audited with the operator) and the runners' limits at once."""
+
+from __future__ import annotations
+
+import inspect
+import typing
+
+import pytest
+
+from app import messages
+from app import requests as rq
+from tests.drill_util import make_app
+
+
+def _classes(module: object) -> set[type]:
+    return {c for _, c in inspect.getmembers(module, inspect.isclass)
+            if c.__module__ == module.__name__}   # type: ignore[attr-defined]
+
+
+REQUESTS = {c for c in _classes(rq) if issubclass(c, rq.Request) and c is not rq.Request}
+MESSAGES = _classes(messages)
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    a = make_app(tmp_path_factory.mktemp("dispatch"), operator="dr-test")
+    yield a
+    a.stop()
+
+
+def _submit(app, req) -> str:
+    app.submit(req)
+    assert app.wait_idle(20.0), "the app stopped handling requests"
+    return app.state.message
+
+
+def test_every_request_and_message_has_a_handler(app):
+    assert REQUESTS and set(typing.get_args(messages.Message)) == MESSAGES
+    table = set(app.dispatch)
+    assert not (REQUESTS | MESSAGES) - table, f"no handler: {(REQUESTS | MESSAGES) - table}"
+    assert not table - (REQUESTS | MESSAGES), f"not a request: {table - REQUESTS - MESSAGES}"
+    assert all(callable(h) for h in app.dispatch.values())
+
+
+def test_a_type_missing_from_the_table_is_refused_with_a_message(app):
+    class Unknown(rq.Request):
+        pass
+
+    msg = _submit(app, Unknown(client_id=-1))
+    assert msg.startswith("Could not do that: no handler for"), msg
+
+
+def test_update_patient_limits_changes_store_and_runners(app):
+    msg = _submit(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(9.0,) * 5 + (0.3,)))
+    assert msg == "Choose or create a patient first.", msg
+
+    assert _submit(app, rq.CreatePatient(client_id=-1, code="P-0321")) == "Patient P-0321 created."
+    before = app.store.get_patient("P-0321")
+    new = (10.0, 11.0, 12.0, 9.0, 8.0, 0.25)
+    msg = _submit(app, rq.UpdatePatientLimits(client_id=-1, force_limits=new, notes="eased"))
+    assert msg == "Limits of P-0321 updated.", msg
+    after = app.store.get_patient("P-0321")
+    assert after.force_limits == new and after.notes == "eased"
+    assert after.range_limits_frac == before.range_limits_frac
+    assert app.sim_runner.limits.force_max == new
+    changes = app.store.patient_changes("P-0321")
+    assert {c.changed_by for c in changes} == {"dr-test"} and len(changes) == 7
+
+    # Notes only: the limits stay as they are.
+    assert _submit(app, rq.UpdatePatientLimits(client_id=-1, notes="n")).endswith("updated.")
+    assert app.store.get_patient("P-0321").force_limits == new
+
+
+def test_update_patient_limits_refused_beyond_the_device(app):
+    _submit(app, rq.SelectPatient(client_id=-1, code="P-0321"))
+    assert app.state.patient == "P-0321"
+    before = app.store.get_patient("P-0321")
+    msg = _submit(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(13.5,) * 5 + (0.3,)))
+    assert msg.startswith("Limits not changed:") and "force_limits" in msg, msg
+    assert app.store.get_patient("P-0321") == before
+    assert app.sim_runner.limits.force_max == before.force_limits
