@@ -53,6 +53,8 @@ WHILE_LOCKED: tuple[type[rq.Request], ...] = (rq.Unlock, rq.ClientJoined, rq.Cli
 
 
 class ExoGloveApp:
+    """The loop and its table over handlers built on `parts`; `start` runs it (see module)."""
+
     def __init__(self, parts: Parts) -> None:
         self._queue: queue.Queue[object | None] = queue.Queue()
         self._stop = threading.Event()
