@@ -15,6 +15,7 @@ import numpy as np
 
 from glove.device import N_ACTUATORS
 from glove.hand_pose import glove_pose
+from glove.limits import limits_of
 from glove.params import DIGITS, GloveParams
 from policy.runner import RunnerSample
 
@@ -45,7 +46,7 @@ class Animator:
         self._lock = threading.Lock()
         self._prev: _Frame | None = None
         self._last: _Frame | None = None
-        self._period = 0.1
+        self._period = limits_of(params).control_period_s   # until two frames measure it
         self._object: ObjectDisplay | None = None
         self._source = ""
         self._dirty = threading.Event()
@@ -104,8 +105,9 @@ class Animator:
         lift = prev.hand_lift_m + a * (last.hand_lift_m - prev.hand_lift_m)
         obj = last.object_pos_m
         if prev.object_pos_m is not None and last.object_pos_m is not None:
-            obj = tuple(float(p + a * (q - p)) for p, q in
-                        zip(prev.object_pos_m, last.object_pos_m, strict=True))
+            p0, p1 = prev.object_pos_m, last.object_pos_m
+            obj = (float(p0[0] + a * (p1[0] - p0[0])), float(p0[1] + a * (p1[1] - p0[1])),
+                   float(p0[2] + a * (p1[2] - p0[2])))
         return _Frame(time.monotonic(), pos, last.fingertip_n, lift, obj, last.object_wxyz)
 
     def _run(self) -> None:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from glove.limits import TRIAL_S
 from sessions.store import DEFAULT_DB_PATH
 
 CLI_FLAG = "cli_flag"
@@ -43,7 +44,7 @@ class AppConfig:
     access_code: str | None = field(default=None, repr=False)   # serve: --access-code-file
     operator: str = field(default_factory=_login_name, metadata=cli(
         "--operator", "operator name recorded with sessions (the login name by default)"))
-    trial_duration_s: float = field(default=4.0, metadata=cli(
+    trial_duration_s: float = field(default=TRIAL_S, metadata=cli(
         "--trial-seconds", "length of one grasp (the environment's episode, 4 s)"))
     glove_trial_duration_s: float | None = None   # on the glove; None: trial_duration_s
     export_dir: str = str(Path("~/exoglove-exports").expanduser())

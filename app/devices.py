@@ -143,10 +143,10 @@ class ScriptedPolicy:
     name = "scripted"
     version = "baseline"
 
-    def __init__(self) -> None:
+    def __init__(self, params: GloveParams) -> None:
         from policy.scripted import ScriptedController
 
-        self._c = ScriptedController()
+        self._c = ScriptedController(params=params)
 
     def reset(self) -> None:
         self._c.reset()
@@ -158,4 +158,4 @@ class ScriptedPolicy:
 def scripted_controller(params: GloveParams) -> LearnedController:
     from policy.learned import LearnedController
 
-    return LearnedController(ScriptedPolicy(), params)  # type: ignore[arg-type]
+    return LearnedController(ScriptedPolicy(params), params)  # type: ignore[arg-type]

@@ -81,14 +81,16 @@ class GloveScene:
                     continue
                 self._shown[name] = tf
                 frame.wxyz = wxyz_of(tf[:3, :3])
-                frame.position = tuple(float(v) for v in tf[:3, 3] * MM)
+                x, y, z = (float(v) for v in tf[:3, 3] * MM)
+                frame.position = (x, y, z)
 
     def show_contact(self, fingertip_force_n: tuple[float, float], full_scale_n: float) -> None:
         """Colour the thumb and index fingertips from skin colour to red with contact force."""
         for digit, force in zip(("thumb", "index"), fingertip_force_n, strict=True):
             a = float(np.clip(force / full_scale_n, 0.0, 1.0))
-            rgb = tuple(int(round((1 - a) * c0 + a * c1))
-                        for c0, c1 in zip(COLORS["finger"], CONTACT_COLOR, strict=True))
+            r, g, b = (int(round((1 - a) * c0 + a * c1))
+                       for c0, c1 in zip(COLORS["finger"], CONTACT_COLOR, strict=True))
+            rgb = (r, g, b)
             if self._tip_rgb.get(digit) == rgb:
                 continue
             self._tip_rgb[digit] = rgb

@@ -6,14 +6,19 @@ locked browser receives nothing but the prompt, and a reconnecting one is built 
 current state.
 """
 
+# `# type: ignore[misc]` on `handle.value = ...`: viser's input handles declare a setter that
+# mypy does not see through their generic base (it reports the property read-only).
+
 from __future__ import annotations
 
 import math
 import time
 from collections.abc import Callable, Sequence
+from typing import Literal
 
 import numpy as np
 import viser
+from viser import uplot
 
 from app import requests as rq
 from app.glove_scene import GloveScene
@@ -68,7 +73,7 @@ class ClientView:
 
         def unlock(_e: object) -> None:
             value = code.value
-            code.value = ""
+            code.value = ""  # type: ignore[misc]
             self._send(rq.Unlock, code=value)
 
         btn.on_click(unlock)
@@ -110,9 +115,9 @@ class ClientView:
         self.control_btn.on_click(lambda _e: self._send(rq.TakeControl))
         self.alarm_md = gui.add_markdown("", visible=False)
         self.ack_btn = gui.add_button("Acknowledge alarm", color="orange", visible=False)
+        self._alarm_id = 0
         self.ack_btn.on_click(lambda _e: self._send(rq.AcknowledgeAlarm,
                                                      alarm_id=self._alarm_id))
-        self._alarm_id = 0
         self.message_md = gui.add_markdown("")
 
     def _stop(self) -> None:
@@ -203,7 +208,7 @@ class ClientView:
         opts = tuple(codes) or ("—",)
         self.patient_dd.options = opts
         if current in opts:
-            self.patient_dd.value = current
+            self.patient_dd.value = current  # type: ignore[misc]
         self.patient_md.content = summary
 
     # --- grasp ---------------------------------------------------------------------------
@@ -220,14 +225,14 @@ class ClientView:
         self.run_btn.on_click(lambda _e: self._confirm_run())
         self.result_md = gui.add_markdown("")
         x = np.zeros(2)
-        series = [{"label": "t (s)"}]
+        series: list[uplot.Series] = [uplot.Series(label="t (s)")]
         data = [x]
         for i, a in enumerate(ACTUATORS):
-            series.append({"label": f"{_label(a)} planned", "stroke": PLOT_COLORS[i],
-                           "dash": [6, 4], "width": 1.5,
-                           "scale": "tq" if i == ROTARY else "n"})
-            series.append({"label": f"{_label(a)} measured", "stroke": PLOT_COLORS[i],
-                           "width": 2, "scale": "tq" if i == ROTARY else "n"})
+            series.append(uplot.Series(label=f"{_label(a)} planned", stroke=PLOT_COLORS[i],
+                                       dash=(6, 4), width=1.5,
+                                       scale="tq" if i == ROTARY else "n"))
+            series.append(uplot.Series(label=f"{_label(a)} measured", stroke=PLOT_COLORS[i],
+                                       width=2, scale="tq" if i == ROTARY else "n"))
             data += [np.zeros(2), np.zeros(2)]
         self.plot = gui.add_uplot(
             data=tuple(data), series=tuple(series), title="Planned (dashed) and measured force",
@@ -355,7 +360,7 @@ class ClientView:
         exp = state.expects
         self.cal_value.visible = exp.kind == InputKind.NUMBER
         if exp.kind == InputKind.NUMBER and exp.suggested is not None:
-            self.cal_value.value = float(exp.suggested)
+            self.cal_value.value = float(exp.suggested)  # type: ignore[misc]
         self.cal_next_btn.visible = not state.finished and not busy
         self.cal_next_btn.label = ("Accept this fit" if state.phase == Phase.REVIEW else
                                    "Next" if exp.kind == InputKind.NUMBER else "Done, next")
@@ -390,10 +395,11 @@ class ClientView:
                                                      t_s=float(self.replay.value)))
         self.review_plot = gui.add_uplot(
             data=tuple(np.zeros(2) for _ in range(1 + 2 * len(ACTUATORS))),
-            series=tuple([{"label": "t (s)"}] + [
-                {"label": f"{_label(a)} {k}", "stroke": PLOT_COLORS[i],
-                 "dash": [6, 4] if k == "planned" else [], "scale": "tq" if i == ROTARY else "n"}
-                for i, a in enumerate(ACTUATORS) for k in ("planned", "measured")]),
+            series=(uplot.Series(label="t (s)"), *(
+                uplot.Series(label=f"{_label(a)} {k}", stroke=PLOT_COLORS[i],
+                             dash=(6, 4) if k == "planned" else (),
+                             scale="tq" if i == ROTARY else "n")
+                for i, a in enumerate(ACTUATORS) for k in ("planned", "measured"))),
             title="Trial: planned (dashed) against measured force",
             scales={"x": {"time": False, "auto": True}, "n": {"auto": True},
                     "tq": {"auto": True}},
@@ -415,12 +421,12 @@ class ClientView:
         opts = tuple(trials) or ("—",)
         keep = self.trial_dd.value if self.trial_dd.value in opts else opts[0]
         self.trial_dd.options = opts
-        self.trial_dd.value = keep
+        self.trial_dd.value = keep  # type: ignore[misc]
         self.trends_md.content = trends
 
     def show_replay_range(self, duration_s: float) -> None:
         self.replay.max = max(0.1, round(duration_s, 1))
-        self.replay.value = 0.0
+        self.replay.value = 0.0  # type: ignore[misc]
 
     # --- model (display-only sliders) -------------------------------------------------------
     def _build_model(self, gui: viser.GuiApi) -> None:
@@ -450,7 +456,8 @@ class ClientView:
         if self.unlocked:
             self.angles_md.content = joint_table(pose)
 
-    def notify(self, title: str, body: str, color: str = "blue") -> None:
+    def notify(self, title: str, body: str,
+               color: Literal["blue", "red", "orange", "green"] = "blue") -> None:
         self.client.add_notification(title, body, auto_close_seconds=6.0, color=color)
 
 

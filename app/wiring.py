@@ -18,6 +18,7 @@ from app.config import AppConfig
 from app.core import Parts
 from app.devices import DeviceHub
 from app.server import start_server
+from glove.limits import limits_of
 from glove.params import default_params, load_params
 from glove.realtime import tune_interpreter_for_latency
 from sessions.recorder import Recorder
@@ -31,7 +32,7 @@ def build_parts(cfg: AppConfig) -> Parts:
     gate = AccessGate.for_host(cfg.host, cfg.access_code)
     with ExitStack() as undo:
         Path(cfg.db_path).expanduser().parent.mkdir(parents=True, exist_ok=True)
-        store = SessionStore(cfg.db_path)
+        store = SessionStore(cfg.db_path, limits=limits_of(params))
         undo.callback(store.close)
         recorder = Recorder(store)
         undo.callback(recorder.close)

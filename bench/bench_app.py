@@ -44,7 +44,9 @@ def main() -> None:
                               trial_duration_s=8.0)
                     ).start()
     stop_at: list[float] = []
-    app.sim_runner.add_listener(
+    runner = app.sim_runner
+    assert runner is not None, "the app starts its simulation runner"
+    runner.add_listener(
         lambda i: stop_at.append(time.monotonic())
         if isinstance(i, RunnerEvent) and i.kind == "operator_stop" else None)
     rates, scene_rates, latencies, server_lat, roundtrips = [], [], [], [], []
@@ -67,8 +69,10 @@ def main() -> None:
                 page.get_by_role("button", name="Preview in simulation").click()
                 t_start = time.monotonic()
                 wait_until(lambda: app.state.trial.phase == "running", what="running")
-                wait_until(lambda k=k: app.sim_runner.counters.periods >= 10 * (k + 1),
-                           timeout_s=30, what="grasp under way")
+                def under_way(periods: int = 10 * (k + 1)) -> bool:
+                    return runner.counters.periods >= periods
+
+                wait_until(under_way, timeout_s=30, what="grasp under way")
                 time.sleep(1.5)                      # mid-grasp
                 # Resolve the button first: a role query walks the whole accessibility tree.
                 stop_btn = page.get_by_role("button", name="Stop").element_handle()
@@ -85,9 +89,14 @@ def main() -> None:
                 # the button to be stable over two animation frames, which under software
                 # WebGL measures the renderer, not the app.
                 stop_btn.evaluate("b => b.click()")
-                wait_until(lambda n=n: len(stop_at) > n, what="stop reached the runner")
+                def stopped(n: int = n) -> bool:
+                    return len(stop_at) > n
+
+                wait_until(stopped, what="stop reached the runner")
                 latencies.append(stop_at[-1] - t0)
-                server_lat.append(stop_at[-1] - app.stop_clicked_at)
+                clicked = app.stop_clicked_at
+                assert clicked is not None, "the app records when Stop was clicked"
+                server_lat.append(stop_at[-1] - clicked)
                 wait_until(lambda: app.state.trial.phase == "idle", timeout_s=20, what="idle")
             browser.close()
     finally:

@@ -198,9 +198,10 @@ class AppPath:
             app.submit(rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar",
                                      confirmed=True))
             app.wait_idle()
-            started = app.state.trial.phase != "idle" and app.state.trial.trial_id is not None
-            if started:
-                self.trial_ids.append(app.state.trial.trial_id)
+            trial_id = app.state.trial.trial_id
+            started = app.state.trial.phase != "idle" and trial_id is not None
+            if started and trial_id is not None:
+                self.trial_ids.append(trial_id)
             else:                                  # refused: noted, retried shortly
                 self.refusals.append(app.state.message)
                 time.sleep(0.5)

@@ -19,6 +19,7 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass
+from typing import Any
 
 from firmware.build import build_firmware
 
@@ -64,13 +65,13 @@ def run_python(examples: int, seed: int) -> list[Row]:
     from tests import test_protocol as tp
 
     tool = build_firmware() / "exo_proto_tool"
-    targets = [(name, getattr(fz, name), {}) for name in dir(fz)
+    targets: list[tuple[str, Any, dict[str, Any]]] = [(name, getattr(fz, name), {}) for name in dir(fz)
                if name.startswith("test_") and hasattr(getattr(fz, name), "hypothesis")]
     # Differential: the C++ and Python receivers on the same random streams (one subprocess
     # per example, so a tenth of the examples).
     from hypothesis import given, settings
 
-    diff_inner = tp.test_cpp_and_python_receivers_agree_on_random_streams.hypothesis.inner_test
+    diff_inner = tp.test_cpp_and_python_receivers_agree_on_random_streams.hypothesis.inner_test  # type: ignore[attr-defined]  # hypothesis adds it
 
     @settings(max_examples=max(50, examples // 10), deadline=None, database=None)
     @given(pieces=tp._stream_pieces())

@@ -56,7 +56,7 @@ class EvaluationResult:
 def run_episode(env: GraspEnv, controller: Controller, seed: int, obj: str
                 ) -> dict[str, float]:
     if hasattr(controller, "reset"):
-        controller.reset()  # type: ignore[attr-defined]
+        controller.reset()
     obs, info = env.reset(seed=seed, options={"object": obj})
     peak, slip, rates, ret, success = 0.0, 0.0, [], 0.0, False
     while True:

@@ -216,7 +216,7 @@ def evaluate_actor(actor: Actor | Callable[[np.ndarray], np.ndarray], env: gym.E
             options = {"object": name} if name is not None else None
             obs, _ = env.reset(seed=seed + i, options=options)
             if hasattr(actor, "reset") and not isinstance(actor, Actor):
-                actor.reset()  # type: ignore[union-attr]
+                actor.reset()
             total, done = 0.0, False
             info: dict[str, Any] = {}
             while not done:

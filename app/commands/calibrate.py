@@ -17,7 +17,7 @@ import json
 import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Literal
 
 from glove.calibration_procedure import (
     PROCEDURE_TARGETS,
@@ -156,6 +156,7 @@ def drive(proc: CalibrationProcedure, answer: Callable[[ProcedureState], Any],
 def run_calibrate(cfg: CalibrateConfig) -> int:
     target = resolve_target(cfg.procedure, cfg.digit)
     emu = None
+    kind: Literal["emulator", "hardware"]
     if cfg.glove == "emulator":
         from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 

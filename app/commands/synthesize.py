@@ -7,6 +7,7 @@ import json
 import math
 import sys
 from dataclasses import asdict
+from typing import Any
 
 from tqdm import tqdm
 
@@ -44,10 +45,13 @@ def _run(args: argparse.Namespace) -> int:
     cfg = SynthesisCfg(rack_constraints=not args.no_rack_constraints, starts=args.starts)
     bar = tqdm(total=len(DIGITS), desc="synthesis", unit="digit",
                disable=not sys.stderr.isatty(), file=sys.stderr)
-    res = synthesize(params, landmarks, cfg, on_digit=lambda d: (bar.set_postfix_str(d.digit),
-                                                                   bar.update(1)))
+    def advance(d: DigitSynthesis) -> None:
+        bar.set_postfix_str(d.digit)
+        bar.update(1)
+
+    res = synthesize(params, landmarks, cfg, on_digit=advance)
     bar.close()
-    report = {
+    report: dict[str, Any] = {
         "landmarks": res.landmarks, "seconds": res.seconds, "objective": res.objective,
         "constraints_ok": res.constraints_ok, "rack_constraints_enforced": cfg.rack_constraints,
         "digits": {

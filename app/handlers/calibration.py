@@ -65,7 +65,7 @@ class CalibrationControl:
         self._saved = False
         self.session = CalibrationSession(
             req.procedure, req.target, device, core.state.glove.kind == "emulator",
-            lambda u: core.submit(CalibrationProgress(u)))
+            lambda u: core.submit(CalibrationProgress(u)), params=core.params)
         core.log_event("operator_action", f"calibration started: {req.procedure} {req.target}")
 
     def _save(self, cal: CalibrationSession) -> None:

@@ -16,7 +16,7 @@ from app.messages import Tick
 from app.runners import Runners
 from app.state import CalibrationStatus, GloveStatus
 from app.view import ClientView
-from glove.device import Fault
+from glove.device import Fault, ReportsLinkLoss
 from glove.serial_device import SerialDevice
 from sessions.errors import SessionStoreError
 
@@ -87,7 +87,7 @@ class GloveLink:
         del msg
         core = self._core
         dev = core.hub.glove
-        why = getattr(dev, "lost_reason", None) if dev is not None else None
+        why = dev.lost_reason if isinstance(dev, ReportsLinkLoss) else None
         if why and core.state.glove.connected:
             g = core.state.glove
             core.set(glove=GloveStatus(g.kind, g.port, False, g.identity, g.firmware,
