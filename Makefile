@@ -30,5 +30,6 @@ test: $(STAMP) system-deps
 	$(BIN)/ruff check .
 	$(BIN)/mypy
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python tests/fp_paths.py
 
 check: test

@@ -18,6 +18,8 @@ from glove.calibration import (
 )
 from glove.kinematics import force_ratio
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 TRUE_GAIN, TRUE_OFFSET = 24.0, -0.8      # N/A, N
 
 

@@ -18,6 +18,8 @@ from glove.calibration import (
 from glove.calibration_procedure import LINEAR_PLAN, ROTARY_PLAN, FsrPlan, SweepPlan, _interp
 from glove.kinematics import force_ratio
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 Q0 = FitQuality(0.0, 0.0, 0, 0, (), "N")
 
 

@@ -19,6 +19,8 @@ from policy.ddpg import (
     td3_cfg,
 )
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 OBS, ACT = 25, 6
 
 

@@ -14,6 +14,8 @@ from sim.env import GraspEnv, GraspEnvCfg, reward_terms
 from sim.objects import OBJECT_NAMES
 from sim.observation import OBS_SIZE, normalize_observation
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 
 @pytest.fixture(scope="module")
 def env() -> GraspEnv:

@@ -27,6 +27,7 @@ def test_cpp_unit_tests_pass(build_dir, name):
     assert "100% tests passed" in proc.stdout
 
 
+@pytest.mark.numerics
 def test_generated_headers_are_fresh():
     for path, text in codegen.generated().items():
         assert path.read_text(encoding="utf-8") == text, (
@@ -49,6 +50,7 @@ def _perturbed(obj, rng: np.random.Generator, rel: float):
     raise TypeError(f"cannot perturb {type(obj).__name__}")
 
 
+@pytest.mark.numerics
 @pytest.mark.parametrize("seed", range(5))
 def test_generated_params_text_survives_last_bit_differences(seed):
     # Another machine's float64 path (BLAS, libm, CPU features) lands within ~1e-15 of ours;

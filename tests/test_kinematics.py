@@ -21,6 +21,8 @@ from glove.kinematics import (
 from glove.params import DIGITS, FINGERS
 from glove.slider_crank import AssemblyError, SliderCrank
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 
 @pytest.mark.parametrize("digit", DIGITS)
 def test_closed_form_matches_loop_closure(params, digit):

@@ -19,6 +19,8 @@ from policy.safety import SafetyLimits, check_command
 from sessions.store import SessionStore
 from sim.observation import ObsRanges
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 
 @pytest.fixture(scope="module")
 def weak_params():

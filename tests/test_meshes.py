@@ -5,9 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from glove.meshes import digit_parts, glove_parts
 from glove.params import DIGITS
+
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
 
 
 def test_every_part_is_a_closed_solid(params):

@@ -10,6 +10,8 @@ import pytest
 
 from glove.params import DIGITS, ParamsError, load_params
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 SHIPPED = (resources.files("glove") / "data" / "glove_params.toml").read_text()
 
 

@@ -14,6 +14,8 @@ from policy.learned import LearnedController, LearnedPolicy, action_to_command
 from sim.env import GraspEnv
 from sim.observation import OBS_SIZE
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 
 @pytest.fixture(scope="module")
 def random_policy_path(tmp_path_factory):

@@ -14,6 +14,8 @@ from policy.scripted import ScriptedController
 from sim.device import SimDevice
 from sim.env import GraspEnv
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 
 def test_scripted_actions_stay_in_the_action_box() -> None:
     env, ctrl = GraspEnv(), ScriptedController()

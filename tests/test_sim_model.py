@@ -15,6 +15,8 @@ from sim.model import compile_model
 from sim.objects import OBJECT_NAMES, OBJECTS, check_grasp, object_spec
 from sim.scene import GraspScene
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 P = default_params()
 
 

@@ -23,6 +23,8 @@ from glove.synthesis import (
     synthesize_digit,
 )
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 
 def _perturbed(params, rel: float, seed: int):
     rng = np.random.default_rng(seed)

@@ -9,6 +9,8 @@ import pytest
 
 from glove.thumb import cmc_frames, frame_rotation, rot_x, rot_y, rot_z, thumb_forward
 
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
 
 def test_principal_rotations_by_hand():
     c, s = math.cos(0.3), math.sin(0.3)
