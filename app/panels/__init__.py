@@ -1,0 +1,1 @@
+"""The tabs of one browser's view, one module each, composed by `app.view.ClientView`."""

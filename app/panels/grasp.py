@@ -1,0 +1,91 @@
+"""The Grasp tab: grasp type, object, preview, run on the glove (confirmed), live plot.
+
+A part of `app.view.ClientView` (a mixin over `PanelBase`): it builds its widgets and
+shows what the app's loop thread hands it; its callbacks only submit requests.
+"""
+
+# `# type: ignore[misc]` on `handle.value = ...`: viser's input handles declare a setter that
+# mypy does not see through their generic base (it reports the property read-only).
+
+from __future__ import annotations
+
+import numpy as np
+import viser
+from viser import uplot
+
+from app import requests as rq
+from app.panels.base import PLOT_COLORS, PanelBase, label
+from glove.device import ACTUATORS, ROTARY
+from glove.grasps import GRASP_TYPES, GRASPS
+
+
+class GraspPanel(PanelBase):
+    # --- grasp ---------------------------------------------------------------------------
+    def _build_grasp(self, gui: viser.GuiApi) -> None:
+        self.grasp_dd = gui.add_dropdown("Grasp type", options=GRASP_TYPES,
+                                         initial_value="cylinder")
+        self.object_dd = gui.add_dropdown("Object", options=self._object_options("cylinder"))
+        self.grasp_dd.on_update(lambda _e: self._send(rq.ChooseGrasp, grasp=self.grasp_dd.value))
+        self.grasp_md = gui.add_markdown(GRASPS["cylinder"].label)
+        self.preview_btn = gui.add_button("Preview in simulation", icon=viser.Icon.PLAYER_PLAY)
+        self.preview_btn.on_click(lambda _e: self._send(
+            rq.Preview, grasp=self.grasp_dd.value, object_name=self._object_name()))
+        self.run_btn = gui.add_button("Run on glove", color="green", icon=viser.Icon.HAND_FINGER)
+        self.run_btn.on_click(lambda _e: self._confirm_run())
+        self.result_md = gui.add_markdown("")
+        x = np.zeros(2)
+        series: list[uplot.Series] = [uplot.Series(label="t (s)")]
+        data = [x]
+        for i, a in enumerate(ACTUATORS):
+            series.append(uplot.Series(label=f"{label(a)} planned", stroke=PLOT_COLORS[i],
+                                       dash=(6, 4), width=1.5,
+                                       scale="tq" if i == ROTARY else "n"))
+            series.append(uplot.Series(label=f"{label(a)} measured", stroke=PLOT_COLORS[i],
+                                       width=2, scale="tq" if i == ROTARY else "n"))
+            data += [np.zeros(2), np.zeros(2)]
+        self.plot = gui.add_uplot(
+            data=tuple(data), series=tuple(series), title="Planned (dashed) and measured force",
+            scales={"x": {"time": False, "auto": True}, "n": {"auto": True},
+                    "tq": {"auto": True}},
+            axes=({"label": "time (s)"}, {"label": "force (N)", "scale": "n"},
+                  {"label": "torque (N·m)", "scale": "tq", "side": 1}),
+            aspect=1.4)
+
+    def _object_options(self, grasp: str) -> tuple[str, ...]:
+        pairs = self._objects_for(grasp)
+        self._object_names = {label: name for name, label in pairs}
+        return tuple(label for _, label in pairs)
+
+    def _object_name(self) -> str:
+        return self._object_names.get(self.object_dd.value, self.object_dd.value)
+
+    def show_objects(self, grasp: str) -> None:
+        self.object_dd.options = self._object_options(grasp)
+        self.grasp_md.content = GRASPS[grasp].label
+
+    def _confirm_run(self) -> None:
+        grasp, obj, label = self.grasp_dd.value, self._object_name(), self.object_dd.value
+        with self.client.gui.add_modal("Start the glove?") as modal:
+            self.client.gui.add_markdown(
+                f"The glove will close the patient's hand around the **{label}** "
+                f"(**{grasp}** grasp). Check the patient is ready and the object is in the "
+                "hand. **Stop** opens the glove at any time.")
+            go = self.client.gui.add_button("Yes, start the glove", color="green")
+            cancel = self.client.gui.add_button("Cancel")
+
+            def start(_e: object) -> None:
+                modal.close()
+                self._send(rq.RunOnGlove, grasp=grasp, object_name=obj, confirmed=True)
+
+            go.on_click(start)
+            cancel.on_click(lambda _e: modal.close())
+
+    def show_plot(self, t: np.ndarray, planned: np.ndarray, measured: np.ndarray,
+                  handle: viser.GuiUplotHandle | None = None) -> None:
+        """planned/measured: (N, 6) in N (linear) and N·m (thumb CMC)."""
+        if not self.unlocked or len(t) < 2:
+            return
+        cols: list[np.ndarray] = [np.asarray(t, float)]
+        for i in range(len(ACTUATORS)):
+            cols += [planned[:, i].astype(float), measured[:, i].astype(float)]
+        (handle or self.plot).data = tuple(cols)
