@@ -28,7 +28,7 @@ from glove.device import (
     ReportsGraspOutcome,
     SnapshotsScene,
 )
-from glove.limits import TRIAL_S
+from glove.limits import TRIAL_S, default_limits
 from glove.realtime import CONTROL_NICE, raise_priority
 from policy.safety import SafetyLimits, Violation, check_command, check_observation
 
@@ -91,7 +91,8 @@ class _Counters:
 
 @dataclass(frozen=True)
 class RunnerCfg:
-    period_s: float = 0.1          # paper: 10 Hz
+    period_s: float = field(default_factory=lambda: default_limits().control_period_s)
+    """The control period: one telemetry period of the device (paper: 10 Hz)."""
     realtime: bool = True          # pace the loop to wall time (False: as fast as possible)
     release_timeout_s: float = 3.0
     nice: int | None = CONTROL_NICE  # the control thread's niceness (None: leave it)
