@@ -170,10 +170,6 @@ class ExoGloveApp:
         """Queue a Request or Message for the loop (any thread)."""
         self._queue.put(item)
 
-    def request_stop_now(self) -> None:
-        """Stop both runners from any thread, bypassing the queue."""
-        self.runners.stop_now()
-
     def start(self) -> ExoGloveApp:
         """Start the runners' and the app's threads, and take browsers from now on."""
         self.runners.start()

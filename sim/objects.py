@@ -105,8 +105,3 @@ def check_grasp(name: str, grasp: str) -> None:
         raise ValueError(f"grasp type {grasp!r} is not allowed for object {name!r} "
                          f"(Table 3: {', '.join(allowed)})")
 
-
-def randomize(spec: ObjectSpec, rng: np.random.Generator, fraction: float) -> ObjectSpec:
-    """Size and mass each scaled by an independent uniform factor in [1 - f, 1 + f]."""
-    s, m = rng.uniform(1 - fraction, 1 + fraction, size=2)
-    return spec.scaled(float(s), float(m))

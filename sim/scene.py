@@ -149,7 +149,6 @@ class GraspScene:
         self._vadr = np.array([m.jnt_dofadr[m.joint(j).id] for j in jn])
         self._lift_q = m.jnt_qposadr[m.joint("wrist_lift").id]
         self._obj_q = m.jnt_qposadr[m.joint("object_free").id]
-        self._obj_v = m.jnt_dofadr[m.joint("object_free").id]
         self._obj_body = m.body("object").id
         self._hand_body = m.body("hand").id
         self._u_force = np.arange(N_ACTUATORS)
@@ -450,5 +449,3 @@ class GraspScene:
     def hand_raise_m(self) -> float:
         return float(self.data.qpos[self._lift_q])
 
-    def object_speed_m_s(self) -> float:
-        return float(np.linalg.norm(self.data.qvel[self._obj_v:self._obj_v + 3]))
