@@ -22,7 +22,7 @@ import sqlite_utils
 from glove.device import ACTUATORS, ROTARY
 from sessions import validate as v
 from sessions.errors import NotFoundError, SessionStoreError
-from sessions.schema import EVENT_KINDS, measured_col, schema_version
+from sessions.schema import EVENT_KINDS, US_PER_S, measured_col, schema_version
 
 DEFAULT_DB_PATH = Path(os.environ.get("EXOGLOVE_DB", "~/.local/share/exoglove/sessions.db"))
 """Where the app and the command line keep the session database (or $EXOGLOVE_DB)."""
@@ -102,21 +102,22 @@ def insert_row(db: sqlite_utils.Database, table: str, row: dict[str, Any]) -> in
 def insert_event(db: sqlite_utils.Database, session_id: int, kind: str, detail: str = "", *,
                  trial_id: int | None = None, t_s: float | None = None,
                  faults: int | None = None) -> int:
+    """Insert an event (an empty detail is stored as NULL); its id."""
     cur = db.execute(
         "INSERT INTO events (session_id, trial_id, t_s, kind, detail, faults, created_at)"
         " VALUES (?, ?, ?, ?, ?, ?, ?)",
-        (session_id, trial_id, t_s, kind, detail, faults, utc_now()))
+        (session_id, trial_id, t_s, kind, detail or None, faults, utc_now()))
     return int(cur.lastrowid or 0)
 
 
 def _sample_summary(db: sqlite_utils.Database, trial_id: int) -> dict[str, Any]:
     linear = ", ".join(f"MAX({measured_col(a)})" for a in ACTUATORS[:ROTARY])
     row = db.execute(
-        f"SELECT MAX({linear}), MAX({measured_col(ACTUATORS[ROTARY])}), MIN(t_s), MAX(t_s),"
+        f"SELECT MAX({linear}), MAX({measured_col(ACTUATORS[ROTARY])}), MIN(t_us), MAX(t_us),"
         " COUNT(*) FROM samples WHERE trial_id = ?", (trial_id,)).fetchone()
-    peak_f, peak_t, t0, t1, n = row
+    peak_f, peak_t, t0_us, t1_us, n = row
     return {"peak_force_n": peak_f, "peak_torque_nm": peak_t,
-            "duration_s": (t1 - t0) if n else None, "n": n}
+            "duration_s": (t1_us - t0_us) / US_PER_S if n else None, "n": n}
 
 
 def finish_trial(db: sqlite_utils.Database, trial_id: int, *, status: str,
@@ -126,7 +127,7 @@ def finish_trial(db: sqlite_utils.Database, trial_id: int, *, status: str,
                  samples_dropped: int = 0, ended_at: str | None = None) -> None:
     """Close a running trial (ended_at: now unless given). Peak force, peak torque and
     duration not given are taken from its samples (largest measured digit force, thumb CMC
-    torque, time span)."""
+    torque, time span). An empty stop reason is stored as NULL."""
     summary = _sample_summary(db, trial_id)
     cur = db.execute(
         "UPDATE trials SET status = ?, success = ?, peak_force_n = ?, peak_torque_nm = ?,"
@@ -136,7 +137,7 @@ def finish_trial(db: sqlite_utils.Database, trial_id: int, *, status: str,
          summary["peak_force_n"] if peak_force_n is None else peak_force_n,
          summary["peak_torque_nm"] if peak_torque_nm is None else peak_torque_nm,
          slip_m, summary["duration_s"] if duration_s is None else duration_s,
-         stop_reason, samples_dropped, ended_at or utc_now(), trial_id))
+         stop_reason or None, samples_dropped, ended_at or utc_now(), trial_id))
     if cur.rowcount != 1:
         row = next(db.query("SELECT status FROM trials WHERE id = ?", (trial_id,)), None)
         if row is None:

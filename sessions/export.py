@@ -4,7 +4,9 @@ One file per table (patients, patient_changes, gloves, calibrations, sessions, s
 samples, events), with the database's column names, which carry their units
 (`index_force_n`, `thumb_cmc_torque_nm`, `t_s`, ...). `columns.csv` lists every column's
 unit and `export.json` the scope, schema version and row counts. Samples also get
-`fault_names`, the decoded fault flags.
+`fault_names`, the decoded fault flags. Sample time `t_s` is exact (`t_us` / 1e6, see
+`sessions.schema`), and absent values are empty fields (NULL), so `pandas.read_csv` with its
+defaults reads NaN exactly where the database holds NULL.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ REDACTED = "(redacted)"
 _UNITS: tuple[tuple[str, str], ...] = (
     ("_torque_max_nm", "N·m"), ("_force_max_n", "N"), ("_rad_s", "rad/s"), ("_m_s", "m/s"),
     ("_nm", "N·m"), ("_n", "N"), ("_rad", "rad"), ("_frac", "fraction (0-1)"),
-    ("_pct", "%"), ("_s", "s"), ("_m", "m"), ("_at", "ISO 8601 UTC"),
+    ("_pct", "%"), ("_us", "µs"), ("_s", "s"), ("_m", "m"), ("_at", "ISO 8601 UTC"),
     ("_mode", "glove.device.Mode (0 off, 1 force, 2 position, 3 release)"),
 )
 _SPECIAL_UNITS = {"faults": "glove.device.Fault bit flags", "max_error": "see error_unit",
@@ -100,8 +102,10 @@ def _where(table: str, scope: Scope) -> str:
 
 
 def _columns(db: sqlite_utils.Database, table: str) -> list[tuple[str, str]]:
-    """(name, declared type) of a table's columns, plus the derived ones export adds."""
-    cols = [(r["name"], r["type"]) for r in db.query(f"PRAGMA table_info({table})")]
+    """(name, declared type) of a table's columns (generated ones too, as `SELECT *`
+    returns them), plus the derived ones export adds."""
+    cols = [(r["name"], r["type"]) for r in db.query(f"PRAGMA table_xinfo({table})")
+            if r["hidden"] in (0, 2, 3)]
     if table == "samples":
         cols.append(("fault_names", "TEXT"))
     return cols
@@ -117,7 +121,7 @@ def _redact(table: str, columns: list[str], row: list[Any]) -> None:
 
 def _rows(db: sqlite_utils.Database, table: str, scope: Scope, *, include_notes: bool = True
           ) -> Iterator[list[Any]]:
-    order = "trial_id, t_s, id" if table == "samples" else (
+    order = "trial_id, t_us, id" if table == "samples" else (
         "session_id, calibration_id" if table == "session_calibrations" else "id")
     cur = db.conn.execute(f"SELECT * FROM {table} WHERE {_where(table, scope)} ORDER BY {order}",
                           scope.params)
@@ -146,8 +150,8 @@ def _write_csv(path: Path, header: Sequence[str], rows: Iterator[list[Any]]) -> 
 
 def _write_parquet(path: Path, columns: Sequence[tuple[str, str]],
                    rows: Iterator[list[Any]]) -> int:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+    import pyarrow as pa  # type: ignore[import-untyped]
+    import pyarrow.parquet as pq  # type: ignore[import-untyped]
 
     types = {"INTEGER": pa.int64(), "REAL": pa.float64(), "TEXT": pa.string()}
     schema = pa.schema([pa.field(name, types.get(t.upper(), pa.string()),

@@ -49,7 +49,7 @@ from sessions.db import (
 )
 from sessions.errors import SessionStoreError
 from sessions.records import Trial
-from sessions.schema import SAMPLE_COLUMNS
+from sessions.schema import SAMPLE_COLUMNS, to_us
 from sessions.store import SessionStore
 
 log = logging.getLogger(__name__)
@@ -66,19 +66,21 @@ _NONE6: tuple[None, ...] = (None,) * 6
 _FORCE = Mode.FORCE
 
 
-def sample_row(trial_id: int, obs: Observation, command: Command | None = None
-               ) -> tuple[Any, ...]:
-    """One samples row in SAMPLE_COLUMNS order. Planned force and mode come from `command`,
-    else `obs.commanded`; planned force is NULL for actuators not in FORCE mode.
+def sample_row(trial_id: int, obs: Observation, command: Command | None = None,
+               t0_us: int = 0) -> tuple[Any, ...]:
+    """One samples row in SAMPLE_COLUMNS order. t_us is the device time in whole
+    microseconds less `t0_us` (the trial's first sample). Planned force and mode come from
+    `command`, else `obs.commanded`; planned force is NULL for actuators not in FORCE mode.
 
     Modes and faults stay IntEnum/IntFlag: sqlite3 binds them as integers.
     """
     cmd = obs.commanded if command is None else command
+    t_us = to_us(obs.time_s) - t0_us
     if cmd is None:
-        return (trial_id, obs.time_s, *obs.position, *_NONE6, *obs.force, *obs.speed,
+        return (trial_id, t_us, *obs.position, *_NONE6, *obs.force, *obs.speed,
                 *_NONE6, *obs.fingertip_force_n, obs.faults)
     sps = cmd.setpoints
-    return (trial_id, obs.time_s, *obs.position,
+    return (trial_id, t_us, *obs.position,
             *[sp.value if sp.mode is _FORCE else None for sp in sps], *obs.force, *obs.speed,
             *[sp.mode for sp in sps], *obs.fingertip_force_n, obs.faults)
 
@@ -98,6 +100,14 @@ class RecorderStats:
 @dataclass(frozen=True)
 class _Event:
     args: tuple[int, str, str, dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class _TrialOrigin:
+    """The device clock at a trial's first sample, which its samples' t_us count from."""
+
+    trial_id: int
+    device_t0_us: int
 
 
 @dataclass(frozen=True)
@@ -132,6 +142,7 @@ class Recorder:
         self._synchronous = v.choice("synchronous", synchronous, ("NORMAL", "FULL"))
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._open_trials: set[int] = set()
+        self._t0_us: dict[int, int] = {}   # open trial -> device time of its first sample
         self._known_sessions: set[int] = set()
         self._count = itertools.count(1)
         self._recorded = 0
@@ -181,6 +192,10 @@ class Recorder:
             raise v.fail("command", f"must be a Command, got {type(command).__name__}")
         if self._closed:
             raise SessionStoreError("recorder: closed")
+        t0_us = self._t0_us.get(trial_id)
+        if t0_us is None:  # the first sample: trial time 0 (queued even if it is dropped)
+            t0_us = self._t0_us[trial_id] = to_us(obs.time_s)
+            self._queue.put(_TrialOrigin(trial_id, t0_us))
         n = next(self._count)
         self._recorded = n
         if self._writer_failed or n - self._taken - self._dropped_total > self.max_pending:
@@ -188,7 +203,7 @@ class Recorder:
             return False
         # Converted here, not in the writer: 2 µs of the caller's 10-100 ms period, and the
         # writer thread keeps its time for SQLite (which runs without the GIL).
-        self._queue.put(sample_row(trial_id, obs, command))
+        self._queue.put(sample_row(trial_id, obs, command, t0_us))
         return True
 
     def log_event(self, session_id: int, kind: str, detail: str = "", *,
@@ -216,6 +231,7 @@ class Recorder:
         if trial_id not in self._open_trials:
             raise SessionStoreError(f"trial id: {trial_id!r} is not open in this recorder")
         self._open_trials.discard(trial_id)
+        self._t0_us.pop(trial_id, None)
         future: Future[Trial] = Future()
         self._queue.put(_EndTrial(trial_id, result, future))
         self._wake.set()
@@ -318,7 +334,7 @@ class Recorder:
                     break
                 else:
                     controls.append(item)
-                    if isinstance(item, _Event):
+                    if isinstance(item, _Event | _TrialOrigin):
                         continue
                 # A full batch, a trial end or a flush request: commit now.
                 self._commit(db, rows, controls)
@@ -341,6 +357,9 @@ class Recorder:
                 for item in controls:
                     if isinstance(item, _Event):
                         self._insert_event(db, item)
+                    elif isinstance(item, _TrialOrigin):
+                        db.execute("UPDATE trials SET device_t0_us = ? WHERE id = ?",
+                                   (item.device_t0_us, item.trial_id))
                     elif isinstance(item, _EndTrial):
                         ends.append((item, self._end_trial(db, item)))
                     # _Flush needs nothing but this commit.

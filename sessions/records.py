@@ -1,4 +1,8 @@
-"""Frozen records the session store returns, one per table row."""
+"""Frozen records the session store returns, one per table row.
+
+Text the database holds as NULL when absent (notes, a stop reason, an event's detail) reads
+as "" here, so callers keep plain strings; a firmware version stays None.
+"""
 
 from __future__ import annotations
 
@@ -33,7 +37,7 @@ class Patient:
     @staticmethod
     def from_row(row: dict[str, Any]) -> Patient:
         return Patient(
-            id=row["id"], code=row["code"], hand_side=row["hand_side"], notes=row["notes"],
+            id=row["id"], code=row["code"], hand_side=row["hand_side"], notes=row["notes"] or "",
             force_limits=tuple(row[limit_col(a)] for a in ACTUATORS),
             range_limits_frac=tuple(row[range_col(a)] for a in ACTUATORS),
             created_at=row["created_at"], updated_at=row["updated_at"])
@@ -58,9 +62,11 @@ class PatientChange:
 
 @dataclass(frozen=True)
 class Glove:
+    """A glove by identity; firmware_version is None where there is none (the simulation)."""
+
     id: int
     identity: str
-    firmware_version: str
+    firmware_version: str | None
     created_at: str
 
     @staticmethod
@@ -101,12 +107,14 @@ class Calibration:
 
 @dataclass(frozen=True)
 class Session:
+    """One sitting of a patient on a glove, with the firmware it ran (None: simulation)."""
+
     id: int
     patient_id: int
     glove_id: int
     operator: str
     device_kind: str
-    firmware_version: str
+    firmware_version: str | None
     notes: str
     started_at: str
     ended_at: str | None
@@ -114,13 +122,17 @@ class Session:
 
     @staticmethod
     def from_row(row: dict[str, Any]) -> Session:
-        return Session(**{k: row[k] for k in Session.__dataclass_fields__})
+        values = {k: row[k] for k in Session.__dataclass_fields__}
+        values["notes"] = row["notes"] or ""
+        return Session(**values)
 
 
 @dataclass(frozen=True)
 class Trial:
     """One grasp attempt. status: running, completed, stopped (operator or safety) or
-    interrupted (the recording process ended without closing it)."""
+    interrupted (the recording process ended without closing it). device_t0_us: the device
+    clock at the trial's first sample (its samples' `t_us` count from there); None before
+    the first sample."""
 
     id: int
     session_id: int
@@ -139,11 +151,13 @@ class Trial:
     stop_reason: str
     started_at: str
     ended_at: str | None
+    device_t0_us: int | None = None
 
     @staticmethod
     def from_row(row: dict[str, Any]) -> Trial:
         values = {k: row[k] for k in Trial.__dataclass_fields__}
         values["success"] = None if row["success"] is None else bool(row["success"])
+        values["stop_reason"] = row["stop_reason"] or ""
         return Trial(**values)
 
 
@@ -168,4 +182,5 @@ class Event:
     def from_row(row: dict[str, Any]) -> Event:
         values = {k: row[k] for k in Event.__dataclass_fields__}
         values["acknowledged"] = bool(row["acknowledged"])
+        values["detail"] = row["detail"] or ""
         return Event(**values)

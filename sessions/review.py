@@ -14,6 +14,7 @@ from sessions import validate as v
 from sessions.errors import NotFoundError
 from sessions.records import Session, Trial
 from sessions.schema import (
+    US_PER_S,
     measured_col,
     mode_col,
     planned_col,
@@ -65,8 +66,13 @@ class TrialSamples:
 
     @property
     def t_rel_s(self) -> np.ndarray:
-        """Time since the trial's first sample."""
+        """Time since the trial's first sample (which `t_s` already counts from)."""
         return self.t_s - self.t_s[0] if len(self.t_s) else self.t_s
+
+    @property
+    def t_us(self) -> np.ndarray:
+        """The stored trial time, integer microseconds (`t_s` is exactly t_us / 1e6)."""
+        return np.rint(self.t_s * US_PER_S).astype(np.int64)
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -131,7 +137,7 @@ def trial_samples(store: SessionStore, trial_id: int, *, after_t_s: float | None
         if after_t_s is not None:
             sql += " AND t_s > ?"
             params.append(v.number("after_t_s", after_t_s))
-        rows = db.conn.execute(sql + " ORDER BY t_s, id", params).fetchall()
+        rows = db.conn.execute(sql + " ORDER BY t_us, id", params).fetchall()
     n_act = len(ACTUATORS)
     a = np.array(rows, dtype=np.float64).reshape(len(rows), 1 + 5 * n_act + 3)
     block = [a[:, 1 + i * n_act: 1 + (i + 1) * n_act] for i in range(5)]

@@ -5,17 +5,24 @@ database runs them all from 0; an older file runs the ones it lacks. Never edit 
 migration: append a new one.
 
 Units are in column names (SI): `_m` metres of stroke, `_rad` radians, `_n` newtons,
-`_nm` newton-metres, `_m_s` and `_rad_s` speeds, `_s` seconds, `_frac` fraction of range.
-Wall-clock times (`*_at`) are ISO 8601 UTC text; `t_s` is device time in seconds.
+`_nm` newton-metres, `_m_s` and `_rad_s` speeds, `_s` seconds, `_us` microseconds, `_frac`
+fraction of range. Wall-clock times (`*_at`) are ISO 8601 UTC text.
+
+Sample time is exact: `samples.t_us` is an integer, the trial time in microseconds since the
+trial's first sample (which is at 0); `samples.t_s` is computed from it (`t_us / 1e6`, the
+double nearest the decimal, so 0.1 reads back as 0.1, never 0.10000000000000007), and
+`trials.device_t0_us` is the device clock at that first sample. Absent values are NULL, never
+a placeholder string ('', 'n/a'); the `modes` and `faults` tables name the integers of
+`glove.device.Mode` and `glove.device.Fault` for a plain SQL client.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import sqlite_utils
 
-from glove.device import ACTUATORS, FINGERTIP_SENSORS
+from glove.device import ACTUATORS, FINGERTIP_SENSORS, Fault, Mode
 from glove.grasps import GRASP_TYPES
 from sessions.errors import SchemaError
 
@@ -58,9 +65,8 @@ def tip_col(sensor: str) -> str:
     return f"{sensor}_tip_force_n"
 
 
-# Sample columns after trial_id, in the order the recorder writes them.
-SAMPLE_COLUMNS: tuple[str, ...] = (
-    "t_s",
+# Sample columns after the time, as version 1 created them.
+SAMPLE_DATA_COLUMNS: tuple[str, ...] = (
     *(position_col(a) for a in ACTUATORS),
     *(planned_col(a) for a in ACTUATORS),
     *(measured_col(a) for a in ACTUATORS),
@@ -69,6 +75,14 @@ SAMPLE_COLUMNS: tuple[str, ...] = (
     *(tip_col(s) for s in FINGERTIP_SENSORS),
     "faults",
 )
+# Sample columns after trial_id, in the order the recorder writes them (`t_s` is computed).
+SAMPLE_COLUMNS: tuple[str, ...] = ("t_us", *SAMPLE_DATA_COLUMNS)
+US_PER_S = 1_000_000
+
+
+def to_us(t_s: float) -> int:
+    """Seconds to the nearest integer microsecond (device clocks tick in microseconds)."""
+    return round(t_s * US_PER_S)
 
 NULLABLE_SAMPLE_COLUMNS: frozenset[str] = frozenset(
     [planned_col(a) for a in ACTUATORS] + [mode_col(a) for a in ACTUATORS])
@@ -99,7 +113,7 @@ def _v1_base(db: sqlite_utils.Database) -> None:
     ranges = ",\n".join(
         f"  {range_col(a)} REAL NOT NULL DEFAULT 1.0 CHECK ({range_col(a)} BETWEEN 0 AND 1)"
         for a in ACTUATORS)
-    sample_cols = ",\n".join(f"  {c} {_sample_type(c)}" for c in SAMPLE_COLUMNS)
+    sample_cols = ",\n".join(f"  {c} {_sample_type(c)}" for c in ("t_s", *SAMPLE_DATA_COLUMNS))
     db.executescript(f"""
 CREATE TABLE patients (
   id INTEGER PRIMARY KEY,
@@ -221,10 +235,100 @@ CREATE INDEX patient_changes_patient ON patient_changes(patient_id, changed_at);
 """)
 
 
+def _rebuild(db: sqlite_utils.Database, table: str, edits: Mapping[str, str],
+             select: Mapping[str, str] | None = None) -> None:
+    """Re-create `table` with its stored definition edited (each `edits` key must occur once)
+    and copy its rows, keeping ids; `select` gives SQL for new or changed columns (over the
+    old row). SQLite cannot drop NOT NULL or change a column in place; this is its
+    documented "create new, copy, drop old, rename new" procedure (foreign keys are off
+    during migrations, and rows referencing this table keep their ids)."""
+    sql = next(db.query("SELECT sql FROM sqlite_master WHERE type = 'table' AND name = ?",
+                        (table,)))["sql"]
+    for old, new in edits.items():
+        if sql.count(old) != 1:
+            raise SchemaError(f"migrating {table}: expected {old!r} once in its definition")
+        sql = sql.replace(old, new)
+    indexes = [r["sql"] for r in db.query(
+        "SELECT sql FROM sqlite_master WHERE type = 'index' AND tbl_name = ? AND sql IS NOT NULL",
+        (table,))]
+    db.execute(sql.replace(f"CREATE TABLE {table} (", f"CREATE TABLE {table}_new (", 1))
+    new_cols = [r["name"] for r in db.query(f"PRAGMA table_info({table}_new)")]
+    exprs = {c: c for c in new_cols} | dict(select or {})
+    db.execute(f"INSERT INTO {table}_new ({', '.join(new_cols)})"
+               f" SELECT {', '.join(exprs[c] for c in new_cols)} FROM {table} AS old")
+    db.execute(f"DROP TABLE {table}")
+    db.execute(f"ALTER TABLE {table}_new RENAME TO {table}")
+    for index_sql in indexes:
+        db.execute(index_sql)
+
+
+def _nullable_text(column: str, default: bool = True) -> dict[str, str]:
+    """Edit a `NOT NULL [DEFAULT '']` text column to NULL-when-absent (empty is refused)."""
+    old = f"{column} TEXT NOT NULL DEFAULT ''," if default else f"{column} TEXT NOT NULL,"
+    return {old: f"{column} TEXT CHECK ({column} <> ''),"}
+
+
+def _v4_exact_time_nulls_lookups(db: sqlite_utils.Database) -> None:
+    """Exact sample time in integer microseconds from the trial's first sample (was summed
+    device-time floats); NULL for absent text and for a simulated glove's firmware version
+    (were '' and 'n/a', which CSV readers turn into NaN); `modes` and `faults` name the
+    integers in samples and events; views decode them."""
+    _rebuild(db, "gloves", _nullable_text("firmware_version", default=False),
+             {"firmware_version": "NULLIF(NULLIF(old.firmware_version, 'n/a'), '')"})
+    _rebuild(db, "patients", _nullable_text("notes"), {"notes": "NULLIF(old.notes, '')"})
+    _rebuild(db, "sessions",
+             {**_nullable_text("firmware_version", default=False), **_nullable_text("notes")},
+             {"firmware_version": "NULLIF(NULLIF(old.firmware_version, 'n/a'), '')",
+              "notes": "NULLIF(old.notes, '')"})
+    _rebuild(db, "trials", _nullable_text("stop_reason"),
+             {"stop_reason": "NULLIF(old.stop_reason, '')"})
+    _rebuild(db, "events", _nullable_text("detail"), {"detail": "NULLIF(old.detail, '')"})
+    db.execute("UPDATE patient_changes SET old_value = NULLIF(old_value, ''),"
+               " new_value = NULLIF(new_value, '') WHERE field = 'notes'")
+    db.execute("ALTER TABLE trials ADD COLUMN device_t0_us INTEGER")
+    db.execute("UPDATE trials SET device_t0_us = (SELECT CAST(ROUND(MIN(t_s) * 1e6) AS INTEGER)"
+               " FROM samples WHERE samples.trial_id = trials.id)")
+    db.execute("DROP INDEX samples_trial_t")
+    _rebuild(db, "samples",
+             {"  t_s REAL NOT NULL,": "  t_us INTEGER NOT NULL,\n"
+                                      "  t_s REAL GENERATED ALWAYS AS (t_us / 1000000.0) VIRTUAL,"},
+             {"t_us": "CAST(ROUND(old.t_s * 1e6) AS INTEGER) - (SELECT device_t0_us FROM trials"
+                      " WHERE trials.id = old.trial_id)"})
+    db.executescript(f"""
+CREATE INDEX samples_trial_t ON samples(trial_id, t_us);
+CREATE TABLE modes (
+  value INTEGER PRIMARY KEY,
+  name TEXT NOT NULL UNIQUE
+);
+CREATE TABLE faults (
+  bit INTEGER PRIMARY KEY CHECK (bit > 0 AND (bit & (bit - 1)) = 0),
+  name TEXT NOT NULL UNIQUE
+);
+CREATE VIEW sample_faults AS
+  SELECT s.id AS sample_id, s.trial_id, s.t_s, f.bit, f.name AS fault
+  FROM samples s JOIN faults f ON (s.faults & f.bit) != 0;
+CREATE VIEW event_faults AS
+  SELECT e.id AS event_id, e.session_id, e.trial_id, e.kind, f.bit, f.name AS fault
+  FROM events e JOIN faults f ON (e.faults & f.bit) != 0;
+CREATE VIEW samples_named AS
+  SELECT s.*,
+{_mode_names_sql("s")},
+    (SELECT group_concat(name, '|') FROM (SELECT name FROM faults
+       WHERE (s.faults & bit) != 0 ORDER BY bit)) AS fault_names
+  FROM samples s;
+""")
+
+
+def _mode_names_sql(alias: str) -> str:
+    return ",\n".join(f"    (SELECT name FROM modes WHERE value = {alias}.{mode_col(a)})"
+                       f" AS {mode_col(a)}_name" for a in ACTUATORS)
+
+
 Migration = Callable[[sqlite_utils.Database], None]
 
 # MIGRATIONS[i] moves a database from version i to version i + 1.
-MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit)
+MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
+                                     _v4_exact_time_nulls_lookups)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 
@@ -245,18 +349,68 @@ def migrate(db: sqlite_utils.Database, target: int = SCHEMA_VERSION) -> list[int
         raise SchemaError(f"database schema version {current} is newer than this software "
                           f"supports ({SCHEMA_VERSION}); upgrade exoglove")
     applied = []
-    for version in range(current + 1, target + 1):
-        db.conn.execute("BEGIN IMMEDIATE")
-        try:
-            if schema_version(db) >= version:  # another process migrated meanwhile
-                db.conn.execute("COMMIT")
-                continue
-            MIGRATIONS[version - 1](db)
-            db.conn.execute(f"PRAGMA user_version = {int(version)}")
-            db.conn.execute("COMMIT")
-        except BaseException:
-            if db.conn.in_transaction:
-                db.conn.execute("ROLLBACK")
-            raise
-        applied.append(version)
+    # Off while tables are rebuilt (it cannot change inside a transaction); every step checks
+    # the foreign keys itself before it commits.
+    fk_on = bool(next(db.query("PRAGMA foreign_keys"))["foreign_keys"])
+    db.conn.execute("PRAGMA foreign_keys = OFF")
+    try:
+        for version in range(current + 1, target + 1):
+            if _migrate_step(db, version):
+                applied.append(version)
+        if schema_version(db) >= LOOKUPS_VERSION:
+            sync_lookups(db)
+    finally:
+        db.conn.execute(f"PRAGMA foreign_keys = {'ON' if fk_on else 'OFF'}")
     return applied
+
+
+def _migrate_step(db: sqlite_utils.Database, version: int) -> bool:
+    """One migration and its version bump in one transaction; False if already applied."""
+    db.conn.execute("BEGIN IMMEDIATE")
+    try:
+        if schema_version(db) >= version:  # another process migrated meanwhile
+            db.conn.execute("COMMIT")
+            return False
+        MIGRATIONS[version - 1](db)
+        broken = list(db.query("PRAGMA foreign_key_check"))
+        if broken:
+            raise SchemaError(f"migration to version {version} broke foreign keys: {broken[:3]}")
+        db.conn.execute(f"PRAGMA user_version = {int(version)}")
+        db.conn.execute("COMMIT")
+    except BaseException:
+        if db.conn.in_transaction:
+            db.conn.execute("ROLLBACK")
+        raise
+    return True
+
+
+LOOKUPS_VERSION = 4
+"""The schema version that added the `modes` and `faults` tables."""
+
+
+def lookup_rows() -> dict[str, list[tuple[int, str]]]:
+    """The `modes` and `faults` tables' rows, from `glove.device.Mode` and `Fault`."""
+    flags = sorted(int(f) for f in Fault if int(f).bit_count() == 1)
+    return {"modes": sorted((int(m), m.name) for m in Mode),
+            "faults": [(bit, Fault(bit).name or "") for bit in flags]}
+
+
+def sync_lookups(db: sqlite_utils.Database) -> None:
+    """Make `modes` and `faults` hold exactly the enums' members (written only if they
+    differ, so opening a store does not write every time)."""
+    key = {"modes": "value", "faults": "bit"}
+    wanted = lookup_rows()
+    stored = {t: [(r[key[t]], r["name"]) for r in db.query(f"SELECT * FROM {t} ORDER BY 1")]
+              for t in wanted}
+    if stored == wanted:
+        return
+    db.conn.execute("BEGIN IMMEDIATE")
+    try:
+        for table, rows in wanted.items():
+            db.execute(f"DELETE FROM {table}")
+            db.conn.executemany(f"INSERT INTO {table} ({key[table]}, name) VALUES (?, ?)", rows)
+        db.conn.execute("COMMIT")
+    except BaseException:
+        if db.conn.in_transaction:
+            db.conn.execute("ROLLBACK")
+        raise

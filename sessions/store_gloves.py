@@ -14,17 +14,22 @@ from sessions.schema import CALIBRATION_KINDS
 from sessions.store_base import StoreBase, locked
 
 ERROR_UNITS = {"current_force": "N", "current_torque": "N·m", "fsr": "N"}
+NO_FIRMWARE = "n/a"
+"""What `glove.device.DeviceInfo.firmware_version` says for a glove without firmware."""
 
 
 class GloveQueries(StoreBase):
     """Gloves and their calibration versions."""
 
     @locked
-    def register_glove(self, identity: str, firmware_version: str) -> Glove:
+    def register_glove(self, identity: str, firmware_version: str | None) -> Glove:
         """Get or add a glove by identity (serial number, or "sim"); a new firmware version
-        replaces the stored one (each session keeps the version it ran)."""
+        replaces the stored one (each session keeps the version it ran). None, or the
+        `DeviceInfo` placeholder "n/a" of a glove without firmware (the simulation), is
+        stored as NULL."""
         identity = v.text("glove identity", identity)
-        firmware = v.text("firmware_version", firmware_version)
+        firmware = (None if firmware_version is None or firmware_version == NO_FIRMWARE
+                    else v.text("firmware_version", firmware_version))
         with write_txn(self.db):
             self.db.execute(
                 "INSERT INTO gloves (identity, firmware_version, created_at) VALUES (?, ?, ?)"

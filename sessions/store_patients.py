@@ -36,10 +36,10 @@ class PatientQueries(StoreBase):
         device's full range; give a mapping for some actuators or a sequence for all."""
         code = v.patient_code(code)
         side = v.choice("hand_side", hand_side, HAND_SIDES)
-        notes = v.text("notes", notes, max_len=v.MAX_NOTES_LEN, required=False)
+        notes_or_null = v.text("notes", notes, max_len=v.MAX_NOTES_LEN, required=False) or None
         forces, ranges = self._limits(force_limits, range_limits_frac)
         now = utc_now()
-        row = {"code": code, "hand_side": side, "notes": notes, "created_at": now,
+        row = {"code": code, "hand_side": side, "notes": notes_or_null, "created_at": now,
                "updated_at": now,
                **{limit_col(a): f for a, f in zip(ACTUATORS, forces, strict=True)},
                **{range_col(a): r for a, r in zip(ACTUATORS, ranges, strict=True)}}
@@ -86,7 +86,8 @@ class PatientQueries(StoreBase):
         if hand_side is not None:
             changes["hand_side"] = v.choice("hand_side", hand_side, HAND_SIDES)
         if notes is not None:
-            changes["notes"] = v.text("notes", notes, max_len=v.MAX_NOTES_LEN, required=False)
+            changes["notes"] = v.text("notes", notes, max_len=v.MAX_NOTES_LEN,
+                                      required=False) or None  # absent notes are NULL
         before = next(self.db.query("SELECT * FROM patients WHERE id = ?", (old.id,)))
         audit = [{"patient_id": old.id, "field": k, "old_value": _audit_text(before[k]),
                   "new_value": _audit_text(val), "changed_by": changed_by,

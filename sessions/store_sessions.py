@@ -37,7 +37,7 @@ class SessionQueries(StoreBase):
         glove = self._get_glove(glove_identity)
         operator = v.text("operator", operator)
         kind = v.choice("device_kind", device_kind, DEVICE_KINDS)
-        notes = v.text("notes", notes, max_len=v.MAX_NOTES_LEN, required=False)
+        notes_or_null = v.text("notes", notes, max_len=v.MAX_NOTES_LEN, required=False) or None
         if calibration_ids is None:
             cal_ids = [r["id"] for r in self.db.query(
                 "SELECT id FROM calibrations WHERE glove_id = ? AND active = 1", (glove.id,))]
@@ -50,7 +50,7 @@ class SessionQueries(StoreBase):
             session_id = insert_row(self.db, "sessions", {
                 "patient_id": patient.id, "glove_id": glove.id, "operator": operator,
                 "device_kind": kind, "firmware_version": glove.firmware_version,
-                "notes": notes, "started_at": utc_now()})
+                "notes": notes_or_null, "started_at": utc_now()})
             self.db.table("session_calibrations").insert_all(
                 {"session_id": session_id, "calibration_id": c} for c in cal_ids)
         return self._get_session(session_id)

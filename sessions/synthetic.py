@@ -15,6 +15,7 @@ from glove.device import (
 )
 from glove.grasps import GRASP_TYPES, grasp_type
 from sessions.db import write_txn
+from sessions.schema import to_us
 from sessions.store import SessionStore
 
 STROKE_M = 0.02  # a plausible lead-screw stroke for the synthetic closing motion
@@ -40,11 +41,17 @@ def observation(t_s: float, *, grasp: str = "cylinder", period_s: float = 2.0,
 
 
 def write_samples(store: SessionStore, trial_id: int, observations: Iterable[Observation]) -> int:
-    """Insert samples directly (no recorder thread): for tests and demo data."""
+    """Insert samples of a trial that has none yet directly (no recorder thread), timed from
+    the first as the recorder does: for tests and demo data."""
     from sessions.recorder import INSERT_SAMPLE_SQL, sample_row
 
-    rows = [sample_row(trial_id, o) for o in observations]
+    obs = list(observations)
+    if not obs:
+        return 0
+    t0_us = to_us(obs[0].time_s)
+    rows = [sample_row(trial_id, o, t0_us=t0_us) for o in obs]
     with store._lock, write_txn(store.db):
+        store.db.execute("UPDATE trials SET device_t0_us = ? WHERE id = ?", (t0_us, trial_id))
         store.db.conn.executemany(INSERT_SAMPLE_SQL, rows)
     return len(rows)
 

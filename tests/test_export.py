@@ -38,7 +38,7 @@ def _db_rows(store: SessionStore, table: str, where: str, params=()) -> list[dic
 
 def _read_csv(path, store: SessionStore, table: str) -> list[dict]:
     """Parse a CSV back with the column types and NULL rules of its table."""
-    info = {r["name"]: r for r in store.db.query(f"PRAGMA table_info({table})")}
+    info = {r["name"]: r for r in store.db.query(f"PRAGMA table_xinfo({table})")}
     cast = {"INTEGER": int, "REAL": float, "TEXT": str}
     out = []
     with path.open(newline="", encoding="utf-8") as f:

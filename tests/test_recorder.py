@@ -52,7 +52,10 @@ def test_records_every_sample_and_closes_trial(store, session) -> None:
     assert done.duration_s == pytest.approx(4.99)
     samples = trial_samples(store, trial.id)
     assert len(samples) == 500
-    np.testing.assert_array_equal(samples.t_s, [o.time_s for o in obs])
+    # Exact trial time from the first sample: i * 10 ms, not the float i * 0.01 handed over.
+    assert samples.t_us.tolist() == [i * 10_000 for i in range(500)]
+    assert samples.t_s.tolist() == [i * 10_000 / 1_000_000 for i in range(500)]
+    assert store.get_trial(trial.id).device_t0_us == 0
     np.testing.assert_array_equal(samples.measured, [o.force for o in obs])
     assert done.peak_force_n == pytest.approx(samples.measured[:, :5].max())
     assert done.peak_torque_nm == pytest.approx(samples.measured[:, 5].max())
@@ -157,7 +160,9 @@ def test_concurrent_reading_while_recording(store, session) -> None:
     def produce() -> None:
         for i in range(n):
             obs = observation(i * 0.01)
-            t_given.append(obs.time_s)  # before handing it over: readers never run ahead
+            # The exact time it is stored at (i * 10 ms), appended before handing it over:
+            # readers never run ahead.
+            t_given.append(i * 10_000 / 1_000_000)
             rec.record(trial.id, obs)
             if i % 100 == 0:
                 time.sleep(0.01)

@@ -11,6 +11,7 @@ import textwrap
 import time
 
 from sessions import SessionStore, trial_samples
+from sessions.schema import to_us
 
 RATE_HZ = 100.0
 LOSS_BOUND_S = 0.5  # the promise: every sample older than this before the kill
@@ -64,19 +65,22 @@ def test_sigkill_mid_trial_keeps_all_but_the_last_half_second(tmp_path) -> None:
 
     store = SessionStore(db)  # the next start: recovery runs
     assert next(store.db.query("PRAGMA integrity_check"))["integrity_check"] == "ok"
-    stored = set(trial_samples(store, trial_id).t_s.tolist())
-    must_have = [t for t in handed if t < kill_time - LOSS_BOUND_S]
+    # Stored in whole microseconds from the first sample, whose device time the trial keeps.
+    trial = store.get_trial(trial_id)
+    assert trial.device_t0_us is not None
+    stored = {trial.device_t0_us + int(t) for t in trial_samples(store, trial_id).t_us}
+    handed_us = [to_us(t) for t in handed]
+    must_have = [t for t in handed_us if t < to_us(kill_time - LOSS_BOUND_S)]
     assert len(must_have) >= 100
     missing = [t for t in must_have if t not in stored]
     assert not missing, f"{len(missing)} samples older than {LOSS_BOUND_S} s were lost"
-    assert stored <= set(handed)
-    lost = [t for t in handed if t not in stored]
+    assert stored <= set(handed_us)
+    lost = [t for t in handed_us if t not in stored]
     print(f"handed {len(handed)}, stored {len(stored)}, lost {len(lost)}, oldest lost "
-          f"{kill_time - min(lost, default=kill_time):.3f} s before the kill")
-    trial = store.get_trial(trial_id)
+          f"{kill_time - min(lost, default=to_us(kill_time)) / 1e6:.3f} s before the kill")
     assert trial.status == "interrupted" and trial.ended_at
     # Ended when its last sample was taken, not when the interruption was found.
-    last_sample = datetime.datetime.fromtimestamp(max(stored), datetime.UTC)
+    last_sample = datetime.datetime.fromtimestamp(max(stored) / 1e6, datetime.UTC)
     ended = datetime.datetime.strptime(trial.ended_at, "%Y-%m-%dT%H:%M:%S.%fZ").replace(
         tzinfo=datetime.UTC)
     assert abs((ended - last_sample).total_seconds()) < 1.0
