@@ -1,4 +1,13 @@
-"""ExoGlove sim layer: the glove, a passive hand and the Table 3 objects in MuJoCo."""
+"""ExoGlove sim layer: the glove, a passive hand and the Table 3 objects in MuJoCo.
+
+Importing `sim` registers the gymnasium environment `exoglove/Grasp-v0` (cheaply: MuJoCo is
+loaded only when it is made). Gymnasium 1.x has no plugin entry points (0.26-0.29 loaded
+the `gymnasium.envs` group; 1.0 removed it), so in a fresh interpreter name the module in
+the id, which `gymnasium.make` imports first:
+
+    import gymnasium as gym
+    env = gym.make("sim:exoglove/Grasp-v0")     # MAKE_ID; or `import sim` and ENV_ID
+"""
 
 import os
 
@@ -10,6 +19,8 @@ if not os.environ.get("DISPLAY") and "MUJOCO_GL" not in os.environ:
 from gymnasium.envs.registration import register, registry  # noqa: E402
 
 ENV_ID = "exoglove/Grasp-v0"
+MAKE_ID = f"sim:{ENV_ID}"
+"""The id `gymnasium.make` accepts in any interpreter: it imports `sim`, which registers."""
 
 SIM_VERSION = "4"
 """Version of the grasp scene's dynamics, stored in every policy checkpoint; bump it on any

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import csv
 import json
+from fractions import Fraction
 
 import pytest
 
 from app.cli import main
 from glove.device import Fault
-from sessions import SessionStore, export
+from sessions import Recorder, SessionStore, export
 from sessions.export import TABLES, column_unit, fault_names
-from sessions.synthetic import demo_history
+from sessions.synthetic import demo_history, observation
 
 
 @pytest.fixture(scope="module")
@@ -143,3 +144,62 @@ def test_cli_export(db_path, tmp_path, capsys) -> None:
                  str(tmp_path / "y")]) == 2
     with pytest.raises(SystemExit):
         main(["export", "--db", str(db_path), "--out", str(tmp_path / "z")])  # no scope
+
+
+PERIOD_US = 100_000  # the runner's 10 Hz control period
+
+
+def _recorded_sim_session(path) -> int:
+    """A session as the app records the simulation: the glove has no firmware ("n/a" from
+    DeviceInfo), no notes, a trial whose device times are the sim's summed 1 ms steps (first
+    sample after one period), ended without a stop reason, and an event without detail."""
+    with SessionStore(path) as s:
+        s.create_patient("P-0003", "right")
+        s.register_glove("sim", "n/a")
+        session = s.start_session("P-0003", "sim", operator="t", device_kind="sim")
+        with Recorder(s) as rec:
+            trial = rec.start_trial(session.id, "cylinder", "jar", policy_name="ddpg",
+                                    policy_version="1.0")
+            t = 0.0
+            for _period in range(40):
+                for _step in range(100):
+                    t += 0.001
+                rec.record(trial.id, observation(t))
+            rec.log_event(session.id, "note")
+            rec.end_trial(trial.id, status="completed", success=True).result(10)
+        assert t != 4.0  # the drift the outside client saw (3.99999999999967)
+        return session.id
+
+
+def test_pandas_reads_nan_only_where_the_database_has_null(tmp_path) -> None:
+    pd = pytest.importorskip("pandas")
+    session_id = _recorded_sim_session(tmp_path / "s.db")
+    with SessionStore(tmp_path / "s.db", readonly=True) as store:
+        files = export(store, tmp_path / "out", session_id=session_id)
+        for table in TABLES:
+            df = pd.read_csv(files[table])  # every default, as an outside client would
+            order = ("session_id, calibration_id" if table == "session_calibrations"
+                     else "trial_id, t_us, id" if table == "samples" else "id")
+            where = {"patients": "code = 'P-0003'", "gloves": "identity = 'sim'",
+                     "patient_changes": "0", "calibrations": "0"}.get(table, "1")
+            rows = list(store.db.query(f"SELECT * FROM {table} WHERE {where} ORDER BY {order}"))
+            assert len(df) == len(rows), table
+            for col in rows[0] if rows else []:
+                db_null = [r[col] is None for r in rows]
+                assert df[col].isna().tolist() == db_null, (table, col)
+    (glove,) = rows_of(files["gloves"])
+    assert glove["firmware_version"] == ""  # NULL: an empty field, not 'n/a'
+
+    samples = pd.read_csv(files["samples"])
+    t_us = samples["t_us"].tolist()
+    assert t_us == [k * PERIOD_US for k in range(40)]  # from 0, exact multiples of the period
+    assert samples["t_s"].tolist() == [u / 1_000_000 for u in t_us]
+    # The text itself is exact: an integer number of periods, checked without floats.
+    for k, row in enumerate(rows_of(files["samples"])):
+        micro = Fraction(row["t_s"]) * 1_000_000
+        assert micro.denominator == 1 and micro.numerator == k * PERIOD_US, row["t_s"]
+
+
+def rows_of(path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
