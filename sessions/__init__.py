@@ -13,7 +13,8 @@
     rec.end_trial(trial.id, status="completed", success=True).result()
     store.end_session(session.id)
 
-Review: `patient_sessions`, `trial_samples`, `patient_trends`; export: `export`.
+Review: `patient_sessions`, `trial_samples`, `patient_trends`; export: `export`; read-only
+browsing in a web browser: `python -m sessions.browse` (Datasette, `exoglove[browse]`).
 """
 
 from sessions.errors import NotFoundError, SchemaError, SessionStoreError
