@@ -109,7 +109,7 @@ def serve(db_path: Path, *, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
     """Serve the database read-only until interrupted (in this process, so stopping it
     stops the server and removes any snapshot)."""
     try:
-        from datasette.cli import cli  # type: ignore[import]  # untyped; optional
+        from datasette.cli import cli  # optional: the browse extra
     except ImportError:
         print("browsing needs Datasette: pip install 'exoglove[browse]'", file=sys.stderr)
         return 2

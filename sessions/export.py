@@ -150,8 +150,8 @@ def _write_csv(path: Path, header: Sequence[str], rows: Iterator[list[Any]]) -> 
 
 def _write_parquet(path: Path, columns: Sequence[tuple[str, str]],
                    rows: Iterator[list[Any]]) -> int:
-    import pyarrow as pa  # type: ignore[import-untyped]
-    import pyarrow.parquet as pq  # type: ignore[import-untyped]
+    import pyarrow as pa
+    import pyarrow.parquet as pq
 
     types = {"INTEGER": pa.int64(), "REAL": pa.float64(), "TEXT": pa.string()}
     schema = pa.schema([pa.field(name, types.get(t.upper(), pa.string()),

@@ -172,7 +172,7 @@ def _recorded_sim_session(path) -> int:
 
 
 def test_pandas_reads_nan_only_where_the_database_has_null(tmp_path) -> None:
-    pd = pytest.importorskip("pandas")
+    import pandas as pd  # a dev dependency: missing, this fails rather than skips
     session_id = _recorded_sim_session(tmp_path / "s.db")
     with SessionStore(tmp_path / "s.db", readonly=True) as store:
         files = export(store, tmp_path / "out", session_id=session_id)

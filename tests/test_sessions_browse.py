@@ -13,13 +13,12 @@ import urllib.error
 import urllib.request
 from pathlib import Path
 
+import datasette  # noqa: E402,F401  # a dev dependency: missing, this module fails, not skips
 import pytest
 
 from sessions import SessionStore
 from sessions.browse import metadata, served_file, wal_pending
 from sessions.synthetic import demo_history
-
-pytest.importorskip("datasette", reason="browsing needs datasette: pip install -e '.[dev]'")
 
 START_TIMEOUT_S = 30.0
 REPO = Path(__file__).resolve().parents[1]
