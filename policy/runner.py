@@ -203,7 +203,7 @@ class GraspRunner:
         start = time.monotonic()
         next_tick = start
         steps = max(1, int(round(req.duration_s / period)))
-        for _k in range(steps):
+        for k in range(steps):
             if self._stop_trial.is_set():
                 status, reason = "stopped", "operator stop"
                 self._safe_stop(trial, t, "operator_stop", "stop requested")
@@ -228,7 +228,7 @@ class GraspRunner:
                 status, reason = "safety_stopped", f"device: {exc}"
                 self._safe_stop(trial, t, "fault", reason)
                 break
-            t += period
+            t = (k + 1) * period   # a product, not a running sum: no drift over a trial
             peak = max(peak, max(obs.force[:ROTARY]))
             scene = (self.device.scene_snapshot()
                      if isinstance(self.device, SnapshotsScene) else None)
