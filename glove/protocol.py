@@ -2,7 +2,7 @@
 
 A frame on the wire is COBS(type u8 | seq u16 | payload | crc16) followed by 0x00; integers
 little-endian, floats IEEE-754 binary32, crc16 is CRC-16/CCITT-FALSE over type, seq and
-payload. Messages are frozen dataclasses built from the spec (`MESSAGES["COMMAND"]`, or the
+payload (the whole protocol, for an implementer: firmware/PROTOCOL.md). Messages are frozen dataclasses built from the spec (`MESSAGES["COMMAND"]`, or the
 aliases below); `encode_frame` and `Receiver` are the two halves of the codec. The firmware's
 C++ codec is generated from the same file; `firmware/test_vectors.txt` holds bytes on the wire
 both sides must agree on.
@@ -326,7 +326,8 @@ class LinkStats:
 
 
 class SeqFilter:
-    """Accepts a seq when (seq - last) mod 2^16 lies in [1, replay_window)."""
+    """Accepts a seq when (seq - last) mod 2^16 lies in [1, replay_window): with the window
+    32768, a seq 32767 ahead of the last accepted is fresh, one 32768 ahead is a replay."""
 
     def __init__(self) -> None:
         self.last: int | None = None
@@ -375,13 +376,16 @@ class Receiver:
             block, overflow = bytes(self._buf), self._overflow
             self._buf.clear()
             self._overflow = False
-            if block and not overflow:
+            if not overflow:  # an oversized block was counted when it overflowed
                 got = self._block(block)
                 if got is not None:
                     out.append(got)
             start = end + 1
 
     def _block(self, block: bytes) -> tuple[int, Any] | None:
+        if not block:  # an empty frame (0x00 right after 0x00 or at the start)
+            self.stats.drop_malformed += 1
+            return None
         try:
             raw = cobs_decode(block)
         except ProtocolError:
@@ -411,10 +415,12 @@ class Receiver:
         return seq, msg
 
     def _restarts_window(self, type_id: int, msg: Any) -> bool:
-        """A new session counts its seq from 0 again: the host's HELLO on the device side, a
-        TELEMETRY carrying the RESET fault (the firmware restarted) on the host side."""
+        """Only a device restarts its seq from 0 (a new boot), and says so with the RESET fault
+        in TELEMETRY: the host's window restarts there. The device's window never restarts
+        (a replayed HELLO is dropped like any frame); a new host numbers its frames from
+        TELEMETRY.last_rx_seq + 1."""
         if self.receiver == "device":
-            return type_id == MsgType.HELLO
+            return False
         return type_id == MsgType.TELEMETRY and bool(msg.faults & FAULT_BITS["RESET"])
 
 

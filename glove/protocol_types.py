@@ -41,6 +41,7 @@ class AckStatus(IntEnum):
     UNSUPPORTED: int
     BAD_STATE: int
     CLAMPED: int
+    BAD_VERSION: int
 
 
 class CalKind(IntEnum):

@@ -136,7 +136,7 @@ def test_decoder_never_raises_and_accounts_for_every_block(data, cut):
     rx = p.Receiver("device")
     got = rx.feed(data[:cut]) + rx.feed(data[cut:])
     parts = data.split(b"\0")
-    blocks = [b for b in parts[:-1] if b]
+    blocks = parts[:-1]  # every delimiter ends one frame, an empty one included
     trailing_oversized = len(parts[-1]) > p.MAX_ENCODED_BYTES
     assert len(got) + rx.stats.dropped() == len(blocks) + trailing_oversized
     assert len(got) == rx.stats.rx_frames

@@ -33,6 +33,10 @@ constexpr float kNominalNmPerA = 0.6f / kMotorStallCurrentA;
 
 inline bool is_linear(int axis) { return axis != kCmcAxis; }
 
+// What a simulation setting (SIM_SET) met: done, an argument out of range or a kind the
+// emulator does not know (ACK BAD_VALUE), or a board without simulation (ACK UNSUPPORTED).
+enum class SimResult : uint8_t { OK, BAD_VALUE, UNSUPPORTED };
+
 class Hal {
  public:
   virtual ~Hal() = default;
@@ -44,9 +48,10 @@ class Hal {
   virtual void write(const uint8_t* data, size_t n) = 0;
   // Optional: a load cell at the fingertip (calibration rig); false when absent.
   virtual bool load_cell_n(int axis, float& force_n) { (void)axis; (void)force_n; return false; }
-  // Optional: emulator-only plant settings (SimKind); false on hardware.
-  virtual bool sim_set(uint8_t kind, uint8_t target, float value) {
-    (void)kind; (void)target; (void)value; return false;
+  // Optional: emulator-only plant settings (SimKind, targets as on the wire); hardware has
+  // none.
+  virtual SimResult sim_set(uint8_t kind, uint8_t target, float value) {
+    (void)kind; (void)target; (void)value; return SimResult::UNSUPPORTED;
   }
   // Safety-relevant events, for a log (emulator: stdout JSON lines).
   virtual void event(const char* name, int axis, uint64_t t_us, uint64_t detail_us) {

@@ -72,11 +72,13 @@ struct Firmware::Handler {
   uint16_t seq;
 
   void operator()(const proto::Hello& m) {
-    fw.hello_seen_ = true;
+    // A new host (restart, reconnect) never inherits motion: disarm, release movers. A HELLO
+    // of another protocol version ends the session too, opens none, and is refused.
     fw.session_ = m.protocol_version == proto::kProtocolVersion;
-    // A new session (host restart, reconnect) never inherits motion: disarm, release movers.
+    fw.hello_seen_ = fw.hello_seen_ || fw.session_;
     if (fw.armed_) fw.release_all(0);
     fw.armed_ = false;
+    if (!fw.session_) fw.ack(MsgType::HELLO, seq, AckStatus::BAD_VERSION);
     proto::HelloReply r;
     r.protocol_version = proto::kProtocolVersion;
     r.firmware_version[0] = 1; r.firmware_version[1] = 0; r.firmware_version[2] = 0;
@@ -197,19 +199,22 @@ struct Firmware::Handler {
         return fw.send(d);
       }
       case proto::CalKind::FSR_SAMPLE: {
-        if (m.target >= kNFsr) break;
+        if (m.target < proto::kCalTargetFsrFirst || m.target >= proto::kCalTargetFsrFirst + kNFsr) break;
+        int j = m.target - proto::kCalTargetFsrFirst;
         d.count = 3;
-        d.values[0] = float(fw.fsr_raw_[m.target]);
-        d.values[1] = fw.fsr_us_[m.target];
-        d.values[2] = fw.fsr_n_[m.target];
+        d.values[0] = float(fw.fsr_raw_[j]);
+        d.values[1] = fw.fsr_us_[j];
+        d.values[2] = fw.fsr_n_[j];
         return fw.send(d);
       }
     }
     fw.ack(MsgType::CAL_REQUEST, seq, AckStatus::BAD_VALUE);
   }
   void operator()(const proto::SimSet& m) {
-    bool ok = fw.hal_.sim_set(m.kind, m.target, m.value);
-    fw.ack(MsgType::SIM_SET, seq, ok ? AckStatus::OK : AckStatus::UNSUPPORTED);
+    SimResult r = fw.hal_.sim_set(m.kind, m.target, m.value);
+    fw.ack(MsgType::SIM_SET, seq,
+           r == SimResult::OK ? AckStatus::OK
+                              : (r == SimResult::BAD_VALUE ? AckStatus::BAD_VALUE : AckStatus::UNSUPPORTED));
   }
   void operator()(const proto::Ping& m) {
     proto::Pong p;
@@ -382,6 +387,7 @@ void Firmware::send_telemetry() {
   t.state = uint8_t(armed_ ? proto::State::ARMED : (releasing ? proto::State::RELEASING : proto::State::DISARMED));
   t.faults = faults();
   t.last_cmd_seq = last_cmd_seq_;
+  t.last_rx_seq = rx_.seq().last();
   for (int i = 0; i < kNAxes; ++i) {
     const AxisState& a = axes_[i];
     t.mode[i] = uint8_t(a.mode);

@@ -83,8 +83,8 @@ class Firmware {
   PeriodicTask telemetry_task_;
   uint16_t telemetry_hz_;
   bool started_ = false;
-  bool session_ = false;      // a HELLO with a matching version arrived since boot
-  bool hello_seen_ = false;
+  bool session_ = false;      // the last HELLO had our protocol version (ARM needs it)
+  bool hello_seen_ = false;   // a session opened since boot (else the RESET fault)
   bool armed_ = false;
   uint64_t last_valid_us_ = 0;
   uint16_t last_cmd_seq_ = 0;

@@ -1,5 +1,5 @@
 // Framing: CRC-16/CCITT-FALSE, COBS with a 0x00 delimiter, a receiver that drops and counts
-// oversized, corrupted, malformed and replayed frames (spec: firmware/protocol.json).
+// oversized, corrupted, malformed and replayed frames (spec: firmware/PROTOCOL.md).
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -23,7 +23,8 @@ constexpr size_t kCobsError = SIZE_MAX;
 struct LinkStats {
   uint32_t rx_frames = 0;      // accepted frames
   uint16_t drop_crc = 0;       // CRC mismatch
-  uint16_t drop_malformed = 0; // bad COBS, truncated, unknown type, wrong direction, bad payload
+  uint16_t drop_malformed = 0; // empty, bad COBS, shorter than 5 bytes, unknown type, wrong
+                               // direction, wrong payload size, non-finite float, bad text
   uint16_t drop_oversized = 0; // longer than kMaxFrameBytes before a delimiter
   uint16_t drop_replayed = 0;  // sequence number not newer than the last accepted
 };
@@ -42,6 +43,8 @@ class SeqFilter {
   }
   void accept(uint16_t seq) { last_ = seq; have_ = true; }
   void reset() { have_ = false; }
+  // The last accepted seq (0 before any): TELEMETRY.last_rx_seq, where a new host starts from.
+  uint16_t last() const { return have_ ? last_ : 0; }
 
  private:
   uint16_t last_ = 0;
@@ -67,13 +70,15 @@ class Receiver {
       bool overflow = overflow_;
       len_ = 0;
       overflow_ = false;
-      if (overflow || len == 0) continue;  // already counted, or an idle delimiter
+      if (overflow) continue;  // already counted as oversized
+      if (len == 0) { bump(stats_.drop_malformed); continue; }  // an empty frame
       on_block(len, visitor);
     }
   }
   LinkStats& stats() { return stats_; }
   const LinkStats& stats() const { return stats_; }
   SeqFilter& seq() { return seq_; }
+  const SeqFilter& seq() const { return seq_; }
 
  private:
   template <class Visitor>
@@ -98,13 +103,13 @@ class Receiver {
     if (!fresh) bump(stats_.drop_replayed);
   }
 
-  // A new session counts its seq from 0 again: the host's HELLO on the device side, a
-  // TELEMETRY carrying the RESET fault (the firmware restarted) on the host side.
+  // Only the device restarts its seq from 0 (a new boot), and says so with the RESET fault in
+  // its TELEMETRY: the host's window restarts there. The device's window never restarts (a
+  // HELLO is a frame like any other, so a replayed one is dropped): a new host numbers its
+  // frames from TELEMETRY.last_rx_seq + 1.
   template <class Msg>
   bool restarts_window(const Msg& msg) const {
-    if constexpr (std::is_same_v<Msg, Hello>) {
-      return device_side_;
-    } else if constexpr (std::is_same_v<Msg, Telemetry>) {
+    if constexpr (std::is_same_v<Msg, Telemetry>) {
       return !device_side_ && (msg.faults & fault::RESET) != 0;
     } else {
       (void)msg;

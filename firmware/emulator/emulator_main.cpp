@@ -28,6 +28,7 @@
 
 #include "../core/firmware.hpp"
 #include "plant.hpp"
+#include "sim_set.hpp"
 
 namespace {
 
@@ -90,44 +91,30 @@ class EmuHal : public exo::Hal {
     force_n = float(plant_.load_cell_n(axis));
     return true;
   }
-  bool sim_set(uint8_t kind, uint8_t target, float value) override {
+  // Targets as on the wire: 0-5 actuators, 6-7 FSRs; check_sim_set refuses the rest.
+  exo::SimResult sim_set(uint8_t kind, uint8_t target, float value) override {
+    exo::SimResult r = exo::emu::check_sim_set(kind, target, value);
+    if (r != exo::SimResult::OK) return r;
+    const int fsr = int(target) - exo::proto::kCalTargetFsrFirst;
     switch (exo::proto::SimKind(kind)) {
-      case exo::proto::SimKind::FSR_WEIGHT_G:
-        if (target >= exo::kNFsr || value < 0) return false;
-        plant_.set_weight_g(target, value);
-        return true;
-      case exo::proto::SimKind::LOAD_CELL_ANGLE_RAD:
-        if (target >= exo::kNAxes) return false;
-        plant_.set_load_cell_angle(target, value);
-        return true;
-      case exo::proto::SimKind::UNPLUG_S:
-        if (!(value > 0) || value > 60) return false;
-        unplug_for_s = value;
-        return true;
-      case exo::proto::SimKind::DIGIT_FREE:
-        if (target >= exo::kNAxes || !(value == 0 || value == 1)) return false;
-        plant_.set_object_in_way(target, value == 0);
-        return true;
+      case exo::proto::SimKind::FSR_WEIGHT_G: plant_.set_weight_g(fsr, value); break;
+      case exo::proto::SimKind::LOAD_CELL_ANGLE_RAD: plant_.set_load_cell_angle(target, value); break;
+      case exo::proto::SimKind::UNPLUG_S: unplug_for_s = value; break;
+      case exo::proto::SimKind::DIGIT_FREE: plant_.set_object_in_way(target, value == 0); break;
       case exo::proto::SimKind::RESET_FIRMWARE:
-        if (!(value >= 0) || value > 60) return false;
         reset_pending = true;  // done by the main loop: the core may be mid-call here
         reset_link_gap_s = value;
-        return true;
+        break;
       case exo::proto::SimKind::TELEMETRY_STALL_S:
-        if (!(value >= 0) || value > 60) return false;
         mute_telemetry_until_us = value > 0 ? mono_us() + uint64_t(double(value) * 1e6) : 0;
-        return true;
-      case exo::proto::SimKind::JAM:
-        if (target >= exo::kNAxes || !(value == 0 || value == 1)) return false;
-        plant_.axis(target).jammed = value == 1;
-        return true;
+        break;
+      case exo::proto::SimKind::JAM: plant_.axis(target).jammed = value == 1; break;
       case exo::proto::SimKind::SENSOR_PIN:
-        if (target >= exo::kNAxes + exo::kNFsr || !(value == 0 || value == 1)) return false;
-        if (target < exo::kNAxes) plant_.axis(target).sense_stuck_high = value == 1;
-        else plant_.set_fsr_stuck_high(target - exo::kNAxes, value == 1);
-        return true;
+        if (exo::emu::is_axis_target(target)) plant_.axis(target).sense_stuck_high = value == 1;
+        else plant_.set_fsr_stuck_high(fsr, value == 1);
+        break;
     }
-    return false;
+    return exo::SimResult::OK;
   }
   void event(const char* name, int axis, uint64_t t_us, uint64_t detail_us) override {
     std::printf("{\"event\": \"%s\", \"axis\": %d, \"t_us\": %llu, \"detail_us\": %llu, "
@@ -201,7 +188,8 @@ struct StdinControl {
     unsigned kind = 0, target = 0;
     float value = 0;
     bool ok = std::sscanf(line.c_str(), "sim %u %u %f", &kind, &target, &value) == 3 &&
-              kind < 256 && target < 256 && hal.sim_set(uint8_t(kind), uint8_t(target), value);
+              kind < 256 && target < 256 &&
+              hal.sim_set(uint8_t(kind), uint8_t(target), value) == exo::SimResult::OK;
     std::printf("{\"event\": \"injected\", \"kind\": %u, \"target\": %u, \"value\": %g, "
                 "\"ok\": %s, \"t_us\": %llu}\n",
                 kind, target, double(value), ok ? "true" : "false", (unsigned long long)mono_us());

@@ -30,6 +30,8 @@ struct Rig {
   proto::Receiver host_rx{false};
   std::vector<proto::Telemetry> telemetry;
   std::vector<proto::Ack> acks;
+  std::vector<proto::HelloReply> hello_replies;
+  std::vector<proto::CalData> cal_data;
 
   template <class Msg> void send(const Msg& m, int seq_override = -1) {
     uint8_t buf[proto::kMaxWireBytes];
@@ -50,6 +52,8 @@ struct Rig {
   }
   void collect(const proto::Telemetry& t) { telemetry.push_back(t); }
   void collect(const proto::Ack& a) { acks.push_back(a); }
+  void collect(const proto::HelloReply& h) { hello_replies.push_back(h); }
+  void collect(const proto::CalData& d) { cal_data.push_back(d); }
   template <class M> void collect(const M&) {}
   void open_and_arm() {
     proto::Hello h;

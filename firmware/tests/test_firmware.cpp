@@ -3,6 +3,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "../emulator/sim_set.hpp"
 #include "check.hpp"
 #include "sim_rig.hpp"
 
@@ -19,7 +20,7 @@ static bool has(const std::vector<std::string>& ev, const char* name) {
 TEST(no_motion_after_power_up_until_armed) {
   Rig rig;
   auto c = Rig::command(Mode::POSITION, 0.008f, kIndex);
-  rig.send(Hello{1});
+  rig.send(Hello{kProtocolVersion});
   rig.send(c);
   rig.run(1.0, &c);
   CHECK(!rig.fw.armed());
@@ -32,7 +33,7 @@ TEST(reset_flag_until_the_first_hello) {
   Rig rig;
   rig.run(0.2);
   CHECK(rig.telemetry.back().faults & fault::RESET);
-  rig.send(Hello{1});
+  rig.send(Hello{kProtocolVersion});
   rig.run(0.2);
   CHECK(!(rig.telemetry.back().faults & fault::RESET));
 }
@@ -178,7 +179,7 @@ TEST(stop_releases_and_disarms) {
 TEST(hello_on_reconnect_disarms) {
   Rig rig;
   rig.open_and_arm();
-  rig.send(Hello{1});
+  rig.send(Hello{kProtocolVersion});
   rig.run(0.02);
   CHECK(!rig.fw.armed());
 }
@@ -225,6 +226,155 @@ TEST(calibration_table_round_trip_and_fsr_sample) {
   rig.hal.plant.set_weight_g(0, 100.0);
   rig.run(0.2);
   CHECK(rig.fw.fsr_force_n(0) > 0.3f);
+}
+
+TEST(replayed_hello_is_dropped_counted_and_never_acted_on) {
+  Rig rig;
+  rig.open_and_arm();  // HELLO seq 0, ARM seq 1
+  auto c = Rig::command(Mode::POSITION, 0.004f, kIndex);
+  rig.send(c);
+  rig.run(0.05);
+  size_t replies = rig.hello_replies.size();
+  Hello h;
+  h.protocol_version = kProtocolVersion;
+  rig.send(h, 0);  // the session's own HELLO again
+  rig.send(h, 1);  // an already used seq
+  rig.run(0.05, &c);
+  CHECK(rig.fw.armed());
+  CHECK(rig.fw.axis(kIndex).mode == Mode::POSITION);
+  CHECK(rig.hello_replies.size() == replies);  // not answered
+  CHECK(rig.fw.link_stats().drop_replayed == 2);
+  CHECK(rig.telemetry.back().drop_replayed == 2);
+}
+
+TEST(replay_window_edges_are_32767_fresh_and_32768_a_replay) {
+  Rig rig;
+  rig.send(Heartbeat{}, 100);
+  rig.send(Heartbeat{}, 100 + 32767);  // newest by 32767: fresh
+  CHECK(rig.fw.link_stats().rx_frames == 2 && rig.fw.link_stats().drop_replayed == 0);
+  rig.send(Heartbeat{}, uint16_t(100 + 32767 + 32768));  // 32768 ahead: a replay
+  CHECK(rig.fw.link_stats().drop_replayed == 1);
+  rig.send(Heartbeat{}, 100 + 32767);  // the same seq again: a replay
+  CHECK(rig.fw.link_stats().drop_replayed == 2);
+}
+
+TEST(a_new_host_starts_above_last_rx_seq) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.send(Stop{}, 500);
+  rig.run(0.15);
+  CHECK(rig.telemetry.back().last_rx_seq == 500);
+  // A second host numbering from 0 is a replay; from last_rx_seq + 1 it opens a session.
+  Hello h;
+  h.protocol_version = kProtocolVersion;
+  size_t replies = rig.hello_replies.size();
+  rig.send(h, 0);
+  rig.run(0.02);
+  CHECK(rig.hello_replies.size() == replies);
+  rig.send(h, rig.telemetry.back().last_rx_seq + 1);
+  rig.send(Arm{}, 502);
+  rig.run(0.02);
+  CHECK(rig.hello_replies.size() == replies + 1);
+  CHECK(rig.fw.armed());
+}
+
+TEST(hello_of_another_protocol_version_is_refused_explicitly) {
+  Rig rig;
+  rig.open_and_arm();
+  Hello h;
+  h.protocol_version = uint16_t(kProtocolVersion + 1);
+  rig.send(h);
+  rig.run(0.02);
+  CHECK(!rig.fw.armed());  // a new host: the session ends either way
+  CHECK(!rig.acks.empty());
+  CHECK(rig.acks.back().acked_type == uint8_t(MsgType::HELLO));
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::BAD_VERSION));
+  CHECK(!rig.hello_replies.empty() && rig.hello_replies.back().protocol_version == kProtocolVersion);
+  rig.send(Arm{});
+  rig.run(0.02);
+  CHECK(rig.acks.back().acked_type == uint8_t(MsgType::ARM));
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::BAD_STATE));
+  CHECK(!rig.fw.armed());
+}
+
+TEST(empty_and_short_frames_count_as_malformed) {
+  Rig rig;
+  const uint8_t empties[] = {0x00, 0x00};  // two empty frames
+  rig.fw.on_rx(empties, sizeof(empties));
+  CHECK(rig.fw.link_stats().drop_malformed == 2);
+  const uint8_t empty_cobs[] = {0x01, 0x00};  // COBS of nothing: zero bytes, shorter than 5
+  rig.fw.on_rx(empty_cobs, sizeof(empty_cobs));
+  const uint8_t bad_cobs[] = {0x05, 0x01, 0x00};  // a code byte running past the block
+  rig.fw.on_rx(bad_cobs, sizeof(bad_cobs));
+  CHECK(rig.fw.link_stats().drop_malformed == 4);
+  rig.run(0.15);
+  CHECK(rig.telemetry.back().drop_malformed == 4);
+}
+
+TEST(fsr_targets_are_6_and_7_in_every_message) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.hal.plant.set_weight_g(1, 100.0);
+  rig.run(0.2);
+  CalRequest r;
+  r.kind = uint8_t(CalKind::FSR_SAMPLE);
+  size_t acks = rig.acks.size();
+  for (uint8_t target : {uint8_t(0), uint8_t(1), uint8_t(5), uint8_t(8)}) {
+    r.target = target;
+    rig.send(r);
+  }
+  rig.run(0.02);
+  CHECK(rig.acks.size() == acks + 4);
+  for (size_t k = acks; k < rig.acks.size(); ++k) CHECK(rig.acks[k].status == uint8_t(AckStatus::BAD_VALUE));
+  r.target = 7;  // FSR 1 (index fingertip)
+  rig.send(r);
+  rig.run(0.02);
+  CHECK(!rig.cal_data.empty() && rig.cal_data.back().target == 7 && rig.cal_data.back().count == 3);
+  CHECK(rig.cal_data.back().values[2] > 0.3f);  // the 100 g (0.98 N) on FSR 1
+  r.kind = uint8_t(CalKind::TABLE_READ);
+  rig.send(r);  // table 7 is FSR 1's, as CAL_TABLE numbers it
+  rig.run(0.02);
+  CHECK(rig.cal_data.back().kind == uint8_t(CalKind::TABLE_READ) && rig.cal_data.back().target == 7);
+}
+
+TEST(sim_set_is_unsupported_on_a_board_and_bad_values_are_bad_value_in_the_emulator) {
+  Rig rig;  // RigHal: a board without simulation
+  SimSet s;
+  s.kind = uint8_t(SimKind::FSR_WEIGHT_G); s.target = 6; s.value = 100;
+  rig.send(s);
+  rig.run(0.02);
+  CHECK(rig.acks.back().acked_type == uint8_t(MsgType::SIM_SET));
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::UNSUPPORTED));
+  using emu::check_sim_set;
+  auto kind = [](SimKind k) { return uint8_t(k); };
+  CHECK(check_sim_set(kind(SimKind::FSR_WEIGHT_G), 6, 100) == SimResult::OK);
+  CHECK(check_sim_set(kind(SimKind::FSR_WEIGHT_G), 7, 0) == SimResult::OK);
+  CHECK(check_sim_set(kind(SimKind::FSR_WEIGHT_G), 0, 100) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(kind(SimKind::FSR_WEIGHT_G), 1, 100) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(kind(SimKind::FSR_WEIGHT_G), 6, -1) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(kind(SimKind::JAM), 5, 1) == SimResult::OK);
+  CHECK(check_sim_set(kind(SimKind::JAM), 6, 1) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(kind(SimKind::JAM), 1, 0.5f) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(kind(SimKind::SENSOR_PIN), 7, 1) == SimResult::OK);
+  CHECK(check_sim_set(kind(SimKind::SENSOR_PIN), 8, 1) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(kind(SimKind::TELEMETRY_STALL_S), 0, 61) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(kind(SimKind::UNPLUG_S), 0, 0) == SimResult::BAD_VALUE);
+  CHECK(check_sim_set(99, 0, 0) == SimResult::BAD_VALUE);
+}
+
+TEST(force_setpoints_clamp_at_both_ends) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::FORCE, -1.0f, kIndex);
+  rig.send(c);
+  rig.run(0.02);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::CLAMPED));
+  CHECK(rig.fw.axis(kIndex).setpoint == 0.0f);
+  auto p = Rig::command(Mode::POSITION, -0.01f, kIndex);
+  rig.send(p);
+  rig.run(0.02);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::CLAMPED));
+  CHECK(rig.fw.axis(kIndex).setpoint == params::kPositionMin[kIndex]);
 }
 
 RUN_TESTS()

@@ -7,7 +7,7 @@
 
 namespace exo::proto {
 
-constexpr uint16_t kProtocolVersion = 1;
+constexpr uint16_t kProtocolVersion = 2;
 constexpr size_t kMaxFrameBytes = 160;
 constexpr uint32_t kReplayWindow = 32768;
 constexpr uint32_t kHeartbeatTimeoutMs = 300;
@@ -56,6 +56,7 @@ enum class AckStatus : uint8_t {
   UNSUPPORTED = 3,
   BAD_STATE = 4,
   CLAMPED = 5,
+  BAD_VERSION = 6,
 };
 
 enum class CalKind : uint8_t {
@@ -93,7 +94,7 @@ enum class MsgType : uint8_t {
   PONG = 133,
 };
 
-// open a session: device disarms and replies HELLO_REPLY
+// open a session: the device disarms (movers release), then answers HELLO_REPLY; another protocol_version is refused (ACK BAD_VERSION, then HELLO_REPLY with the device's version) and opens no session
 struct Hello {
   static constexpr MsgType kType = MsgType::HELLO;
   static constexpr size_t kPayloadBytes = 2;
@@ -107,7 +108,7 @@ inline bool decode(Reader& r, Hello& m) {
   return r.done();
 }
 
-// allow motion; clears latched faults whose cause is gone
+// allow motion; clears latched faults whose cause is gone; answered by ACK
 struct Arm {
   static constexpr MsgType kType = MsgType::ARM;
   static constexpr size_t kPayloadBytes = 0;
@@ -120,7 +121,7 @@ inline bool decode(Reader& r, Arm& m) {
   return r.done();
 }
 
-// mode and setpoint per actuator (SI units); also a heartbeat
+// mode and setpoint per actuator (SI units); also a heartbeat; ACK only when refused or clamped
 struct Command {
   static constexpr MsgType kType = MsgType::COMMAND;
   static constexpr size_t kPayloadBytes = 30;
@@ -137,7 +138,7 @@ inline bool decode(Reader& r, Command& m) {
   return r.done();
 }
 
-// keeps the watchdog fed without changing setpoints
+// keeps the watchdog fed without changing setpoints; never answered
 struct Heartbeat {
   static constexpr MsgType kType = MsgType::HEARTBEAT;
   static constexpr size_t kPayloadBytes = 0;
@@ -150,7 +151,7 @@ inline bool decode(Reader& r, Heartbeat& m) {
   return r.done();
 }
 
-// release every actuator at the safe speed and disarm
+// release every actuator at the safe speed and disarm; answered by ACK OK
 struct Stop {
   static constexpr MsgType kType = MsgType::STOP;
   static constexpr size_t kPayloadBytes = 0;
@@ -163,7 +164,7 @@ inline bool decode(Reader& r, Stop& m) {
   return r.done();
 }
 
-// telemetry rate, 1..telemetry_hz_max
+// telemetry rate, 1..telemetry_hz_max; answered by ACK
 struct SetTelemetry {
   static constexpr MsgType kType = MsgType::SET_TELEMETRY;
   static constexpr size_t kPayloadBytes = 2;
@@ -177,7 +178,7 @@ inline bool decode(Reader& r, SetTelemetry& m) {
   return r.done();
 }
 
-// piecewise-linear table, x strictly increasing, y strictly increasing
+// piecewise-linear table, x strictly increasing, y strictly increasing; answered by ACK
 struct CalTable {
   static constexpr MsgType kType = MsgType::CAL_TABLE;
   static constexpr size_t kPayloadBytes = 130;
@@ -200,7 +201,7 @@ inline bool decode(Reader& r, CalTable& m) {
   return r.done();
 }
 
-// ask for calibration data (CalKind); answered by CAL_DATA
+// ask for calibration data (CalKind); answered by CAL_DATA, or ACK when refused
 struct CalRequest {
   static constexpr MsgType kType = MsgType::CAL_REQUEST;
   static constexpr size_t kPayloadBytes = 6;
@@ -220,7 +221,7 @@ inline bool decode(Reader& r, CalRequest& m) {
   return r.done();
 }
 
-// emulator only (SimKind); hardware answers UNSUPPORTED. DIGIT_FREE target axis, value 1: no object in that digit's way (it closes freely to its end stop; a digit the grasp holds in POSITION), 0: the object back at --object-at. Fault injection (10-13): RESET_FIRMWARE value = s the USB link is away (0: stays up); TELEMETRY_STALL_S value = s without telemetry (0 ends it); JAM target axis, value 1 jams, 0 frees; SENSOR_PIN target 0-5 current sense or 6-7 FSR pinned at full scale (1) or freed (0)
+// emulator only (SimKind): a real board answers UNSUPPORTED to every SIM_SET; the emulator answers OK or, for a kind it does not know or an argument out of range, BAD_VALUE. DIGIT_FREE target axis, value 1: no object in that digit's way (it closes freely to its end stop; a digit the grasp holds in POSITION), 0: the object back at --object-at. Fault injection (10-13): RESET_FIRMWARE value = s the USB link is away (0: stays up); TELEMETRY_STALL_S value = s without telemetry (0 ends it); JAM target axis, value 1 jams, 0 frees; SENSOR_PIN target 0-5 current sense or 6-7 FSR pinned at full scale (1) or freed (0)
 struct SimSet {
   static constexpr MsgType kType = MsgType::SIM_SET;
   static constexpr size_t kPayloadBytes = 6;
@@ -289,14 +290,15 @@ inline bool decode(Reader& r, HelloReply& m) {
   return r.done();
 }
 
-// state at one control tick; SI units
+// state at one control tick; SI units; sent at the telemetry rate from power-up on, session or not
 struct Telemetry {
   static constexpr MsgType kType = MsgType::TELEMETRY;
-  static constexpr size_t kPayloadBytes = 143;
+  static constexpr size_t kPayloadBytes = 145;
   uint64_t time_us = {};
   uint8_t state = {};
   uint32_t faults = {};
   uint16_t last_cmd_seq = {};
+  uint16_t last_rx_seq = {};
   uint8_t mode[6] = {};
   float position[6] = {};
   float current_a[6] = {};
@@ -316,6 +318,7 @@ inline void encode(const Telemetry& m, Writer& w) {
   w.u8(m.state);
   w.u32(m.faults);
   w.u16(m.last_cmd_seq);
+  w.u16(m.last_rx_seq);
   for (int i = 0; i < 6; ++i) w.u8(m.mode[i]);
   for (int i = 0; i < 6; ++i) w.f32(m.position[i]);
   for (int i = 0; i < 6; ++i) w.f32(m.current_a[i]);
@@ -335,6 +338,7 @@ inline bool decode(Reader& r, Telemetry& m) {
   m.state = r.u8();
   m.faults = r.u32();
   m.last_cmd_seq = r.u16();
+  m.last_rx_seq = r.u16();
   for (int i = 0; i < 6; ++i) m.mode[i] = r.u8();
   for (int i = 0; i < 6; ++i) m.position[i] = r.f32();
   for (int i = 0; i < 6; ++i) m.current_a[i] = r.f32();
@@ -351,7 +355,7 @@ inline bool decode(Reader& r, Telemetry& m) {
   return r.done();
 }
 
-// answer to ARM, STOP, SET_TELEMETRY, CAL_TABLE, SIM_SET, refused frames
+// answer to HELLO (refused only), ARM, STOP, SET_TELEMETRY, CAL_TABLE, SIM_SET, and refused or clamped COMMAND and CAL_REQUEST
 struct Ack {
   static constexpr MsgType kType = MsgType::ACK;
   static constexpr size_t kPayloadBytes = 4;
@@ -527,6 +531,7 @@ template <class Text> void to_text(const Telemetry& m, Text& t) {
   t.key(" state="); t.num(m.state);
   t.key(" faults="); t.num(m.faults);
   t.key(" last_cmd_seq="); t.num(m.last_cmd_seq);
+  t.key(" last_rx_seq="); t.num(m.last_rx_seq);
   t.key(" mode=");
   for (int i = 0; i < 6; ++i) { if (i) t.key(","); t.num(m.mode[i]); }
   t.key(" position=");
