@@ -101,8 +101,13 @@ def interp_table(x: tuple[float, ...], y: tuple[float, ...], v: float) -> float:
     return y[i - 1] + t * (y[i] - y[i - 1])
 
 
+def fsr_target(sensor: int) -> int:
+    """FSR `sensor` (0 thumb, 1 index) as the wire numbers it in every message (6-7)."""
+    return p.SPEC.cal_target_fsr_first + sensor
+
+
 def read_fsr(device: CalibrationDevice, sensor: int) -> FsrSample:
-    raw, g_us, _ = device.calibration_data(p.CalKind.FSR_SAMPLE, sensor)
+    raw, g_us, _ = device.calibration_data(p.CalKind.FSR_SAMPLE, fsr_target(sensor))
     return FsrSample(int(round(raw)), float(g_us))
 
 
@@ -155,10 +160,10 @@ class EmulatorRig:
         return LoadCellSample(float(pos), float(current_a), float(force_n))
 
     def place_weight(self, sensor: int, mass_g: float) -> None:
-        self.device.sim_set(p.SimKind.FSR_WEIGHT_G, sensor, mass_g)
+        self.device.sim_set(p.SimKind.FSR_WEIGHT_G, fsr_target(sensor), mass_g)
 
     def remove_weight(self, sensor: int) -> None:
-        self.device.sim_set(p.SimKind.FSR_WEIGHT_G, sensor, 0.0)
+        self.device.sim_set(p.SimKind.FSR_WEIGHT_G, fsr_target(sensor), 0.0)
 
 
 @dataclass

@@ -9,6 +9,12 @@ at its telemetry rate, so one telemetry period later). A closed port (unplugged 
 device silent for `silence_timeout_s` raises `LinkLostError`; the firmware's own 300 ms
 watchdog releases the glove in that case, and `reconnect()` opens the link again on request.
 
+Connecting reads one TELEMETRY first: the device's replay window restarts only at its boot,
+so this host numbers its frames from the device's `last_rx_seq` up (a stale or replayed
+HELLO is dropped, never answered). A device of another protocol version refuses the HELLO
+(ACK BAD_VERSION) and `DeviceError` says so in one line naming both versions
+(firmware/PROTOCOL.md).
+
 It speaks only the protocol: what a plant needs for a task (the emulator's object) is set
 up by whoever owns that plant (`firmware.emulator_device.EmulatorDevice`).
 
@@ -20,12 +26,13 @@ EINVAL/ENOTTY), writes block once nobody reads (hence `write_timeout`), and read
 from __future__ import annotations
 
 import glob
+import math
 import os
 import threading
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, NoReturn
 
 import serial
 from serial.tools import list_ports as _list_ports
@@ -52,8 +59,14 @@ _FEEDS_WATCHDOG = (p.CommandMsg, p.Heartbeat)
 # their members: the ones used here, looked up by name once (a KeyError at import if renamed).
 _ACK_OK = p.AckStatus["OK"]
 _STATE_ARMED = p.State["ARMED"]
+_ACK_BAD_VERSION = p.AckStatus["BAD_VERSION"]
 _MSG_COMMAND = p.MsgType["COMMAND"]
 _MSG_CAL_REQUEST = p.MsgType["CAL_REQUEST"]
+_MSG_HELLO = p.MsgType["HELLO"]
+# The first frame goes this far above the TELEMETRY.last_rx_seq it was read from: room for
+# frames a previous host sent after that telemetry was built (firmware/PROTOCOL.md).
+_SEQ_MARGIN = 64
+_HELLO_RESEND_S = 0.25
 
 
 def _is(msg: Any, cls: type) -> bool:
@@ -131,6 +144,7 @@ class SerialDevice:
         self._telemetry: Any = None
         self._telemetry_count = 0
         self._last_rx_s = 0.0
+        self._silence_s = self.config.silence_timeout_s  # the reader's limit (none at hello)
         self._last_feed_s = 0.0  # when the last frame that feeds the watchdog went out
         self._replies: list[tuple[float, Any]] = []
         self._hello: Any = None
@@ -163,6 +177,9 @@ class SerialDevice:
         self._armed = False
         self._stop.clear()
         self._last_rx_s = time.monotonic()
+        # The handshake bounds its own waits (the device may still report at a previous
+        # host's rate, or not in a layout this host reads): the reader's limit starts after.
+        self._silence_s = math.inf
         self._threads = [threading.Thread(target=self._read_loop, daemon=True, name="serial-rx"),
                          threading.Thread(target=self._keepalive_loop, daemon=True,
                                           name="serial-keepalive")]
@@ -175,13 +192,13 @@ class SerialDevice:
             raise
 
     def _handshake(self) -> None:
+        self._seq = self._first_seq()
         mark = self._mark()
-        self._send(p.Hello(protocol_version=p.PROTOCOL_VERSION))
-        reply = self._wait_reply(lambda m: isinstance(m, p.HelloReply), mark,
-                                 self.config.hello_timeout_s, "HELLO_REPLY")
+        reply = self._say_hello(mark)
+        if _is(reply, p.Ack):
+            self._refused_hello(reply, mark)
         if reply.protocol_version != p.PROTOCOL_VERSION:
-            raise DeviceError(f"device {reply.device_id} speaks protocol version "
-                              f"{reply.protocol_version}, expected {p.PROTOCOL_VERSION}")
+            raise DeviceError(self._version_message(reply.device_id, reply.protocol_version))
         if reply.n_actuators != N_ACTUATORS:
             raise DeviceError(f"device reports {reply.n_actuators} actuators, expected "
                               f"{N_ACTUATORS}")
@@ -196,7 +213,67 @@ class SerialDevice:
                                 firmware_version=fw, port=self.config.port)
         if reply.telemetry_hz != self.config.telemetry_hz:
             self._request(p.SetTelemetry(rate_hz=self.config.telemetry_hz))
+        self._silence_s = self.config.silence_timeout_s
         self._wait_telemetry(self._telemetry_count, None)
+
+    def _say_hello(self, since_s: float) -> Any:
+        """HELLO until answered (HELLO_REPLY, or an ACK refusing it) within hello_timeout_s,
+        resent every _HELLO_RESEND_S: the first may end a frame a previous host left half
+        written (everything up to the next 0x00 belongs to that frame)."""
+        deadline = since_s + self.config.hello_timeout_s
+        sent: set[int] = set()
+
+        def answer(m: Any) -> bool:
+            return _is(m, p.HelloReply) or (_is(m, p.Ack) and m.acked_type == _MSG_HELLO
+                                            and m.acked_seq in sent)
+
+        while True:
+            sent.add(self._send(p.Hello(protocol_version=p.PROTOCOL_VERSION)))
+            wait_s = min(_HELLO_RESEND_S, deadline - time.monotonic())
+            try:
+                return self._wait_reply(answer, since_s, max(wait_s, 0.0), "HELLO_REPLY")
+            except LinkLostError:
+                raise
+            except DeviceError:
+                if time.monotonic() >= deadline:
+                    raise DeviceError(f"no HELLO_REPLY from {self.config.port} within "
+                                      f"{self.config.hello_timeout_s} s") from None
+
+    def _first_seq(self) -> int:
+        """Where this host's numbering starts: above the last frame the device accepted
+        (TELEMETRY.last_rx_seq), since the device's replay window never restarts but at its
+        boot. Without a readable TELEMETRY (a device of another protocol version) it keeps
+        its own count, so that the HELLO still draws the device's version."""
+        deadline = time.monotonic() + self.config.hello_timeout_s
+        with self._cond:
+            while self._telemetry is None and self._lost is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return self._seq
+                self._cond.wait(left)
+            self._check_link()
+            return (self._telemetry.last_rx_seq + 1 + _SEQ_MARGIN) & 0xFFFF
+
+    def _version_message(self, device_id: str, device_version: int | None) -> str:
+        theirs = ("another protocol version" if device_version is None
+                  else f"protocol version {device_version}")
+        return (f"device {device_id} on {self.config.port} speaks {theirs}, expected "
+                f"{p.PROTOCOL_VERSION} (this host's): update the firmware or the host")
+
+    def _refused_hello(self, ack: Any, since_s: float) -> NoReturn:
+        """The device refused the HELLO (ACK): say why in one line, naming both versions when
+        its HELLO_REPLY (sent after the ACK) is readable here."""
+        if ack.status != _ACK_BAD_VERSION:
+            raise DeviceError(f"device on {self.config.port} refused HELLO: "
+                              f"{p.AckStatus(ack.status).name}")
+        try:
+            reply = self._wait_reply(lambda m: _is(m, p.HelloReply), since_s,
+                                     self.config.reply_timeout_s, "HELLO_REPLY")
+        except LinkLostError:
+            raise
+        except DeviceError:  # its HELLO_REPLY is laid out for its own version
+            raise DeviceError(self._version_message("?", None)) from None
+        raise DeviceError(self._version_message(reply.device_id, reply.protocol_version))
 
     def reconnect(self, port: str | None = None) -> None:
         """Operator's request after a lost link: close, reopen (optionally another port),
@@ -242,7 +319,7 @@ class SerialDevice:
                 return
             now = time.monotonic()
             if not data:
-                if now - self._last_rx_s > self.config.silence_timeout_s:
+                if now - self._last_rx_s > self._silence_s:
                     self._link_lost(f"no telemetry for {now - self._last_rx_s:.2f} s")
                     return
                 continue

@@ -22,7 +22,7 @@ from glove.calibration_procedure import (
     apply_calibrations,
     describe_active,
 )
-from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig, HardwareRig
+from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig, HardwareRig, fsr_target
 from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, Fault, GraspTask, Mode
 from glove.kinematics import force_ratio
 from glove.serial_device import SerialConfig, SerialDevice
@@ -230,13 +230,13 @@ def test_fsr_recovers_truth_within_0_1_n_and_firmware_uses_it(emulator, device, 
     assert res.quality.mape_pct <= 1.2 * floor, (res.quality.mape_pct, floor)
 
     def fingertip_error_n(mass_g: float) -> float:
-        device.sim_set(p.SimKind.FSR_WEIGHT_G, INDEX, mass_g)
+        device.sim_set(p.SimKind.FSR_WEIGHT_G, fsr_target(INDEX), mass_g)
         time.sleep(0.1)
         readings = []
         for _ in range(10):
             device.step(Command.all(Mode.OFF))
             readings.append(device.observation().fingertip_force_n[INDEX])
-        device.sim_set(p.SimKind.FSR_WEIGHT_G, INDEX, 0.0)
+        device.sim_set(p.SimKind.FSR_WEIGHT_G, fsr_target(INDEX), 0.0)
         return abs(float(np.mean(readings)) - float(weights_to_force_n(mass_g)))
 
     # 100 g: where the firmware's uncalibrated line (80 uS per N) is furthest from the

@@ -125,7 +125,7 @@ def test_reset_with_a_link_gap_drops_the_port_like_native_usb(tmp_path):
     (p.SimKind.RESET_FIRMWARE, 0, -0.5), (99, 0, 0.0)])
 def test_bad_injections_are_refused_both_ways(rig, kind, target, value):
     emu, dev = rig
-    with pytest.raises(DeviceError, match="UNSUPPORTED"):
+    with pytest.raises(DeviceError, match="BAD_VALUE"):  # UNSUPPORTED: a board's answer
         dev.sim_set(int(kind), target, value)
     with pytest.raises(ValueError, match="refused"):
         emu.inject(int(kind), target, value)

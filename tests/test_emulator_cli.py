@@ -31,3 +31,19 @@ def test_emulator_command_serves_a_glove_on_its_link():
         proc.terminate()
         proc.wait(timeout=10)
     assert not link.exists()
+
+
+def test_the_serve_command_the_help_suggests_parses():
+    """`exoglove emulator --help` names a `serve` command line: the real parser takes it."""
+    import re
+    import shlex
+
+    from app.cli import build_parser
+    from app.commands import emulator
+
+    doc = emulator.__doc__ or ""
+    lines = [m.group(1) for m in re.finditer(r"^\s*exoglove (serve [^\n`]*)$", doc, re.M)]
+    assert lines, doc
+    for line in lines:
+        args = build_parser().parse_args(shlex.split(line))  # exits 2 on an unknown option
+        assert args.command == "serve" and args.glove == "/tmp/exoglove-emulator"

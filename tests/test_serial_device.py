@@ -187,11 +187,11 @@ def test_calibration_table_upload_and_fsr_weight(device):
     assert values == pytest.approx((0.0, 100.0, 400.0, 0.0, 1.3, 4.4), rel=1e-6)
     with pytest.raises(DeviceError, match="BAD_VALUE"):
         device.upload_table(6, (0.0, 100.0), (1.0, 0.5))
-    device.sim_set(p.SimKind.FSR_WEIGHT_G, 1, 100.0)
+    device.sim_set(p.SimKind.FSR_WEIGHT_G, 7, 100.0)  # FSR 1 (index): target 7 everywhere
     time.sleep(0.3)
-    raw, conductance_us, force_n = device.calibration_data(p.CalKind.FSR_SAMPLE, 1)
+    raw, conductance_us, force_n = device.calibration_data(p.CalKind.FSR_SAMPLE, 7)
     assert 0 < raw < 4095 and conductance_us > 0 and force_n > 0
-    device.sim_set(p.SimKind.FSR_WEIGHT_G, 1, 0.0)
+    device.sim_set(p.SimKind.FSR_WEIGHT_G, 7, 0.0)
     device.stop()
 
 
@@ -365,3 +365,79 @@ def test_a_new_link_reports_reset_when_the_boot_id_differs_from_the_known_one():
     finally:
         emu.stop()
 
+
+
+# --- the protocol fixes of issue 18, through the emulator -----------------------------------
+
+def test_a_replayed_hello_is_dropped_counted_and_never_acted_on(device, emulator):
+    device.reset(TASK)
+    hold = one(INDEX, Mode.POSITION, 0.004)
+    for _ in range(25):
+        obs = device.step(hold)
+    before = device.telemetry
+    n = len(emulator.events)
+    used = (device.next_seq() - 10) & 0xFFFF  # a seq this session already used
+    device.send_raw(p.encode_frame(p.Hello(protocol_version=p.PROTOCOL_VERSION), used))
+    for _ in range(5):
+        obs = device.step(hold)
+    after = device.telemetry
+    assert after.drop_replayed - before.drop_replayed == 1
+    assert after.state == p.State.ARMED and not obs.faults & Fault.NOT_ARMED
+    assert obs.position[INDEX] == pytest.approx(0.004, abs=3e-4)
+    assert not emulator.events_named("released", after=n)
+    device.stop()
+
+
+def test_a_new_host_numbers_its_frames_above_the_devices_last_rx_seq(emulator):
+    with SerialDevice(SerialConfig(emulator.port, kind="emulator")) as first:
+        first.step(Command.all(Mode.OFF))
+        last = first.next_seq() - 1
+        assert first.step(Command.all(Mode.OFF)).faults & Fault.NOT_ARMED
+        assert first.telemetry.last_rx_seq == last + 1
+    with SerialDevice(SerialConfig(emulator.port, kind="emulator")) as second:
+        # The first host's seqs are spent: the second starts above them, and is answered.
+        assert (second.next_seq() - last) & 0xFFFF < p.SPEC.replay_window
+        assert second.info.identity == "EXOGLOVE-EMU-001"
+        second.reset(TASK)
+        second.stop()
+
+
+def test_a_hello_of_another_version_is_refused_in_one_line(emulator, monkeypatch):
+    theirs = p.PROTOCOL_VERSION
+    monkeypatch.setattr(p, "PROTOCOL_VERSION", theirs + 1)  # a newer host
+    with pytest.raises(DeviceError) as err:
+        SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    text = str(err.value)
+    assert "\n" not in text
+    assert f"speaks protocol version {theirs}, expected {theirs + 1}" in text, text
+
+
+def test_empty_frames_are_counted_as_malformed(device):
+    device.step(Command.all(Mode.OFF))
+    before = device.telemetry
+    device.send_raw(b"\0\0")
+    for _ in range(3):
+        device.step(Command.all(Mode.OFF))
+    assert device.telemetry.drop_malformed - before.drop_malformed == 2
+
+
+def test_fsr_targets_are_6_and_7_and_bad_sim_arguments_are_bad_value(device):
+    for target in (0, 1, 8):
+        with pytest.raises(DeviceError, match="BAD_VALUE"):
+            device.calibration_data(p.CalKind.FSR_SAMPLE, target)
+        with pytest.raises(DeviceError, match="BAD_VALUE"):
+            device.sim_set(p.SimKind.FSR_WEIGHT_G, target, 100.0)
+    with pytest.raises(DeviceError, match="BAD_VALUE"):
+        device.sim_set(p.SimKind.FSR_WEIGHT_G, 6, -1.0)
+    device.sim_set(p.SimKind.FSR_WEIGHT_G, 6, 100.0)  # FSR 0 (thumb)
+    time.sleep(0.3)
+    assert device.calibration_data(p.CalKind.FSR_SAMPLE, 6)[2] > 0
+    assert device.observation().fingertip_force_n[0] > 0
+    device.sim_set(p.SimKind.FSR_WEIGHT_G, 6, 0.0)
+
+
+def test_force_setpoints_clamp_at_both_ends(device):
+    device.reset(TASK)
+    obs = device.step(one(INDEX, Mode.FORCE, -1.0))  # below 0 N: clamped to 0 (ACK CLAMPED)
+    assert obs.faults & Fault.BAD_COMMAND
+    device.stop()

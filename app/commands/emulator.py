@@ -2,7 +2,12 @@
 
 Prints the port to connect to (and keeps an optional stable symlink to it), then the
 emulator's events (armed, watchdog, released, stall, ...) until Ctrl-C. To the app it looks
-like a Teensy on /dev/ttyACM0: `exoglove serve --backend serial --port <path>`.
+like a Teensy on /dev/ttyACM0; in another terminal:
+
+  exoglove serve --glove /tmp/exoglove-emulator
+
+(the --link path, or the printed port; `exoglove serve --glove emulator` starts an emulator
+of its own instead). The wire protocol it speaks: firmware/PROTOCOL.md.
 """
 
 from __future__ import annotations
