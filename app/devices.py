@@ -72,7 +72,7 @@ class DeviceHub:
 
     # --- the physical glove --------------------------------------------------------------------
     def list_ports(self) -> list[str]:
-        from glove.serial_device import list_ports
+        from glove.serial_config import list_ports
 
         return [p.device for p in list_ports()]
 

@@ -18,6 +18,14 @@ HELLO is dropped, never answered). A device of another protocol version refuses 
 It speaks only the protocol: what a plant needs for a task (the emulator's object) is set
 up by whoever owns that plant (`firmware.emulator_device.EmulatorDevice`).
 
+The port list and the link's settings are in `glove.serial_config`.
+
+`SerialDevice` is longer than our ~350-line guide for a class, on purpose: it is one protocol
+session, and its handshake, reader thread, keep-alive, request/reply matching and the
+`GloveDevice` calls share one sequence counter, one write lock and one link state that must
+change together (a replayed or stale frame, a lost link); split across classes, each would
+hold a view of that state another could invalidate.
+
 Pseudo-terminals: pyserial ignores the baud rate, DTR/RTS ioctls fail (pyserial ignores
 EINVAL/ENOTTY), writes block once nobody reads (hence `write_timeout`), and reads raise
 `SerialException` when the other end closes.
@@ -25,17 +33,14 @@ EINVAL/ENOTTY), writes block once nobody reads (hence `write_timeout`), and read
 
 from __future__ import annotations
 
-import glob
 import math
-import os
 import threading
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable
+from dataclasses import replace
 from typing import Any, NoReturn
 
 import serial
-from serial.tools import list_ports as _list_ports
 
 from glove import protocol as p
 from glove.device import (
@@ -43,7 +48,6 @@ from glove.device import (
     Command,
     DeviceError,
     DeviceInfo,
-    DeviceKind,
     Fault,
     GraspTask,
     LinkLostError,
@@ -51,8 +55,8 @@ from glove.device import (
     Observation,
 )
 from glove.realtime import raise_priority
+from glove.serial_config import SerialConfig
 
-TEENSY_USB_VID = 0x16C0  # PJRC
 # What resets the firmware's 300 ms watchdog while armed (firmware/core/firmware.cpp).
 _FEEDS_WATCHDOG = (p.CommandMsg, p.Heartbeat)
 # The protocol's enums are built from protocol.json at import, so a type checker sees none of
@@ -73,56 +77,6 @@ def _is(msg: Any, cls: type) -> bool:
     """isinstance for the spec-built message classes. They are typed `type`, so a plain
     isinstance would narrow `msg` to `object` and hide its fields from the type checker."""
     return isinstance(msg, cls)
-
-
-@dataclass(frozen=True)
-class PortInfo:
-    """A serial port that may hold a glove."""
-
-    device: str
-    description: str
-    is_teensy: bool
-
-
-def list_ports(extra_globs: tuple[str, ...] = ("/dev/ttyACM*", "/tmp/exoglove-*")
-               ) -> list[PortInfo]:
-    """Candidate ports, Teensy boards (USB VID 0x16C0) first, then ACM devices and emulators."""
-    seen: dict[str, PortInfo] = {}
-    for info in _list_ports.comports():
-        teensy = info.vid == TEENSY_USB_VID
-        seen[info.device] = PortInfo(info.device, info.description or "", teensy)
-    for pattern in extra_globs:
-        for path in sorted(glob.glob(pattern)):
-            if path.endswith(".tmp") or not os.path.exists(path):  # half-made or dangling link
-                continue
-            seen.setdefault(path, PortInfo(path, "emulator or ACM device", False))
-    return sorted(seen.values(), key=lambda x: (not x.is_teensy, x.device))
-
-
-@dataclass(frozen=True)
-class SerialConfig:
-    port: str
-    telemetry_hz: int = 10          # the paper's 10 Hz; up to the spec's telemetry_hz_max
-    kind: DeviceKind = "hardware"
-    hello_timeout_s: float = 2.0
-    reply_timeout_s: float = 1.0
-    write_timeout_s: float = 0.25
-    silence_timeout_s: float = 0.5  # no telemetry for this long: link lost
-    keepalive_s: float = 0.1        # heartbeat after this long without COMMAND/HEARTBEAT ...
-    keepalive_hold_s: float = 0.5   # ... but only this long after the last step(): a hung
-    #                                 runner still lets the firmware watchdog release
-    release_timeout_s: float = 6.0  # reset(): wait this long for the fingers to open
-    # Boot id each device identity reported at its last connection (kept by whoever opens
-    # the port again): a different one now means the firmware restarted in between.
-    known_boot_ids: Mapping[str, int] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if not 1 <= self.telemetry_hz <= p.SPEC.telemetry_hz_max:
-            raise ValueError(f"telemetry_hz must be 1..{p.SPEC.telemetry_hz_max}, "
-                             f"got {self.telemetry_hz}")
-        if self.silence_timeout_s <= 2.0 / self.telemetry_hz:
-            raise ValueError(f"silence_timeout_s must exceed two telemetry periods "
-                             f"({2.0 / self.telemetry_hz:.3f} s), got {self.silence_timeout_s}")
 
 
 class SerialDevice:

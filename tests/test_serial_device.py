@@ -25,7 +25,8 @@ from glove.device import (
 )
 from glove.kinematics import force_ratio
 from glove.params import default_params
-from glove.serial_device import SerialConfig, SerialDevice, list_ports
+from glove.serial_config import list_ports
+from glove.serial_device import SerialConfig, SerialDevice
 
 TASK = GraspTask("cylinder", "glue_jar")
 INDEX, MIDDLE = 1, 2
