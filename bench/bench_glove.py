@@ -1,7 +1,9 @@
 """Benchmark: full synthesis wall time, and vectorized kinematics against the scalar solver.
 
 Run: .venv/bin/python -m bench.bench_glove
-Goal (issue 2): full synthesis of all five digits under 30 s on the 2-core machine.
+Goal (issues 2, 18): full synthesis of all five digits under 30 s on the 2-core machine,
+every digit feasible (constraints_ok) from the shipped landmarks and Table 2; prints each
+digit's joint RMSE. Per-digit seconds sum that digit's runs in the worker processes.
 """
 
 from __future__ import annotations
@@ -42,18 +44,24 @@ def main() -> None:
     for name, r in rows:
         print(f"| {name} | {r:,.0f} | {r / base:,.1f} |")
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = synthesize(params, load_landmarks())
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     print()
-    print("| synthesis (shipped landmarks) | seconds | objective Z (deg) | constraints |")
-    print("|---|---:|---:|---|")
+    print("| synthesis (shipped landmarks) | seconds | starts | objective Z (deg) "
+          "| joint RMSE (deg) | worst margin | constraints |")
+    print("|---|---:|---:|---:|---|---|---|")
     for d in DIGITS:
         s = res.digits[d]
-        print(f"| {d} | {s.seconds:.2f} | {s.objective:.3f} | "
+        joints = ("cmc", "mcp", "ip") if d == "thumb" else ("mcp", "pip", "dip")
+        rmse = ", ".join(f"{j} {v:.2f}" for j, v in zip(joints, s.joint_rmse_deg, strict=True))
+        print(f"| {d} | {s.seconds:.2f} | {s.starts_run} | {s.objective:.3f} | {rmse} | "
+              f"{s.worst_constraint} {s.worst_margin:+.1e} | "
               f"{'hold' if s.constraints_ok else 'violated: ' + ', '.join(s.violated)} |")
     verdict = "meets" if wall < 30.0 else "MISSES"
-    print(f"| all five digits | {wall:.2f} | {res.objective:.3f} | goal < 30 s: {verdict} |")
+    feasible = "all hold" if res.constraints_ok else "SOME VIOLATED"
+    print(f"| all five digits | {wall:.2f} wall ({cpu:.2f} cpu here) | | {res.objective:.3f} | "
+          f"| | {feasible}; goal < 30 s: {verdict} |")
 
 
 if __name__ == "__main__":

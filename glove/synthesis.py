@@ -36,6 +36,10 @@ FEASIBILITY_TOL = 1e-6
 """How far below zero a constraint margin (mm, rad or a unitless assembly ratio) may fall and
 still count as held: SLSQP stops on an active constraint within its own tolerance, and
 another machine's floating-point path moves that by far less than this."""
+_FD_STEP = 1.4901161193847656e-08   # sqrt(machine epsilon), in the unit-scaled variables
+_TARGET_MARGIN = 10.0 * FEASIBILITY_TOL
+"""What the optimizer asks of each margin: a stalled SLSQP stops a hair outside an active
+constraint, and aiming this far inside keeps that hair on the held side of the check."""
 
 
 class LandmarkError(ValueError):
@@ -119,10 +123,16 @@ def _disp(h: float, l_: float, a: float, th: FloatArray) -> tuple[FloatArray, Fl
     return s0 - s, np.minimum(m, m0)
 
 
-def _deriv(h: float, l_: float, a: float, th: FloatArray) -> FloatArray:
+def _slope(h: float, l_: float, a: float, th: FloatArray) -> FloatArray:
+    """d'(theta) * sqrt(l^2 - h^2 (1 - sin phi)^2) / (h l): the sign of the chain's slope.
+
+    Positive on the monotonic branch, like d'(theta) itself, but bounded (|.| <= 2) where
+    d'(theta) runs off to infinity at the assembly edge, so SLSQP's linearization of it
+    stays sound; unitless.
+    """
     phi = a + th
-    margin = np.maximum(l_ * l_ - (h * (1.0 - np.sin(phi))) ** 2, _SQRT_FLOOR)
-    return h * np.sin(phi) + h * h * (1.0 - np.sin(phi)) * np.cos(phi) / np.sqrt(margin)
+    root = np.sqrt(np.maximum(l_ * l_ - (h * (1.0 - np.sin(phi))) ** 2, 0.0))
+    return (np.sin(phi) * root + h * (1.0 - np.sin(phi)) * np.cos(phi)) / l_
 
 
 def _inverse(h: float, l_: float, a: float, d: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -137,56 +147,76 @@ def _inverse(h: float, l_: float, a: float, d: FloatArray) -> tuple[FloatArray, 
 class _Eval:
     angles: FloatArray    # (N, 3) mcp, pip, dip (thumb: mcp, 0, ip)
     margins: FloatArray   # every inequality, >= 0 when satisfied
-    names: tuple[str, ...]
+    sizes: tuple[tuple[str, int], ...]   # (constraint name, how many margins), in order
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The constraint name of each margin (built on demand: the optimizer never asks)."""
+        return tuple(n for n, k in self.sizes for _ in range(k))
 
 
 def _evaluate(link: LinkageParams, limits: JointLimits, mcp: FloatArray) -> _Eval:
-    """Coupled angles along MCP angles plus the signed margin of every constraint."""
+    """Coupled angles along MCP angles plus the signed margin of every constraint.
+
+    Batched too: with every design field of `link` a (B, 1) array and `mcp` (B, N), each
+    row is one design (the optimizer's finite differences in one call); margins are then
+    (B, M) and angles (B, N, 3).
+    """
     L = link
     parts: list[tuple[str, FloatArray]] = []
+
+    def once(v: FloatArray | float) -> FloatArray:   # a per-design scalar, (1,) or (B, 1)
+        return np.atleast_1d(np.asarray(v, dtype=float))
+
     _, m = _disp(L.h_mcp, L.l_mcp_1, L.alpha_mcp_1, mcp)
     parts.append(("assembly_mcp_1", m))
-    parts.append(("monotonic_mcp_1", _deriv(L.h_mcp, L.l_mcp_1, L.alpha_mcp_1, mcp) / L.h_mcp))
+    parts.append(("monotonic_mcp_1", _slope(L.h_mcp, L.l_mcp_1, L.alpha_mcp_1, mcp)))
     rack1, m = _disp(L.h_mcp, L.l_mcp_2, L.alpha_mcp_2, mcp)
     parts.append(("assembly_mcp_2", m))
+    parts.append(("monotonic_mcp_2", _slope(L.h_mcp, L.l_mcp_2, L.alpha_mcp_2, mcp)))
     parts.append(("eq11_mcp", limits.mcp_rad[1] - mcp))
+    rack1_max = np.max(rack1, axis=-1, keepdims=True)
     if L.is_thumb:
         pip = np.zeros_like(mcp)
         dip, m = _inverse(L.h_dip, L.l_dip_1, L.alpha_dip_1, rack1)
         parts.append(("reach_dip_1", m))
-        rack_max = float(np.max(rack1))
-        parts.append(("eq14_rack", np.atleast_1d(
-            L.l_p - L.h_mcp * math.cos(L.alpha_mcp_1) - L.h_dip * math.cos(L.alpha_dip_1)
-            - 2.0 * rack_max)))
+        parts.append(("eq14_rack", once(
+            L.l_p - L.h_mcp * np.cos(L.alpha_mcp_1) - L.h_dip * np.cos(L.alpha_dip_1)
+            - 2.0 * rack1_max)))
     else:
-        assert L.h_pip and L.l_pip_1 and L.l_pip_2 and L.alpha_pip_1 and L.alpha_pip_2 and L.l_m
+        if (L.l_m is None or L.h_pip is None or L.l_pip_1 is None or L.l_pip_2 is None
+                or L.alpha_pip_1 is None or L.alpha_pip_2 is None):
+            raise ValueError(f"{L.digit}: a finger needs l_m, h_pip, l_pip_1/2, alpha_pip_1/2")
         pip, m = _inverse(L.h_pip, L.l_pip_1, L.alpha_pip_1, rack1)
         parts.append(("reach_pip_1", m))
-        parts.append(("monotonic_pip_1", _deriv(L.h_pip, L.l_pip_1, L.alpha_pip_1, pip) / L.h_pip))
+        parts.append(("monotonic_pip_1", _slope(L.h_pip, L.l_pip_1, L.alpha_pip_1, pip)))
         rack2, m = _disp(L.h_pip, L.l_pip_2, L.alpha_pip_2, pip)
         parts.append(("assembly_pip_2", m))
+        parts.append(("monotonic_pip_2", _slope(L.h_pip, L.l_pip_2, L.alpha_pip_2, pip)))
         dip, m = _inverse(L.h_dip, L.l_dip_1, L.alpha_dip_1, rack2)
         parts.append(("reach_dip_1", m))
         parts.append(("eq12_pip", limits.pip_rad[1] - pip))
         parts.append(("eq12_pip_low", pip - limits.pip_rad[0]))
-        parts.append(("eq14_rack", np.atleast_1d(
-            L.l_p - L.h_mcp * math.cos(L.alpha_mcp_1) - L.h_pip * math.cos(L.alpha_pip_2)
-            - 2.0 * float(np.max(rack1)))))
+        parts.append(("eq14_rack", once(
+            L.l_p - L.h_mcp * np.cos(L.alpha_mcp_1) - L.h_pip * np.cos(L.alpha_pip_2)
+            - 2.0 * rack1_max)))
         # Eq. 15 names alpha_dip,2, which the DIP (driving chain only) does not have: read
         # it as the DIP's one crank angle.
-        parts.append(("eq15_rack", np.atleast_1d(
-            L.l_m - L.h_pip * math.cos(L.alpha_pip_1) - L.h_dip * math.cos(L.alpha_dip_1)
-            - 2.0 * float(np.max(rack2)))))
-        parts.append(("eq16_h", np.atleast_1d(L.h_mcp - L.h_pip)))
-        parts.append(("eq17_h", np.atleast_1d(L.h_pip - L.h_dip)))
-    parts.append(("monotonic_dip_1", _deriv(L.h_dip, L.l_dip_1, L.alpha_dip_1, dip) / L.h_dip))
+        parts.append(("eq15_rack", once(
+            L.l_m - L.h_pip * np.cos(L.alpha_pip_1) - L.h_dip * np.cos(L.alpha_dip_1)
+            - 2.0 * np.max(rack2, axis=-1, keepdims=True))))
+        parts.append(("eq16_h", once(L.h_mcp - L.h_pip)))
+        parts.append(("eq17_h", once(L.h_pip - L.h_dip)))
+    parts.append(("monotonic_dip_1", _slope(L.h_dip, L.l_dip_1, L.alpha_dip_1, dip)))
     parts.append(("eq13_dip", limits.dip_rad[1] - dip))
     parts.append(("eq13_dip_low", dip - limits.dip_rad[0]))
     if L.is_thumb:
-        parts.append(("eq17_h", np.atleast_1d(L.h_mcp - L.h_dip)))
-    names = tuple(n for n, v in parts for _ in range(np.size(v)))
-    margins = np.concatenate([np.atleast_1d(v) for _, v in parts])
-    return _Eval(np.stack([mcp, pip, dip], axis=-1), margins, names)
+        parts.append(("eq17_h", once(L.h_mcp - L.h_dip)))
+    lead = np.shape(mcp)[:-1]
+    sizes = tuple((n, int(np.shape(v)[-1])) for n, v in parts)
+    margins = np.concatenate([np.broadcast_to(v, lead + np.shape(v)[-1:]) for _, v in parts],
+                             axis=-1)
+    return _Eval(np.stack([mcp, pip, dip], axis=-1), margins, sizes)
 
 
 # --- problem definition -------------------------------------------------------------------
@@ -210,25 +240,32 @@ class SynthesisBounds:
 @dataclass(frozen=True)
 class SynthesisCfg:
     bounds: SynthesisBounds = field(default_factory=SynthesisBounds)
-    path_samples: int = 16      # points from extension to the last landmark for Eqs. 11-13
+    path_samples: int = 64
+    """Points from extension to the last landmark at which the optimizer enforces the
+    constraints; equal to `check_samples`, it enforces them at exactly the checked points."""
     rack_constraints: bool = True
     """Enforce Eqs. 14-15. In the DESIGN.md reading of Eqs. 2-7 the paper's own Table 2
     breaks them already at small flexion (see `constraint_margins`), so a study may need
     them off; the result always says whether they hold."""
     max_iter: int = 300
     tol: float = 1e-9
-    starts: int = 1
+    starts: int = 2
     """Local SLSQP runs per digit: from the given design, then from seeded perturbations of
-    it (the problem has many local minima); the best feasible run wins. One start keeps a
-    full synthesis inside its 30 s budget on two cores; more find better optima slower."""
+    it (the problem has many local minima); the best feasible run wins. Two starts and the
+    retries below keep a full synthesis inside its 30 s budget on two cores."""
+    retry_starts: int = 6
+    """Further seeded starts, `workers` at a time, for a digit none of whose runs so far
+    passes the check; they stop at the first round with a feasible run."""
     start_spread: float = 0.25
     seed: int = 0
     workers: int = 2
     """Processes for the (digit, start) runs; 1 runs them in this process."""
     check_samples: int = 64
     """Points along the path at which the result's constraints are checked
-    (`constraint_margins`); denser than `path_samples`, so a violation between the
-    optimizer's points shows."""
+    (`constraint_margins`); never sparser than `path_samples`, so a violation between the
+    optimizer's points would show."""
+    polish_runs: int = 2
+    """SLSQP restarts from a run's end point while it fails the check."""
 
 
 @dataclass(frozen=True)
@@ -245,6 +282,7 @@ class DigitSynthesis:
     path_mcp_max_rad: float                     # the checked path: extension to this MCP angle
     iterations: int
     seconds: float
+    starts_run: int = 1                         # SLSQP starts run for this digit, retries too
 
 
 @dataclass(frozen=True)
@@ -294,41 +332,82 @@ def synthesize_digit(link: LinkageParams, limits: JointLimits, target_rad: Float
     nd = len(names)
 
     def unpack(u: FloatArray) -> tuple[LinkageParams, FloatArray]:
+        """One design from (n,) unit variables, or B designs from (B, n) (fields (B, 1))."""
         x = lo + u * span
-        return link.with_design(**{n: float(v) for n, v in zip(names, x[:nd], strict=True)}), x[nd:]
+        if x.ndim == 1:
+            return link.with_design(**{n: float(v) for n, v in zip(names, x[:nd], strict=True)}
+                                    ), x[nd:]
+        return link.with_design(**{n: x[:, i:i + 1] for i, n in enumerate(names)}), x[:, nd:]
 
-    def path(lk: LinkageParams, mcp_k: FloatArray) -> FloatArray:
-        top = float(np.max(mcp_k))
+    def path(mcp_k: FloatArray) -> FloatArray:
         # The path starts one step past extension: at theta = 0 every angle is 0 whatever
-        # the design, and those constant constraints only degrade SLSQP's subproblem.
-        return np.concatenate([np.linspace(0.0, top, cfg.path_samples + 1)[1:], mcp_k])
+        # the design, and those constant constraints only degrade SLSQP's subproblem. Its
+        # points are the check's (`constraint_margins`) when path_samples == check_samples.
+        n = cfg.path_samples
+        top = np.max(mcp_k, axis=-1)
+        return np.concatenate([np.linspace(top / n, top, n, axis=-1), mcp_k], axis=-1)
 
-    def errors_deg(x: FloatArray) -> FloatArray:
-        lk, mcp_k = unpack(x)
-        ev = _evaluate(lk, limits, mcp_k)
-        return np.degrees(ev.angles[:, gi] - tgt)
+    def errors_deg(u: FloatArray) -> FloatArray:
+        lk, mcp_k = unpack(u)
+        return np.degrees(_evaluate(lk, limits, mcp_k).angles[..., gi] - tgt)
 
-    def objective(x: FloatArray) -> float:
-        e = errors_deg(x)
-        return float(np.sum(w * np.sqrt(e * e + _EPS_DEG**2)))
+    def objective(u: FloatArray) -> FloatArray:
+        e = errors_deg(u)
+        return np.sum(w * np.sqrt(e * e + _EPS_DEG**2), axis=(-2, -1))
 
-    def constraints(x: FloatArray) -> FloatArray:
-        lk, mcp_k = unpack(x)
-        ev = _evaluate(lk, limits, path(lk, mcp_k))
-        return ev.margins if cfg.rack_constraints else ev.margins[keep]
+    def constraints(u: FloatArray) -> FloatArray:
+        lk, mcp_k = unpack(u)
+        m = _evaluate(lk, limits, path(mcp_k)).margins
+        return (m if cfg.rack_constraints else m[..., keep]) - _TARGET_MARGIN
+
+    def jacobian(fun: Callable[[FloatArray], FloatArray]) -> Callable[[FloatArray], FloatArray]:
+        """Forward differences inside the unit box, all n of them in one batched call."""
+        def jac(u: FloatArray) -> FloatArray:
+            step = np.where(u + _FD_STEP <= 1.0, _FD_STEP, -_FD_STEP)
+            f = fun(np.vstack([u, u + np.diag(step)]))
+            return ((f[1:] - f[0]) / step[:, None]).T
+        return jac
 
     probe = _evaluate(link, limits, np.linspace(0.1, 0.2, cfg.path_samples + k))
     keep = np.array([not n.startswith(("eq14", "eq15")) for n in probe.names])
+    obj_grad = jacobian(lambda U: objective(U)[:, None])
+    cons_jac = jacobian(constraints)
 
-    res = minimize(objective, u0, method="SLSQP", bounds=[(0.0, 1.0)] * len(u0),
-                   constraints=[{"type": "ineq", "fun": constraints}],
-                   options={"maxiter": cfg.max_iter, "ftol": cfg.tol})
-    x = res.x
+    def run(u: FloatArray) -> tuple[FloatArray, int, dict[str, float], bool]:
+        res = minimize(lambda v: float(objective(v)), u, jac=lambda v: obj_grad(v)[0],
+                       method="SLSQP", bounds=[(0.0, 1.0)] * len(u),
+                       constraints=[{"type": "ineq", "fun": constraints, "jac": cons_jac}],
+                       options={"maxiter": cfg.max_iter, "ftol": cfg.tol})
+        lk, mcp_k = unpack(res.x)
+        # The flag, the violations and the worst margin come from the same evaluation a user
+        # can repeat (`constraint_margins` along the recorded path), not the optimizer's.
+        margins = constraint_margins(lk, limits, float(np.max(mcp_k)), cfg.check_samples)
+        held = all(m >= -FEASIBILITY_TOL for n, m in margins.items()
+                   if cfg.rack_constraints or not n.startswith(("eq14", "eq15")))
+        return res.x, int(res.nit), margins, held
+
+    def violation(u: FloatArray) -> tuple[float, FloatArray]:
+        """Sum of squared constraint violations and its gradient (feasibility phase)."""
+        g = np.minimum(constraints(u), 0.0)
+        return float(g @ g), 2.0 * g @ cons_jac(u)
+
+    if violation(u0)[0] > 0.0:
+        # Feasibility first: from a start outside the constraints (Table 2 itself breaks
+        # Eq. 15) SLSQP often finds its linearized constraints incompatible and stops; the
+        # nearest point that satisfies them is a start it can work from.
+        u0 = minimize(violation, u0, jac=True, method="L-BFGS-B",
+                      bounds=[(0.0, 1.0)] * len(u0),
+                      options={"maxiter": cfg.max_iter, "ftol": 1e-15, "gtol": 1e-12}).x
+    x, iterations, margins, held = run(u0)
+    for _ in range(cfg.polish_runs):
+        # SLSQP stalls on a line search with its quasi-Newton Hessian gone stale, a hair
+        # outside an active constraint; a fresh run from where it stopped mostly finishes.
+        if held:
+            break
+        x, more, margins, held = run(x)
+        iterations += more
     lk, mcp_k = unpack(x)
     top = float(np.max(mcp_k))
-    # The flag, the violations and the worst margin come from the same evaluation a user can
-    # repeat (`constraint_margins` along the recorded path), not from the optimizer's samples.
-    margins = constraint_margins(lk, limits, top, cfg.check_samples)
     enforced = {n: cfg.rack_constraints or not n.startswith(("eq14", "eq15")) for n in margins}
     worst = min(margins, key=margins.__getitem__)  # over every constraint, enforced or not
     e = errors_deg(x)
@@ -343,7 +422,7 @@ def synthesize_digit(link: LinkageParams, limits: JointLimits, target_rad: Float
         constraints_ok=all(m >= -FEASIBILITY_TOL for n, m in margins.items() if enforced[n]),
         violated=tuple(sorted(n for n, m in margins.items() if m < -FEASIBILITY_TOL)),
         worst_constraint=worst, worst_margin=margins[worst], path_mcp_max_rad=top,
-        iterations=int(res.nit), seconds=time.perf_counter() - t0)
+        iterations=iterations, seconds=time.perf_counter() - t0)
 
 
 def start_points(link: LinkageParams, cfg: SynthesisCfg) -> list[LinkageParams]:
@@ -371,28 +450,57 @@ def _run_one(job: tuple) -> DigitSynthesis:
 
 def synthesize(params: GloveParams, landmarks: Landmarks, cfg: SynthesisCfg | None = None,
                on_digit: Callable[[DigitSynthesis], None] | None = None) -> SynthesisResult:
-    """Synthesize all five digits against the landmarks, starting from `params`."""
+    """Synthesize all five digits against the landmarks, starting from `params`.
+
+    Each digit runs `cfg.starts` starts; one whose runs all fail the constraint check gets
+    further seeded starts (`cfg.retry_starts`, `cfg.workers` per round) until one holds.
+    """
     cfg = cfg or SynthesisCfg()
     t0 = time.perf_counter()
-    jobs = []
-    for digit in DIGITS:
+    seeds = replace(cfg, starts=cfg.starts + cfg.retry_starts)
+    queue = {d: start_points(params.digit(d), seeds) for d in DIGITS}
+    runs: dict[str, list[DigitSynthesis]] = {d: [] for d in DIGITS}
+    busy = dict.fromkeys(DIGITS, 0)
+
+    def job(digit: str) -> tuple:
         angles, weights = landmarks.digit(digit)
-        jobs += [(start, params.joint_limits, angles, weights, cfg)
-                 for start in start_points(params.digit(digit), cfg)]
-    if cfg.workers > 1 and len(jobs) > 1:
+        busy[digit] += 1
+        return queue[digit].pop(0), params.joint_limits, angles, weights, cfg
+
+    def next_jobs() -> list[tuple]:
+        out = []
+        for d in DIGITS:
+            if not runs[d] and not busy[d]:      # first round: the configured starts
+                out += [job(d) for _ in range(min(cfg.starts, len(queue[d])))]
+            elif not busy[d] and not any(r.constraints_ok for r in runs[d]):
+                out += [job(d) for _ in range(min(max(cfg.workers, 1), len(queue[d])))]
+        return out
+
+    if cfg.workers > 1:
         import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
         # spawn, not fork: the caller may hold threads (a server, torch) that fork would copy.
         with ProcessPoolExecutor(cfg.workers, mp_context=mp.get_context("spawn")) as pool:
-            runs = list(pool.map(_run_one, jobs))
+            futures = {pool.submit(_run_one, j) for j in next_jobs()}
+            while futures:
+                done, futures = wait(futures, return_when=FIRST_COMPLETED)
+                for f in done:
+                    r = f.result()
+                    runs[r.digit].append(r)
+                    busy[r.digit] -= 1
+                futures |= {pool.submit(_run_one, j) for j in next_jobs()}
     else:
-        runs = [_run_one(j) for j in jobs]
+        while jobs := next_jobs():
+            for j in jobs:
+                r = _run_one(j)
+                runs[r.digit].append(r)
+                busy[r.digit] -= 1
     out: dict[str, DigitSynthesis] = {}
     for digit in DIGITS:
-        mine = [r for r in runs if r.digit == digit]
-        best = _best(mine)
-        out[digit] = replace(best, seconds=sum(r.seconds for r in mine))
+        mine = runs[digit]
+        out[digit] = replace(_best(mine), seconds=sum(r.seconds for r in mine),
+                             starts_run=len(mine))
         if on_digit is not None:
             on_digit(out[digit])
     return SynthesisResult(out, landmarks.name, time.perf_counter() - t0)

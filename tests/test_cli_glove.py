@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
 import pytest
 
 from app.cli import main
+from glove.synthesis import FEASIBILITY_TOL
 
 
 def test_kinematics_json(capsys):
@@ -49,3 +51,10 @@ def test_synthesize_json_via_console_script(tmp_path):
     assert set(d["joint_rmse_deg"]) == {"mcp", "pip", "dip"}
     assert {"parameters", "objective", "constraints_ok"} <= set(d)
     assert isinstance(rep["constraints_ok"], bool) and rep["seconds"] > 0
+    # The default landmarks and parameters give a feasible linkage for every digit, by the
+    # same check a user can repeat (constraint_margins along the recorded path).
+    assert rep["constraints_ok"] is True
+    for name, dig in rep["digits"].items():
+        assert dig["constraints_ok"] is True and dig["violated"] == [], (name, dig)
+        assert dig["worst_margin"] >= -FEASIBILITY_TOL, name
+        assert all(math.isfinite(v) for v in dig["joint_rmse_deg"].values()), name

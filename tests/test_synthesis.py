@@ -86,6 +86,22 @@ def test_result_constraint_flag_is_true_to_an_independent_check(params):
             assert (dense[name] >= -FEASIBILITY_TOL) == (m >= -FEASIBILITY_TOL), (digit, name)
 
 
+@pytest.mark.parametrize("seed", [0, 11])
+def test_default_synthesis_is_feasible_for_every_digit(params, seed):
+    # The shipped landmarks from Table 2 with the default configuration: every digit ends
+    # inside every constraint at the check's samples and at eight times as many (the
+    # measuring chains are kept monotonic, so the rack travel peaks at the path's end).
+    cfg = SynthesisCfg(seed=seed)
+    res = synthesize(params, load_landmarks(), cfg)
+    assert res.constraints_ok
+    for digit, d in res.digits.items():
+        dense = constraint_margins(d.link, params.joint_limits, d.path_mcp_max_rad,
+                                   8 * cfg.check_samples)
+        assert min(dense.values()) >= -FEASIBILITY_TOL, (digit, d.worst_constraint)
+        assert d.violated == () and 1 <= d.starts_run <= cfg.starts + cfg.retry_starts
+        assert all(np.isfinite(d.joint_rmse_deg)), digit
+
+
 def test_table2_margins_reported(params):
     # In the DESIGN.md reading, Table 2 breaks Eq. 15 for the index finger already at 24 deg
     # MCP: the report must say so rather than hide it.

@@ -21,8 +21,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--params", default=None, help="starting glove parameter file (TOML)")
     p.add_argument("--no-rack-constraints", action="store_true",
                    help="do not enforce Eqs. 14-15 (still reported)")
-    p.add_argument("--starts", type=int, default=1,
-                   help="SLSQP starts per digit (more: better optima, slower; default 1)")
+    p.add_argument("--starts", type=int, default=SynthesisCfg.starts,
+                   help="SLSQP starts per digit before retries (more: better optima, slower; "
+                        f"default {SynthesisCfg.starts})")
     p.add_argument("--json", action="store_true", help="print JSON")
     p.set_defaults(func=_run)
 
@@ -56,7 +57,9 @@ def _run(args: argparse.Namespace) -> int:
                                               else ("mcp", "pip", "dip"), d.joint_rmse_deg,
                                               strict=True)),
                    "objective": d.objective, "constraints_ok": d.constraints_ok,
-                   "violated": list(d.violated), "landmark_strokes_mm":
+                   "violated": list(d.violated), "worst_constraint": d.worst_constraint,
+                   "worst_margin": d.worst_margin, "starts_run": d.starts_run,
+                   "landmark_strokes_mm":
                        list(d.landmark_strokes_mm), "iterations": d.iterations,
                    "seconds": d.seconds}
             for name, d in res.digits.items()},
