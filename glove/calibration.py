@@ -207,11 +207,55 @@ def _bic(weighted_residual: FloatArray, n_coef: int) -> float:
     return n * math.log(rss / n) + n_coef * math.log(n)
 
 
+def _weighted_lstsq(a: FloatArray, y: FloatArray, w: FloatArray) -> FloatArray:
+    sol, *_ = np.linalg.lstsq(a * w[:, None], y * w, rcond=None)
+    return np.asarray(sol, dtype=np.float64)
+
+
+# Candidate columns of `auto` with hold groups: (name, uses I^2, uses the offset). The motor
+# gives no force at zero current and the plant's Coulomb friction vanishes once the joint
+# holds still on the load cell, so the offset is a candidate, not a given; real gear trains
+# with static friction show one, and then the data keep it.
+_CANDIDATES: tuple[tuple[bool, bool], ...] = ((False, True), (True, True), (True, False),
+                                              (False, False))
+
+
+def _columns(current: FloatArray, scale: FloatArray, quadratic: bool, offset: bool
+             ) -> FloatArray:
+    cols = [current * scale]
+    if offset:
+        cols.append(scale)
+    if quadratic:
+        cols.append(current * current * scale)
+    return np.stack(cols, axis=1)
+
+
+def _group_cv_error(current: FloatArray, scale: FloatArray, measured: FloatArray,
+                    w: FloatArray, groups: NDArray[np.int64], quadratic: bool,
+                    offset: bool) -> float:
+    """Mean relative error on each hold group, predicted by a fit without that group."""
+    a = _columns(current, scale, quadratic, offset)
+    errs = []
+    for g in np.unique(groups):
+        out = groups == g
+        sol = _weighted_lstsq(a[~out], measured[~out], w[~out])
+        errs.append(np.abs(a[out] @ sol - measured[out]) * w[out])
+    return float(np.mean(np.concatenate(errs)))
+
+
 def _fit_scaled_linear(current: FloatArray, scale: FloatArray, measured: FloatArray,
-                       model: ForceModel = "linear"
+                       model: ForceModel = "linear",
+                       groups: NDArray[np.int64] | None = None
                        ) -> tuple[float, float, NDArray[np.bool_], float]:
     """Fit measured = (gain * I + quadratic * I^2 + offset) * scale, then refit without
-    flagged outliers. Returns gain, offset, outlier mask, quadratic."""
+    flagged outliers. Returns gain, offset, outlier mask, quadratic.
+
+    `auto` without `groups` keeps the quadratic term where BIC says so. With `groups` (which
+    hold of the sweep each reading came from) it picks, among the straight line and the
+    quadratic each with and without an offset, the one with the smallest leave-one-hold-out
+    error: the readings of one hold share that hold's current error, so they are not the
+    independent points BIC counts, and a held-out hold is what a new current looks like.
+    """
     if model not in ("linear", "quadratic", "auto"):
         raise CalibrationError(f"model must be linear, quadratic or auto, got {model!r}")
     if len(current) < MIN_POINTS:
@@ -220,6 +264,9 @@ def _fit_scaled_linear(current: FloatArray, scale: FloatArray, measured: FloatAr
         raise CalibrationError("currents are all the same: a fit needs a spread of currents")
     if np.any(scale <= 0):
         raise CalibrationError("the load cell must face the link (angle below 90 degrees)")
+    if groups is not None and len(groups) != len(current):
+        raise CalibrationError(f"groups must have one entry per reading ({len(current)}), "
+                               f"got {len(groups)}")
     # Relative residuals (each row divided by its reading, floored): load-cell noise grows
     # with force, and MAPE, the reported error, is relative too.
     w = 1.0 / np.maximum(np.abs(measured), 0.02 * np.max(np.abs(measured)))
@@ -234,15 +281,21 @@ def _fit_scaled_linear(current: FloatArray, scale: FloatArray, measured: FloatAr
     a = np.stack(cols, axis=1)
     if np.linalg.matrix_rank(a) < a.shape[1]:
         raise CalibrationError("degenerate points: current and geometry are collinear")
-    sol, *_ = np.linalg.lstsq(a * w[:, None], measured * w, rcond=None)
+    sol = _weighted_lstsq(a, measured, w)
     out = _robust_outliers(measured - a @ sol, np.abs(measured))
     if np.count_nonzero(~out) < MIN_POINTS:
         raise CalibrationError("too many outliers: fewer than the minimum points remain")
     keep = ~out
-    sol, *_ = np.linalg.lstsq(a[keep] * w[keep, None], measured[keep] * w[keep], rcond=None)
-    if model == "auto":
-        lin, *_ = np.linalg.lstsq(a[keep, :2] * w[keep, None], measured[keep] * w[keep],
-                                  rcond=None)
+    sol = _weighted_lstsq(a[keep], measured[keep], w[keep])
+    if model == "auto" and groups is not None and len(np.unique(groups[keep])) >= 4:
+        g, c, s, m, wk = groups[keep], current[keep], scale[keep], measured[keep], w[keep]
+        quadratic, offset = min(_CANDIDATES, key=lambda qo: _group_cv_error(
+            c, s, m, wk, g, *qo))
+        best = _weighted_lstsq(_columns(c, s, quadratic, offset), m, wk)
+        sol = np.array([best[0], best[1] if offset else 0.0,
+                        best[-1] if quadratic else 0.0])
+    elif model == "auto":
+        lin = _weighted_lstsq(a[keep, :2], measured[keep], w[keep])
         r_lin = (measured[keep] - a[keep, :2] @ lin) * w[keep]
         r_quad = (measured[keep] - a[keep] @ sol) * w[keep]
         if _bic(r_lin, 2) <= _bic(r_quad, 3):
@@ -266,12 +319,16 @@ class ForceSamples:
     stroke_mm: FloatArray
     angle_rad: FloatArray
     load_cell_n: FloatArray
+    hold: NDArray[np.int64] | None = None
+    """Which hold of the sweep (one angle, one current level) each reading came from:
+    readings of a hold share its current error. None: each reading independent."""
 
     @staticmethod
     def of(current_a: ArrayLike, stroke_mm: ArrayLike, angle_rad: ArrayLike,
-           load_cell_n: ArrayLike) -> ForceSamples:
+           load_cell_n: ArrayLike, hold: ArrayLike | None = None) -> ForceSamples:
         s = ForceSamples(_arr("current_a", current_a), _arr("stroke_mm", stroke_mm),
-                         _arr("angle_rad", angle_rad), _arr("load_cell_n", load_cell_n))
+                         _arr("angle_rad", angle_rad), _arr("load_cell_n", load_cell_n),
+                         _holds(hold, len(np.atleast_1d(current_a))))
         _same_len(current_a=s.current_a, stroke_mm=s.stroke_mm, angle_rad=s.angle_rad,
                   load_cell_n=s.load_cell_n)
         if np.any(np.abs(s.angle_rad) >= math.pi / 2):
@@ -282,6 +339,16 @@ class ForceSamples:
         return force_ratio(link, limits, self.stroke_mm) * np.cos(self.angle_rad)
 
 
+def _holds(hold: ArrayLike | None, n: int) -> NDArray[np.int64] | None:
+    if hold is None:
+        return None
+    h = np.asarray(hold)
+    if h.shape != (n,) or not np.issubdtype(h.dtype, np.integer):
+        raise CalibrationError(f"hold must hold one integer per reading ({n}), "
+                               f"got shape {h.shape} of {h.dtype}")
+    return h.astype(np.int64)
+
+
 def _current_range(current: FloatArray, out: NDArray[np.bool_]) -> tuple[float, float]:
     kept = current[~out]
     return float(np.min(kept)), float(np.max(kept))
@@ -289,10 +356,11 @@ def _current_range(current: FloatArray, out: NDArray[np.bool_]) -> tuple[float, 
 
 def _fit_and_validate(kind: str, actuator: str, fit_current: FloatArray,
                       fit_scale: FloatArray, fit_load: FloatArray, val_current: FloatArray,
-                      val_scale: FloatArray, val_load: FloatArray, model: ForceModel
-                      ) -> LinearCalibration:
+                      val_scale: FloatArray, val_load: FloatArray, model: ForceModel,
+                      fit_hold: NDArray[np.int64] | None = None) -> LinearCalibration:
     """Fit load = output(I) * scale (Eq. 18 or 19), then score it on the held-out set."""
-    gain, offset, out, quad = _fit_scaled_linear(fit_current, fit_scale, fit_load, model)
+    gain, offset, out, quad = _fit_scaled_linear(fit_current, fit_scale, fit_load, model,
+                                                 fit_hold)
     if len(val_current) < 1:
         raise CalibrationError("the validation set is empty")
     rng = _current_range(fit_current, out)
@@ -311,7 +379,8 @@ def fit_current_force(link: LinkageParams, limits: JointLimits, fit: ForceSample
     """Actuator force per current from load-cell readings through Eq. 18."""
     return _fit_and_validate("current_force", link.digit, fit.current_a,
                              fit.scale(link, limits), fit.load_cell_n, validate.current_a,
-                             validate.scale(link, limits), validate.load_cell_n, model)
+                             validate.scale(link, limits), validate.load_cell_n, model,
+                             fit.hold)
 
 
 # --- current -> torque, Eq. 19 ---------------------------------------------------------
@@ -324,12 +393,14 @@ class TorqueSamples:
     angle_rad: FloatArray
     lever_m: FloatArray
     load_cell_n: FloatArray
+    hold: NDArray[np.int64] | None = None   # as ForceSamples.hold
 
     @staticmethod
     def of(current_a: ArrayLike, angle_rad: ArrayLike, lever_m: ArrayLike,
-           load_cell_n: ArrayLike) -> TorqueSamples:
+           load_cell_n: ArrayLike, hold: ArrayLike | None = None) -> TorqueSamples:
         s = TorqueSamples(_arr("current_a", current_a), _arr("angle_rad", angle_rad),
-                          _arr("lever_m", lever_m), _arr("load_cell_n", load_cell_n))
+                          _arr("lever_m", lever_m), _arr("load_cell_n", load_cell_n),
+                          _holds(hold, len(np.atleast_1d(current_a))))
         _same_len(current_a=s.current_a, angle_rad=s.angle_rad, lever_m=s.lever_m,
                   load_cell_n=s.load_cell_n)
         if np.any(s.lever_m <= 0):
@@ -347,7 +418,7 @@ def fit_current_torque(fit: TorqueSamples, validate: TorqueSamples,
                              1.0 / (fit.lever_m * np.cos(fit.angle_rad)), fit.load_cell_n,
                              validate.current_a,
                              1.0 / (validate.lever_m * np.cos(validate.angle_rad)),
-                             validate.load_cell_n, model)
+                             validate.load_cell_n, model, fit.hold)
 
 
 # --- FSR -------------------------------------------------------------------------------

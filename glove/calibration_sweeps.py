@@ -279,6 +279,12 @@ def _release(ctx: ProcedureContext, axis: int) -> None:
             raise StepFailed("the actuator did not open within 10 s")
 
 
+def hold_ids(points: list[ForcePoint]) -> list[int]:
+    """One id per (angle, level) hold: the readings of a hold share its current error."""
+    ids: dict[tuple[float, int], int] = {}
+    return [ids.setdefault((q.angle_rad, q.level), len(ids)) for q in points]
+
+
 def fit_sweep(ctx: ProcedureContext, axis: int, points: list[ForcePoint],
               lever_m: float | None) -> CalibrationResult:
     """Fit Eq. 18 (lever_m None: a digit) or Eq. 19 (the thumb CMC with its lever) to the
@@ -294,7 +300,7 @@ def fit_sweep(ctx: ProcedureContext, axis: int, points: list[ForcePoint],
             return ForceSamples.of([q.current_a for q in sel],
                                    [q.position * 1e3 for q in sel],
                                    [q.angle_rad for q in sel],
-                                   [q.load_cell_n for q in sel])
+                                   [q.load_cell_n for q in sel], hold_ids(sel))
 
         cal = fit_current_force(link, prm.joint_limits, forces(fit), forces(val), model="auto")
 
@@ -311,7 +317,7 @@ def fit_sweep(ctx: ProcedureContext, axis: int, points: list[ForcePoint],
         def torques(sel: list[ForcePoint]) -> TorqueSamples:
             return TorqueSamples.of([q.current_a for q in sel],
                                     [q.angle_rad for q in sel], [lever] * len(sel),
-                                    [q.load_cell_n for q in sel])
+                                    [q.load_cell_n for q in sel], hold_ids(sel))
 
         cal = fit_current_torque(torques(fit), torques(val), model="auto")
 

@@ -112,3 +112,34 @@ def test_degenerate_fsr_data_refused(params):
     f = weights_to_force_n([25.0, 50.0, 100.0, 200.0])
     with pytest.raises(CalibrationError, match="not connected"):
         fit_fsr("index", c, [0, 10, 20, 30], f, [10] * 4, f)
+
+
+def _held_torques(rng, truth, holds: int, per_hold: int, lever: float = 0.086):
+    """A sweep's readings: per hold one current level whose reading error all its readings
+    share (as the firmware's current estimate over one hold), plus load-cell noise."""
+    level = np.repeat(np.linspace(0.06, 0.4, holds), per_hold)
+    ang = np.radians(np.tile(np.repeat([0.0, 30.0], per_hold), holds // 2 + 1)[:len(level)])
+    shared = np.repeat(rng.normal(0.0, 0.0015, holds), per_hold)
+    lc = truth(level) / (lever * np.cos(ang)) + rng.normal(0.0, 0.01, len(level))
+    hold = np.repeat(np.arange(holds), per_hold)
+    return TorqueSamples.of(level + shared, ang, np.full(len(level), lever), lc, hold)
+
+
+@pytest.mark.parametrize("offset_nm", [0.0, -0.012])
+def test_auto_with_holds_recovers_a_plant_with_or_without_an_offset(offset_nm):
+    # The plant's own torque k (I + q I^2) goes through the origin; a gear train with static
+    # friction does not. Chosen by leave-one-hold-out error among line and quadratic, each
+    # with and without an offset, the fit recovers either truth over the swept currents.
+    rng = np.random.default_rng(23)
+
+    def truth(i):
+        return 0.8 * (i + 0.15 * i * i) + offset_nm
+
+    fit, val = _held_torques(rng, truth, 16, 4), _held_torques(rng, truth, 12, 4)
+    cal = fit_current_torque(fit, val, model="auto")
+    i = np.linspace(0.08, 0.38, 30)
+    assert np.max(np.abs(cal(i) - truth(i)) / truth(i)) < 0.02
+    assert cal.quality.n_fit == 64 and cal.quality.n_validate == 48
+    with pytest.raises(CalibrationError, match="hold"):
+        TorqueSamples.of(fit.current_a, fit.angle_rad, fit.lever_m, fit.load_cell_n,
+                         np.zeros(3, int))
