@@ -160,7 +160,7 @@ def fsr_ratio_pct(rec: Recorded, params: GloveParams) -> tuple[float, float]:
     fit, val = _split(rec.points)
     c = params.sensors
     cal = fit_fsr("index", c, _col(fit, "raw"), weights_to_force_n(_col(fit, "mass_g")),
-                 _col(val, "raw"), weights_to_force_n(_col(val, "mass_g")))
+                  _col(val, "raw"), weights_to_force_n(_col(val, "mass_g")), model="auto")
     a, b = rec.truth["fsr_us_per_n"], rec.truth["fsr_curvature_per_n"]
     g_us = fsr_conductance(_col(val, "raw"), c) * 1e6
     true_f = (np.sqrt(1.0 + 4.0 * b * g_us / a) - 1.0) / (2.0 * b)
