@@ -55,6 +55,13 @@ def make_app(tmp_path: Path, **cfg: object) -> ExoGloveApp:
     return build_app(AppConfig(**kw)).start()  # type: ignore[arg-type]
 
 
+def handle(app: ExoGloveApp, req: object) -> str:
+    """Submit `req`, wait until the app has handled it, and return the message it shows."""
+    app.submit(req)  # type: ignore[arg-type]
+    assert app.wait_idle(20.0), "the app stopped handling requests"
+    return app.state.message
+
+
 def start_emulator(tmp_path: Path, **cfg: object) -> EmulatorProcess:
     emu = EmulatorProcess(EmulatorConfig(**cfg))  # type: ignore[arg-type]
     emu.start()

@@ -11,7 +11,7 @@ import pytest
 
 from app import messages
 from app import requests as rq
-from tests.drill_util import make_app
+from tests.drill_util import handle, make_app
 
 
 def _classes(module: object) -> set[type]:
@@ -30,12 +30,6 @@ def app(tmp_path_factory):
     a.stop()
 
 
-def _submit(app, req) -> str:
-    app.submit(req)
-    assert app.wait_idle(20.0), "the app stopped handling requests"
-    return app.state.message
-
-
 def test_every_request_and_message_has_a_handler(app):
     assert REQUESTS and set(typing.get_args(messages.Message)) == MESSAGES
     table = set(app.dispatch)
@@ -48,18 +42,18 @@ def test_a_type_missing_from_the_table_is_refused_with_a_message(app):
     class Unknown(rq.Request):
         pass
 
-    msg = _submit(app, Unknown(client_id=-1))
+    msg = handle(app, Unknown(client_id=-1))
     assert msg.startswith("Could not do that: no handler for"), msg
 
 
 def test_update_patient_limits_changes_store_and_runners(app):
-    msg = _submit(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(9.0,) * 5 + (0.3,)))
+    msg = handle(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(9.0,) * 5 + (0.3,)))
     assert msg == "Choose or create a patient first.", msg
 
-    assert _submit(app, rq.CreatePatient(client_id=-1, code="P-0321")) == "Patient P-0321 created."
+    assert handle(app, rq.CreatePatient(client_id=-1, code="P-0321")) == "Patient P-0321 created."
     before = app.store.get_patient("P-0321")
     new = (10.0, 11.0, 12.0, 9.0, 8.0, 0.25)
-    msg = _submit(app, rq.UpdatePatientLimits(client_id=-1, force_limits=new, notes="eased"))
+    msg = handle(app, rq.UpdatePatientLimits(client_id=-1, force_limits=new, notes="eased"))
     assert msg == "Limits of P-0321 updated.", msg
     after = app.store.get_patient("P-0321")
     assert after.force_limits == new and after.notes == "eased"
@@ -69,15 +63,15 @@ def test_update_patient_limits_changes_store_and_runners(app):
     assert {c.changed_by for c in changes} == {"dr-test"} and len(changes) == 7
 
     # Notes only: the limits stay as they are.
-    assert _submit(app, rq.UpdatePatientLimits(client_id=-1, notes="n")).endswith("updated.")
+    assert handle(app, rq.UpdatePatientLimits(client_id=-1, notes="n")).endswith("updated.")
     assert app.store.get_patient("P-0321").force_limits == new
 
 
 def test_update_patient_limits_refused_beyond_the_device(app):
-    _submit(app, rq.SelectPatient(client_id=-1, code="P-0321"))
+    handle(app, rq.SelectPatient(client_id=-1, code="P-0321"))
     assert app.state.patient == "P-0321"
     before = app.store.get_patient("P-0321")
-    msg = _submit(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(13.5,) * 5 + (0.3,)))
+    msg = handle(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(13.5,) * 5 + (0.3,)))
     assert msg.startswith("Limits not changed:") and "force_limits" in msg, msg
     assert app.store.get_patient("P-0321") == before
     assert app.sim_runner.limits.force_max == before.force_limits

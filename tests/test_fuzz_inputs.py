@@ -11,7 +11,7 @@ import pytest
 
 from app import requests as rq
 from app.cli import main
-from tests.drill_util import make_app
+from tests.drill_util import handle, make_app
 
 DEVICE_MAX = (13.0, 13.0, 13.0, 13.0, 13.0, 0.35)
 
@@ -21,12 +21,6 @@ def app(tmp_path_factory):
     a = make_app(tmp_path_factory.mktemp("bad_input"))
     yield a
     a.stop()
-
-
-def _submit(app, req) -> str:
-    app.submit(req)
-    assert app.wait_idle(20.0), "the app stopped handling requests"
-    return app.state.message
 
 
 # --- the patient form ----------------------------------------------------------------------
@@ -39,7 +33,7 @@ BAD_CODES = ["", "   ", "P", "x" * 33, "P-" + "1" * 200, "John Smith", "JohnSmit
 @pytest.mark.parametrize("code", BAD_CODES, ids=range(len(BAD_CODES)))
 def test_bad_patient_codes_are_refused(app, code):
     before = app.store.list_patients()
-    msg = _submit(app, rq.CreatePatient(client_id=-1, code=code))
+    msg = handle(app, rq.CreatePatient(client_id=-1, code=code))
     assert app.store.list_patients() == before
     assert "not created" in msg and "pseudonymous" in msg, msg
 
@@ -55,7 +49,7 @@ BAD_LIMITS = [
 @pytest.mark.parametrize("limits", BAD_LIMITS, ids=range(len(BAD_LIMITS)))
 def test_bad_force_limits_are_refused(app, limits):
     before = app.store.list_patients()
-    msg = _submit(app, rq.CreatePatient(client_id=-1, code="P-0777",
+    msg = handle(app, rq.CreatePatient(client_id=-1, code="P-0777",
                                         force_limits=tuple(float(x) for x in limits)))
     assert app.store.list_patients() == before
     assert msg and "created." not in msg, msg
@@ -65,7 +59,7 @@ def test_bad_force_limits_are_refused(app, limits):
                                          ("notes", "n" * 5000), ("notes", "bell\x07")])
 def test_bad_hand_side_and_notes_are_refused(app, field, value):
     before = app.store.list_patients()
-    msg = _submit(app, rq.CreatePatient(client_id=-1, code="P-0778", **{field: value}))
+    msg = handle(app, rq.CreatePatient(client_id=-1, code="P-0778", **{field: value}))
     assert app.store.list_patients() == before
     assert "not created" in msg, msg
 
@@ -73,7 +67,7 @@ def test_bad_hand_side_and_notes_are_refused(app, field, value):
 def test_unknown_patient_cannot_be_selected(app):
     before = app.state.patient
     for code in ("", "P-9999", "x" * 1000, "' OR 1=1 --"):
-        msg = _submit(app, rq.SelectPatient(client_id=-1, code=code))
+        msg = handle(app, rq.SelectPatient(client_id=-1, code=code))
         assert app.state.patient == before and "No such patient" in msg, msg
 
 
@@ -81,7 +75,7 @@ def test_unknown_patient_cannot_be_selected(app):
 
 @pytest.fixture(scope="module")
 def with_patient(app):
-    msg = _submit(app, rq.CreatePatient(client_id=-1, code="P-0500"))
+    msg = handle(app, rq.CreatePatient(client_id=-1, code="P-0500"))
     assert app.state.patient == "P-0500", msg
     return app
 
@@ -96,7 +90,7 @@ def test_unknown_grasp_or_object_starts_nothing(with_patient, grasp, obj, where)
     app = with_patient
     req = (rq.Preview(client_id=-1, grasp=grasp, object_name=obj) if where == "preview" else
            rq.RunOnGlove(client_id=-1, grasp=grasp, object_name=obj, confirmed=True))
-    msg = _submit(app, req)
+    msg = handle(app, req)
     assert app.state.trial.phase == "idle"
     assert "is not an object" in msg, msg
     app.submit(rq.ChooseGrasp(client_id=-1, grasp=grasp))   # harmless for any value
@@ -105,9 +99,9 @@ def test_unknown_grasp_or_object_starts_nothing(with_patient, grasp, obj, where)
 
 def test_unconfirmed_or_unconnected_glove_run_starts_nothing(with_patient):
     app = with_patient
-    msg = _submit(app, rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar"))
+    msg = handle(app, rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar"))
     assert app.state.trial.phase == "idle" and "Confirm" in msg
-    msg = _submit(app, rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar",
+    msg = handle(app, rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar",
                                      confirmed=True))
     assert app.state.trial.phase == "idle" and "Connect the glove" in msg
 
@@ -120,7 +114,7 @@ BAD_PORTS = ["", " ", "/dev/does-not-exist", "/etc/passwd", "/tmp", "../../../de
 
 @pytest.mark.parametrize("port", BAD_PORTS, ids=range(len(BAD_PORTS)))
 def test_bad_ports_are_refused_and_nothing_connects(app, port):
-    msg = _submit(app, rq.ConnectGlove(client_id=-1, port=port))
+    msg = handle(app, rq.ConnectGlove(client_id=-1, port=port))
     assert not app.state.glove.connected and app.glove_runner is None
     assert msg.startswith("Could not connect"), msg
 
@@ -134,7 +128,7 @@ def test_other_requests_with_bad_values_leave_the_app_working(app):
                 rq.Unlock(client_id=-1, code="\x00" * 100), rq.DisconnectGlove(client_id=-1)):
         app.submit(req)
         assert app.wait_idle(20.0)
-    msg = _submit(app, rq.CreatePatient(client_id=-1, code="P-0601"))
+    msg = handle(app, rq.CreatePatient(client_id=-1, code="P-0601"))
     assert msg == "Patient P-0601 created.", msg
 
 
