@@ -25,10 +25,12 @@ from glove.device import (
     Mode,
     Observation,
 )
+from glove.limits import default_limits
 
-# The emulated rig's thumb CMC lever r of Eq. 19 (firmware/emulator/plant.hpp kCmcLeverM:
-# 0.35 N·m gives the 4.07 N of Sec. 3.2 at the fingertip). A technician measures it by hand.
-EMULATOR_CMC_LEVER_M = 0.35 / 4.07
+# The emulated rig's thumb CMC lever r of Eq. 19 (firmware/emulator/plant.hpp kCmcLeverM: the
+# rotary maximum, 0.35 N·m, gives the 4.07 N of Sec. 3.2 at the fingertip; the emulator
+# reports it with --reveal-truth). A technician measures it by hand.
+EMULATOR_CMC_LEVER_M = default_limits().rotary_torque_max_nm / 4.07
 
 
 class CalibrationDevice(Protocol):

@@ -57,7 +57,7 @@ def make_app(tmp_path: Path, **cfg: object) -> ExoGloveApp:
 
 def handle(app: ExoGloveApp, req: object) -> str:
     """Submit `req`, wait until the app has handled it, and return the message it shows."""
-    app.submit(req)  # type: ignore[arg-type]
+    app.submit(req)
     assert app.wait_idle(20.0), "the app stopped handling requests"
     return app.state.message
 

@@ -143,8 +143,9 @@ class Plant {
                                : axes_[axis].load / (kCmcLeverM * (c > 0.05 ? c : 0.05));
     return f + n(rng_);
   }
-  // Thumb CMC lever: 0.35 N*m gives the 4.07 N of Sec. 3.2 at the fingertip.
-  static constexpr double kCmcLeverM = 0.35 / 4.07;
+  // Thumb CMC lever: the rotary maximum (0.35 N*m) gives the 4.07 N of Sec. 3.2 at the
+  // fingertip.
+  static constexpr double kCmcLeverM = params::kRotaryTorqueMaxNm / 4.07;
   // Hidden FSR truth: conductance (uS) = kFsrUsPerN F (1 + kFsrCurvaturePerN F) above the
   // break force; load-cell noise (N rms).
   static constexpr double kFsrUsPerN = 70.0;
