@@ -40,6 +40,20 @@ foreach(t test_framing test_control test_firmware test_fuzz)
   add_test(NAME ${t} COMMAND ${t})
 endforeach()
 
+# The firmware in the loop with MuJoCo (rig/rig.h): the core and the actuator model as a shared
+# library for the simulation (sim/firmware_rig.py, ctypes), linked against the libmujoco that
+# the mujoco Python package ships (MUJOCO_DIR: that package's folder, set by firmware/build.py).
+if(MUJOCO_DIR)
+  file(GLOB MUJOCO_LIB "${MUJOCO_DIR}/libmujoco.so*")
+  list(GET MUJOCO_LIB 0 MUJOCO_LIB)
+  add_library(exo_rig SHARED rig/rig.cpp ${CORE_SOURCES})
+  target_include_directories(exo_rig PRIVATE core "${MUJOCO_DIR}/include")
+  target_compile_options(exo_rig PRIVATE ${WARN})
+  target_link_libraries(exo_rig PRIVATE "${MUJOCO_LIB}")
+  set_target_properties(exo_rig PROPERTIES POSITION_INDEPENDENT_CODE ON
+    BUILD_RPATH "${MUJOCO_DIR}" INSTALL_RPATH "${MUJOCO_DIR}")
+endif()
+
 # The board entry point, compiled (not linked) against stub Arduino headers: keeps it in step
 # with the core's interfaces even though the Teensy toolchain is not available here.
 add_library(teensy_main_check OBJECT teensy/src/main.cpp)

@@ -22,7 +22,7 @@ ENV_ID = "exoglove/Grasp-v0"
 MAKE_ID = f"sim:{ENV_ID}"
 """The id `gymnasium.make` accepts in any interpreter: it imports `sim`, which registers."""
 
-SIM_VERSION = "4"
+SIM_VERSION = "5"
 """Version of the grasp scene's dynamics, stored in every policy checkpoint; bump it on any
 change that alters what a controller meets (geometry, placement, contact or solver
 settings). 1: the sim as merged before it was versioned ("unversioned" in old
@@ -32,7 +32,10 @@ checkpoints). 2: the paper bowl placed clear of the hand (`layout.BOWL_TURN_RAD`
 stroke, not 0.8 (`glove.grasps`); the pen sits 3 mm further out
 (`layout.TRIPOD_DISTAL_SHIFT_M`); the orange and the tennis ball sit where
 `layout.POWER_GRASP_SHIFT_M` says; the paper bowl lies on the index's side of the pinch
-(`layout.BOWL_TURN_RAD`)."""
+(`layout.BOWL_TURN_RAD`). 5: the firmware in the loop (`SimCfg.actuators`): the firmware's
+control core drives the actuator model, the hand and object load the nuts, forces are the
+firmware's estimates from filtered current, the joints carry the model's reflected inertia
+and back-EMF instead of the paper's actuator damping."""
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="sim.env:GraspEnv", disable_env_checker=True)

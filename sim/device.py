@@ -7,8 +7,10 @@ thumb and index touch the object, as in the environment.
 
 Besides `GloveDevice` it is `Resettable`, `ReportsGraspOutcome` (the environment's success
 rule, `sim.outcome`) and `SnapshotsScene` (object pose and hand lift for the 3D view).
-A setpoint outside an actuator's range is clamped to it and flagged `Fault.BAD_COMMAND`, as
-the firmware does.
+With firmware actuators (the default, `SimCfg.actuators`) the glove's own firmware core runs
+in the loop: what the observation reports is what that firmware measures and flags (its
+faults, its force estimate from filtered current), and a setpoint outside an actuator's range
+is clamped by it and flagged `Fault.BAD_COMMAND`; with ideal actuators the scene clamps.
 """
 
 from __future__ import annotations
@@ -79,8 +81,10 @@ class SimDevice:
         self.scene = self._scenes[spec.name]
         rng = np.random.default_rng(task.seed)
         f = self.randomize_fraction
+        # Drawn as the environment draws them from the same seed (sim.env.GraspEnv.reset).
         s, k = rng.uniform(1 - f, 1 + f, size=2)
-        self.scene.reset(grasp_type(task.grasp), float(s), float(k))
+        noise = int(rng.integers(2**32))
+        self.scene.reset(grasp_type(task.grasp), float(s), float(k), noise_seed=noise)
         # Nothing moves until the first command: every actuator holds with zero force.
         self.scene.command([Mode.OFF] * N_ACTUATORS, np.zeros(N_ACTUATORS))
         self.task = task
@@ -129,8 +133,8 @@ class SimDevice:
         sc = self._active()
         modes = [sp.mode for sp in command.setpoints]
         values = np.array([sp.value for sp in command.setpoints])
-        self._clamped = outside_range(sc, command)
         sc.command(modes, values)
+        self._clamped = sc.clamped if sc.rig is not None else outside_range(sc, command)
         self._last = command
         sc.step()
         if judged:
@@ -150,11 +154,14 @@ class SimDevice:
     def _observe(self) -> Observation:
         sc = self._active()
         fsr = np.clip(sc.fingertip_forces(), 0.0, None)
+        faults = Fault(sc.firmware_state().faults) if sc.rig is not None else Fault.NONE
+        if self._clamped:
+            faults |= Fault.BAD_COMMAND
         return Observation(
             time_s=float(sc.data.time), position=tuple(map(float, sc.positions())),
             force=tuple(map(float, sc.forces())), speed=tuple(map(float, sc.speeds())),
             fingertip_force_n=(float(fsr[0]), float(fsr[1])),
-            faults=Fault.BAD_COMMAND if self._clamped else Fault.NONE, commanded=self._last)
+            faults=faults, commanded=self._last)
 
 
 def outside_range(scene: GraspScene, command: Command) -> bool:

@@ -170,7 +170,8 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         self.scene = self._scene(spec.name)
         f = self.cfg.randomize_fraction
         s, k = self.np_random.uniform(1 - f, 1 + f, size=2)
-        self.scene.reset(self._grasp_type, float(s), float(k))
+        noise = int(self.np_random.integers(2**32))  # the firmware actuators' sensor noise
+        self.scene.reset(self._grasp_type, float(s), float(k), noise_seed=noise)
         self._force_mask = np.array(self._grasp_type.force_mask)
         fingers = np.array(LINEAR[1:])             # index..little
         self._fingers_force = fingers[self._force_mask[fingers]]

@@ -51,6 +51,9 @@ class PatientProfile:
                 raise ValueError(f"patient profile {k} must be finite and >= 0, got {v}")
 
 
+ACTUATOR_MODELS = ("firmware", "ideal")
+
+
 @dataclass(frozen=True)
 class SimCfg:
     """Physics settings of the grasp scene."""
@@ -97,7 +100,22 @@ class SimCfg:
     the 13 N actuators' 1-3 N fingertip forces could not carry the 600 g water bottle: the
     scripted grasp held it in 4 of 20 episodes, at 1.5 in 20 of 20 (sim version 3)."""
 
+    actuators: str = "firmware"
+    """How the actuators act. "firmware": the firmware's control core drives the glove's
+    actuator model (`sim.firmware_rig`: PID loops, 2 Hz current filter, Eq. 18 force
+    estimate, motor and lead screw) and MuJoCo is its load; what is measured is what the
+    firmware estimates. "ideal": MuJoCo motors apply every commanded force exactly and report
+    it as measured (the paper's simulation; kept for comparison)."""
+    glove_seed: int = 1
+    """Which glove unit the firmware actuators are: the seed of the actuator model's hidden
+    constants (motor gain, nonlinearity), as the emulator's --seed."""
+
     def validate(self) -> None:
+        if self.actuators not in ACTUATOR_MODELS:
+            raise ValueError(f"actuators must be one of {', '.join(ACTUATOR_MODELS)}, got "
+                             f"{self.actuators!r}")
+        if not 0 <= self.glove_seed < 2**32:
+            raise ValueError(f"glove_seed must be in 0..{2**32 - 1}, got {self.glove_seed}")
         if not 0 < self.timestep_s <= 0.002:
             raise ValueError(f"timestep_s must be in (0, 0.002] s, got {self.timestep_s}")
         if self.coupling_solref[0] < 2 * self.timestep_s:

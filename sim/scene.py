@@ -1,8 +1,12 @@
 """One grasp scene: the compiled model of one object, per-episode randomization, placement,
 actuator commands and the measurements the environment and the SimDevice read.
 
-Control is applied at the control period (0.1 s, paper 10 Hz) as `frame_skip` physics steps
-in one `mj_step` call. The 25 N lift starts at the first control boundary at which thumb
+Control is applied at the control period (0.1 s, paper 10 Hz) as `frame_skip` physics steps.
+With firmware actuators (`SimCfg.actuators`, the default) each step runs through
+`sim.firmware_rig`: the firmware's own control core drives the actuator model and the hand and
+object push back on the nuts; positions, speeds, forces and fingertip forces are what the
+firmware measures. With ideal actuators MuJoCo motors apply the commanded force and report it.
+The 25 N lift starts at the first control boundary at which thumb
 and index both touch the object (paper Sec. 4.2.2); slip is the object's displacement in
 the hand frame since that moment.
 """
@@ -21,6 +25,7 @@ from glove.limits import limits_of
 from glove.params import DIGITS, GloveParams
 from sim import layout
 from sim.coupling import fit_coupling
+from sim.firmware_rig import FirmwareRig, RigState
 from sim.model import HAND_ROT, PatientProfile, SimCfg, compile_model, thumb_opposition_rad
 from sim.objects import ObjectSpec
 
@@ -158,6 +163,19 @@ class GraspScene:
         self._abd_q = np.array([m.jnt_qposadr[m.joint(f"{d}_abd").id] for d in DIGITS])
         self._pos_kp = np.array([self.cfg.position_kp_n_per_m] * len(LINEAR)
                                 + [self.cfg.cmc_position_kp_nm_per_rad])
+        self.rig: FirmwareRig | None = None
+        self._rig_state: RigState | None = None
+        self.clamped = False
+        """The firmware clamped the last command (a setpoint outside its range)."""
+        if self.cfg.actuators == "firmware":
+            self.rig = FirmwareRig(m, self.data, jn, [f"{s}_fsr" for s in FINGERTIP_SENSORS],
+                                   seed=self.cfg.glove_seed)
+            # The actuator model's reflected inertia is the joint's; its back-EMF replaces the
+            # paper's actuator damping (1300 N/(m/s) there, about 1250 in the model).
+            inertia, _ = self.rig.axis_constants()
+            m.dof_armature[self._vadr] = inertia
+            m.dof_damping[self._vadr] = 0.0
+            mujoco.mj_setConst(m, self.data)
         # Geom classification for contact checks.
         code = np.zeros(m.ngeom, dtype=np.int8)
         for g in range(m.ngeom):
@@ -192,6 +210,9 @@ class GraspScene:
         self._modes = np.full(N_ACTUATORS, Mode.FORCE, dtype=np.int8)
         self._force_mode = np.ones(N_ACTUATORS, dtype=bool)
         self._release_target = np.zeros(N_ACTUATORS)
+        self._values = np.zeros(N_ACTUATORS)
+        self.plant_ok = True
+        """False once the physics went non-finite since reset (firmware actuators)."""
 
     # --- episode set-up -----------------------------------------------------------------
 
@@ -220,7 +241,10 @@ class GraspScene:
         return PinchGeometry(out["thumb"], out["index"], fr,
                              layout.FINGER_RADIUS_M["thumb"] + layout.FINGER_RADIUS_M["index"])
 
-    def reset(self, grasp: GraspType, size_scale: float = 1.0, mass_scale: float = 1.0) -> None:
+    def reset(self, grasp: GraspType, size_scale: float = 1.0, mass_scale: float = 1.0,
+              noise_seed: int = 0) -> None:
+        """Place a (scaled) copy of the object for `grasp`; with firmware actuators the
+        firmware boots and is armed, its sensor noise drawn from noise_seed."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self._scale_object(size_scale, mass_scale)
@@ -239,7 +263,12 @@ class GraspScene:
         self._preshape_thumb()
         self.lifted = False
         self.contact_time_s = None
+        self.plant_ok = True
         self._release_target[:] = 0.0
+        if self.rig is not None:
+            mujoco.mj_forward(m, d)
+            self.rig.boot(noise_seed)
+            self.rig.open()
         modes = [Mode(int(x)) for x in grasp.control]
         targets = [f * s for f, s in zip(grasp.hold_fraction, self.max_position(), strict=True)]
         self.command(modes, targets)
@@ -330,6 +359,12 @@ class GraspScene:
         m, d = self.model, self.data
         fmax = self._force_max
         vals = np.asarray(values, dtype=float)
+        self._values = vals.copy()
+        if self.rig is not None:
+            self._modes[:] = [int(x) for x in modes]
+            self._force_mode = self._modes == Mode.FORCE
+            self._send()
+            return
         for i, mode in enumerate(modes):
             u = self._u_pos[i]
             if mode == Mode.FORCE:
@@ -357,14 +392,31 @@ class GraspScene:
     def set_forces(self, forces: np.ndarray) -> None:
         """Fast path for the environment: motor setpoints of the force-controlled actuators
         (others get 0; MuJoCo clamps each to its 0-13 N / 0-0.35 N·m ctrlrange)."""
+        self._values = np.where(self._force_mode, forces, self._values)
+        if self.rig is not None:
+            self._send()
+            return
         self.data.ctrl[:N_ACTUATORS] = np.where(self._force_mode, forces, 0.0)
+
+    def commanded(self) -> tuple[np.ndarray, np.ndarray]:
+        """The modes and setpoints last commanded (before any clamping)."""
+        return self._modes.copy(), self._values.copy()
+
+    def _send(self) -> None:
+        assert self.rig is not None
+        ack = self.rig.command(self._modes, self._values)
+        self.clamped = ack is not None and ack.name == "CLAMPED"
+        self._rig_state = None
 
     # --- stepping -----------------------------------------------------------------------
 
     def step(self) -> None:
         """Advance one control period."""
         m, d = self.model, self.data
-        if np.any(self._modes == Mode.RELEASE):
+        if self.rig is not None:
+            self.plant_ok = self.rig.step(self.frame_skip) and self.plant_ok
+            self._rig_state = None
+        elif np.any(self._modes == Mode.RELEASE):
             self._step_release()
         else:
             mujoco.mj_step(m, d, nstep=self.frame_skip)
@@ -415,19 +467,49 @@ class GraspScene:
         d = self.data
         return d.xpos[self._obj_body] - d.xpos[self._hand_body]
 
+    def firmware_state(self) -> RigState:
+        """The firmware's measurements now (firmware actuators only)."""
+        if self.rig is None:
+            raise RuntimeError("this scene has ideal actuators: there is no firmware")
+        if self._rig_state is None:
+            self._rig_state = self.rig.state()
+        return self._rig_state
+
     def positions(self) -> np.ndarray:
+        """Stroke (m) and CMC angle (rad): the encoders (firmware) or the joints (ideal)."""
+        if self.rig is not None:
+            return self.firmware_state().position
         return self.data.qpos[self._qadr]
 
     def speeds(self) -> np.ndarray:
+        if self.rig is not None:
+            return self.firmware_state().speed
         return self.data.qvel[self._vadr]
 
     def forces(self) -> np.ndarray:
-        """Force (N) or torque (N·m) each actuator applies: its motor plus its position loop."""
+        """Force (N) or torque (N·m) of each actuator as measured: the firmware's estimate
+        from filtered current, or (ideal) what its motor plus its position loop applies."""
+        if self.rig is not None:
+            return self.firmware_state().force
         f = self.data.actuator_force
         return f[self._u_force] + f[self._u_pos]
 
+    def applied_forces(self) -> np.ndarray:
+        """What each actuator really puts on its joint (the physics' truth)."""
+        if self.rig is not None:
+            return self.firmware_state().motor_force
+        return self.forces()
+
     def fingertip_forces(self) -> np.ndarray:
+        """Thumb and index fingertip force (N): the firmware's FSR estimate, or (ideal) the
+        contact force on the pad."""
+        if self.rig is not None:
+            return self.firmware_state().fsr_n
         return self.data.sensordata[:len(FINGERTIP_SENSORS)]
+
+    def true_positions(self) -> np.ndarray:
+        """The joints' strokes and CMC angle (for drawing the hand as it is)."""
+        return self.data.qpos[self._qadr]
 
     def slip_m(self) -> float:
         """Object displacement relative to the hand since thumb and index first touched it."""

@@ -60,11 +60,13 @@ def test_step_reward_is_the_sum_of_its_info_terms(env: GraspEnv) -> None:
 def test_action_maps_affinely_to_force_and_mask_holds_position(env: GraspEnv) -> None:
     env.reset(seed=0, options={"object": "small_box"})  # tip: middle, ring, little held
     _, _, _, _, info = env.step(np.array([1.0, -1.0, 1.0, 1.0, 1.0, 0.0], dtype=np.float32))
-    ctrl = env.scene.data.ctrl[:6]
-    assert ctrl[0] == pytest.approx(13.0) and ctrl[1] == pytest.approx(0.0)
-    assert ctrl[5] == pytest.approx(0.175)
-    assert np.all(ctrl[2:5] == 0.0)  # position-held digits ignore the action
-    assert list(env.scene._modes[2:5]) == [Mode.POSITION] * 3
+    modes, values = env.scene.commanded()
+    assert values[0] == pytest.approx(13.0) and values[1] == pytest.approx(0.0)
+    assert values[5] == pytest.approx(0.175)
+    # Position-held digits ignore the action: they hold the grasp's stroke fraction.
+    assert list(modes[2:5]) == [Mode.POSITION] * 3
+    hold = np.array(grasp_type("tip").hold_fraction[2:5]) * env.scene.max_position()[2:5]
+    assert values[2:5] == pytest.approx(hold)
     assert np.all(np.abs(info["force"][:5]) <= 13.0 + 1e-6)
 
 

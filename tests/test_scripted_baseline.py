@@ -12,7 +12,8 @@ from glove.device import Command, GloveDevice, GraspTask, Mode
 from policy.evaluate import evaluate
 from policy.scripted import ScriptedController
 from sim.device import SimDevice
-from sim.env import GraspEnv
+from sim.env import GraspEnv, GraspEnvCfg
+from sim.model import SimCfg
 
 pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
 
@@ -32,7 +33,9 @@ def test_scripted_lifts_and_holds_the_heavy_box() -> None:
     (o,) = res.objects
     assert o.object == "heavy_box" and o.grasp == "tip"
     assert o.success_rate == 1.0
-    assert o.mean_slip_m < 0.01 and 0 < o.mean_peak_force_n <= 13.0
+    # Measured force is the firmware's estimate: the 5th-order 2 Hz Butterworth overshoots a
+    # step by up to 13 %, and the supervisor trips OVER_FORCE only above 1.2x the limit.
+    assert o.mean_slip_m < 0.01 and 0 < o.mean_peak_force_n <= 13.0 * 1.2
 
 
 def test_silicone_sleeves_carry_the_water_bottle() -> None:
@@ -50,8 +53,11 @@ def test_sim_4_placements_let_the_baseline_hold(name: str) -> None:
     resting ring and little fingers. On sim version 3 the baseline held 3 of these 5 oranges
     (they sank into the hand), 4 pens (tipped over by the curled ring and little fingers or
     the thumb) and 1 bowl (tipped by the thumb's metacarpal on its rim); the tennis ball was
-    held 19 of 20 on seeds 0-19."""
-    res = evaluate(ScriptedController(), episodes=5, seed=0, objects=[name])
+    held 19 of 20 on seeds 0-19. Measured with ideal actuators, as when the placements were
+    chosen (sim version 5 put the firmware in the loop; what the baseline holds there is
+    `bench/bench_policy.py`'s to report)."""
+    ideal = GraspEnvCfg(sim=SimCfg(actuators="ideal"))
+    res = evaluate(ScriptedController(), episodes=5, seed=0, objects=[name], cfg=ideal)
     (o,) = res.objects
     assert o.success_rate == 1.0, o
     assert o.mean_slip_m < 0.01

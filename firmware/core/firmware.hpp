@@ -56,6 +56,7 @@ class Firmware {
   uint16_t telemetry_hz() const { return telemetry_hz_; }
   const PiecewiseLinear& table(int target) const { return tables_[target]; }
   uint32_t control_ticks() const { return ticks_; }
+  uint32_t control_overruns() const { return control_task_.overruns(); }
   float fsr_force_n(int j) const { return fsr_n_[j]; }
   SafetyConfig safety;
 

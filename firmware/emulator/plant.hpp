@@ -1,6 +1,8 @@
-// Plant model for the emulator: per actuator a DC motor (back-EMF, winding resistance,
-// Coulomb friction) driving a lead screw (or the thenar gear) into the finger, a spring-damper
-// that engages after free travel, with hard end stops. Its current-to-force relation is the
+// The glove's actuator model, the one every path uses: per actuator a DC motor (back-EMF,
+// winding resistance, Coulomb friction) driving a lead screw (or the thenar gear), with current
+// and FSR sensing. Its load is the MuJoCo hand and object (firmware/rig, the simulation and the
+// physics emulator) or, for calibration benches, a spring-damper that engages after free
+// travel, with hard end stops (step). Its current-to-force relation is the
 // hidden ground truth a calibration must recover; sensors add realistic noise.
 #pragma once
 #include <cmath>
@@ -34,26 +36,43 @@ struct AxisPlant {
     double f = force_per_amp * (a + force_quadratic * a * a);
     return i < 0 ? -f : f;
   }
-  void step(double duty, bool enable, double dt) {
+  // The motor and lead screw at nut speed v: sets the winding current and returns the force
+  // on the nut (drive less Coulomb friction). The load on the nut is whoever pushes back: the
+  // spring below (step) or the MuJoCo hand and object (firmware/rig).
+  double motor_force(double duty, bool enable, double v_nut) {
     double volts = enable ? duty * params::kSupplyV : 0.0;
     double kv = params::kSupplyV / speed_noload;
     double r = params::kSupplyV / i_stall;
     if (jammed) {  // locked rotor: no motion, stall current for the applied voltage
-      v = 0;
       amps = enable ? volts / r : 0.0;
+      return 0.0;
+    }
+    amps = enable ? (volts - kv * v_nut) / r : 0.0;
+    double fric = force_per_amp * i_friction * std::tanh(v_nut / (0.02 * speed_noload));
+    return true_force(amps) - fric;
+  }
+  // Back-EMF as a damping on the nut (N per m/s, or N*m per rad/s): d(motor_force)/dv.
+  double emf_damping() const {
+    double kv = params::kSupplyV / speed_noload;
+    double r = params::kSupplyV / i_stall;
+    return force_per_amp * kv / r;
+  }
+  // The calibration rig: the finger is a spring-damper that engages at contact_at, with hard
+  // end stops; integrates the nut for dt.
+  void step(double duty, bool enable, double dt) {
+    double drive = motor_force(duty, enable, v);
+    if (jammed) {
+      v = 0;
       load = x > contact_at ? contact_k * (x - contact_at) : 0.0;
       return;
     }
-    amps = enable ? (volts - kv * v) / r : 0.0;
-    double drive = true_force(amps);
-    double fric = force_per_amp * i_friction * std::tanh(v / (0.02 * speed_noload));
     load = 0;
     if (x > contact_at) load = std::fmax(0.0, contact_k * (x - contact_at) + contact_c * v);
     double stop = 0;
     if (x > pos_max) stop = stop_k * (x - pos_max) + 50.0 * contact_c * v;
     if (x < 0) stop = stop_k * x + 50.0 * contact_c * v;
     // Unpowered, the 1000:1 gear and lead screw do not back-drive.
-    double a = (drive - fric - load - stop) / mass;
+    double a = (drive - load - stop) / mass;
     if (!enable) { v = 0; return; }
     v += a * dt;
     x += v * dt;
@@ -95,6 +114,8 @@ class Plant {
     for (int i = 0; i < kNAxes; ++i) axes_[i].step(duty_[i], enable_[i], dt);
   }
   void drive(int i, float duty, bool enable) { duty_[i] = duty; enable_[i] = enable; }
+  float duty(int i) const { return duty_[i]; }
+  bool enabled(int i) const { return enable_[i]; }
   int32_t encoder(int i) const {
     double scale = is_linear(i) ? kCountsPerM : kCountsPerRad;
     return int32_t(std::floor(axes_[i].x * scale));
@@ -123,10 +144,11 @@ class Plant {
     int axis = sensor;  // thumb FSR on the thumb digit, index FSR on the index digit
     return axes_[axis].load * force_ratio(axis);
   }
-  uint16_t fsr_adc(int sensor) {
+  uint16_t fsr_adc(int sensor) { return fsr_adc_at(sensor, fingertip_n(sensor)); }
+  // The FSR's reading with force f on it (the rig passes MuJoCo's fingertip contact force).
+  uint16_t fsr_adc_at(int sensor, double f) {
     if (fsr_stuck_high_[sensor]) return kAdcFullScale;  // fault injection: FSR shorted
     std::normal_distribution<double> n(0.0, cfg_.fsr_noise);
-    double f = fingertip_n(sensor);
     // Hidden FSR truth: conductance rises a little faster than linearly with force.
     double g_us = f <= kFsrBreakN ? 0.0 : true_fsr_us(f) * (1.0 + n(rng_));
     if (g_us <= 0) return adc(0);
@@ -154,6 +176,8 @@ class Plant {
   static constexpr double kLoadCellNoiseN = 0.01;
   static double true_fsr_us(double f) { return kFsrUsPerN * f * (1.0 + kFsrCurvaturePerN * f); }
   const PlantConfig& config() const { return cfg_; }
+  // Restarts the sensor noise (a new episode with its own seed; the plant's constants stay).
+  void reseed(uint32_t seed) { rng_.seed(seed); }
   void set_weight_g(int sensor, double g) { weight_g_[sensor] = g; }
   void set_load_cell_angle(int axis, double rad) { load_cell_angle_[axis] = rad; }
   void set_fsr_stuck_high(int sensor, bool on) { fsr_stuck_high_[sensor] = on; }

@@ -1,0 +1,325 @@
+// The firmware in the loop with MuJoCo (rig.h). The physics is MuJoCo's; the actuator model is
+// emulator/plant.hpp's, the control is firmware/core's: nothing here models the glove again.
+#include "rig.h"
+
+#include <mujoco/mujoco.h>
+
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <vector>
+
+#include "../core/firmware.hpp"
+#include "../emulator/plant.hpp"
+#include "../emulator/sim_set.hpp"
+
+namespace {
+
+using exo::kNAxes;
+using exo::kNFsr;
+namespace proto = exo::proto;
+
+constexpr size_t kTxCap = 1 << 16;      // link mode: bytes kept while nobody reads
+constexpr uint64_t kClockStartUs = 1000000;  // the firmware's clock at boot
+constexpr double kHoldOmega = 100.0;   // rad/s: the gear's hold when unpowered, as a stiff spring
+
+class RigHal : public exo::Hal {
+ public:
+  explicit RigHal(exo::emu::Plant& plant) : plant_(plant) {}
+  uint64_t now_us() override { return now_us_; }
+  int32_t encoder_counts(int axis) override { return plant_.encoder(axis); }
+  uint16_t current_adc(int axis) override { return plant_.current_adc(axis); }
+  uint16_t fsr_adc(int sensor) override { return plant_.fsr_adc_at(sensor, fingertip_n[sensor]); }
+  void drive(int axis, float duty, bool enable) override { plant_.drive(axis, duty, enable); }
+  void write(const uint8_t* data, size_t n) override {
+    if (tx.size() + n > kTxCap) { ++tx_dropped; return; }
+    tx.insert(tx.end(), data, data + n);
+  }
+  // JAM and SENSOR_PIN as the emulator takes them; DIGIT_FREE is accepted and has no effect
+  // (the object's own shape decides which digit meets it); the rest need the spring plant.
+  exo::SimResult sim_set(uint8_t kind, uint8_t target, float value) override {
+    exo::SimResult r = exo::emu::check_sim_set(kind, target, value);
+    if (r != exo::SimResult::OK) return r;
+    switch (proto::SimKind(kind)) {
+      case proto::SimKind::JAM: plant_.axis(target).jammed = value == 1; return r;
+      case proto::SimKind::SENSOR_PIN:
+        if (exo::emu::is_axis_target(target)) plant_.axis(target).sense_stuck_high = value == 1;
+        else plant_.set_fsr_stuck_high(int(target) - proto::kCalTargetFsrFirst, value == 1);
+        return r;
+      case proto::SimKind::DIGIT_FREE: return r;
+      default: return exo::SimResult::BAD_VALUE;
+    }
+  }
+  uint64_t now_us_ = kClockStartUs;
+  double fingertip_n[kNFsr] = {};
+  std::vector<uint8_t> tx;
+  uint32_t tx_dropped = 0;
+
+ private:
+  exo::emu::Plant& plant_;
+};
+
+}  // namespace
+
+struct ExoRig {
+  explicit ExoRig(uint32_t seed) : plant(make_cfg(seed)), hal(plant) {}
+  static exo::emu::PlantConfig make_cfg(uint32_t seed) {
+    exo::emu::PlantConfig c;
+    c.seed = seed;
+    return c;
+  }
+
+  exo::emu::Plant plant;
+  RigHal hal;
+  std::unique_ptr<exo::Firmware> fw;
+  uint32_t boots = 0;
+  const mjModel* m = nullptr;
+  mjData* d = nullptr;
+  int32_t qpos[kNAxes] = {};
+  int32_t dof[kNAxes] = {};
+  int32_t fsr_adr[kNFsr] = {};
+  bool holding[kNAxes] = {};
+  double hold_at[kNAxes] = {};
+  double motor_force[kNAxes] = {};
+  bool link_mode = false;
+  bool frozen = false;        // the physics went non-finite: the world stands still
+  bool poison = false;
+  uint32_t plant_faults = 0;
+  uint16_t host_seq = 0;
+  uint64_t t0_us = kClockStartUs;
+  double t0_s = 0;
+  double save_time = 0;
+  int bad_warnings = 0;
+  std::vector<double> save_qpos, save_qvel, save_act;
+  proto::Receiver host_rx{false};
+
+  int warnings() const {
+    return d->warning[mjWARN_BADQACC].number + d->warning[mjWARN_BADQVEL].number +
+           d->warning[mjWARN_BADQPOS].number;
+  }
+
+  template <class Msg>
+  int send(const Msg& msg, proto::MsgType type) {
+    uint8_t buf[proto::kMaxWireBytes];
+    uint16_t seq = ++host_seq;
+    size_t n = proto::build_frame(msg, seq, buf, sizeof(buf));
+    hal.tx.clear();
+    fw->on_rx(buf, n);
+    int status = -1;
+    host_rx.feed(hal.tx.data(), hal.tx.size(), [&](uint16_t, const auto& reply) {
+      if constexpr (std::is_same_v<std::decay_t<decltype(reply)>, proto::Ack>) {
+        if (reply.acked_type == uint8_t(type) && reply.acked_seq == seq) status = reply.status;
+      }
+    });
+    hal.tx.clear();
+    return status;
+  }
+
+  void sense_physics() {
+    for (int i = 0; i < kNAxes; ++i) {
+      exo::emu::AxisPlant& a = plant.axis(i);
+      a.x = d->qpos[qpos[i]];
+      a.v = d->qvel[dof[i]];
+    }
+    for (int j = 0; j < kNFsr; ++j) hal.fingertip_n[j] = d->sensordata[fsr_adr[j]];
+  }
+
+  // The force of each actuator on its nut for the next physics step.
+  void actuate() {
+    for (int i = 0; i < kNAxes; ++i) {
+      exo::emu::AxisPlant& a = plant.axis(i);
+      bool on = plant.enabled(i);
+      double f = a.motor_force(plant.duty(i), on, a.v);
+      if (on && !a.jammed) {
+        holding[i] = false;
+      } else {
+        // The 1000:1 gear is not back-driven: unpowered (or seized) the nut stays put.
+        if (!holding[i]) { holding[i] = true; hold_at[i] = a.x; }
+        f = -a.mass * kHoldOmega * (kHoldOmega * (a.x - hold_at[i]) + 2.0 * a.v);
+      }
+      a.load = f;
+      motor_force[i] = f;
+      d->qfrc_applied[dof[i]] = f;
+    }
+  }
+
+  void save() {
+    std::memcpy(save_qpos.data(), d->qpos, sizeof(double) * m->nq);
+    std::memcpy(save_qvel.data(), d->qvel, sizeof(double) * m->nv);
+    if (m->na) std::memcpy(save_act.data(), d->act, sizeof(double) * m->na);
+    save_time = d->time;
+  }
+
+  bool finite() const {
+    for (int k = 0; k < m->nq; ++k) if (!std::isfinite(d->qpos[k])) return false;
+    for (int k = 0; k < m->nv; ++k) if (!std::isfinite(d->qvel[k])) return false;
+    return true;
+  }
+
+  void blow_up() {
+    // Back to the last good state, at rest; every current sense pinned at full scale.
+    // MuJoCo may have reset the data on its own (autoreset): the clock and state go back.
+    d->time = save_time;
+    std::memcpy(d->qpos, save_qpos.data(), sizeof(double) * m->nq);
+    std::memset(d->qvel, 0, sizeof(double) * m->nv);
+    if (m->na) std::memcpy(d->act, save_act.data(), sizeof(double) * m->na);
+    for (int i = 0; i < kNAxes; ++i) {
+      d->qfrc_applied[dof[i]] = 0;
+      plant.axis(i).sense_stuck_high = true;
+    }
+    mj_forward(m, d);
+    frozen = true;
+    ++plant_faults;
+  }
+
+  int step(int n) {
+    const uint64_t dt_us = uint64_t(std::llround(m->opt.timestep * 1e6));
+    int status = 0;
+    for (int k = 0; k < n; ++k) {
+      if (!frozen) {
+        sense_physics();
+        actuate();
+        save();
+        if (poison) { d->qvel[dof[0]] = NAN; poison = false; }
+        mj_step(m, d);
+        int w = warnings();
+        if (w != bad_warnings || !finite()) {
+          bad_warnings = w;
+          blow_up();
+          status = 1;
+        }
+        sense_physics();
+        hal.now_us_ = t0_us + uint64_t(std::llround((d->time - t0_s) * 1e6));
+      } else {
+        hal.now_us_ += dt_us;
+      }
+      fw->poll();
+      if (!link_mode) hal.tx.clear();
+    }
+    return status;
+  }
+};
+
+extern "C" {
+
+int exo_rig_abi(void) { return EXO_RIG_ABI; }
+
+ExoRig* exo_rig_new(uint32_t seed) { return new ExoRig(seed); }
+
+void exo_rig_free(ExoRig* rig) { delete rig; }
+
+int exo_rig_bind(ExoRig* rig, void* model, void* data, const int32_t* qposadr,
+                 const int32_t* dofadr, const int32_t* fsr_sensor_adr) {
+  const mjModel* m = static_cast<const mjModel*>(model);
+  mjData* d = static_cast<mjData*>(data);
+  if (!m || !d) return -1;
+  for (int i = 0; i < kNAxes; ++i) {
+    if (qposadr[i] < 0 || qposadr[i] >= m->nq || dofadr[i] < 0 || dofadr[i] >= m->nv) return -2;
+  }
+  for (int j = 0; j < kNFsr; ++j)
+    if (fsr_sensor_adr[j] < 0 || fsr_sensor_adr[j] >= m->nsensordata) return -3;
+  rig->m = m;
+  rig->d = d;
+  std::memcpy(rig->qpos, qposadr, sizeof(rig->qpos));
+  std::memcpy(rig->dof, dofadr, sizeof(rig->dof));
+  std::memcpy(rig->fsr_adr, fsr_sensor_adr, sizeof(rig->fsr_adr));
+  rig->save_qpos.assign(size_t(m->nq), 0.0);
+  rig->save_qvel.assign(size_t(m->nv), 0.0);
+  rig->save_act.assign(size_t(m->na), 0.0);
+  return 0;
+}
+
+void exo_rig_axis_constants(const ExoRig* rig, double* inertia, double* emf_damping) {
+  for (int i = 0; i < kNAxes; ++i) {
+    exo::emu::Plant& p = const_cast<ExoRig*>(rig)->plant;
+    inertia[i] = p.axis(i).mass;
+    emf_damping[i] = p.axis(i).emf_damping();
+  }
+}
+
+void exo_rig_boot(ExoRig* rig, uint32_t noise_seed) {
+  rig->plant.reseed(noise_seed);
+  for (int i = 0; i < kNAxes; ++i) {
+    exo::emu::AxisPlant& a = rig->plant.axis(i);
+    a.amps = a.load = 0;
+    a.jammed = a.sense_stuck_high = false;
+    rig->plant.drive(i, 0.0f, false);
+    rig->holding[i] = false;
+    rig->motor_force[i] = 0;
+  }
+  for (int j = 0; j < kNFsr; ++j) rig->plant.set_fsr_stuck_high(j, false);
+  rig->frozen = false;
+  rig->poison = false;
+  rig->hal.tx.clear();
+  rig->host_rx = proto::Receiver(false);
+  rig->host_seq = 0;
+  rig->t0_s = rig->d ? rig->d->time : 0.0;
+  rig->t0_us = kClockStartUs;
+  rig->hal.now_us_ = kClockStartUs;
+  if (rig->d) { rig->bad_warnings = rig->warnings(); rig->sense_physics(); }
+  rig->fw = std::make_unique<exo::Firmware>(rig->hal, "EXOGLOVE-SIM-001", ++rig->boots);
+  rig->fw->poll();
+}
+
+int exo_rig_open(ExoRig* rig) {
+  proto::Hello h;
+  h.protocol_version = proto::kProtocolVersion;
+  rig->send(h, proto::MsgType::HELLO);
+  return rig->send(proto::Arm{}, proto::MsgType::ARM);
+}
+
+int exo_rig_command(ExoRig* rig, const uint8_t* modes, const float* setpoints) {
+  proto::Command c;
+  for (int i = 0; i < kNAxes; ++i) { c.mode[i] = modes[i]; c.setpoint[i] = setpoints[i]; }
+  return rig->send(c, proto::MsgType::COMMAND);
+}
+
+int exo_rig_stop(ExoRig* rig) { return rig->send(proto::Stop{}, proto::MsgType::STOP); }
+
+int exo_rig_step(ExoRig* rig, int n) {
+  if (!rig->fw || !rig->d) return -1;
+  return rig->step(n);
+}
+
+void exo_rig_state(const ExoRig* rig, ExoRigState* out) {
+  std::memset(out, 0, sizeof(*out));
+  if (!rig->fw) return;
+  const exo::Firmware& fw = *rig->fw;
+  ExoRig* r = const_cast<ExoRig*>(rig);
+  out->time_us = r->hal.now_us_;
+  for (int i = 0; i < kNAxes; ++i) {
+    const exo::AxisState& a = fw.axis(i);
+    out->position[i] = a.position;
+    out->speed[i] = a.speed;
+    out->current_a[i] = a.current_a;
+    out->force[i] = a.force;
+    out->duty[i] = a.duty;
+    out->mode[i] = uint8_t(a.mode);
+    out->motor_force[i] = rig->motor_force[i];
+    out->winding_a[i] = r->plant.axis(i).amps;
+  }
+  for (int j = 0; j < kNFsr; ++j) out->fsr_n[j] = fw.fsr_force_n(j);
+  out->faults = fw.faults();
+  out->armed = fw.armed() ? 1 : 0;
+  out->control_ticks = fw.control_ticks();
+  out->overruns = fw.control_overruns();
+  out->plant_faults = rig->plant_faults;
+}
+
+void exo_rig_rx(ExoRig* rig, const uint8_t* data, size_t n) {
+  rig->link_mode = true;
+  if (rig->fw) rig->fw->on_rx(data, n);
+}
+
+size_t exo_rig_tx(ExoRig* rig, uint8_t* out, size_t cap) {
+  rig->link_mode = true;
+  std::vector<uint8_t>& tx = rig->hal.tx;
+  size_t n = tx.size() < cap ? tx.size() : cap;
+  std::memcpy(out, tx.data(), n);
+  tx.erase(tx.begin(), tx.begin() + long(n));
+  return n;
+}
+
+void exo_rig_poison(ExoRig* rig) { rig->poison = true; }
+
+}  // extern "C"

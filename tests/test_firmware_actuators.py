@@ -1,0 +1,111 @@
+"""The firmware in the loop (`sim.firmware_rig`): the simulation's actuators are the firmware's
+control core driving the glove's actuator model, with the MuJoCo hand and object as the load."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from glove.device import ActuatorSetpoint, Command, Fault, GraspTask, Mode
+from glove.grasps import grasp_type
+from glove.params import default_params
+from sim.device import SimDevice
+from sim.model import SimCfg
+from sim.objects import object_spec
+from sim.scene import GraspScene
+
+pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
+
+P = default_params()
+
+
+def _scene(name: str = "glue_jar", **cfg: object) -> GraspScene:
+    sc = GraspScene(P, object_spec(name), cfg=SimCfg(**cfg))  # type: ignore[arg-type]
+    sc.reset(grasp_type(object_spec(name).grasp), noise_seed=3)
+    return sc
+
+
+def _force(values: list[float]) -> Command:
+    return Command(tuple(ActuatorSetpoint(Mode.FORCE, v) for v in values))
+
+
+def test_measured_force_is_the_firmware_estimate_from_filtered_current() -> None:
+    """A 13 N step on every digit: the measured force lags the plan and differs from it exactly
+    as the winding current through the firmware's 5th-order 2 Hz Butterworth and its nominal
+    current-to-force line does (scipy's filter of the same design, not the firmware's code)."""
+    sc = _scene()
+    fmax = np.array([13.0] * 5 + [0.35])
+    sens = P.sensors
+    ticks = sens.current_loop_hz
+    steps = int(round(1.0 / ticks / sc.model.opt.timestep))
+    wind, duty, meas = [], [], []
+    for k in range(150):        # 1.5 s of control ticks, the command resent at 10 Hz
+        if k % 10 == 0:
+            sc.command([Mode.FORCE] * 6, fmax)
+        sc.rig.step(steps)  # type: ignore[union-attr]
+        st = sc.rig.state()  # type: ignore[union-attr]
+        wind.append(st.winding_a[:5])
+        duty.append(st.duty[:5])
+        meas.append(st.force[:5])
+    wind_a, meas_n = np.array(wind), np.array(meas)
+    # The sense circuit reads the current's magnitude; the firmware signs it by the duty it
+    # drove during that tick (the one decided at the tick before).
+    sign = np.sign(np.vstack([np.ones((1, 5)), np.array(duty)[:-1]]))
+    sign[sign == 0] = 1.0
+    sos = signal.butter(sens.current_filter_order, sens.current_filter_cutoff_hz, fs=ticks,
+                        output="sos")
+    # The nominal line is 25 N at the 0.75 A stall current (firmware/core/board.hpp), before
+    # any calibration.
+    model_n = signal.sosfilt(sos, np.abs(wind_a) * sign, axis=0) * (25.0 / 0.75)
+    assert np.sqrt(np.mean((meas_n - model_n) ** 2)) < 0.15
+    # The plan is 13 N from the first tick; the estimate gets there only after the filter's lag.
+    assert np.all(meas_n[9] < 0.5 * 13.0)
+    # While a digit closes freely the back-EMF holds its current down: the estimate is far
+    # from the plan for much of the closing, as the glove's would be.
+    assert np.mean(np.abs(meas_n - 13.0)) > 1.0
+
+
+def test_the_actuator_model_is_the_joints_inertia_and_damping() -> None:
+    sc = _scene()
+    inertia, emf = sc.rig.axis_constants()  # type: ignore[union-attr]
+    dof = sc._vadr
+    assert np.allclose(sc.model.dof_armature[dof], inertia)
+    assert np.all(sc.model.dof_damping[dof] == 0.0)
+    # The back-EMF stands where the paper's simulation put 1300 N/(m/s) of actuator damping.
+    assert np.all((emf[:5] > 0.7 * 1300) & (emf[:5] < 1.3 * 1300))
+
+
+def test_ideal_actuators_report_what_they_apply() -> None:
+    sc = _scene(actuators="ideal")
+    assert sc.rig is None
+    sc.command([Mode.FORCE] * 6, [13.0] * 5 + [0.35])
+    sc.step()
+    assert sc.forces()[:5] == pytest.approx([13.0] * 5)
+
+
+def test_a_setpoint_outside_the_range_is_clamped_by_the_firmware() -> None:
+    dev = SimDevice()
+    dev.reset(GraspTask("cylinder", "glue_jar", seed=0))
+    obs = dev.step(_force([20.0] * 5 + [0.1]))
+    assert obs.faults & Fault.BAD_COMMAND
+    obs = dev.step(_force([5.0] * 5 + [0.1]))
+    assert not obs.faults & Fault.BAD_COMMAND
+
+
+def test_physics_that_blows_up_faults_the_firmware_and_it_releases() -> None:
+    """NaN in MuJoCo: the world stands still, every current sense reads full scale, the
+    firmware latches SENSOR_RANGE and releases; nothing raises and nothing hangs."""
+    dev = SimDevice()
+    dev.reset(GraspTask("cylinder", "glue_jar", seed=0))
+    for _ in range(5):
+        dev.step(_force([13.0] * 5 + [0.2]))
+    assert dev.scene is not None and dev.scene.rig is not None
+    dev.scene.rig.poison()
+    obs = dev.step(_force([13.0] * 5 + [0.2]))
+    assert not dev.scene.plant_ok
+    assert obs.faults & Fault.SENSOR_RANGE
+    assert all(np.isfinite(obs.position)) and all(np.isfinite(obs.force))
+    st = dev.scene.firmware_state()
+    assert st.plant_faults == 1
+    assert set(st.mode.tolist()) <= {int(Mode.RELEASE), int(Mode.OFF)}
