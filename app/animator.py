@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.panels.base import source_words
 from glove.device import N_ACTUATORS
 from glove.hand_pose import glove_pose
 from glove.limits import limits_of
@@ -64,12 +65,11 @@ class Animator:
     def refresh(self) -> None:
         self._dirty.set()
 
-    def set_source(self, source: str) -> None:
+    def set_source(self, source: str, glove_kind: str = "none") -> None:
         self._source = source
         for v in self._views():
             if v.scene is not None:
-                v.scene.set_source("Showing: " + ("SIMULATION preview" if source == "sim"
-                                                  else "GLOVE"))
+                v.scene.set_source("Showing: " + source_words(source, glove_kind))
 
     def set_object(self, obj: ObjectDisplay | None) -> None:
         with self._lock:

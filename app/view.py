@@ -18,7 +18,7 @@ import viser
 
 from app import requests as rq
 from app.glove_scene import GloveScene
-from app.panels.base import SOURCE_WORDS, Submit
+from app.panels.base import Submit, source_words
 from app.panels.calibration import GlovePanel
 from app.panels.grasp import GraspPanel
 from app.panels.patient import PatientPanel
@@ -125,7 +125,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         trial = "idle"
         if s.trial.phase != "idle":
             trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of {s.trial.object_name} on "
-                     f"{SOURCE_WORDS.get(s.trial.source or '', '')}")
+                     f"{source_words(s.trial.source, g.kind)}")
         self.status_md.content = "\n".join([
             f"**Patient:** {s.patient or '— choose one in the Patient tab'}  ",
             f"**Glove:** {glove}  ",
@@ -149,13 +149,13 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         self.connect_btn.disabled = not (you and s.trial.phase == "idle")
         self.disconnect_btn.disabled = not (you and g.kind != "none" and s.trial.phase == "idle")
         if self.scene is not None and s.trial.source is not None:
-            self.scene.set_source(f"Showing: {SOURCE_WORDS[s.trial.source]}")
+            self.scene.set_source(f"Showing: {source_words(s.trial.source, g.kind)}")
         if s.result is not None:
             r = s.result
             ok = {True: "**Success**", False: "**Not successful**",
                   None: "**Ended** (success is judged by you on the glove)"}[r.success]
             slip = "—" if r.slip_m is None else f"{r.slip_m * 1000:.1f} mm"
-            where = SOURCE_WORDS.get(s.result_source or "", "")
+            where = source_words(s.result_source, g.kind)
             self.result_md.content = (f"{ok} ({where}) — {r.status}; peak force "
                                       f"{r.peak_force:.2f} N; slip {slip}; time "
                                       f"{r.duration_s:.1f} s"

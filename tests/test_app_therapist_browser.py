@@ -103,7 +103,8 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
         app.state.result, [(e.kind, e.detail) for e in app.store.events(
             session_id=app.state.session_id)])
     n_at_stop = len(samples)
-    page.get_by_text("GLOVE) — stopped").wait_for(timeout=10_000)
+    page.get_by_text("EMULATED glove: simulated hand and object) — stopped").wait_for(
+        timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "therapist_4_glove_stopped.png"))
     wait_until(lambda: app.hub.glove.observation().position[1] < closing - 0.0002,
                timeout_s=10, what="the glove opening after Stop")

@@ -117,7 +117,7 @@ class Trials:
                                           trial=trial_id))
         core.set(trial=TrialStatus("running", source, grasp, obj, trial_id, time.time()),
                  message="")
-        core.animator.set_source(source)
+        core.animator.set_source(source, core.state.glove.kind)
         core.animator.set_object(core.hub.object_display(obj))
 
     def on_runner(self, msg: RunnerMessage) -> None:
