@@ -8,10 +8,16 @@ affinely to 0-13 N per digit and 0-0.35 N·m for the thumb CMC: force = (a + 1) 
 holds in position (glove.grasps control mask) ignore their action: their position loop
 closes them to the grasp's hold fraction of their stroke.
 
+The action is a setpoint, not a force: with firmware actuators (the default,
+`SimCfg.actuators`) it goes to the glove's firmware core as a COMMAND, whose current loop
+(behind the 2 Hz current filter) drives the motor model, as on the glove.
+
 ## Observation
 
 Box(0, 1, (25,)), see `sim.observation`: position, force and speed of the six actuators,
-thumb and index fingertip (FSR) force, grasp type one-hot. `info` holds the SI values.
+thumb and index fingertip (FSR) force, grasp type one-hot. `info` holds the SI values. With
+firmware actuators these are what the firmware measures: encoder stroke, the force it
+estimates from filtered current, its FSR reading; never the physics' own numbers.
 
 ## Reward (paper Eqs. 20-25)
 
