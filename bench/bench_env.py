@@ -19,7 +19,9 @@ The two models run the same actions but not the same trajectory (the firmware's 
 its control loops' through the actuator model, not the commanded ones), and each episode ends
 where it ends (termination or the time limit): steps/s is steps over their summed best
 times, the firmware's cost over ideal is the ratio of the env's seconds per step, and the
-raw columns show how much of that is the physics of a different trajectory.
+raw columns show how much of that is the physics of a different trajectory. The summary's
+last number divides that out: the firmware env's time over its raw physics, against the
+ideal env's over its own (the mean overheads' ratio).
 """
 
 from __future__ import annotations
@@ -146,7 +148,9 @@ def speed_table(episodes: int = 10, repeats: int = 3, seed: int = 0) -> str:
              f"{'---------- firmware -----------':>31}",
              f"{'object':<13} {'steps':>5} {'raw':>7} {'env':>7} {'overhead':>9}   "
              f"{'steps':>5} {'raw':>7} {'env':>7} {'overhead':>9} {'cost':>7}"]
-    costs, physics, over = [], [], {k: [] for k in MODELS}
+    costs: list[float] = []
+    physics: list[float] = []
+    over: dict[str, list[float]] = {k: [] for k in MODELS}
     for obj in TIMED_OBJECTS:
         t = time_object(envs, obj, episodes, repeats, seed)
         ti, tf = t["ideal"], t["firmware"]
@@ -164,9 +168,10 @@ def speed_table(episodes: int = 10, repeats: int = 3, seed: int = 0) -> str:
     lines.append(f"{'mean':<13} {'':>21} {float(np.mean(over['ideal'])):>9.1%}   "
                  f"{'':>21} {float(np.mean(over['firmware'])):>9.1%} {mean:>+7.1%}")
     verdict = "meets" if mean <= FIRMWARE_COST_GOAL else "MISSES"
+    own = (1.0 + float(np.mean(over["firmware"]))) / (1.0 + float(np.mean(over["ideal"]))) - 1
     lines.append(f"firmware over ideal: {mean:+.1%} per control step ({verdict} the goal of "
                  f"<= {FIRMWARE_COST_GOAL:.0%}); the raw physics of its trajectories alone "
-                 f"{float(np.mean(physics)):+.1%}")
+                 f"{float(np.mean(physics)):+.1%}, so per second of its own physics {own:+.1%}")
     return "\n".join(lines)
 
 
