@@ -41,13 +41,15 @@ class EvaluationResult:
     seed: int
     episodes_per_object: int
     objects: tuple[ObjectResult, ...]
+    actuators: str
+    """The sim's actuator model (sim.model.ACTUATOR_MODELS) the episodes ran with."""
 
     @property
     def mean_success(self) -> float:
         return float(np.mean([o.success_rate for o in self.objects]))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"controller": self.controller, "seed": self.seed,
+        return {"controller": self.controller, "actuators": self.actuators, "seed": self.seed,
                 "episodes_per_object": self.episodes_per_object,
                 "mean_success_rate": self.mean_success,
                 "objects": {o.object: asdict(o) for o in self.objects}}
@@ -95,7 +97,7 @@ def evaluate(controller: Controller, episodes: int = 10, seed: int = 0,
             mean_force_rate_n_s=float(np.mean([e["rate"] for e in eps])),
             mean_return=float(np.mean([e["return"] for e in eps]))))
     env.close()
-    return EvaluationResult(name, seed, episodes, tuple(results))
+    return EvaluationResult(name, seed, episodes, tuple(results), env.cfg.sim.actuators)
 
 
 def format_table(result: EvaluationResult) -> str:

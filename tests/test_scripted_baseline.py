@@ -13,7 +13,7 @@ from policy.evaluate import evaluate
 from policy.scripted import ScriptedController
 from sim.device import SimDevice
 from sim.env import GraspEnv, GraspEnvCfg
-from sim.model import SimCfg
+from sim.model import ACTUATOR_MODELS, SimCfg
 
 pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
 
@@ -76,13 +76,34 @@ def test_evaluate_takes_any_callable_and_reports_every_object() -> None:
         evaluate(ScriptedController(), episodes=0)
 
 
-def test_cli_evaluate_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["evaluate", "--controller", "scripted", "--episodes", "1", "--seed", "3",
-               "--object", "heavy_box", "--json"])
-    assert rc == 0
-    out = json.loads(capsys.readouterr().out)
-    assert out["controller"] == "scripted" and out["seed"] == 3
-    assert out["objects"]["heavy_box"]["episodes"] == 1
+def test_cli_evaluate_prints_json_for_either_actuator_model(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Firmware actuators by default; `--actuators ideal` the MuJoCo motors, which apply the
+    scripted 13 N command exactly and report it, where the firmware reports its estimate
+    from filtered current (its Butterworth overshoots the step)."""
+    runs = {}
+    for extra in ([], ["--actuators", "ideal"]):
+        rc = main(["evaluate", "--controller", "scripted", "--episodes", "1", "--seed", "3",
+                   "--object", "heavy_box", "--json", *extra])
+        assert rc == 0
+        out = json.loads(capsys.readouterr().out)
+        assert out["controller"] == "scripted" and out["seed"] == 3
+        assert out["objects"]["heavy_box"]["episodes"] == 1
+        runs[out["actuators"]] = out["objects"]["heavy_box"]
+    assert set(runs) == {"firmware", "ideal"}
+    assert runs["ideal"]["mean_peak_force_n"] == 13.0
+    fw = runs["firmware"]["mean_peak_force_n"]
+    assert fw != 13.0 and 0 < fw <= 13.0 * 1.2
+
+
+def test_cli_evaluate_bad_actuators_exits_2_naming_the_choices(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["evaluate", "--episodes", "1", "--actuators", "magic"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--actuators" in err and "'magic'" in err
+    assert all(a in err.splitlines()[-1] for a in ACTUATOR_MODELS), err
 
 
 def test_cli_evaluate_bad_object_is_one_clear_line(capsys: pytest.CaptureFixture[str]) -> None:

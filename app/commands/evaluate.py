@@ -18,9 +18,12 @@ class EvaluateConfig:
     seed: int = 0
     objects: tuple[str, ...] = ()
     json: bool = False
+    actuators: str = "firmware"
+    """sim.model.ACTUATOR_MODELS: the firmware in the loop, or ideal motors (for comparison)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from sim.model import ACTUATOR_MODELS, SimCfg
     p = subparsers.add_parser(
         "evaluate", help="success rate per object of a controller in simulation",
         description="Run N randomized episodes per Table 3 object and print the strict "
@@ -35,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--object", action="append", dest="objects", default=None,
                    help="evaluate only this object (repeatable)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--actuators", choices=ACTUATOR_MODELS, default=SimCfg().actuators,
+                   help="firmware: the firmware's control core drives the actuator model "
+                        "(default); ideal: motors apply the commanded force exactly")
     p.set_defaults(func=_main)
 
 
@@ -43,7 +49,8 @@ def _main(args: argparse.Namespace) -> int:
         raise ValueError("--policy applies to --controller ddpg only")
     cfg = EvaluateConfig(controller=args.controller, policy=args.policy,
                          episodes=args.episodes, seed=args.seed,
-                         objects=tuple(args.objects or ()), json=args.json)
+                         objects=tuple(args.objects or ()), json=args.json,
+                         actuators=args.actuators)
     print(run_evaluate(cfg))
     return 0
 
@@ -66,7 +73,11 @@ def run_evaluate(cfg: EvaluateConfig) -> str:
     from sim.objects import object_spec
     for name in cfg.objects:
         object_spec(name)  # an unknown object is refused before a policy is loaded
+    from sim.env import GraspEnvCfg
+    from sim.model import SimCfg
+    env_cfg = GraspEnvCfg(sim=SimCfg(actuators=cfg.actuators))
+    env_cfg.validate()  # an unknown actuator model is refused before a policy is loaded
     result = evaluate(make_controller(cfg.controller, cfg.policy), episodes=cfg.episodes,
                       seed=cfg.seed,
-                      objects=cfg.objects or None, name=cfg.controller)
+                      objects=cfg.objects or None, cfg=env_cfg, name=cfg.controller)
     return json.dumps(result.to_dict(), indent=2) if cfg.json else format_table(result)
