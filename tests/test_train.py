@@ -144,6 +144,10 @@ def test_train_cli_defaults_are_the_shipped_recipe():
     assert command_line(td3).endswith("--sync --td3")
     again = config_from_args(parser.parse_args(command_line(td3).split()[1:]))
     assert again == td3
+    ideal = config_from_args(parser.parse_args(["train", "--actuators", "ideal"]))
+    assert ideal.env_kwargs["cfg"].sim.actuators == "ideal"
+    assert command_line(ideal).endswith("--actuators ideal")
+    assert config_from_args(parser.parse_args(command_line(ideal).split()[1:])) == ideal
     shipped = json.loads(DEFAULT_POLICY_PATH.with_suffix(".json").read_text())["cfg"]
     differs = {k for k, v in TrainCfg().to_dict().items() if shipped.get(k) != v}
     assert differs <= {"seed", "out"}, differs

@@ -22,6 +22,7 @@ from policy.train import TrainCfg, TrainResult, run_train
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from sim.model import ACTUATOR_MODELS
     d = TrainCfg()
     p = subparsers.add_parser(
         "train", help="train the DDPG grasp policy in simulation",
@@ -47,6 +48,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="stop at the first evaluation with every object at the goal")
     p.add_argument("--resume", action="store_true", help="continue from <out>.state")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--actuators", choices=ACTUATOR_MODELS, default=_default_actuators(),
+                   help="the grasp env's actuators: firmware (default: the firmware's control "
+                        "core drives the actuator model) or ideal (motors apply the commanded "
+                        "force exactly)")
     p.set_defaults(func=_main)
 
 
@@ -60,7 +65,22 @@ def config_from_args(args: argparse.Namespace) -> TrainCfg:
                   progress=not args.no_progress)
     if args.no_warm_start:
         cfg = replace(cfg, warm_start="", warm_start_steps=0)
+    if args.actuators != _default_actuators():
+        from sim.env import GraspEnvCfg
+        from sim.model import SimCfg
+        cfg = replace(cfg, env_kwargs={"cfg": GraspEnvCfg(sim=SimCfg(actuators=args.actuators))})
     return cfg
+
+
+def _default_actuators() -> str:
+    from sim.model import SimCfg
+    return SimCfg().actuators
+
+
+def actuators_of(cfg: TrainCfg) -> str:
+    """The actuator model of the grasp env `cfg` trains on."""
+    env_cfg = cfg.env_kwargs.get("cfg")
+    return env_cfg.sim.actuators if env_cfg is not None else _default_actuators()
 
 
 def _ddpg_overrides(c: DDPGCfg) -> dict[str, Any]:
@@ -115,6 +135,8 @@ def command_line(cfg: TrainCfg) -> str:
         parts.append("--no-warm-start")
     if cfg.stop_at_goal:
         parts.append("--stop-at-goal")
+    if actuators_of(cfg) != _default_actuators():
+        parts += ["--actuators", actuators_of(cfg)]
     return " ".join(shlex.quote(p) for p in parts)
 
 
