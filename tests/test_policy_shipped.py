@@ -18,11 +18,10 @@ sim is chaotic (on sim version 4, turning the paper bowl 0.1 rad either way from
 sits moves the scripted baseline from 20 to 18-19 of 20, 0.2 rad to 12-15), so fewer
 episodes compare noise, not controllers."""
 NOISE_EPISODES = 1
-"""Allowed shortfall per object, in episodes of EPISODES. On sim version 4 the scripted
-baseline holds every object in all 20 episodes, and a grasp of the 8 g paper bowl or the
-600 g bottle can turn on a hundredth of one action (the scripted grasp holds the large bowl
-of seed 6001, and throws it when its thumb CMC command at step 2 is 0.01 instead of 0; at
-0.03 it holds again; a bottle slipped 10.5 mm where 10 is the limit). Two episodes below on
+"""Allowed shortfall per object, in episodes of EPISODES. A grasp of the 8 g paper bowl or
+the 600 g bottle can turn on a hundredth of one action (on sim version 4 the scripted grasp
+held the large bowl of seed 6001, and threw it when its thumb CMC command at step 2 was 0.01
+instead of 0; at 0.03 it held again; a bottle slipped 10.5 mm where 10 is the limit). Two episodes below on
 any object fail."""
 
 
