@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: serve test lint check firmware system-deps
+.PHONY: serve test lint check firmware system-deps build-deps
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -13,10 +13,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e ".[dev]"
 	touch $(STAMP)
 
-serve: $(STAMP)
-	@# The emulator behind "Connect emulator" (seconds when up to date); without cmake/g++ the
-	@# app still serves the simulation.
-	$(BIN)/python -m firmware.build exo_emulator || echo "emulator not built (needs cmake, g++)"
+serve: $(STAMP) build-deps
+	@# The firmware in the loop (the simulation's actuators) and the emulators behind "Connect
+	@# emulator"; seconds when up to date.
+	$(BIN)/python -m firmware.build exo_rig
+	$(BIN)/python -m firmware.build exo_emulator
 	$(BIN)/exoglove serve $(ARGS)
 
 lint: $(STAMP)
@@ -25,6 +26,10 @@ lint: $(STAMP)
 # Chromium, cmake and g++ where missing (apt-get as root; otherwise one line says what to run).
 system-deps:
 	@bash tests/system_deps.sh
+
+# cmake and g++ alone: the firmware's host build, which the simulation runs in the loop.
+build-deps:
+	@bash tests/system_deps.sh build
 
 test: $(STAMP) system-deps
 	$(BIN)/ruff check .
