@@ -1,7 +1,12 @@
 """The devices the app drives: the simulated glove for previews (`SimDevice`, which also
 judges each grasp by `sim.outcome`'s rule and gives the 3D view its scene), and the physical
 glove (the emulator, as `EmulatorDevice`, or a real Teensy on a serial port), plus the
-controller both run."""
+controller both run.
+
+The emulated glove is the physics emulator (`sim.emulator`): the firmware behind a pty with
+the simulated hand as its plant, so a grasp run on it lifts or drops a simulated object and
+is judged by physics; each task places its own object (`EmulatorDevice.reset`), and its
+calibration procedures put it on the emulated bench."""
 
 from __future__ import annotations
 
@@ -13,6 +18,9 @@ from app.animator import ObjectDisplay
 from app.state import GloveStatus
 from glove.device import DeviceInfo, GloveDevice
 from glove.params import GloveParams
+
+EMULATOR_FIRST_OBJECT = "glue_jar"
+"""The object in the emulated hand until the first task places its own."""
 
 if TYPE_CHECKING:
     import numpy as np
@@ -83,17 +91,22 @@ class DeviceHub:
         emulator = None
         kind: Literal["emulator", "hardware"] = "hardware"
         if port == "emulator":
-            from firmware.emulator_process import EmulatorProcess
+            from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 
-            emulator = EmulatorProcess()
-            port = emulator.start()
+            emulator = EmulatorProcess(EmulatorConfig(object=EMULATOR_FIRST_OBJECT))
+            try:
+                port = emulator.start()
+            except Exception:
+                emulator.stop()
+                raise
             kind = "emulator"
         try:
             config = SerialConfig(port, kind=kind, known_boot_ids=dict(self._boot_ids))
             if emulator is not None:
                 from firmware.emulator_device import EmulatorDevice
 
-                device: SerialDevice = EmulatorDevice(config)  # it places each task's object
+                # It places each task's object and judges the grasp by physics.
+                device: SerialDevice = EmulatorDevice(config, plant=emulator)
             else:
                 device = SerialDevice(config)
         except Exception:

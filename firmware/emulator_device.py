@@ -2,24 +2,53 @@
 plant set-up for each task.
 
 The glove itself has nothing to set for a task, so `SerialDevice.reset` only arms. The
-emulator's plant has an object at `--object-at` in every digit's way; for a task only the
-digits the grasp closes in FORCE should meet it, those it holds in POSITION close freely, as
-a patient's fingers do that curl out of the way. `place_object` is that set-up (SIM_SET
-DIGIT_FREE per axis, over the link), and `EmulatorDevice.reset` does it before arming.
+emulator's plant needs the task's object:
+
+- the physics emulator (`EmulatorProcess` with an object, `sim.emulator`) puts the task's
+  Table 3 object in the simulated hand, drawn from the task's seed as the simulation draws it
+  (`EmulatorProcess.place`, out of band), and judges the grasp by physics: `grasp_outcome`
+  and `scene_snapshot` come from its `scene` and `outcome` lines. The calibration bench's
+  task (object `BENCH_OBJECT`) leaves the glove where the bench put it.
+- the spring plant (`exo_emulator`) has an object at `--object-at` in every digit's way; for
+  a task only the digits the grasp closes in FORCE should meet it, those it holds in
+  POSITION close freely, as a patient's fingers do that curl out of the way. `place_object`
+  is that set-up (SIM_SET DIGIT_FREE per axis, over the link).
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
-from typing import Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from glove import protocol as p
-from glove.device import GraspTask, Mode, Observation
+from glove.device import (
+    Command,
+    DeviceError,
+    GraspOutcome,
+    GraspTask,
+    Mode,
+    Observation,
+    SceneSnapshot,
+)
 from glove.grasps import grasp_type
 from glove.serial_device import SerialConfig, SerialDevice
 
+if TYPE_CHECKING:
+    from firmware.emulator_process import EmulatorProcess
+
 # A protocol enum member, by name: the enums are built from protocol.json at import.
 _DIGIT_FREE = p.SimKind["DIGIT_FREE"]
+BENCH_OBJECT = "calibration"
+"""The object of the task a calibration sweep arms with (glove.calibration_sweeps): the glove
+is on the bench, not holding anything."""
+SETTLE_TELEMETRY = 3
+"""Telemetry periods `reset` waits after a placement: the firmware's encoders saw the nuts
+jump to where the placement put them (the thumb's preshape), and its smoothed speed estimate
+takes about 0.2 s to forget that jump."""
+OUTCOME_WAIT_S = 1.0
+"""How long `stop` waits for the physics emulator to close the grasp's judgement (it does at
+its next 0.1 s control boundary)."""
 
 
 class PlantSettings(Protocol):
@@ -34,19 +63,143 @@ def digit_free(task: GraspTask) -> tuple[bool, ...]:
 
 
 def place_object(plant: PlantSettings, task: GraspTask) -> None:
-    """Set the emulator's plant for a task: the object meets only the FORCE digits."""
+    """Set the spring plant for a task: the object meets only the FORCE digits."""
     for axis, free in enumerate(digit_free(task)):
         plant.sim_set(_DIGIT_FREE, axis, 1.0 if free else 0.0)
 
 
 class EmulatorDevice(SerialDevice):
     """A `SerialDevice` whose other end is the emulator: reset(task) places the task's
-    object in the plant, then arms. Its kind is always "emulator"."""
+    object in the plant, then arms. Its kind is always "emulator".
 
-    def __init__(self, config: SerialConfig | str) -> None:
+    plant: the physics emulator's process (it places objects and judges grasps); None: the
+    spring plant, set up over the link. With a physics plant the device made is a
+    `PhysicsEmulatorDevice`, which also reports grasp outcomes and scene snapshots (the
+    optional abilities are told apart by the methods a device has, so the spring plant's
+    device has none of them)."""
+
+    plant: EmulatorProcess | None = None
+
+    def __new__(cls, config: SerialConfig | str, plant: EmulatorProcess | None = None
+                ) -> EmulatorDevice:
+        del config
+        if plant is not None and cls is EmulatorDevice:
+            cls = PhysicsEmulatorDevice
+        return super().__new__(cls)
+
+    def __init__(self, config: SerialConfig | str, plant: EmulatorProcess | None = None
+                 ) -> None:
+        if plant is not None:
+            raise ValueError("a physics plant makes a PhysicsEmulatorDevice")
         cfg = SerialConfig(config) if isinstance(config, str) else config
         super().__init__(replace(cfg, kind="emulator"))
 
     def reset(self, task: GraspTask) -> Observation:
         place_object(self, task)
         return super().reset(task)
+
+
+class PhysicsEmulatorDevice(EmulatorDevice):
+    """The emulated glove on the physics emulator: reset(task) has the emulator put the task's
+    object in the simulated hand (`EmulatorProcess.place`, out of band) and arms; the
+    emulator's physics judges the grasp (`grasp_outcome`, `episode_return`) and shows where
+    the object is (`scene_snapshot`), from its `outcome` and `scene` lines."""
+
+    def __init__(self, config: SerialConfig | str, plant: EmulatorProcess | None = None
+                 ) -> None:
+        if plant is None or not plant.config.physics:
+            raise ValueError("plant must be the physics emulator's process "
+                             "(EmulatorConfig.object)")
+        cfg = SerialConfig(config) if isinstance(config, str) else config
+        self.plant = plant
+        self._placement: int | None = None
+        self._steps = 0
+        SerialDevice.__init__(self, replace(cfg, kind="emulator"))
+
+    def reset(self, task: GraspTask) -> Observation:
+        """Arm and open every finger (as on any glove), then have the emulator place the
+        task's object in the hand as the simulation places it (the thumb preshaped toward
+        it); returns once the firmware's speed estimates have settled after the placement."""
+        assert self.plant is not None
+        obs = SerialDevice.reset(self, task)
+        self._steps = 0
+        if task.object_name == BENCH_OBJECT:
+            return obs
+        self._placement = int(self.plant.place(task)["placement"])
+        # The keep-alive bridges the settling as it bridges a slow step.
+        self._last_step_s = time.monotonic()
+        for _ in range(SETTLE_TELEMETRY):
+            t = self._wait_telemetry(self.telemetry_count, None)
+        return self._to_observation(t)
+
+    def step(self, command: Command) -> Observation:
+        obs = super().step(command)
+        self._steps += 1
+        return obs
+
+    def stop(self) -> Observation:
+        obs = super().stop()
+        if self._placement is not None and self._steps:
+            self._wait_outcome()
+        return obs
+
+    # --- what the physics emulator judges -------------------------------------------------
+
+    def _wait_outcome(self) -> None:
+        """Until the emulator's judgement of this placement's grasp has ended (or a while)."""
+        assert self.plant is not None
+        deadline = time.monotonic() + OUTCOME_WAIT_S
+        while time.monotonic() < deadline:
+            if self._final() is not None:
+                return
+            time.sleep(0.02)
+
+    def _final(self) -> dict[str, Any] | None:
+        """This placement's `outcome` line (the judged grasp ended), if it came."""
+        assert self.plant is not None
+        ev = self.plant.latest("outcome")
+        return ev if ev is not None and ev.get("placement") == self._placement else None
+
+    def _judged(self, timeout_s: float = 0.5) -> dict[str, Any] | None:
+        """The judgement so far: the final one, or the latest `scene` line's of this
+        placement (waiting up to timeout_s for one); None while the grasp has not begun."""
+        assert self.plant is not None
+        deadline = time.monotonic() + timeout_s
+        while True:
+            final = self._final()
+            if final is not None:
+                return final
+            sc = self.plant.latest("scene")
+            if (sc is not None and sc.get("placement") == self._placement
+                    and sc["outcome"]["state"] != "waiting"):
+                return dict(sc["outcome"])
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.02)
+
+    def grasp_outcome(self) -> GraspOutcome | None:
+        """Success by `sim.outcome`'s rule and the largest slip, judged by the emulator's
+        physics since the last reset; None before a step (or on the bench)."""
+        if self._placement is None or self._steps == 0:
+            return None
+        j = self._judged()
+        return None if j is None else GraspOutcome(bool(j["success"]), float(j["max_slip_m"]))
+
+    def episode_return(self) -> float | None:
+        """The environment's return (Eq. 20) over the judged grasp, as the emulator computed
+        it; None where `grasp_outcome` is None."""
+        if self._placement is None or self._steps == 0:
+            return None
+        j = self._judged()
+        return None if j is None else float(j["return"])
+
+    def scene_snapshot(self) -> SceneSnapshot:
+        """Where the emulator's object is now (hand frame) and the hand's lift."""
+        assert self.plant is not None
+        sc = self.plant.latest("scene")
+        if sc is None:
+            raise DeviceError("the physics emulator has reported no scene yet")
+        x, y, z = (float(v) for v in sc["object_pos_m"])
+        w, qx, qy, qz = (float(v) for v in sc["object_wxyz"])
+        return {"object_pos_m": (x, y, z), "object_wxyz": (w, qx, qy, qz),
+                "hand_lift_m": float(sc["hand_lift_m"])}

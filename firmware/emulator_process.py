@@ -1,12 +1,18 @@
-"""Launch and control the emulator executable (`exo_emulator`) from Python.
+"""Launch and control an emulated glove from Python: the spring-plant emulator (`exo_emulator`,
+the calibration benches' plant) or, with `EmulatorConfig.object`, the physics emulator
+(`python -m sim.emulator`: the simulated hand and that object as the plant).
 
-The emulator prints one JSON line per event on stdout; the first is `ready` with the
+Both print one JSON line per event on stdout; the first is `ready` with the
 pseudo-terminal's path. `EmulatorProcess` reads them on a thread, so tests and the bench can
 wait for events (watchdog, released, stall, ...) and pull the virtual cable (unplug/replug).
+The physics emulator's 10 Hz `scene` lines are kept as the latest only (`latest("scene")`),
+not in `events`.
 
 Fault injection goes out of band, on the emulator's stdin (`--control-stdin`), as a bench
 fixture would be wired: the host's serial link is left alone. `reset_firmware`,
-`stall_telemetry`, `jam` and `pin_sensor` each wait for the emulator's `injected` event.
+`stall_telemetry`, `jam` and `pin_sensor` each wait for the emulator's `injected` event;
+on the physics emulator `place` puts a task's object in the hand and `poison` blows its
+physics up (a test hook). Nothing here imports the simulation: it runs in its own process.
 """
 
 from __future__ import annotations
@@ -14,8 +20,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import secrets
 import signal
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -23,21 +31,29 @@ from pathlib import Path
 from typing import Any
 
 from firmware.build import emulator_path
+from glove.device import GraspTask
 from glove.protocol import SPEC, SimKind
 from glove.realtime import raise_priority
 
 N_AXES = 6
 FSR_TARGET_FIRST = 6  # SENSOR_PIN targets: 0-5 current sense per actuator, 6-7 the FSRs
+_LATEST_ONLY = frozenset({"scene"})  # high-rate lines: kept as the latest of their kind only
 
 
 @dataclass(frozen=True)
 class EmulatorConfig:
+    """seed: the glove unit (the actuator model's hidden constants). object: a Table 3 object
+    name for the physics emulator (None: the spring plant, with object_at, telemetry_hz and
+    reveal_truth, which only it has); grasp: its grasp type (None: the object's)."""
+
     seed: int = 1
-    object_at: float = 0.6          # finger contact at this fraction of each stroke range
+    object_at: float = 0.6          # spring plant: finger contact at this fraction of stroke
     telemetry_hz: int | None = None  # None: the firmware default (glove_params, 10 Hz)
     link: Path | None = None        # symlink kept pointing at the current pseudo-terminal
     device_id: str = "EXOGLOVE-EMU-001"
     reveal_truth: bool = False      # tests only: emit the hidden calibration truth (`truth`)
+    object: str | None = None
+    grasp: str | None = None
 
     def __post_init__(self) -> None:
         hz_max = SPEC.telemetry_hz_max
@@ -47,8 +63,32 @@ class EmulatorConfig:
             raise ValueError(f"object_at must be in (0.05, 1.5], got {self.object_at}")
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"seed must be in 0..{2**32 - 1}, got {self.seed}")
+        if self.object is None and self.grasp is not None:
+            raise ValueError("grasp needs an object (the physics emulator)")
+        if self.object is not None and (self.telemetry_hz is not None or self.reveal_truth):
+            raise ValueError("telemetry_hz and reveal_truth are the spring plant's; with an "
+                             "object (the physics emulator) leave them unset")
+
+    @property
+    def physics(self) -> bool:
+        """The physics emulator (an object in the simulated hand), not the spring plant."""
+        return self.object is not None
+
+    def command(self) -> list[str]:
+        """The emulator's command line (the spring plant's executable is built if needed)."""
+        if self.object is not None:
+            return [sys.executable, "-m", "sim.emulator", *self.argv()]
+        return [str(emulator_path()), *self.argv()]
 
     def argv(self) -> list[str]:
+        if self.object is not None:
+            args = ["--object", self.object, "--seed", str(self.seed),
+                    "--device-id", self.device_id, "--control-stdin"]
+            if self.grasp is not None:
+                args += ["--grasp", self.grasp]
+            if self.link is not None:
+                args += ["--link", str(self.link)]
+            return args
         args = ["--seed", str(self.seed), "--object-at", str(self.object_at),
                 "--device-id", self.device_id, "--control-stdin"]
         if self.telemetry_hz is not None:
@@ -66,11 +106,16 @@ class EmulatorProcess:
     events: list[dict[str, Any]] = field(default_factory=list)
     _proc: subprocess.Popen[str] | None = None
     _cond: threading.Condition = field(default_factory=threading.Condition)
+    _latest: dict[str, dict[str, Any]] = field(default_factory=dict)
+    _counts: dict[str, int] = field(default_factory=dict)
+    _stdin_lock: threading.Lock = field(default_factory=threading.Lock)
 
-    def start(self, timeout_s: float = 10.0) -> str:
-        """Build if needed, launch, and return the pseudo-terminal path once it is ready."""
-        exe = emulator_path()
-        self._proc = subprocess.Popen([str(exe), *self.config.argv()], stdin=subprocess.PIPE,
+    def start(self, timeout_s: float | None = None) -> str:
+        """Build if needed, launch, and return the pseudo-terminal path once it is ready
+        (timeout_s None: 10 s, 60 s for the physics emulator, which loads MuJoCo first)."""
+        if timeout_s is None:
+            timeout_s = 60.0 if self.config.physics else 10.0
+        self._proc = subprocess.Popen(self.config.command(), stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE, text=True, bufsize=1)
         raise_priority(pid=self._proc.pid)  # it stands in for a microcontroller of its own
         threading.Thread(target=self._read_events, daemon=True, name="emulator-events").start()
@@ -83,9 +128,15 @@ class EmulatorProcess:
                 ev = json.loads(line)
             except json.JSONDecodeError:
                 continue
+            if not isinstance(ev, dict) or "event" not in ev:
+                continue
             ev["host_time_s"] = time.monotonic()
+            name = str(ev["event"])
             with self._cond:
-                self.events.append(ev)
+                if name not in _LATEST_ONLY:
+                    self.events.append(ev)
+                self._latest[name] = ev
+                self._counts[name] = self._counts.get(name, 0) + 1
                 self._cond.notify_all()
 
     def wait_for(self, name: str, timeout_s: float = 5.0, after: int = 0) -> dict[str, Any]:
@@ -96,10 +147,36 @@ class EmulatorProcess:
                 for ev in self.events[after:]:
                     if ev["event"] == name:
                         return ev
-                left = deadline - time.monotonic()
-                if left <= 0 or (self._proc is not None and self._proc.poll() is not None):
-                    raise TimeoutError(f"emulator event {name!r} not seen in {timeout_s} s")
-                self._cond.wait(min(left, 0.1))
+                self._cond_wait(name, deadline, timeout_s)
+
+    def _cond_wait(self, name: str, deadline: float, timeout_s: float) -> None:
+        """Wait a little for the next event (the condition held); raises TimeoutError once
+        past the deadline or when the emulator has exited."""
+        left = deadline - time.monotonic()
+        exited = self._proc is not None and self._proc.poll() is not None
+        if left <= 0 or exited:
+            why = (f"the emulator exited (code {self._proc.returncode})"
+                   if exited and self._proc is not None else f"not seen in {timeout_s} s")
+            raise TimeoutError(f"emulator event {name!r}: {why}")
+        self._cond.wait(min(left, 0.1))
+
+    def latest(self, name: str) -> dict[str, Any] | None:
+        """The last event called `name` (None before one)."""
+        with self._cond:
+            return self._latest.get(name)
+
+    def count(self, name: str) -> int:
+        """How many events called `name` arrived so far."""
+        with self._cond:
+            return self._counts.get(name, 0)
+
+    def wait_newer(self, name: str, count: int, timeout_s: float = 5.0) -> dict[str, Any]:
+        """The latest `name` event once more than `count` of them arrived (see `count`)."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self._counts.get(name, 0) <= count:
+                self._cond_wait(name, deadline, timeout_s)
+            return self._latest[name]
 
     @property
     def port(self) -> str:
@@ -130,16 +207,53 @@ class EmulatorProcess:
                timeout_s: float = 5.0) -> dict[str, Any]:
         """Apply a SimKind setting out of band; returns the emulator's `injected` event.
         Raises ValueError if the emulator refused it."""
-        if self._proc is None or self._proc.poll() is not None or self._proc.stdin is None:
-            raise RuntimeError("emulator is not running")
         n = len(self.events)
-        self._proc.stdin.write(f"sim {int(kind)} {int(target)} {float(value)!r}\n")
-        self._proc.stdin.flush()
+        self._write_line(f"sim {int(kind)} {int(target)} {float(value)!r}")
         ev = self.wait_for("injected", timeout_s=timeout_s, after=n)
         if not ev["ok"]:
             raise ValueError(f"emulator refused injection kind {kind} target {target} "
                              f"value {value}")
         return ev
+
+    def _write_line(self, line: str) -> None:
+        proc = self._proc
+        if proc is None or proc.poll() is not None or proc.stdin is None:
+            raise RuntimeError("emulator is not running")
+        with self._stdin_lock:
+            proc.stdin.write(line + "\n")
+            proc.stdin.flush()
+
+    # --- the physics emulator's plant ---------------------------------------------------------
+    def place(self, task: GraspTask, timeout_s: float = 5.0) -> dict[str, Any]:
+        """Put the task's object in the simulated hand, drawn from task.seed as the simulation
+        draws it (a seed of None: a fresh random one); the firmware keeps running. Returns
+        the `placed` event; ValueError if the emulator refused the task (an unknown object,
+        a grasp that does not fit it)."""
+        self._physics_only("place")
+        seed = secrets.randbits(63) if task.seed is None else int(task.seed)
+        if seed < 0:
+            raise ValueError(f"task seed must be >= 0, got {seed}")
+        for word in (task.grasp, task.object_name):
+            if not word or any(c.isspace() for c in word):
+                raise ValueError(f"grasp and object must be single words, got {word!r}")
+        n = len(self.events)
+        self._write_line(f"task {task.grasp} {task.object_name} {seed}")
+        ev = self.wait_for("placed", timeout_s=timeout_s, after=n)
+        if not ev["ok"]:
+            raise ValueError(f"the emulator refused the task: {ev['error']}")
+        return ev
+
+    def poison(self, timeout_s: float = 5.0) -> dict[str, Any]:
+        """Test hook: the physics blows up (NaN) at its next step. Returns `poisoned`; the
+        emulator then reports `plant_fault` and the firmware releases."""
+        self._physics_only("poison")
+        n = len(self.events)
+        self._write_line("nan")
+        return self.wait_for("poisoned", timeout_s=timeout_s, after=n)
+
+    def _physics_only(self, what: str) -> None:
+        if not self.config.physics:
+            raise RuntimeError(f"{what} needs the physics emulator (EmulatorConfig.object)")
 
     def reset_firmware(self, link_gap_s: float = 0.0) -> dict[str, Any]:
         """Restart the firmware core (new boot id, disarmed, RESET until a HELLO). With

@@ -42,6 +42,17 @@ from sim.scene import GraspScene
 RANDOMIZE_FRACTION = 0.15
 
 
+def episode_draw(seed: int | None, randomize_fraction: float = RANDOMIZE_FRACTION
+                 ) -> tuple[float, float, int]:
+    """Size scale, mass scale and the firmware's sensor-noise seed of the episode `seed`,
+    drawn as the environment draws them from the same seed (sim.env.GraspEnv.reset): the
+    simulated glove and the physics emulator (`sim.emulator`) place the same episode."""
+    rng = np.random.default_rng(seed)
+    f = randomize_fraction
+    s, k = rng.uniform(1 - f, 1 + f, size=2)
+    return float(s), float(k), int(rng.integers(2**32))
+
+
 class SimDevice:
     """A simulated glove; one scene per object, built on first use.
 
@@ -79,12 +90,8 @@ class SimDevice:
         if spec.name not in self._scenes:
             self._scenes[spec.name] = GraspScene(self.params, spec, self.patient, self.cfg)
         self.scene = self._scenes[spec.name]
-        rng = np.random.default_rng(task.seed)
-        f = self.randomize_fraction
-        # Drawn as the environment draws them from the same seed (sim.env.GraspEnv.reset).
-        s, k = rng.uniform(1 - f, 1 + f, size=2)
-        noise = int(rng.integers(2**32))
-        self.scene.reset(grasp_type(task.grasp), float(s), float(k), noise_seed=noise)
+        s, k, noise = episode_draw(task.seed, self.randomize_fraction)
+        self.scene.reset(grasp_type(task.grasp), s, k, noise_seed=noise)
         # Nothing moves until the first command: every actuator holds with zero force.
         self.scene.command([Mode.OFF] * N_ACTUATORS, np.zeros(N_ACTUATORS))
         self.task = task
@@ -116,15 +123,7 @@ class SimDevice:
 
     def scene_snapshot(self) -> SceneSnapshot:
         """The object's position and orientation and the hand's lift, in the hand frame."""
-        sc = self._active()
-        obj, hand = sc.data.body("object"), sc.data.body("hand")
-        rel = HAND_ROT.T @ (obj.xpos - hand.xpos)
-        rot = HAND_ROT.T @ obj.xmat.reshape(3, 3)
-        q = np.zeros(4)
-        mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).reshape(9))
-        return {"object_pos_m": (float(rel[0]), float(rel[1]), float(rel[2])),
-                "object_wxyz": (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
-                "hand_lift_m": sc.hand_raise_m()}
+        return scene_snapshot_of(self._active())
 
     # --- helpers ------------------------------------------------------------------------
 
@@ -162,6 +161,19 @@ class SimDevice:
             force=tuple(map(float, sc.forces())), speed=tuple(map(float, sc.speeds())),
             fingertip_force_n=(float(fsr[0]), float(fsr[1])),
             faults=faults, commanded=self._last)
+
+
+def scene_snapshot_of(sc: GraspScene) -> SceneSnapshot:
+    """The object's position and orientation and the hand's lift, in the hand frame (what the
+    3D view draws; the physics emulator's `scene` lines carry the same)."""
+    obj, hand = sc.data.body("object"), sc.data.body("hand")
+    rel = HAND_ROT.T @ (obj.xpos - hand.xpos)
+    rot = HAND_ROT.T @ obj.xmat.reshape(3, 3)
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).reshape(9))
+    return {"object_pos_m": (float(rel[0]), float(rel[1]), float(rel[2])),
+            "object_wxyz": (float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+            "hand_lift_m": sc.hand_raise_m()}
 
 
 def outside_range(scene: GraspScene, command: Command) -> bool:

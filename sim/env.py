@@ -114,6 +114,18 @@ def reward_terms(cfg: GraspEnvCfg, *, slip_m: float, raised_m: float, forces_n: 
     }
 
 
+def scene_reward_terms(cfg: GraspEnvCfg, scene: GraspScene, forces_n: np.ndarray,
+                       force_rates_n_s: np.ndarray, period_s: float) -> dict[str, float]:
+    """Eq. 20's weighted terms for `scene` as it stands after a control step (slip, raise and
+    contact from the scene; forces and their rates measured, five linear actuators): the
+    environment's reward, and the physics emulator's (`sim.emulator`)."""
+    return reward_terms(cfg, slip_m=scene.vertical_slip_m(),
+                        raised_m=scene.object_raise_m() if scene.lifted else 0.0,
+                        forces_n=forces_n, force_rates_n_s=force_rates_n_s,
+                        contact=scene.lifted and scene.touching_thumb_and_index(),
+                        period_s=period_s)
+
+
 class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
     """The glove grasp task. reset(options={"object": name, "grasp": type}); without options
     the object is drawn uniformly from Table 3 and the grasp is its Table 3 grasp."""
@@ -196,11 +208,7 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         df = (f_now - self._prev_force) / self.control_period_s
         self._prev_force = f_now.copy()
         slip = sc.vertical_slip_m()
-        raised = sc.object_raise_m()
-        touching = sc.lifted and sc.touching_thumb_and_index()
-        r = reward_terms(self.cfg, slip_m=slip, raised_m=raised if sc.lifted else 0.0,
-                         forces_n=f_now, force_rates_n_s=df, contact=touching,
-                         period_s=self.control_period_s)
+        r = scene_reward_terms(self.cfg, sc, f_now, df, self.control_period_s)
         reward = float(sum(r.values()))
         spread = self.finger_spread_m()
         terminated = bool(slip > self.cfg.slip_terminate_m

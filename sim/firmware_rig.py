@@ -21,7 +21,7 @@ from glove.device import N_ACTUATORS
 from glove.protocol import AckStatus
 
 N_FSR = 2
-ABI = 1
+ABI = 2
 
 _Axes = ctypes.c_double * N_ACTUATORS
 
@@ -38,6 +38,8 @@ class _State(ctypes.Structure):
         ("control_ticks", ctypes.c_uint32),
         ("overruns", ctypes.c_uint32),
         ("plant_faults", ctypes.c_uint32),
+        ("bench", ctypes.c_uint8),
+        ("frozen", ctypes.c_uint8),
     ]
 
 
@@ -61,6 +63,22 @@ class RigState:
     control_ticks: int
     overruns: int
     plant_faults: int
+    bench: bool = False
+    """On the calibration bench (the actuator model's spring finger and load cell), not on
+    the MuJoCo hand."""
+    frozen: bool = False
+    """The physics went non-finite: the world stands still until the next placement."""
+
+
+@dataclass(frozen=True)
+class RigEvent:
+    """One firmware event (armed, watchdog, released, stall, sensor_range, ...), as the
+    emulator prints them."""
+
+    name: str
+    axis: int
+    t_us: int
+    detail_us: int
 
 
 @lru_cache(maxsize=1)
@@ -84,6 +102,12 @@ def _lib() -> ctypes.CDLL:
         "exo_rig_rx": ([p, ctypes.c_char_p, ctypes.c_size_t], None),
         "exo_rig_tx": ([p, ctypes.c_char_p, ctypes.c_size_t], ctypes.c_size_t),
         "exo_rig_poison": ([p], None),
+        "exo_rig_set_identity": ([p, ctypes.c_char_p, ctypes.c_uint32], None),
+        "exo_rig_place": ([p, ctypes.c_uint32], None),
+        "exo_rig_sim_set": ([p, ctypes.c_uint8, ctypes.c_uint8, ctypes.c_float], ctypes.c_int),
+        "exo_rig_next_event": ([p, ctypes.c_char_p, ctypes.c_size_t, i32p,
+                                ctypes.POINTER(ctypes.c_uint64),
+                                ctypes.POINTER(ctypes.c_uint64)], ctypes.c_int),
     }
     for name, (args, res) in sig.items():
         fn = getattr(lib, name)
@@ -99,28 +123,35 @@ class FirmwareRig:
     bound to a MuJoCo model and data.
 
     joints: the six actuated joints in ACTUATORS order; fsr_sensors: the two fingertip touch
-    sensors. The model and data must outlive the rig."""
+    sensors. The model and data must outlive the rig (or its next `bind`)."""
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, joints: list[str],
                  fsr_sensors: list[str], seed: int = 1) -> None:
+        if not 0 <= seed < 2**32:
+            raise ValueError(f"seed must be in 0..{2**32 - 1}, got {seed}")
+        self._lib = _lib()
+        self._h = self._lib.exo_rig_new(seed)
+        self.bind(model, data, joints, fsr_sensors)
+        self._state = _State()
+        self._modes = (ctypes.c_uint8 * N_ACTUATORS)()
+        self._setpoints = (ctypes.c_float * N_ACTUATORS)()
+        self._tx = ctypes.create_string_buffer(1 << 16)
+        self._event_name = ctypes.create_string_buffer(64)
+
+    def bind(self, model: mujoco.MjModel, data: mujoco.MjData, joints: list[str],
+             fsr_sensors: list[str]) -> None:
+        """Drive this model and data (again, or another scene's: the firmware keeps running;
+        `place` next)."""
         if len(joints) != N_ACTUATORS or len(fsr_sensors) != N_FSR:
             raise ValueError(f"joints must name {N_ACTUATORS} joints and fsr_sensors "
                              f"{N_FSR} sensors, got {len(joints)} and {len(fsr_sensors)}")
-        if not 0 <= seed < 2**32:
-            raise ValueError(f"seed must be in 0..{2**32 - 1}, got {seed}")
-        self._model, self._data = model, data  # keep them alive: the rig holds their address
-        self._lib = _lib()
-        self._h = self._lib.exo_rig_new(seed)
         q = (ctypes.c_int32 * N_ACTUATORS)(*[model.jnt_qposadr[model.joint(j).id] for j in joints])
         v = (ctypes.c_int32 * N_ACTUATORS)(*[model.jnt_dofadr[model.joint(j).id] for j in joints])
         s = (ctypes.c_int32 * N_FSR)(*[model.sensor_adr[model.sensor(n).id] for n in fsr_sensors])
         rc = self._lib.exo_rig_bind(self._h, model._address, data._address, q, v, s)
         if rc != 0:
             raise RuntimeError(f"exo_rig_bind failed ({rc})")
-        self._state = _State()
-        self._modes = (ctypes.c_uint8 * N_ACTUATORS)()
-        self._setpoints = (ctypes.c_float * N_ACTUATORS)()
-        self._tx = ctypes.create_string_buffer(1 << 16)
+        self._model, self._data = model, data  # keep them alive: the rig holds their address
 
     def close(self) -> None:
         if self._h:
@@ -141,6 +172,40 @@ class FirmwareRig:
         """Power-up after the MuJoCo data was reset: a new firmware core, the actuators at
         rest, sensor noise drawn from noise_seed."""
         self._lib.exo_rig_boot(self._h, noise_seed % 2**32)
+
+    def set_identity(self, device_id: str, boot_id: int = 0) -> None:
+        """What the next `boot` reports in HELLO_REPLY: device id (ASCII, at most 16 bytes) and
+        boot id (0: count boots 1, 2, ...)."""
+        raw = device_id.encode("ascii")
+        if not 0 < len(raw) <= 16:
+            raise ValueError(f"device_id must be 1-16 ASCII characters, got {device_id!r}")
+        if not 0 <= boot_id < 2**32:
+            raise ValueError(f"boot_id must be in 0..{2**32 - 1}, got {boot_id}")
+        self._lib.exo_rig_set_identity(self._h, raw, boot_id)
+
+    def place(self, noise_seed: int) -> None:
+        """A new task, no power-up: after the MuJoCo data was reset and the object placed, the
+        model restarts at rest on the hand (off the bench; a blown-up world thawed) and the
+        firmware goes on (its session, arming and clock)."""
+        self._lib.exo_rig_place(self._h, noise_seed % 2**32)
+
+    def sim_set(self, kind: int, target: int, value: float) -> bool:
+        """A SimKind setting as the firmware's HAL takes SIM_SET, out of band; False when
+        refused (kind, target or value out of range, or not one this rig models)."""
+        if not (0 <= kind < 256 and 0 <= target < 256):
+            return False
+        return self._lib.exo_rig_sim_set(self._h, kind, target, float(value)) == 0
+
+    def events(self) -> list[RigEvent]:
+        """The firmware events since the last call, oldest first."""
+        out = []
+        axis, t, detail = ctypes.c_int32(), ctypes.c_uint64(), ctypes.c_uint64()
+        buf = self._event_name
+        while self._lib.exo_rig_next_event(self._h, buf, len(buf), ctypes.byref(axis),
+                                           ctypes.byref(t), ctypes.byref(detail)):
+            out.append(RigEvent(buf.value.decode("ascii", "replace"), int(axis.value),
+                                int(t.value), int(detail.value)))
+        return out
 
     def open(self) -> AckStatus:
         """HELLO and ARM, as a host sends them; the ARM's answer."""
@@ -176,7 +241,8 @@ class FirmwareRig:
             motor_force=np.array(s.motor_force), winding_a=np.array(s.winding_a),
             fsr_n=np.array(s.fsr_n), mode=np.array(s.mode), faults=int(s.faults),
             armed=bool(s.armed), control_ticks=int(s.control_ticks),
-            overruns=int(s.overruns), plant_faults=int(s.plant_faults))
+            overruns=int(s.overruns), plant_faults=int(s.plant_faults), bench=bool(s.bench),
+            frozen=bool(s.frozen))
 
     # --- link mode: the bytes of a serial link --------------------------------------------
 

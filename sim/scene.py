@@ -9,11 +9,18 @@ firmware measures. With ideal actuators MuJoCo motors apply the commanded force 
 The 25 N lift starts at the first control boundary at which thumb
 and index both touch the object (paper Sec. 4.2.2); slip is the object's displacement in
 the hand frame since that moment.
+
+The physics emulator (`sim.emulator`) drives the same scene in link mode: the firmware's
+commands come over its pseudo-terminal, physics follows the wall clock in short chunks
+(`advance`), and the control boundaries fall every `frame_skip` physics steps since reset as
+they do for `step`. A placement there keeps the firmware running (`reset(keep_firmware=True)`),
+and one firmware rig serves every object's scene (`GraspScene(rig=...)`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -135,7 +142,10 @@ class GraspScene:
     """Model and data for one object; reset places a (randomized) copy of it."""
 
     def __init__(self, params: GloveParams, spec: ObjectSpec,
-                 patient: PatientProfile | None = None, cfg: SimCfg | None = None) -> None:
+                 patient: PatientProfile | None = None, cfg: SimCfg | None = None,
+                 rig: FirmwareRig | None = None) -> None:
+        """rig: with firmware actuators, a firmware rig to share with other scenes (it is
+        bound to this one at each `reset`); None: one of its own."""
         self.params = params
         self.spec = spec
         self.cfg = cfg or SimCfg()
@@ -165,11 +175,21 @@ class GraspScene:
                                 + [self.cfg.cmc_position_kp_nm_per_rad])
         self.rig: FirmwareRig | None = None
         self._rig_state: RigState | None = None
+        self._rig_joints = jn
+        self._rig_fsrs = [f"{s}_fsr" for s in FINGERTIP_SENSORS]
+        self._phase = 0
+        """Physics steps since the last control boundary."""
         self.clamped = False
         """The firmware clamped the last command (a setpoint outside its range)."""
+        if rig is not None and self.cfg.actuators != "firmware":
+            raise ValueError(f"a shared firmware rig needs SimCfg.actuators 'firmware', got "
+                             f"{self.cfg.actuators!r}")
         if self.cfg.actuators == "firmware":
-            self.rig = FirmwareRig(m, self.data, jn, [f"{s}_fsr" for s in FINGERTIP_SENSORS],
-                                   seed=self.cfg.glove_seed)
+            if rig is None:
+                rig = FirmwareRig(m, self.data, jn, self._rig_fsrs, seed=self.cfg.glove_seed)
+            else:
+                rig.bind(m, self.data, jn, self._rig_fsrs)
+            self.rig = rig
             # The actuator model's reflected inertia is the joint's; its back-EMF replaces the
             # paper's actuator damping (1300 N/(m/s) there, about 1250 in the model).
             inertia, _ = self.rig.axis_constants()
@@ -242,9 +262,16 @@ class GraspScene:
                              layout.FINGER_RADIUS_M["thumb"] + layout.FINGER_RADIUS_M["index"])
 
     def reset(self, grasp: GraspType, size_scale: float = 1.0, mass_scale: float = 1.0,
-              noise_seed: int = 0) -> None:
+              noise_seed: int = 0, keep_firmware: bool = False) -> None:
         """Place a (scaled) copy of the object for `grasp`; with firmware actuators the
-        firmware boots and is armed, its sensor noise drawn from noise_seed."""
+        firmware boots and is armed, its sensor noise drawn from noise_seed, and is sent the
+        grasp's modes.
+
+        keep_firmware: the physics emulator's placement: the firmware keeps running (no boot,
+        nothing sent: its host commands it over the link); the rig is bound to this scene."""
+        if keep_firmware and self.rig is None:
+            raise ValueError("keep_firmware needs firmware actuators (SimCfg.actuators "
+                             "'firmware')")
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self._scale_object(size_scale, mass_scale)
@@ -264,14 +291,22 @@ class GraspScene:
         self.lifted = False
         self.contact_time_s = None
         self.plant_ok = True
+        self._phase = 0
         self._release_target[:] = 0.0
         if self.rig is not None:
             mujoco.mj_forward(m, d)
-            self.rig.boot(noise_seed)
-            self.rig.open()
-        modes = [Mode(int(x)) for x in grasp.control]
-        targets = [f * s for f, s in zip(grasp.hold_fraction, self.max_position(), strict=True)]
-        self.command(modes, targets)
+            if keep_firmware:
+                self.rig.bind(m, d, self._rig_joints, self._rig_fsrs)
+                self.rig.place(noise_seed)
+            else:
+                self.rig.boot(noise_seed)
+                self.rig.open()
+            self._rig_state = None
+        if not keep_firmware:
+            modes = [Mode(int(x)) for x in grasp.control]
+            targets = [f * s for f, s in zip(grasp.hold_fraction, self.max_position(),
+                                             strict=True)]
+            self.command(modes, targets)
         mujoco.mj_forward(m, d)
         self.obj_z0 = float(d.xpos[self._obj_body, 2])
         self._rel0 = self._obj_rel()
@@ -411,15 +446,45 @@ class GraspScene:
     # --- stepping -----------------------------------------------------------------------
 
     def step(self) -> None:
-        """Advance one control period."""
+        """Advance one control period (from a control boundary to the next)."""
         m, d = self.model, self.data
         if self.rig is not None:
-            self.plant_ok = self.rig.step(self.frame_skip) and self.plant_ok
-            self._rig_state = None
-        elif np.any(self._modes == Mode.RELEASE):
+            self.advance(self.frame_skip - self._phase)
+            return
+        if np.any(self._modes == Mode.RELEASE):
             self._step_release()
         else:
             mujoco.mj_step(m, d, nstep=self.frame_skip)
+        self._control_boundary()
+
+    def advance(self, n_steps: int, on_boundary: Callable[[], None] | None = None) -> int:
+        """n physics steps with the firmware in the loop (firmware actuators only), in pieces
+        that end at each control boundary (every `frame_skip` steps since reset), where the
+        lift starts and then `on_boundary` runs. Returns how many boundaries it crossed."""
+        if self.rig is None:
+            raise RuntimeError("advance needs firmware actuators; ideal ones step() whole "
+                               "control periods")
+        if n_steps < 0:
+            raise ValueError(f"n_steps must be >= 0, got {n_steps}")
+        crossed = 0
+        while n_steps > 0:
+            k = min(n_steps, self.frame_skip - self._phase)
+            self.plant_ok = self.rig.step(k) and self.plant_ok
+            self._rig_state = None
+            self._phase += k
+            n_steps -= k
+            if self._phase == self.frame_skip:
+                self._phase = 0
+                crossed += 1
+                self._control_boundary()
+                if on_boundary is not None:
+                    on_boundary()
+        return crossed
+
+    def _control_boundary(self) -> None:
+        """At each control boundary: the lift starts once thumb and index touch the object,
+        then ramps to its force."""
+        d = self.data
         if self.lifted:
             ramp = 1.0 if self.cfg.lift_ramp_s <= 0 else min(
                 1.0, (d.time - self.contact_time_s) / self.cfg.lift_ramp_s)

@@ -7,6 +7,7 @@ import json
 from dataclasses import dataclass
 
 CONTROLLERS = ("ddpg", "scripted")
+GLOVES = ("sim", "emulator")
 
 
 @dataclass(frozen=True)
@@ -18,6 +19,8 @@ class EvaluateConfig:
     seed: int = 0
     objects: tuple[str, ...] = ()
     json: bool = False
+    glove: str = "sim"
+    """Where the episodes run: "sim" (in process) or "emulator" (the physics emulator)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -35,6 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--object", action="append", dest="objects", default=None,
                    help="evaluate only this object (repeatable)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--glove", choices=GLOVES, default="sim",
+                   help="sim: in process (default); emulator: the firmware behind a pty with "
+                        "the simulated hand as its plant, over the wire at real time")
     p.set_defaults(func=_main)
 
 
@@ -43,7 +49,7 @@ def _main(args: argparse.Namespace) -> int:
         raise ValueError("--policy applies to --controller ddpg only")
     cfg = EvaluateConfig(controller=args.controller, policy=args.policy,
                          episodes=args.episodes, seed=args.seed,
-                         objects=tuple(args.objects or ()), json=args.json)
+                         objects=tuple(args.objects or ()), json=args.json, glove=args.glove)
     print(run_evaluate(cfg))
     return 0
 
@@ -60,7 +66,9 @@ def make_controller(name: str, policy: str | None = None):  # noqa: ANN201 - any
 
 def run_evaluate(cfg: EvaluateConfig) -> str:
     """The evaluation's printed output (a table, or JSON with cfg.json)."""
-    from policy.evaluate import evaluate, format_table
+    from policy.evaluate import evaluate, evaluate_on_emulator, format_table
+    if cfg.glove == "emulator":
+        evaluate = evaluate_on_emulator  # the same episodes, through the wire
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {cfg.episodes}")
     from sim.objects import object_spec

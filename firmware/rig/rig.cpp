@@ -6,7 +6,9 @@
 
 #include <cmath>
 #include <cstring>
+#include <deque>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "../core/firmware.hpp"
@@ -22,6 +24,13 @@ namespace proto = exo::proto;
 constexpr size_t kTxCap = 1 << 16;      // link mode: bytes kept while nobody reads
 constexpr uint64_t kClockStartUs = 1000000;  // the firmware's clock at boot
 constexpr double kHoldOmega = 100.0;   // rad/s: the gear's hold when unpowered, as a stiff spring
+constexpr size_t kEventsKept = 256;    // firmware events kept while nobody reads them
+
+struct RigEvent {
+  std::string name;
+  int32_t axis;
+  uint64_t t_us, detail_us;
+};
 
 class RigHal : public exo::Hal {
  public:
@@ -29,30 +38,53 @@ class RigHal : public exo::Hal {
   uint64_t now_us() override { return now_us_; }
   int32_t encoder_counts(int axis) override { return plant_.encoder(axis); }
   uint16_t current_adc(int axis) override { return plant_.current_adc(axis); }
-  uint16_t fsr_adc(int sensor) override { return plant_.fsr_adc_at(sensor, fingertip_n[sensor]); }
+  // On the hand the FSR reads MuJoCo's fingertip contact force; on the bench, its weights.
+  uint16_t fsr_adc(int sensor) override {
+    return bench ? plant_.fsr_adc(sensor) : plant_.fsr_adc_at(sensor, fingertip_n[sensor]);
+  }
   void drive(int axis, float duty, bool enable) override { plant_.drive(axis, duty, enable); }
   void write(const uint8_t* data, size_t n) override {
     if (tx.size() + n > kTxCap) { ++tx_dropped; return; }
     tx.insert(tx.end(), data, data + n);
   }
-  // JAM and SENSOR_PIN as the emulator takes them; DIGIT_FREE is accepted and has no effect
-  // (the object's own shape decides which digit meets it); the rest need the spring plant.
+  // The bench's load cell (the spring plant's, Eq. 18/19); on the hand there is none.
+  bool load_cell_n(int axis, float& force_n) override {
+    if (!bench) return false;
+    force_n = float(plant_.load_cell_n(axis));
+    return true;
+  }
+  // Mounting the load cell or placing a weight puts the glove on the bench; DIGIT_FREE sets
+  // the bench finger's way (on the hand the object's own shape decides which digit meets
+  // it); JAM and SENSOR_PIN as the emulator takes them; link and firmware faults (unplug,
+  // reset, telemetry stall) need the link's owner and are refused here.
   exo::SimResult sim_set(uint8_t kind, uint8_t target, float value) override {
     exo::SimResult r = exo::emu::check_sim_set(kind, target, value);
     if (r != exo::SimResult::OK) return r;
+    const int fsr = int(target) - proto::kCalTargetFsrFirst;
     switch (proto::SimKind(kind)) {
+      case proto::SimKind::FSR_WEIGHT_G: plant_.set_weight_g(fsr, value); bench = true; return r;
+      case proto::SimKind::LOAD_CELL_ANGLE_RAD:
+        plant_.set_load_cell_angle(target, value);
+        bench = true;
+        return r;
+      case proto::SimKind::DIGIT_FREE: plant_.set_object_in_way(target, value == 0); return r;
       case proto::SimKind::JAM: plant_.axis(target).jammed = value == 1; return r;
       case proto::SimKind::SENSOR_PIN:
         if (exo::emu::is_axis_target(target)) plant_.axis(target).sense_stuck_high = value == 1;
-        else plant_.set_fsr_stuck_high(int(target) - proto::kCalTargetFsrFirst, value == 1);
+        else plant_.set_fsr_stuck_high(fsr, value == 1);
         return r;
-      case proto::SimKind::DIGIT_FREE: return r;
       default: return exo::SimResult::BAD_VALUE;
     }
   }
+  void event(const char* name, int axis, uint64_t t_us, uint64_t detail_us) override {
+    if (events.size() >= kEventsKept) events.pop_front();
+    events.push_back(RigEvent{name, axis, t_us, detail_us});
+  }
   uint64_t now_us_ = kClockStartUs;
   double fingertip_n[kNFsr] = {};
+  bool bench = false;
   std::vector<uint8_t> tx;
+  std::deque<RigEvent> events;
   uint32_t tx_dropped = 0;
 
  private:
@@ -73,6 +105,8 @@ struct ExoRig {
   RigHal hal;
   std::unique_ptr<exo::Firmware> fw;
   uint32_t boots = 0;
+  std::string device_id = "EXOGLOVE-SIM-001";
+  uint32_t boot_id = 0;       // 0: number the boots 1, 2, ...
   const mjModel* m = nullptr;
   mjData* d = nullptr;
   int32_t qpos[kNAxes] = {};
@@ -176,7 +210,12 @@ struct ExoRig {
     const uint64_t dt_us = uint64_t(std::llround(m->opt.timestep * 1e6));
     int status = 0;
     for (int k = 0; k < n; ++k) {
-      if (!frozen) {
+      if (hal.bench) {
+        // On the bench the spring-damper finger is the load; the MuJoCo world stands still.
+        plant.step(m->opt.timestep);
+        for (int i = 0; i < kNAxes; ++i) motor_force[i] = plant.axis(i).load;
+        hal.now_us_ += dt_us;
+      } else if (!frozen) {
         sense_physics();
         actuate();
         save();
@@ -197,6 +236,12 @@ struct ExoRig {
       if (!link_mode) hal.tx.clear();
     }
     return status;
+  }
+
+  // The clock goes on from where it is while MuJoCo's restarts at the data's time.
+  void anchor_clock() {
+    t0_us = hal.now_us_;
+    t0_s = d ? d->time : 0.0;
   }
 };
 
@@ -237,28 +282,66 @@ void exo_rig_axis_constants(const ExoRig* rig, double* inertia, double* emf_damp
   }
 }
 
-void exo_rig_boot(ExoRig* rig, uint32_t noise_seed) {
+void exo_rig_place(ExoRig* rig, uint32_t noise_seed) {
   rig->plant.reseed(noise_seed);
   for (int i = 0; i < kNAxes; ++i) {
     exo::emu::AxisPlant& a = rig->plant.axis(i);
     a.amps = a.load = 0;
-    a.jammed = a.sense_stuck_high = false;
-    rig->plant.drive(i, 0.0f, false);
+    a.x = a.v = 0;
+    if (rig->frozen) a.sense_stuck_high = false;  // the blown-up world's pins, not injected ones
+    rig->plant.set_load_cell_angle(i, 0.0);
+    rig->plant.set_object_in_way(i, true);
     rig->holding[i] = false;
     rig->motor_force[i] = 0;
   }
-  for (int j = 0; j < kNFsr; ++j) rig->plant.set_fsr_stuck_high(j, false);
+  for (int j = 0; j < kNFsr; ++j) rig->plant.set_weight_g(j, 0.0);
+  rig->hal.bench = false;
   rig->frozen = false;
   rig->poison = false;
+  rig->anchor_clock();
+  if (rig->d) { rig->bad_warnings = rig->warnings(); rig->sense_physics(); }
+}
+
+void exo_rig_boot(ExoRig* rig, uint32_t noise_seed) {
+  for (int i = 0; i < kNAxes; ++i) {
+    exo::emu::AxisPlant& a = rig->plant.axis(i);
+    a.jammed = a.sense_stuck_high = false;
+    rig->plant.drive(i, 0.0f, false);
+  }
+  for (int j = 0; j < kNFsr; ++j) rig->plant.set_fsr_stuck_high(j, false);
+  rig->hal.now_us_ = kClockStartUs;
+  exo_rig_place(rig, noise_seed);
   rig->hal.tx.clear();
+  rig->hal.events.clear();
   rig->host_rx = proto::Receiver(false);
   rig->host_seq = 0;
-  rig->t0_s = rig->d ? rig->d->time : 0.0;
-  rig->t0_us = kClockStartUs;
-  rig->hal.now_us_ = kClockStartUs;
-  if (rig->d) { rig->bad_warnings = rig->warnings(); rig->sense_physics(); }
-  rig->fw = std::make_unique<exo::Firmware>(rig->hal, "EXOGLOVE-SIM-001", ++rig->boots);
+  ++rig->boots;
+  uint32_t boot_id = rig->boot_id ? rig->boot_id : rig->boots;
+  rig->fw = std::make_unique<exo::Firmware>(rig->hal, rig->device_id.c_str(), boot_id);
   rig->fw->poll();
+}
+
+void exo_rig_set_identity(ExoRig* rig, const char* device_id, uint32_t boot_id) {
+  rig->device_id = device_id ? device_id : "";
+  rig->boot_id = boot_id;
+}
+
+int exo_rig_sim_set(ExoRig* rig, uint8_t kind, uint8_t target, float value) {
+  return int(rig->hal.sim_set(kind, target, value));
+}
+
+int exo_rig_next_event(ExoRig* rig, char* name, size_t cap, int32_t* axis, uint64_t* t_us,
+                       uint64_t* detail_us) {
+  if (rig->hal.events.empty() || cap == 0) return 0;
+  const RigEvent& e = rig->hal.events.front();
+  size_t n = e.name.size() < cap - 1 ? e.name.size() : cap - 1;
+  std::memcpy(name, e.name.data(), n);
+  name[n] = 0;
+  *axis = e.axis;
+  *t_us = e.t_us;
+  *detail_us = e.detail_us;
+  rig->hal.events.pop_front();
+  return 1;
 }
 
 int exo_rig_open(ExoRig* rig) {
@@ -304,6 +387,8 @@ void exo_rig_state(const ExoRig* rig, ExoRigState* out) {
   out->control_ticks = fw.control_ticks();
   out->overruns = fw.control_overruns();
   out->plant_faults = rig->plant_faults;
+  out->bench = rig->hal.bench ? 1 : 0;
+  out->frozen = rig->frozen ? 1 : 0;
 }
 
 void exo_rig_rx(ExoRig* rig, const uint8_t* data, size_t n) {

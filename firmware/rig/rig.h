@@ -10,7 +10,12 @@
  *
  * Two ways to talk to the firmware: in process (exo_rig_open/command/stop build the same wire
  * frames a host sends and read back the ACKs), or as bytes on a link (exo_rig_rx/exo_rig_tx,
- * the physics emulator behind a pseudo-terminal).
+ * the physics emulator behind a pseudo-terminal, sim/emulator.py).
+ *
+ * Two loads on the nuts: the MuJoCo hand and object, or the calibration bench (the actuator
+ * model's own spring-damper finger with its load cell and FSR weights, plant.hpp step). A
+ * SIM_SET LOAD_CELL_ANGLE_RAD or FSR_WEIGHT_G puts the glove on the bench (the MuJoCo world
+ * then stands still); exo_rig_place puts it back on the hand for a new task.
  */
 #ifndef EXO_RIG_H
 #define EXO_RIG_H
@@ -21,7 +26,7 @@
 extern "C" {
 #endif
 
-#define EXO_RIG_ABI 1
+#define EXO_RIG_ABI 2
 #define EXO_RIG_AXES 6
 #define EXO_RIG_FSRS 2
 
@@ -45,6 +50,8 @@ typedef struct {
   uint32_t control_ticks;
   uint32_t overruns;
   uint32_t plant_faults;             /* physics steps that went non-finite (see exo_rig_step) */
+  uint8_t bench;                     /* 1: on the calibration bench, 0: on the MuJoCo hand */
+  uint8_t frozen;                    /* 1: the physics went non-finite, the world stands still */
 } ExoRigState;
 
 int exo_rig_abi(void);
@@ -52,7 +59,9 @@ int exo_rig_abi(void);
 ExoRig* exo_rig_new(uint32_t seed);
 void exo_rig_free(ExoRig* rig);
 /* The MuJoCo model and data (mjModel*, mjData* as addresses), and per axis the qpos and dof
- * address of its joint; fsr_sensor_adr: sensordata index of each fingertip touch sensor. */
+ * address of its joint; fsr_sensor_adr: sensordata index of each fingertip touch sensor.
+ * Binding again moves the rig (and its running firmware) to another scene: exo_rig_place
+ * next. */
 int exo_rig_bind(ExoRig* rig, void* model, void* data, const int32_t* qposadr,
                  const int32_t* dofadr, const int32_t* fsr_sensor_adr);
 /* The reflected inertia (kg, kg*m^2) and back-EMF damping of each axis' actuator model. */
@@ -60,6 +69,22 @@ void exo_rig_axis_constants(const ExoRig* rig, double* inertia, double* emf_damp
 /* Power-up: a new firmware core (new boot), the model at rest, sensor noise from noise_seed.
  * Call after the MuJoCo data is reset: the firmware's clock starts at data->time. */
 void exo_rig_boot(ExoRig* rig, uint32_t noise_seed);
+/* The device id and boot id the next exo_rig_boot reports in HELLO_REPLY (default
+ * "EXOGLOVE-SIM-001" and a boot counter 1, 2, ...; boot_id 0 keeps the counter). */
+void exo_rig_set_identity(ExoRig* rig, const char* device_id, uint32_t boot_id);
+/* A new task without a power-up: after the MuJoCo data was reset and the object placed (or
+ * the rig bound to another scene), the firmware keeps running (its session, arming and clock
+ * go on); the model restarts at rest on the hand (off the bench, a blown-up world thawed),
+ * sensor noise from noise_seed. */
+void exo_rig_place(ExoRig* rig, uint32_t noise_seed);
+/* A SimKind setting applied as the firmware's HAL takes SIM_SET (out of band: a bench
+ * fixture's wiring). Returns the SimResult (0 OK). */
+int exo_rig_sim_set(ExoRig* rig, uint8_t kind, uint8_t target, float value);
+/* The oldest firmware event not yet read (armed, watchdog, released, stall, ...): copies its
+ * name (NUL-terminated, at most cap bytes) and returns 1, or returns 0 when there is none.
+ * At most 256 are kept; older ones are dropped. */
+int exo_rig_next_event(ExoRig* rig, char* name, size_t cap, int32_t* axis, uint64_t* t_us,
+                       uint64_t* detail_us);
 /* In process: HELLO and ARM as a host sends them. Returns the ARM's ACK status. */
 int exo_rig_open(ExoRig* rig);
 /* One COMMAND frame (modes and setpoints per axis, SI). Returns the ACK status the firmware
