@@ -32,6 +32,7 @@ from glove.device import (
     SceneSnapshot,
 )
 from glove.grasps import grasp_type
+from glove.limits import default_limits
 from glove.serial_device import SerialConfig, SerialDevice
 
 if TYPE_CHECKING:
@@ -46,6 +47,13 @@ SETTLE_TELEMETRY = 3
 """Telemetry periods `reset` waits after a placement: the firmware's encoders saw the nuts
 jump to where the placement put them (the thumb's preshape), and its smoothed speed estimate
 takes about 0.2 s to forget that jump."""
+THAW_TIMEOUT_S = 5.0
+"""After a plant fault: how long `reset` waits for the firmware's force estimates to settle
+(its 5th-order current filter rings for about 1.5 s after the pinned full-scale readings)."""
+THAW_QUIET_FRACTION = 0.1
+THAW_QUIET_TELEMETRY = 5
+"""Settled: every force estimate under this fraction of its limit for this many telemetry
+periods in a row."""
 OUTCOME_WAIT_S = 1.0
 """How long `stop` waits for the physics emulator to close the grasp's judgement (it does at
 its next 0.1 s control boundary)."""
@@ -121,9 +129,13 @@ class PhysicsEmulatorDevice(EmulatorDevice):
         task's object in the hand as the simulation places it (the thumb preshaped toward
         it); returns once the firmware's speed estimates have settled after the placement."""
         assert self.plant is not None
+        bench = task.object_name == BENCH_OBJECT
+        scene = self.plant.latest("scene")
+        if not bench and scene is not None and scene.get("plant") == "fault":
+            self._thaw(task)
         obs = SerialDevice.reset(self, task)
         self._steps = 0
-        if task.object_name == BENCH_OBJECT:
+        if bench:
             return obs
         self._placement = int(self.plant.place(task)["placement"])
         # The keep-alive bridges the settling as it bridges a slow step.
@@ -131,6 +143,26 @@ class PhysicsEmulatorDevice(EmulatorDevice):
         for _ in range(SETTLE_TELEMETRY):
             t = self._wait_telemetry(self.telemetry_count, None)
         return self._to_observation(t)
+
+    def _thaw(self, task: GraspTask) -> None:
+        """After a plant fault: a blown-up world stands still, so nothing there could open;
+        place the task first, then wait until the firmware's filtered currents (fed full
+        scale while the senses were pinned) have decayed below every force limit, so that
+        arming does not find the over-force those readings imply."""
+        assert self.plant is not None
+        self.plant.place(task)
+        limit = default_limits().force_max
+        deadline = time.monotonic() + THAW_TIMEOUT_S
+        quiet = 0
+        while time.monotonic() < deadline:
+            t = self._wait_telemetry(self.telemetry_count, None)
+            small = all(abs(f) < THAW_QUIET_FRACTION * lim
+                        for f, lim in zip(t.force, limit, strict=True))
+            quiet = quiet + 1 if small else 0
+            if quiet >= THAW_QUIET_TELEMETRY:   # the filter rings: several quiet readings
+                return
+        raise DeviceError(f"the firmware's force estimates did not settle within "
+                          f"{THAW_TIMEOUT_S} s of the emulator's plant fault")
 
     def step(self, command: Command) -> Observation:
         obs = super().step(command)
