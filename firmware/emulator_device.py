@@ -155,6 +155,7 @@ class PhysicsEmulatorDevice(EmulatorDevice):
         deadline = time.monotonic() + THAW_TIMEOUT_S
         quiet = 0
         while time.monotonic() < deadline:
+            self._last_step_s = time.monotonic()   # the keep-alive bridges the wait
             t = self._wait_telemetry(self.telemetry_count, None)
             small = all(abs(f) < THAW_QUIET_FRACTION * lim
                         for f, lim in zip(t.force, limit, strict=True))

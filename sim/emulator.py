@@ -279,6 +279,7 @@ class PhysicsEmulator:
     def _on_boundary(self) -> None:
         if self.judge.boundary(self.scene):
             self.emit("outcome", placement=self.placement, t_us=self._t_us(), **self.task,
+                      raised_m=_um(self.scene.object_raise_m()), lifted=self.scene.lifted,
                       **self.judge.outcome())
         self._scene_line()
 

@@ -83,15 +83,25 @@ def emulator() -> Iterator[EmulatorProcess]:
     emu.stop()
 
 
+@pytest.fixture(scope="module")
+def physics_emulator() -> Iterator[EmulatorProcess]:
+    emu = EmulatorProcess(EmulatorConfig(object=TASK.object_name))
+    emu.start()
+    yield emu
+    emu.stop()
+
+
 def _sim_rig(request: pytest.FixtureRequest) -> Rig:
     del request
     return Rig(SimDevice(PARAMS))
 
 
-def _emulator_rig(request: pytest.FixtureRequest) -> Rig:
-    """`EmulatorDevice` (a `SerialDevice`) on the module's emulator; every injected fault and
+def _emulator_rig(request: pytest.FixtureRequest, physics: bool = False) -> Rig:
+    """`EmulatorDevice` (a `SerialDevice`) on the module's emulator (the spring plant, or the
+    physics emulator with the task's object in the simulated hand); every injected fault and
     pulled cable is undone when the test ends, for the next one."""
-    emu: EmulatorProcess = request.getfixturevalue("emulator")
+    emu: EmulatorProcess = request.getfixturevalue("physics_emulator" if physics
+                                                   else "emulator")
 
     def stall(axis: int) -> None:
         emu.jam(axis)
@@ -113,14 +123,17 @@ def _emulator_rig(request: pytest.FixtureRequest) -> Rig:
             return False
         return released
 
-    return Rig(EmulatorDevice(SerialConfig(emu.port)), stall=stall, pull_link=pull_link,
-               watch_release=watch_release)
+    device = EmulatorDevice(SerialConfig(emu.port), plant=emu if physics else None)
+    return Rig(device, stall=stall, pull_link=pull_link, watch_release=watch_release)
 
 
 RIGS: dict[str, RigSpec] = {
     "sim": RigSpec(_sim_rig, frozenset({Resettable, ReportsGraspOutcome, SnapshotsScene})),
     "emulator": RigSpec(_emulator_rig, frozenset({Resettable, ReportsLinkLoss}),
                         injects_faults=True),
+    "physics_emulator": RigSpec(lambda r: _emulator_rig(r, physics=True),
+                                frozenset({Resettable, ReportsLinkLoss, ReportsGraspOutcome,
+                                           SnapshotsScene}), injects_faults=True),
 }
 
 
