@@ -109,6 +109,7 @@ class EmulatorProcess:
     _latest: dict[str, dict[str, Any]] = field(default_factory=dict)
     _counts: dict[str, int] = field(default_factory=dict)
     _stdin_lock: threading.Lock = field(default_factory=threading.Lock)
+    _reader: threading.Thread | None = None
 
     def start(self, timeout_s: float | None = None) -> str:
         """Build if needed, launch, and return the pseudo-terminal path once it is ready
@@ -118,7 +119,9 @@ class EmulatorProcess:
         self._proc = subprocess.Popen(self.config.command(), stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE, text=True, bufsize=1)
         raise_priority(pid=self._proc.pid)  # it stands in for a microcontroller of its own
-        threading.Thread(target=self._read_events, daemon=True, name="emulator-events").start()
+        self._reader = threading.Thread(target=self._read_events, daemon=True,
+                                        name="emulator-events")
+        self._reader.start()
         return self.wait_for("ready", timeout_s=timeout_s)["port"]
 
     def _read_events(self) -> None:
@@ -251,6 +254,14 @@ class EmulatorProcess:
         self._write_line("nan")
         return self.wait_for("poisoned", timeout_s=timeout_s, after=n)
 
+    def timing(self, timeout_s: float = 5.0) -> dict[str, Any]:
+        """The physics emulator's loop record now: control ticks, overruns (ticks served a
+        full tick or more late), the largest lateness, time given up after a stall."""
+        self._physics_only("timing")
+        n = len(self.events)
+        self._write_line("timing")
+        return self.wait_for("timing", timeout_s=timeout_s, after=n)
+
     def _physics_only(self, what: str) -> None:
         if not self.config.physics:
             raise RuntimeError(f"{what} needs the physics emulator (EmulatorConfig.object)")
@@ -303,6 +314,8 @@ class EmulatorProcess:
             except subprocess.TimeoutExpired:
                 self._proc.kill()
                 self._proc.wait()
+        if self._reader is not None:
+            self._reader.join(timeout=2.0)   # the last lines (its final `timing`) are in
         self._proc = None
 
     def __enter__(self) -> EmulatorProcess:

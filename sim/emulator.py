@@ -25,6 +25,7 @@ With --control-stdin, lines on stdin (a bench fixture's wiring, out of band):
   sim KIND TARGET VALUE    a SimKind setting (JAM, SENSOR_PIN, DIGIT_FREE, the bench's
                            LOAD_CELL_ANGLE_RAD and FSR_WEIGHT_G, UNPLUG_S); answers `injected`
   nan                      test hook: the physics blows up at the next step; answers `poisoned`
+  timing                   a `timing` line now
 and the emulator exits when stdin closes. SIGUSR1 unplugs the link, SIGUSR2 plugs a new one
 in; SIGINT/SIGTERM exit.
 
@@ -311,10 +312,12 @@ class PhysicsEmulator:
         elif words == ["nan"]:
             self.rig.poison()
             self.emit("poisoned", placement=self.placement, t_us=self._t_us())
+        elif words == ["timing"]:
+            self._timing()
         else:
             self.emit("refused", line=line[:200],
-                      error="expected 'task GRASP OBJECT SEED', 'sim KIND TARGET VALUE' or "
-                            "'nan'")
+                      error="expected 'task GRASP OBJECT SEED', 'sim KIND TARGET VALUE', "
+                            "'nan' or 'timing'")
 
     def _control_task(self, grasp: str, name: str, seed_text: str) -> None:
         try:
