@@ -18,6 +18,7 @@ so far); `outcome` when a judged grasp ends; `timing` (control ticks, overruns: 
 a full tick or more late) every few seconds and at exit; `plant_fault` once when the physics
 blows up (NaN): the world then stands still, every current sense reads full scale, so the
 firmware faults (SENSOR_RANGE) and releases, and the emulator goes on serving the link.
+Every `t_us` is the firmware's clock: simulated time, which follows the wall clock.
 
 With --control-stdin, lines on stdin (a bench fixture's wiring, out of band):
   task GRASP OBJECT SEED   place that task's object, drawn from SEED as `SimDevice.reset` does
