@@ -7,6 +7,7 @@ import json
 from dataclasses import dataclass
 
 CONTROLLERS = ("ddpg", "scripted")
+GLOVES = ("sim", "emulator")
 
 
 @dataclass(frozen=True)
@@ -20,6 +21,8 @@ class EvaluateConfig:
     json: bool = False
     actuators: str = "firmware"
     """sim.model.ACTUATOR_MODELS: the firmware in the loop, or ideal motors (for comparison)."""
+    glove: str = "sim"
+    """Where the episodes run: "sim" (in process) or "emulator" (the physics emulator)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,7 +43,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--actuators", choices=ACTUATOR_MODELS, default=SimCfg().actuators,
                    help="firmware: the firmware's control core drives the actuator model "
-                        "(default); ideal: motors apply the commanded force exactly")
+                        "(default); ideal: motors apply the commanded force exactly (sim only)")
+    p.add_argument("--glove", choices=GLOVES, default="sim",
+                   help="sim: in process (default); emulator: the firmware behind a pty with "
+                        "the simulated hand as its plant, over the wire at real time")
     p.set_defaults(func=_main)
 
 
@@ -50,7 +56,7 @@ def _main(args: argparse.Namespace) -> int:
     cfg = EvaluateConfig(controller=args.controller, policy=args.policy,
                          episodes=args.episodes, seed=args.seed,
                          objects=tuple(args.objects or ()), json=args.json,
-                         actuators=args.actuators)
+                         actuators=args.actuators, glove=args.glove)
     print(run_evaluate(cfg))
     return 0
 
@@ -67,9 +73,14 @@ def make_controller(name: str, policy: str | None = None):  # noqa: ANN201 - any
 
 def run_evaluate(cfg: EvaluateConfig) -> str:
     """The evaluation's printed output (a table, or JSON with cfg.json)."""
-    from policy.evaluate import evaluate, format_table
+    from policy.evaluate import evaluate, evaluate_on_emulator, format_table
+    if cfg.glove == "emulator":
+        evaluate = evaluate_on_emulator  # the same episodes, through the wire
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {cfg.episodes}")
+    if cfg.glove == "emulator" and cfg.actuators != "firmware":
+        raise ValueError(f"--actuators {cfg.actuators} applies to --glove sim only: the "
+                         "emulator always runs the firmware")
     from sim.objects import object_spec
     for name in cfg.objects:
         object_spec(name)  # an unknown object is refused before a policy is loaded
