@@ -222,7 +222,9 @@ def evaluate_on_device(device: GloveDevice, controller: RunnerController, episod
                                   duration)
                for i in range(episodes)]
         results.append(_object_result(obj, eps))
-    return EvaluationResult(name, seed, episodes, tuple(results))
+    # A device runs its own actuators: the firmware, on the emulator and on the glove.
+    actuators = getattr(getattr(device, "cfg", None), "actuators", "firmware")
+    return EvaluationResult(name, seed, episodes, tuple(results), actuators)
 
 
 def evaluate_on_emulator(controller: Controller, episodes: int = 10, seed: int = 0,
