@@ -61,7 +61,8 @@ class GloveScene:
             if part.name.endswith("distal_finger") and part.digit in ("thumb", "index"):
                 self._tips.setdefault(part.digit, []).append(handle)
         scene.add_grid("/ground", width=0.6, height=0.6, cell_size=0.05)
-        self._label = scene.add_label("/source", "", position=(0.0, 0.12, 0.30))
+        # Above the hand and left of it as the camera looks, clear of the side panel.
+        self._label = scene.add_label("/source", "", position=(-0.10, -0.04, 0.30))
 
     def set_source(self, text: str) -> None:
         self._label.text = text
