@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.panels.base import source_words
-from glove.device import N_ACTUATORS
+from glove.device import N_ACTUATORS, Observation
 from glove.hand_pose import glove_pose
 from glove.limits import limits_of
 from glove.params import DIGITS, GloveParams
@@ -81,10 +81,19 @@ class Animator:
                 else:
                     v.scene.show_object(obj.shape, obj.size_m, obj.position_m)
 
+    @property
+    def source(self) -> str:
+        """Which glove the view shows ("sim" or "glove"; "" before any trial)."""
+        return self._source
+
     def push(self, sample: RunnerSample) -> None:
-        snap = sample.scene if isinstance(sample.scene, dict) else {}
-        frame = _Frame(time.monotonic(), np.asarray(sample.observation.position, float),
-                       sample.observation.fingertip_force_n,
+        self.push_pose(sample.observation, sample.scene)
+
+    def push_pose(self, observation: Observation, scene: object | None) -> None:
+        """Draw the glove as observed (and the object where the scene snapshot says)."""
+        snap = scene if isinstance(scene, dict) else {}
+        frame = _Frame(time.monotonic(), np.asarray(observation.position, float),
+                       observation.fingertip_force_n,
                        float(snap.get("hand_lift_m", 0.0)), snap.get("object_pos_m"),
                        snap.get("object_wxyz"))
         with self._lock:

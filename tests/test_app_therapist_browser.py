@@ -120,3 +120,90 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     page.get_by_role("option").filter(has_text="emulator").first.click()
     _click(page, "Show trial")
     page.screenshot(path=str(artifacts_dir / "therapist_5_review.png"))
+
+
+@pytest.fixture()
+def app_4s(calibrated_db, tmp_path, firmware_built):
+    """The same clinic with glove trials of the environment's length (glove.limits.TRIAL_S)."""
+    a = build_app(AppConfig(port=8191, db_path=str(calibrated_db),
+                            export_dir=str(tmp_path / "exports"))).start()
+    yield a
+    a.stop()
+
+
+def _run_on_glove(page, app) -> list[RunnerSample]:
+    _tab(page, "Grasp")
+    _click(page, "Run on glove")
+    _click(page, "Yes, start the glove")
+    wait_until(lambda: app.state.trial.phase == "running" and app.state.trial.source == "glove",
+               timeout_s=15, what="glove trial running")
+    samples: list[RunnerSample] = []
+    app.glove_runner.add_listener(lambda i: samples.append(i) if isinstance(i, RunnerSample)
+                                  else None)
+    return samples
+
+
+def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
+        app_4s, chromium, artifacts_dir):
+    """Run on glove over the physics emulator: the jar rises with the hand in the 3D scene and
+    the trial is stored with the physics' outcome; then Stop during the lift opens the hand and
+    the jar does what the emulator's physics says, shown as it is."""
+    app = app_4s
+    page = open_app(chromium, app.port)
+    page.get_by_text("New patient").click()
+    field(page, "Patient code").fill("P-0043")
+    _click(page, "Create patient")
+    page.get_by_text("Patient: P-0043").first.wait_for(timeout=15_000)
+    _tab(page, "Glove")
+    choose(page, "Glove port", "emulator")
+    _click(page, "Connect glove")
+    wait_until(lambda: app.state.glove.connected, timeout_s=60,
+               what=f"glove connected ({app.state.message})")
+
+    # 1. A whole grasp of the glue jar: lifted and held, judged by the emulator's physics.
+    samples = _run_on_glove(page, app)
+    trial_id = app.state.trial.trial_id
+    assert trial_id is not None
+    page.get_by_text("glue_jar on EMULATED glove").wait_for(timeout=10_000)  # the top bar
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="glove trial ended")
+    res = app.state.result
+    assert res is not None and res.status == "completed", res
+    assert res.success is not None and res.slip_m is not None  # judged, not left to "you"
+    scenes = [s.scene for s in samples if s.scene is not None]
+    assert scenes, "the emulated glove sent no scene to draw"
+    assert max(sc["hand_lift_m"] for sc in scenes) > 0.02      # the hand rose ...
+    if res.success:                                            # ... and the held jar with it
+        z0, z1 = scenes[0]["object_pos_m"], scenes[-1]["object_pos_m"]
+        assert max(abs(a - b) for a, b in zip(z0, z1, strict=True)) < 0.01
+    wait_until(lambda: app.store.get_trial(trial_id).status != "running", timeout_s=10,
+               what="the trial stored")
+    stored = app.store.get_trial(trial_id)
+    assert (stored.status, stored.success) == ("completed", res.success)
+    assert stored.slip_m == pytest.approx(res.slip_m)
+    page.get_by_text("EMULATED glove: simulated hand and object) — completed").wait_for(
+        timeout=10_000)
+    page.screenshot(path=str(artifacts_dir / "therapist_6_emulated_lift.png"))
+
+    # 2. Stop during the lift: the hand opens, the jar falls or stays as the physics says.
+    samples = _run_on_glove(page, app)
+    wait_until(lambda: any(s.scene is not None and s.scene["hand_lift_m"] > 0.0005
+                           for s in samples), timeout_s=20, what="the lift starting")
+    _click(page, "Stop")
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=15, what="trial stopped")
+    assert app.state.result.status == "stopped"
+    emu = app.hub.emulator
+    assert emu is not None
+    closing = max(s.observation.position[1] for s in samples)
+    wait_until(lambda: app.hub.glove.observation().position[1] < closing - 0.002,
+               timeout_s=15, what="the glove opening after Stop")
+    # Between trials the 3D view follows the glove as it opens, and the jar where the
+    # emulator's physics puts it (held or fallen): what it draws is that world's latest.
+    def view_follows() -> bool:
+        f, sc = app.animator._last, emu.latest("scene")
+        obs = app.hub.glove.observation()
+        return (f is not None and sc is not None and f.position[1] < closing - 0.002
+                and abs(f.position[1] - obs.position[1]) < 0.002
+                and f.object_pos_m is not None
+                and abs(f.object_pos_m[1] - sc["object_pos_m"][1]) < 0.005)
+    wait_until(view_follows, timeout_s=10, what="the 3D view following the opening glove")
+    page.screenshot(path=str(artifacts_dir / "therapist_7_emulated_stop.png"))

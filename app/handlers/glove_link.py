@@ -16,7 +16,7 @@ from app.messages import Tick
 from app.runners import Runners
 from app.state import CalibrationStatus, GloveStatus
 from app.view import ClientView
-from glove.device import Fault, ReportsLinkLoss
+from glove.device import DeviceError, Fault, ReportsLinkLoss, SnapshotsScene
 from glove.serial_device import SerialDevice
 from sessions.errors import SessionStoreError
 
@@ -82,12 +82,28 @@ class GloveLink:
         identity = self._core.state.glove.identity
         view.show_calibration_active(stored_calibrations.table(self._core.store, identity))
 
+    def _follow_glove(self, dev: object, lost: bool) -> None:
+        """Between trials the 3D view keeps showing the glove it last ran on as the glove
+        is: opening after a grasp or a Stop, and (emulator) the object where physics puts
+        it. During a trial the runner's samples draw it."""
+        core = self._core
+        if (lost or core.animator.source != "glove" or core.state.trial.phase != "idle"
+                or not isinstance(dev, SerialDevice)):
+            return
+        try:
+            obs = dev.observation()
+            scene = dev.scene_snapshot() if isinstance(dev, SnapshotsScene) else None
+        except DeviceError:
+            return  # nothing heard yet: the view keeps what it shows
+        core.animator.push_pose(obs, scene)
+
     def on_tick(self, msg: Tick) -> None:
         """Watch the glove link: a lost link raises an alarm the operator must acknowledge."""
         del msg
         core = self._core
         dev = core.hub.glove
         why = dev.lost_reason if isinstance(dev, ReportsLinkLoss) else None
+        self._follow_glove(dev, lost=bool(why))
         if why and core.state.glove.connected:
             g = core.state.glove
             core.set(glove=GloveStatus(g.kind, g.port, False, g.identity, g.firmware,
