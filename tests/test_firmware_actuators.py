@@ -109,3 +109,74 @@ def test_physics_that_blows_up_faults_the_firmware_and_it_releases() -> None:
     st = dev.scene.firmware_state()
     assert st.plant_faults == 1
     assert set(st.mode.tolist()) <= {int(Mode.RELEASE), int(Mode.OFF)}
+
+
+def test_a_recorded_simulation_trial_measures_what_the_firmware_estimates(tmp_path) -> None:
+    """A simulation trial recorded as the app records it: its stored measured force lags the
+    planned 13 N and matches the model of the firmware's estimate (the winding current of the
+    same trial, replayed on the same seed, through scipy's 5th-order 2 Hz Butterworth and the
+    nominal current-to-force line), not the plan."""
+    from policy.runner import (
+        Collector,
+        GraspRunner,
+        HoldController,
+        RunnerCfg,
+        RunnerSample,
+        TrialRequest,
+    )
+    from policy.safety import SafetyLimits
+    from sessions.recorder import Recorder
+    from sessions.review import trial_samples
+    from sessions.store import SessionStore
+
+    task = GraspTask("cylinder", "glue_jar", seed=5)
+    hold = _force([13.0] * 5 + [0.2])
+    dev = SimDevice()
+    with SessionStore(tmp_path / "s.db") as store:
+        store.create_patient("P-0001", "right")
+        store.register_glove("sim", "n/a")
+        session = store.start_session("P-0001", "sim", operator="t", device_kind="sim")
+        with Recorder(store) as rec:
+            trial = rec.start_trial(session.id, "cylinder", "glue_jar", policy_name="hold",
+                                    policy_version="1")
+            col = Collector()
+            runner = GraspRunner(dev, HoldController(hold), SafetyLimits.for_device(P),
+                                 RunnerCfg(realtime=False), [col])
+            runner.add_listener(lambda item: rec.record(trial.id, item.observation, item.command)
+                                if isinstance(item, RunnerSample) else None)
+            runner.request_trial(TrialRequest(task, 3.0, trial=trial.id))
+            assert runner.wait_idle(60.0)
+            runner.close()
+            rec.end_trial(trial.id, status="completed").result(10)
+        stored = trial_samples(store, trial.id)
+    assert len(stored) >= 20
+    planned, measured = stored.planned[:, :5], stored.measured[:, :5]
+    assert np.all(planned == pytest.approx(13.0))
+    assert np.all(measured[:3] < 0.5 * 13.0)             # it lags the plan
+    # The same trial again, on the same seed and commands, watched at every control tick.
+    replay = SimDevice()
+    replay.reset(task)
+    sc = replay.scene
+    assert sc is not None and sc.rig is not None
+    tick_steps = int(round(1.0 / P.sensors.current_loop_hz / sc.model.opt.timestep))
+    per_period = sc.frame_skip // tick_steps
+    wind, duty, at_boundary = [], [], []
+    modes = [sp.mode for sp in hold.setpoints]
+    values = [sp.value for sp in hold.setpoints]
+    for _ in range(len(stored)):
+        sc.command(modes, values)
+        for _k in range(per_period):
+            sc.advance(tick_steps)
+            st = sc.firmware_state()
+            wind.append(st.winding_a[:5])
+            duty.append(st.duty[:5])
+        at_boundary.append(sc.firmware_state().force[:5])
+    assert np.array(at_boundary) == pytest.approx(measured, abs=1e-5)  # the replay is exact
+    sign = np.sign(np.vstack([np.ones((1, 5)), np.array(duty)[:-1]]))
+    sign[sign == 0] = 1.0
+    sos = signal.butter(P.sensors.current_filter_order, P.sensors.current_filter_cutoff_hz,
+                        fs=P.sensors.current_loop_hz, output="sos")
+    model = signal.sosfilt(sos, np.abs(np.array(wind)) * sign, axis=0) * (25.0 / 0.75)
+    model_at_samples = model[per_period - 1::per_period]
+    assert np.sqrt(np.mean((measured - model_at_samples) ** 2)) < 0.15
+    assert np.mean(np.abs(measured - planned)) > 1.0    # and it is not the plan
