@@ -83,14 +83,7 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     page.get_by_text("— connected").first.wait_for(timeout=10_000)
     assert app.glove_runner is not None and app.state.calibration.valid
     page.screenshot(path=str(artifacts_dir / "therapist_3_glove_connected.png"))
-    _tab(page, "Grasp")
-    _click(page, "Run on glove")
-    _click(page, "Yes, start the glove")
-    wait_until(lambda: app.state.trial.phase == "running" and app.state.trial.source == "glove",
-               timeout_s=15, what="glove trial running")
-    samples: list[RunnerSample] = []
-    app.glove_runner.add_listener(lambda i: samples.append(i) if isinstance(i, RunnerSample)
-                                  else None)
+    samples = _run_on_glove(page, app)
     wait_until(lambda: len(samples) >= 8, timeout_s=15, what="glove moving")
 
     closing = app.hub.glove.observation().position[1]
