@@ -55,6 +55,12 @@ class Fault(IntFlag):
     BAD_COMMAND = 1 << 8         # host side: a command was refused (NaN, out of range)
 
 
+STOP_FAULTS = (Fault.HEARTBEAT_TIMEOUT | Fault.OVER_FORCE | Fault.OVER_POSITION | Fault.STALL
+               | Fault.SENSOR_RANGE | Fault.LINK_LOST | Fault.RESET)
+"""Faults after which a host must not go on commanding motion: the grasp runner safe-stops
+on them, and the grasp environment ends its episode on them (as failures)."""
+
+
 @dataclass(frozen=True)
 class ActuatorSetpoint:
     """Mode and setpoint of one actuator. Units: FORCE in N (linear) or N·m (thumb CMC);

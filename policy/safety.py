@@ -8,13 +8,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from glove.device import ACTUATORS, Command, Fault, Mode, Observation
+from glove.device import ACTUATORS, STOP_FAULTS, Command, Fault, Mode, Observation
 from glove.limits import force_unit, limits_of
 from glove.params import GloveParams
-
-# Faults after which the runner must not go on commanding motion.
-STOP_FAULTS = (Fault.HEARTBEAT_TIMEOUT | Fault.OVER_FORCE | Fault.OVER_POSITION | Fault.STALL
-               | Fault.SENSOR_RANGE | Fault.LINK_LOST | Fault.RESET)
 
 
 @dataclass(frozen=True)

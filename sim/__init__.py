@@ -35,7 +35,8 @@ stroke, not 0.8 (`glove.grasps`); the pen sits 3 mm further out
 (`layout.BOWL_TURN_RAD`). 5: the firmware in the loop (`SimCfg.actuators`): the firmware's
 control core drives the actuator model, the hand and object load the nuts, forces are the
 firmware's estimates from filtered current, the joints carry the model's reflected inertia
-and back-EMF instead of the paper's actuator damping."""
+and back-EMF instead of the paper's actuator damping; an episode ends on a firmware fault the
+grasp runner would safe-stop on (`glove.device.STOP_FAULTS`)."""
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="sim.env:GraspEnv", disable_env_checker=True)

@@ -33,7 +33,9 @@ Each term is in `info` under `reward_<name>` (weighted), and their sum is the re
 terminated: slip (object drop relative to the hand since contact) > 3 cm, or finger spread
 > 4 mm (paper Sec. 4.2.3, "the distance between each finger actuator": here the largest
 stroke difference between neighbouring force-controlled fingers, index to little, after
-each has touched the object or for all of them if none has: see `finger_spread_m`).
+each has touched the object or for all of them if none has: see `finger_spread_m`), or a
+firmware fault in `glove.device.STOP_FAULTS` (a stall, over-force, a sensor out of range:
+what the grasp runner safe-stops the glove on; `info["faults"]`).
 truncated: the time limit (`GraspEnvCfg.episode_s`).
 `info["is_success"]` (final step, the rule in `sim.outcome`): raised >= 2 cm with slip < 1 cm
 at every control step of the episode's last second, and not terminated.
@@ -47,7 +49,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from glove.device import LINEAR, N_ACTUATORS, ROTARY
+from glove.device import LINEAR, N_ACTUATORS, ROTARY, STOP_FAULTS, Fault
 from glove.grasps import GRASP_TYPES, grasp_type
 from glove.limits import TRIAL_S, limits_of
 from glove.params import DIGITS, GloveParams, default_params
@@ -217,12 +219,16 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         r = scene_reward_terms(self.cfg, sc, f_now, df, self.control_period_s)
         reward = float(sum(r.values()))
         spread = self.finger_spread_m()
+        faults = Fault(sc.firmware_state().faults) & STOP_FAULTS if sc.rig is not None \
+            else Fault.NONE
+        # A firmware fault the glove's runner would safe-stop on ends the episode here too.
         terminated = bool(slip > self.cfg.slip_terminate_m
-                          or spread > self.cfg.spread_terminate_m)
+                          or spread > self.cfg.spread_terminate_m or faults)
         truncated = bool(not terminated and self._step >= self.max_steps)
         self._outcome.update(sc)
         info = self._info(df, r)
         info["finger_spread_m"] = spread
+        info["faults"] = int(faults)
         info["is_success"] = bool(truncated and self._outcome.succeeded)
         return self._obs(), reward, terminated, truncated, info
 

@@ -98,7 +98,7 @@ struct Firmware::Handler {
     for (int i = 0; i < kNAxes; ++i) {
       AxisState& a = fw.axes_[i];
       uint32_t keep = 0;
-      if ((a.faults & proto::fault::OVER_FORCE) && a.force > fw.force_limit(i)) keep |= proto::fault::OVER_FORCE;
+      if ((a.faults & proto::fault::OVER_FORCE) && a.force_fast > fw.force_limit(i)) keep |= proto::fault::OVER_FORCE;
       float margin = is_linear(i) ? fw.safety.position_margin_m : fw.safety.position_margin_rad;
       if ((a.faults & proto::fault::OVER_POSITION) &&
           (a.position > params::kPositionMax[i] + margin || a.position < params::kPositionMin[i] - margin))
@@ -281,6 +281,10 @@ void Firmware::sense(int i, float dt_s) {
   if (a.duty < 0) amps = -amps;  // VPROPI is unsigned: sign it by the drive direction
   a.current_a = float(filters_[i].step(amps));
   a.force = a.current_a >= 0 ? tables_[i].eval(a.current_a) : -tables_[i].eval(-a.current_a);
+  const float rc_s = 1.0f / (6.28318530718f * safety.over_force_cutoff_hz);
+  a.current_fast_a += dt_s / (rc_s + dt_s) * (amps - a.current_fast_a);
+  a.force_fast = a.current_fast_a >= 0 ? tables_[i].eval(a.current_fast_a)
+                                       : -tables_[i].eval(-a.current_fast_a);
 }
 
 float Firmware::control(int i, float dt_s) {
@@ -325,7 +329,7 @@ float Firmware::supervise(int i, float duty, float dt_s) {
     start_release(i);
   }
   float lim = force_limit(i);
-  if (a.force > lim * safety.over_force_factor && !(a.faults & proto::fault::OVER_FORCE)) {
+  if (a.force_fast > lim * safety.over_force_factor && !(a.faults & proto::fault::OVER_FORCE)) {
     a.faults |= proto::fault::OVER_FORCE;
     hal_.event("over_force", i, hal_.now_us(), 0);
     start_release(i);

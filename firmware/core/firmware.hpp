@@ -16,6 +16,9 @@ using proto::Mode;
 // Supervisor thresholds. Force and position limits come from glove_params (generated).
 struct SafetyConfig {
   float over_force_factor = 1.2f;        // measured force above limit x this: OVER_FORCE
+  // ... measured through a first-order low-pass at this cutoff (no step overshoot), not the
+  // control loop's 2 Hz Butterworth, whose ~13 % overshoot on a step is not a force.
+  float over_force_cutoff_hz = 5.0f;
   float duty_cap_force_factor = 1.0f;    // closing duty capped at the stall duty of limit x this
   float position_margin_m = 0.0005f;     // beyond the stroke range by this: OVER_POSITION
   float position_margin_rad = 0.03f;
@@ -34,6 +37,8 @@ struct AxisState {
   float speed = 0;           // m/s or rad/s
   float current_a = 0;       // filtered, signed by drive direction
   float force = 0;           // N or N*m from the calibration table
+  float current_fast_a = 0;  // the supervisor's current: first-order low-pass, signed
+  float force_fast = 0;      // the supervisor's force: current_fast_a through the table
   float duty = 0;
   float release_target = 0;
   float stall_s = 0;
