@@ -70,6 +70,10 @@ class ExoGloveApp:
         self.clients = Clients(core, self.runners, self.stop_alarms, self.patients,
                                self.review, self.glove_link, self.calibration)
         self.dispatch: dict[type, Handler] = self._dispatch_table()
+        # Refusals at the web door go to the security log through the queue (the loop
+        # thread alone writes the store); those before this line are only logged.
+        parts.guard.sink = lambda r: self.submit(msg.SecurityNotice(r.kind, r.source,
+                                                                    r.detail))
         # Browsers that open the page before `start` are queued and handled once it runs.
         parts.server.on_client_connect(lambda c: self.submit(rq.ClientJoined(c.client_id, c)))
         parts.server.on_client_disconnect(lambda c: self.submit(rq.ClientLeft(c.client_id)))
@@ -108,6 +112,8 @@ class ExoGloveApp:
             rq.ReplayAt: self.review.on_replay_at,
             rq.ExportPatient: self.review.on_export,
             rq.PoseFromSliders: self.review.on_pose,
+            # the security log
+            msg.SecurityNotice: self._on_security_notice,
             # the loop itself
             msg.Barrier: _release,
         }
@@ -199,6 +205,9 @@ class ExoGloveApp:
         done = threading.Event()
         self.submit(msg.Barrier(done))
         return done.wait(timeout_s)
+
+    def _on_security_notice(self, notice: msg.SecurityNotice) -> None:
+        self.core.log_security(notice.kind, notice.source, notice.detail)
 
     def _tick_loop(self) -> None:
         while not self._stop.wait(msg.TICK_S):

@@ -12,9 +12,21 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from glove.limits import TRIAL_S
 from sessions.store import DEFAULT_DB_PATH
+
+
+def normalize_origin(origin: str) -> str:
+    """`scheme://host[:port]`, lower case; ValueError naming the field if it is not one."""
+    parts = urlsplit(origin.strip())
+    if parts.scheme not in ("http", "https") or not parts.netloc \
+            or parts.path not in ("", "/") or parts.query or parts.fragment \
+            or "@" in parts.netloc:
+        raise ValueError(f"allowed_origins (--allow-origin) must look like "
+                         f"https://host[:port] with no path, got {origin!r}")
+    return f"{parts.scheme}://{parts.netloc.lower()}"
 
 CLI_FLAG = "cli_flag"
 CLI_HELP = "cli_help"
@@ -42,6 +54,10 @@ class AppConfig:
         "--glove", "connect a glove at start: 'emulator' or a serial port such as "
                    "/dev/ttyACM0 (it never moves until a grasp is started)"))
     access_code: str | None = field(default=None, repr=False)   # serve: --access-code-file
+    allowed_origins: tuple[str, ...] = field(default=(), metadata=cli(
+        "--allow-origin", "another origin browsers may open the app from, e.g. a reverse "
+                          "proxy's https://glove.clinic.example (repeatable; the app's own "
+                          "http://127.0.0.1:PORT is always allowed)"))
     operator: str = field(default_factory=_login_name, metadata=cli(
         "--operator", "operator name recorded with sessions (the login name by default)"))
     trial_duration_s: float = field(default=TRIAL_S, metadata=cli(
@@ -64,5 +80,7 @@ class AppConfig:
         g = self.glove_trial_duration_s
         if g is not None and not (math.isfinite(g) and 0.5 <= g <= 60.0):
             raise ValueError(f"glove_trial_duration_s must be in [0.5, 60] or None, got {g}")
+        for origin in self.allowed_origins:
+            normalize_origin(origin)
         if not self.operator.strip() or len(self.operator) > 64:
             raise ValueError("operator must be 1-64 characters")

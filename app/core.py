@@ -1,7 +1,7 @@
 """What every handler shares: the wired parts, the state snapshot, the browsers' views.
 
 `Parts` is what the factory (app/wiring.py) builds once: settings, glove parameters, access
-gate, store, recorder, devices and the viser server. `AppCore` adds the immutable `AppState`
+gate, store, recorder, devices, the viser server and its web guard. `AppCore` adds the immutable `AppState`
 that views render, the views themselves, the alarm list's ids and the event log. Only the
 app's loop thread calls its methods, except `views_snapshot` (the animator's thread reads it).
 """
@@ -22,6 +22,7 @@ from app.config import AppConfig
 from app.devices import DeviceHub
 from app.state import Alarm, AppState
 from app.view import ClientView
+from app.web_guard import WebGuard
 from glove.params import GloveParams
 from sessions.recorder import Recorder
 from sessions.store import SessionStore
@@ -42,6 +43,7 @@ class Parts:
     recorder: Recorder
     hub: DeviceHub
     server: viser.ViserServer
+    guard: WebGuard
 
 
 class AppCore:
@@ -55,6 +57,7 @@ class AppCore:
         self.recorder = parts.recorder
         self.hub = parts.hub
         self.server = parts.server
+        self.guard = parts.guard
         self.submit = submit
         self.lock = threading.Lock()          # guards `state` and `views`
         controller = parts.hub.controller
@@ -93,6 +96,11 @@ class AppCore:
         ev = self.store.log_event(self.state.session_id, kind, detail,
                                   trial_id=self.event_trial_id)
         return ev.id
+
+    def log_security(self, kind: str, source: str, detail: str) -> None:
+        """Store a refusal in the security log (never with a code in `detail`)."""
+        log.warning("security: %s from %s: %s", kind, source, detail)
+        self.store.log_security_event(kind, source, detail)
 
     def raise_alarm(self, message: str, kind: str = "fault") -> None:
         """Log an event and show an alarm the operator must acknowledge."""

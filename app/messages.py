@@ -37,10 +37,20 @@ class CalibrationProgress:
 
 
 @dataclass(frozen=True)
+class SecurityNotice:
+    """Something refused at the door (a foreign Origin or Host, a wrong access code, a
+    forged GUI message): stored in the security log. `detail` never holds a code."""
+
+    kind: str
+    source: str
+    detail: str
+
+
+@dataclass(frozen=True)
 class Barrier:
     """Set `done` once every message queued before this one has been handled (tests)."""
 
     done: threading.Event = field(compare=False)
 
 
-Message = Tick | RunnerMessage | CalibrationProgress | Barrier
+Message = Tick | RunnerMessage | CalibrationProgress | SecurityNotice | Barrier

@@ -1,4 +1,5 @@
-"""The Viser server with ExoGlove's safe defaults: loopback only, no share link."""
+"""The Viser server with ExoGlove's safe defaults: loopback only, no share link, and every
+request checked by the web guard (app/web_guard.py) before viser sees it."""
 
 from __future__ import annotations
 
@@ -6,14 +7,25 @@ import logging
 
 import viser
 
+from app.web_guard import GuardPolicy, WebGuard, guarded_serve
+
 log = logging.getLogger(__name__)
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
-def start_server(host: str = "127.0.0.1", port: int = 8080) -> viser.ViserServer:
-    """Start Viser bound to `host`; the port may move up if taken: read `server.get_port()`."""
-    server = viser.ViserServer(host=host, port=port, label="ExoGlove", verbose=False)
+def start_server(host: str = "127.0.0.1", port: int = 8080,
+                 guard: WebGuard | None = None) -> viser.ViserServer:
+    """Start Viser bound to `host` behind `guard` (by default: the app's own origin only);
+    the port may move up if taken: read `server.get_port()`."""
+    guard = guard or WebGuard(GuardPolicy(host))
+    with guarded_serve(guard) as guarded:
+        server = viser.ViserServer(host=host, port=port, label="ExoGlove", verbose=False)
+    if not guarded:
+        server.stop()
+        raise RuntimeError("viser did not start its websockets server through "
+                           "websockets.asyncio.server.serve: the web guard is not in front "
+                           "of it (check app/web_guard.py against this viser version)")
     server.gui.configure_theme(show_share_button=False, control_width="large",
                                show_logo=False, brand_color=(36, 110, 185))
     _disable_share_links(server)

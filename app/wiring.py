@@ -1,5 +1,5 @@
 """Builds the app once from its settings: parameters, access gate, store, recorder, devices
-(with the policy) and the viser server, then the app around them.
+(with the policy) and the viser server behind its web guard, then the app around them.
 
 The one place that wires the parts (`exoglove serve` calls `run_app`; tests and benches call
 `build_app`). If a part cannot be built (a bad database path, parameter file or policy), the
@@ -18,6 +18,7 @@ from app.config import AppConfig
 from app.core import Parts
 from app.devices import DeviceHub
 from app.server import start_server
+from app.web_guard import GuardPolicy, WebGuard
 from glove.limits import limits_of
 from glove.params import default_params, load_params
 from glove.realtime import tune_interpreter_for_latency
@@ -30,6 +31,7 @@ def build_parts(cfg: AppConfig) -> Parts:
     cfg.validate()
     params = load_params(cfg.params_path) if cfg.params_path else default_params()
     gate = AccessGate.for_host(cfg.host, cfg.access_code)
+    guard = WebGuard(GuardPolicy(cfg.host, cfg.allowed_origins))
     with ExitStack() as undo:
         Path(cfg.db_path).expanduser().parent.mkdir(parents=True, exist_ok=True)
         store = SessionStore(cfg.db_path, limits=limits_of(params))
@@ -38,9 +40,9 @@ def build_parts(cfg: AppConfig) -> Parts:
         undo.callback(recorder.close)
         hub = DeviceHub(params, cfg.policy_path)
         undo.callback(hub.close)
-        server = start_server(cfg.host, cfg.port)
+        server = start_server(cfg.host, cfg.port, guard)
         undo.pop_all()
-    return Parts(cfg, params, gate, store, recorder, hub, server)
+    return Parts(cfg, params, gate, store, recorder, hub, server, guard)
 
 
 def build_app(cfg: AppConfig) -> ExoGloveApp:

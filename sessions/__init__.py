@@ -26,6 +26,7 @@ from sessions.records import (
     Glove,
     Patient,
     PatientChange,
+    SecurityEvent,
     Session,
     Trial,
 )
@@ -43,7 +44,8 @@ from sessions.store import DEFAULT_DB_PATH, SessionStore
 
 __all__ = [
     "DEFAULT_DB_PATH", "SAMPLE_COLUMNS", "SCHEMA_VERSION", "Calibration", "Event", "Glove",
-    "NotFoundError", "Patient", "PatientChange", "Recorder", "RecorderStats", "SchemaError", "Session",
+    "NotFoundError", "Patient", "PatientChange", "Recorder", "RecorderStats", "SchemaError", "SecurityEvent",
+    "Session",
     "SessionStore", "SessionStoreError", "SessionSummary", "Trial", "TrialSamples",
     "TrialSummary", "TrendPoint", "export", "patient_sessions", "patient_trends",
     "trial_samples",

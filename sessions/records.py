@@ -184,3 +184,20 @@ class Event:
         values["acknowledged"] = bool(row["acknowledged"])
         values["detail"] = row["detail"] or ""
         return Event(**values)
+
+
+@dataclass(frozen=True)
+class SecurityEvent:
+    """What the web front door refused: a foreign Origin or Host, a wrong access code, a
+    forged GUI message. `source` is the peer address; `detail` never holds a code."""
+
+    id: int
+    kind: str
+    source: str
+    detail: str
+    created_at: str
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> SecurityEvent:
+        return SecurityEvent(id=row["id"], kind=row["kind"], source=row["source"] or "",
+                             detail=row["detail"] or "", created_at=row["created_at"])

@@ -93,6 +93,10 @@ TRIAL_STATUSES: tuple[str, ...] = ("running", "completed", "stopped", "interrupt
 CALIBRATION_KINDS: tuple[str, ...] = ("current_force", "current_torque", "fsr")
 EVENT_KINDS: tuple[str, ...] = ("safety_stop", "fault", "operator_action", "link_lost",
                                 "samples_dropped", "interrupted", "note")
+# What the web front door refused (app/web_guard.py, app/access.py, app/view.py): stored
+# apart from `events`, which belong to a session, because an attack comes before any session.
+SECURITY_EVENT_KINDS: tuple[str, ...] = ("origin_refused", "host_refused", "code_failed",
+                                         "code_locked_out", "forged_message")
 
 
 def _in(values: tuple[str, ...]) -> str:
@@ -327,8 +331,23 @@ def _mode_names_sql(alias: str) -> str:
 Migration = Callable[[sqlite_utils.Database], None]
 
 # MIGRATIONS[i] moves a database from version i to version i + 1.
+def _v5_security_events(db: sqlite_utils.Database) -> None:
+    """Refused web requests, failed access codes and forged GUI messages: where from
+    (`source`, the peer address), what (`kind`), and a detail that never holds a code."""
+    db.executescript(f"""
+CREATE TABLE security_events (
+  id INTEGER PRIMARY KEY,
+  kind TEXT NOT NULL CHECK (kind IN {_in(SECURITY_EVENT_KINDS)}),
+  source TEXT,
+  detail TEXT,
+  created_at TEXT NOT NULL
+);
+CREATE INDEX security_events_kind ON security_events(kind, created_at);
+""")
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
-                                     _v4_exact_time_nulls_lookups)
+                                     _v4_exact_time_nulls_lookups, _v5_security_events)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

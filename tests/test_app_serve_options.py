@@ -20,8 +20,10 @@ def test_each_option_sets_its_field(monkeypatch, tmp_path):
     args = build_parser().parse_args([
         "serve", "--host", "0.0.0.0", "--port", "8123", "--db", "/tmp/x.db",
         "--glove", "emulator", "--operator", "ana", "--params", "p.toml",
-        "--policy", "scripted", "--trial-seconds", "6.5", "--access-code-file", str(code)])
+        "--policy", "scripted", "--trial-seconds", "6.5", "--access-code-file", str(code),
+        "--allow-origin", "https://glove.example", "--allow-origin", "http://10.0.0.9:8080"])
     assert config_from_args(args) == AppConfig(
         host="0.0.0.0", port=8123, db_path="/tmp/x.db", glove="emulator", operator="ana",
         params_path="p.toml", policy_path="scripted", trial_duration_s=6.5,
-        access_code="a-long-code")
+        access_code="a-long-code",
+        allowed_origins=("https://glove.example", "http://10.0.0.9:8080"))

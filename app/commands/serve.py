@@ -50,6 +50,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         default = _default(f)
         shown = "" if default is None else f" (default: {default})"
         flag = f.metadata[CLI_FLAG]
+        if hints[f.name] == tuple[str, ...]:   # repeatable: each use adds one
+            p.add_argument(flag, dest=f.name, action="append", default=None, type=str,
+                           metavar=flag.removeprefix("--").replace("-", "_").upper(),
+                           help=f.metadata[CLI_HELP])
+            continue
         p.add_argument(flag, dest=f.name, default=default,
                        metavar=flag.removeprefix("--").replace("-", "_").upper(),
                        type=_parse_type(hints[f.name], f.name),
@@ -68,9 +73,17 @@ def _access_code(path: str | None) -> str | None:
     return os.environ.get("EXOGLOVE_ACCESS_CODE") or None
 
 
+def _value(f: Field[Any], args: argparse.Namespace) -> Any:
+    """The parsed option; a repeatable one as a tuple (its default if never given)."""
+    value = getattr(args, f.name)
+    if isinstance(_default(f), tuple):
+        return _default(f) if value is None else tuple(value)
+    return value
+
+
 def config_from_args(args: argparse.Namespace) -> AppConfig:
     """The AppConfig the parsed options describe."""
-    values = {f.name: getattr(args, f.name) for f in _cli_fields()}
+    values = {f.name: _value(f, args) for f in _cli_fields()}
     return AppConfig(**values, access_code=_access_code(args.access_code_file))
 
 

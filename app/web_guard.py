@@ -1,0 +1,180 @@
+"""The web front door: every HTTP request and websocket handshake must name the app itself.
+
+Why: a page of any other origin that the therapist opens (a link, an advert) could otherwise
+open `ws://127.0.0.1:PORT/` and send the same GUI messages a click sends (cross-site
+WebSocket hijacking); a DNS-rebinding page (a foreign name resolving to 127.0.0.1) gets the
+same through the Host header. So, before viser sees a request:
+
+- Host must be one of the app's own names with the port the request arrived on
+  (127.0.0.1, localhost, [::1], the bound host, the address the connection reached), or the
+  host of an origin named with `--allow-origin` (a reverse proxy);
+- Origin, when present, must be `http://` + one of those hosts or an `--allow-origin` origin;
+  a websocket handshake must carry one (browsers always send it).
+
+Anything else gets 403 before the handshake completes, so no app message is ever sent; the
+refusal goes to the log and, through `WebGuard.sink`, to the session store's security log.
+
+viser has no hook for this, and binds its own websockets server inside a thread. The one
+place that reaches in is `guarded_viser_server`: while it constructs the `ViserServer`, the
+`websockets.asyncio.server.serve` call viser makes gets our `process_request` in front of
+viser's own. It checks that this happened and fails loudly if a viser upgrade changes it.
+"""
+
+from __future__ import annotations
+
+import http
+import ipaddress
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+from urllib.parse import urlsplit
+
+import websockets.asyncio.server as ws_server
+
+from app.config import normalize_origin
+
+log = logging.getLogger(__name__)
+
+LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
+WILDCARD_HOSTS = ("0.0.0.0", "::", "")
+MAX_REPORTS_PER_MINUTE = 30     # stored refusals; beyond that, counted and summarised
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """One refused request: `kind` is a security event kind, `source` the peer address."""
+
+    kind: str          # "origin_refused" | "host_refused"
+    source: str
+    detail: str
+
+
+def _bracket(host: str) -> str:
+    """An IPv6 literal as it appears in Host and Origin: [::1]."""
+    try:
+        if ipaddress.ip_address(host).version == 6:
+            return f"[{host}]"
+    except ValueError:
+        pass
+    return host.lower()
+
+
+@dataclass(frozen=True)
+class GuardPolicy:
+    """Which Host and Origin values a request may carry (see module doc)."""
+
+    bound_host: str
+    allowed_origins: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "allowed_origins",
+                           tuple(normalize_origin(o) for o in self.allowed_origins))
+
+    def own_hosts(self, local_ip: str, local_port: int) -> frozenset[str]:
+        """The app's own `name:port` values for a connection that reached local_ip:port."""
+        names = set(LOOPBACK_NAMES) | {_bracket(local_ip)}
+        if self.bound_host not in WILDCARD_HOSTS:
+            names.add(_bracket(self.bound_host))
+        return frozenset(f"{n}:{local_port}" for n in names)
+
+    def check(self, headers: Mapping[str, Sequence[str]], is_websocket: bool, local_ip: str,
+              local_port: int) -> tuple[str, str] | None:
+        """None if the request may pass, else (security event kind, why). `headers` maps
+        "Host" and "Origin" to every value the request carried (one is expected)."""
+        own = self.own_hosts(local_ip, local_port)
+        proxied = {urlsplit(o).netloc for o in self.allowed_origins}
+        host = list(headers.get("Host", ()))
+        if len(host) != 1:
+            return "host_refused", f"{len(host)} Host headers (one expected)"
+        if host[0].strip().lower() not in own | proxied:
+            return "host_refused", f"Host {host[0][:80]!r} is not this app"
+        origin = list(headers.get("Origin", ()))
+        if not origin:
+            if is_websocket:
+                return "origin_refused", "websocket handshake without an Origin"
+            return None
+        allowed = {f"http://{h}" for h in own} | set(self.allowed_origins)
+        if len(origin) != 1 or origin[0].strip().lower() not in allowed:
+            return "origin_refused", f"Origin {', '.join(origin)[:80]!r} is not this app"
+        return None
+
+
+@dataclass
+class WebGuard:
+    """The policy plus where refusals go: `sink` (set by the app) gets at most
+    MAX_REPORTS_PER_MINUTE of them a minute; the rest are counted into the next one."""
+
+    policy: GuardPolicy
+    sink: Callable[[Refusal], None] | None = None
+    refused: int = 0
+    _window: list[float] = field(default_factory=list, repr=False)
+    _unreported: int = 0
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def process_request(self, connection: ws_server.ServerConnection,
+                        request: Any) -> Any:
+        """websockets' `process_request`: a 403 response, or None to let the request on."""
+        local = connection.local_address
+        remote = connection.remote_address
+        is_ws = any(u.lower() == "websocket" for u in request.headers.get_all("Upgrade"))
+        headers = {n: request.headers.get_all(n) for n in ("Host", "Origin")}
+        verdict = self.policy.check(headers, is_ws, str(local[0]), int(local[1]))
+        if verdict is None:
+            return None
+        kind, why = verdict
+        what = "websocket" if is_ws else "GET"
+        self._report(Refusal(kind, f"{remote[0]}:{remote[1]}",
+                             f"{what} {request.path[:60]}: {why}"))
+        return connection.respond(http.HTTPStatus.FORBIDDEN,
+                                  "Forbidden: this page may be opened only from the app's "
+                                  "own address.\n")
+
+    def _report(self, refusal: Refusal) -> None:
+        log.warning("refused %s from %s: %s", refusal.kind, refusal.source, refusal.detail)
+        now = time.monotonic()
+        with self._lock:
+            self.refused += 1
+            self._window = [t for t in self._window if now - t < 60.0]
+            if len(self._window) >= MAX_REPORTS_PER_MINUTE:
+                self._unreported += 1
+                return
+            self._window.append(now)
+            extra, self._unreported = self._unreported, 0
+            sink = self.sink
+        if extra:
+            refusal = Refusal(refusal.kind, refusal.source,
+                              f"{refusal.detail} (+{extra} more refused, not stored)")
+        if sink is not None:
+            sink(refusal)
+
+
+_serve_lock = threading.Lock()
+
+
+@contextmanager
+def guarded_serve(guard: WebGuard) -> Iterator[list[int]]:
+    """While inside, every `websockets.asyncio.server.serve` call gets `guard` in front of
+    its own `process_request`. Yields a list that holds one entry per guarded call."""
+    real_serve = ws_server.serve
+    calls: list[int] = []
+
+    def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+        def both(connection: ws_server.ServerConnection, request: Any) -> Any:
+            refused = guard.process_request(connection, request)
+            if refused is not None or process_request is None:
+                return refused
+            return process_request(connection, request)
+
+        calls.append(1)
+        return real_serve(*args, process_request=both, **kwargs)
+
+    with _serve_lock:
+        ws_server.serve = serve  # type: ignore[misc,assignment]
+        try:
+            yield calls
+        finally:
+            ws_server.serve = real_serve  # type: ignore[misc]
