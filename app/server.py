@@ -21,6 +21,7 @@ def start_server(host: str = "127.0.0.1", port: int = 8080,
     guard = guard or WebGuard(GuardPolicy(host))
     with guarded_serve(guard) as guarded:
         server = viser.ViserServer(host=host, port=port, label="ExoGlove", verbose=False)
+    guard.attach(server)
     if not guarded:
         server.stop()
         raise RuntimeError("viser did not start its websockets server through "

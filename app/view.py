@@ -64,8 +64,11 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         btn.on_click(unlock)
         self._prompt = [md, code, btn, self._prompt_msg]
 
-    def refuse_code(self) -> None:
-        self._prompt_msg.content = "That code is not right (5 tries a minute)."
+    def refuse_code(self, wait: str | None = None) -> None:
+        """Say the code was refused; `wait`: how long before the next try is taken."""
+        self._prompt_msg.content = ("That code is not right." if wait is None else
+                                    f"Too many wrong codes from this address: try again "
+                                    f"in {wait}.")
 
     def build(self) -> None:
         """The full UI (after the code, or at once on a loopback server)."""

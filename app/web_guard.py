@@ -22,6 +22,7 @@ viser's own. It checks that this happened and fails loudly if a viser upgrade ch
 
 from __future__ import annotations
 
+import contextvars
 import http
 import ipaddress
 import logging
@@ -42,6 +43,11 @@ log = logging.getLogger(__name__)
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 MAX_REPORTS_PER_MINUTE = 30     # stored refusals; beyond that, counted and summarised
+UNKNOWN_PEER = "unknown"        # a client whose address was not seen: all share one limit
+
+# The peer address of the websocket connection whose task is running: set by the handler
+# wrapper in `guarded_serve`; the tasks viser creates for that connection inherit it.
+_PEER: contextvars.ContextVar[str] = contextvars.ContextVar("exoglove_peer", default="")
 
 
 @dataclass(frozen=True)
@@ -114,6 +120,24 @@ class WebGuard:
     _window: list[float] = field(default_factory=list, repr=False)
     _unreported: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _peers: dict[int, str] = field(default_factory=dict, repr=False)
+
+    def attach(self, server: Any) -> None:
+        """Learn each viser client's peer address as it connects (`peer_of`). The callbacks
+        are coroutines, so viser awaits them on its loop in the connection's context, before
+        it hands the client to the app's (thread-pool) callbacks."""
+        async def joined(client: Any) -> None:
+            self._peers[client.client_id] = _PEER.get() or UNKNOWN_PEER
+
+        async def left(client: Any) -> None:
+            self._peers.pop(client.client_id, None)
+
+        server.on_client_connect(joined)
+        server.on_client_disconnect(left)
+
+    def peer_of(self, client_id: int) -> str:
+        """The IP address viser client `client_id` connected from (UNKNOWN_PEER if none)."""
+        return self._peers.get(client_id, UNKNOWN_PEER)
 
     def process_request(self, connection: ws_server.ServerConnection,
                         request: Any) -> Any:
@@ -162,7 +186,11 @@ def guarded_serve(guard: WebGuard) -> Iterator[list[int]]:
     real_serve = ws_server.serve
     calls: list[int] = []
 
-    def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+    def serve(handler: Any, *args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+        async def with_peer(connection: ws_server.ServerConnection) -> None:
+            _PEER.set(str(connection.remote_address[0]))
+            await handler(connection)
+
         def both(connection: ws_server.ServerConnection, request: Any) -> Any:
             refused = guard.process_request(connection, request)
             if refused is not None or process_request is None:
@@ -170,7 +198,7 @@ def guarded_serve(guard: WebGuard) -> Iterator[list[int]]:
             return process_request(connection, request)
 
         calls.append(1)
-        return real_serve(*args, process_request=both, **kwargs)
+        return real_serve(with_peer, *args, process_request=both, **kwargs)
 
     with _serve_lock:
         ws_server.serve = serve  # type: ignore[misc,assignment]

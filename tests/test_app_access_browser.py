@@ -4,13 +4,23 @@ the prompt and can change nothing; the code is never logged."""
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import pytest
 
 from app import requests as rq
-from app.access import AccessConfigError, AccessGate
+from app.access import (
+    BACKOFF_BASE_S,
+    BACKOFF_MAX_S,
+    FREE_FAILURES,
+    GLOBAL_FAILURES_PER_MINUTE,
+    AccessConfigError,
+    AccessGate,
+    backoff_s,
+)
+from app.app import ExoGloveApp
 from app.config import AppConfig
-from app.wiring import build_app
+from app.wiring import build_app, build_parts
 from tests.browser_util import dismiss_webgl_toast, field, wait_until
 
 pytestmark = pytest.mark.browser
@@ -26,11 +36,43 @@ def test_non_loopback_host_needs_a_code(tmp_path):
     assert AccessGate.for_host("127.0.0.1", CODE).required   # behind a proxy: still asked
 
 
-def test_gate_limits_attempts():
-    gate = AccessGate.for_host("10.0.0.1", CODE)
-    assert not any(gate.check(7, "wrong-code-1") for _ in range(5))
-    assert not gate.check(7, CODE)          # sixth try in a minute: refused even if right
-    assert gate.check(8, CODE)              # another browser is not blocked
+class Clock:
+    """A clock the test moves by hand, so no test waits out a back-off."""
+
+    def __init__(self) -> None:
+        self.now_s = 1000.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def test_gate_limits_attempts_per_address_with_growing_backoff():
+    clock = Clock()
+    gate = AccessGate(CODE, clock=clock)
+    assert not any(gate.check("10.0.0.7", f"wrong-code-{i}").ok for i in range(FREE_FAILURES))
+    locked = gate.check("10.0.0.7", CODE)          # right, but this address must wait
+    assert not locked.ok and locked.wait_s == BACKOFF_BASE_S
+    assert gate.check("10.0.0.8", CODE).ok         # another address is not blocked
+    clock.now_s += BACKOFF_BASE_S
+    assert not gate.check("10.0.0.7", "wrong-again").ok    # sixth failure: the wait doubles
+    assert gate.check("10.0.0.7", CODE).wait_s == 2 * BACKOFF_BASE_S
+    clock.now_s += 2 * BACKOFF_BASE_S
+    assert gate.check("10.0.0.7", CODE).ok         # after the wait the right code works
+    assert gate.check("10.0.0.7", "wrong").failures == 1    # ... and forgot the failures
+    assert [backoff_s(n) for n in range(FREE_FAILURES, FREE_FAILURES + 3)] == \
+        [BACKOFF_BASE_S, 2 * BACKOFF_BASE_S, 4 * BACKOFF_BASE_S]
+    assert backoff_s(100) == BACKOFF_MAX_S
+
+
+def test_gate_limits_attempts_globally():
+    clock = Clock()
+    gate = AccessGate(CODE, clock=clock)
+    for i in range(GLOBAL_FAILURES_PER_MINUTE):   # many addresses, one wrong code each
+        assert not gate.check(f"10.1.0.{i}", "wrong-code").ok
+    verdict = gate.check("10.2.0.1", CODE)        # a fresh address must wait too
+    assert verdict.locked_out and verdict.wait_s == 60.0
+    clock.now_s += 60.0
+    assert gate.check("10.2.0.1", CODE).ok
 
 
 @pytest.fixture()
@@ -69,3 +111,42 @@ def test_locked_browser_sees_only_the_prompt(gated_app, chromium, artifacts_dir,
     page.get_by_role("button", name="Stop").wait_for(timeout=60_000)
     assert view.unlocked
     assert CODE not in caplog.text and "not-the-code" not in caplog.text
+
+
+def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog):
+    """Each try on a new page (a new websocket, a new viser client): after FREE_FAILURES
+    wrong codes from this address even the right code is refused, every failure is stored
+    in the security log, and the code is in no log or row."""
+    caplog.set_level(logging.DEBUG)
+    clock = Clock()
+    parts = build_parts(AppConfig(host="127.0.0.2", port=8232, db_path=str(tmp_path / "s.db"),
+                                  access_code=CODE, policy_path="scripted"))
+    app = ExoGloveApp(replace(parts, gate=AccessGate(CODE, clock=clock))).start()
+    try:
+        def try_code(code: str, answer: str) -> None:
+            page = chromium.new_page(viewport={"width": 900, "height": 700})
+            page.goto(f"http://127.0.0.2:{app.port}/")
+            page.get_by_text("needs its access code").wait_for(timeout=60_000)
+            field(page, "Access code").fill(code)
+            page.get_by_role("button", name="Unlock").click()
+            page.get_by_text(answer).wait_for(timeout=30_000)
+            page.close()
+
+        for i in range(FREE_FAILURES):
+            try_code(f"wrong-code-{i}", "not right")
+        try_code(CODE, "Too many wrong codes")
+        assert app.wait_idle()
+        assert not any(v.unlocked for v in app.views.values())
+        failed = app.store.security_events("code_failed")
+        assert [e.detail.endswith(f"({i + 1} from this address)")
+                for i, e in enumerate(failed)] == [True] * FREE_FAILURES
+        sources = {e.source for e in failed}          # the peer's address, not the browser
+        assert len(sources) == 1 and next(iter(sources)).startswith("127."), sources
+        assert len(app.store.security_events("code_locked_out")) == 1
+        clock.now_s += BACKOFF_BASE_S                       # the wait is over
+        try_code(CODE, "Stop")
+        stored = " ".join(e.detail for e in app.store.security_events())
+    finally:
+        app.stop()
+    assert CODE not in stored and "wrong-code" not in stored
+    assert CODE not in caplog.text and "wrong-code-0" not in caplog.text

@@ -1,5 +1,6 @@
 """Browsers: one joins (a view is built, or the code prompt when access needs a code), is
-unlocked by the access code, takes control, or leaves.
+unlocked by the access code (tries limited per source address, each wrong one stored in the
+security log, the code never), takes control, or leaves.
 
 A browser that joins or reconnects is brought up to the current state (`populate`). The
 documented rule for leaving: if the browser in control goes away while a grasp runs, the
@@ -13,6 +14,7 @@ import logging
 import viser
 
 from app import requests as rq
+from app.access import wait_words
 from app.core import AppCore
 from app.handlers.calibration import CalibrationControl
 from app.handlers.glove_link import GloveLink
@@ -21,6 +23,7 @@ from app.handlers.review import Review
 from app.handlers.stop import StopAndAlarms
 from app.runners import Runners
 from app.view import ClientView
+from app.web_guard import UNKNOWN_PEER
 from glove.hand_pose import glove_pose
 
 log = logging.getLogger(__name__)
@@ -37,6 +40,8 @@ class Clients:
         self._review = review
         self._glove_link = glove_link
         self._calibration = calibration
+        self._sources: dict[int, str] = {}      # client id -> peer address
+        self._lockouts_logged: set[tuple[str, int]] = set()
 
     def on_joined(self, req: rq.ClientJoined) -> None:
         core = self._core
@@ -45,6 +50,8 @@ class Clients:
             raise TypeError(f"ClientJoined.handle must be a viser ClientHandle, got {client!r}")
         view = ClientView(client, core.params, core.submit, core.hub.objects_for,
                           locked=core.gate.required, stop_now=self._runners.stop_now)
+        # Where it came from, read now: the guard forgets it when the browser leaves.
+        self._sources[req.client_id] = core.guard.peer_of(req.client_id)
         with core.lock:
             core.views[req.client_id] = view
         if not core.gate.required:
@@ -54,6 +61,7 @@ class Clients:
         core = self._core
         with core.lock:
             core.views.pop(req.client_id, None)
+        self._sources.pop(req.client_id, None)
         if core.state.controller == req.client_id:
             # Documented rule: a grasp never runs unattended. If the browser in control goes
             # away mid-trial, the trial is stopped and the glove opens.
@@ -68,13 +76,26 @@ class Clients:
         view = core.views.get(req.client_id)
         if view is None or view.unlocked:
             return
-        if core.gate.check(req.client_id, req.code):
+        source = self._sources.get(req.client_id, UNKNOWN_PEER)
+        verdict = core.gate.check(source, req.code)
+        if verdict.ok:
             view.build()
             self.populate(view)
             log.info("browser %d unlocked", req.client_id)
+        elif verdict.locked_out:
+            view.refuse_code(wait_words(verdict.wait_s))
+            # Once per address and failure count: waiting tries must not flood the log.
+            if (source, verdict.failures) not in self._lockouts_logged:
+                self._lockouts_logged.add((source, verdict.failures))
+                core.log_security("code_locked_out", source,
+                                  f"browser {req.client_id}: try refused unread, "
+                                  f"{verdict.failures} wrong codes from this address, "
+                                  f"wait {wait_words(verdict.wait_s)}")
         else:
             view.refuse_code()
-            log.warning("browser %d entered a wrong access code", req.client_id)
+            core.log_security("code_failed", source,
+                              f"browser {req.client_id}: wrong access code "
+                              f"({verdict.failures} from this address)")
 
     def on_take_control(self, req: rq.TakeControl) -> None:
         self._core.set(controller=req.client_id, message="")
