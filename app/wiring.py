@@ -22,6 +22,7 @@ from app.web_guard import GuardPolicy, WebGuard
 from glove.limits import limits_of
 from glove.params import default_params, load_params
 from glove.realtime import tune_interpreter_for_latency
+from sessions.private_files import private_dir
 from sessions.recorder import Recorder
 from sessions.store import SessionStore
 
@@ -33,7 +34,7 @@ def build_parts(cfg: AppConfig) -> Parts:
     gate = AccessGate.for_host(cfg.host, cfg.access_code)
     guard = WebGuard(GuardPolicy(cfg.host, cfg.allowed_origins))
     with ExitStack() as undo:
-        Path(cfg.db_path).expanduser().parent.mkdir(parents=True, exist_ok=True)
+        private_dir(Path(cfg.db_path).expanduser().parent)
         store = SessionStore(cfg.db_path, limits=limits_of(params))
         undo.callback(store.close)
         recorder = Recorder(store)

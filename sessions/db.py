@@ -22,6 +22,7 @@ import sqlite_utils
 from glove.device import ACTUATORS, ROTARY
 from sessions import validate as v
 from sessions.errors import NotFoundError, SessionStoreError
+from sessions.private_files import private_dir, private_file
 from sessions.schema import EVENT_KINDS, US_PER_S, measured_col, schema_version
 
 DEFAULT_DB_PATH = Path(os.environ.get("EXOGLOVE_DB", "~/.local/share/exoglove/sessions.db"))
@@ -51,7 +52,7 @@ def connect(path: str | Path, *, readonly: bool = False,
         conn = sqlite3.connect(f"file:{quote(str(path.resolve()))}?mode=ro", uri=True,
                                timeout=BUSY_TIMEOUT_S, check_same_thread=False)
     else:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        private_file(private_dir(path.parent) / path.name)   # 0600 (its WAL follows)
         conn = sqlite3.connect(str(path), timeout=BUSY_TIMEOUT_S, check_same_thread=False)
     db = sqlite_utils.Database(conn, execute_plugins=False)
     db.execute("PRAGMA foreign_keys = ON")

@@ -24,6 +24,7 @@ import sqlite_utils
 from glove.device import Fault
 from sessions import validate as v
 from sessions.db import utc_now
+from sessions.private_files import private_dir, private_file
 from sessions.schema import SCHEMA_VERSION
 from sessions.store import SessionStore
 
@@ -139,7 +140,7 @@ def _rows(db: sqlite_utils.Database, table: str, scope: Scope, *, include_notes:
 
 def _write_csv(path: Path, header: Sequence[str], rows: Iterator[list[Any]]) -> int:
     n = 0
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with private_file(path).open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
         w.writerow(header)
         for row in rows:  # floats are written with repr: they read back exactly
@@ -158,7 +159,7 @@ def _write_parquet(path: Path, columns: Sequence[tuple[str, str]],
                                  metadata={"unit": column_unit(name)})
                         for name, t in columns])
     n = 0
-    with pq.ParquetWriter(path, schema) as writer:
+    with pq.ParquetWriter(private_file(path), schema) as writer:
         batch: list[list[Any]] = []
         for row in rows:
             batch.append(row)
@@ -186,8 +187,7 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
         raise v.fail("format", "parquet export needs pyarrow: pip install 'exoglove[parquet]'")
     scope = (session_scope(store, session_id) if session_id is not None
              else patient_scope(store, patient_code))  # type: ignore[arg-type]
-    out = Path(out_dir).expanduser()
-    out.mkdir(parents=True, exist_ok=True)
+    out = private_dir(Path(out_dir).expanduser())   # 0700; every file in it 0600
     files: dict[str, Path] = {}
     counts: dict[str, int] = {}
     units: list[tuple[str, str, str]] = []
@@ -203,7 +203,7 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
     files["columns"] = out / "columns.csv"
     _write_csv(files["columns"], ["table", "column", "unit"], iter(map(list, units)))
     files["manifest"] = out / "export.json"
-    files["manifest"].write_text(json.dumps({
+    private_file(files["manifest"]).write_text(json.dumps({
         "scope": scope.label, "format": fmt, "exported_at": utc_now(),
         "notes_included": include_notes,
         "schema_version": SCHEMA_VERSION, "rows": counts}, indent=2) + "\n", encoding="utf-8")
