@@ -89,6 +89,7 @@ class ExoGloveApp:
             rq.ClientLeft: self.clients.on_left,
             rq.Unlock: self.clients.on_unlock,
             rq.TakeControl: self.clients.on_take_control,
+            rq.ForgedInput: self.clients.on_forged,
             # stop and alarms
             rq.Stop: self.stop_alarms.on_stop,
             rq.AcknowledgeAlarm: self.stop_alarms.on_acknowledge,

@@ -26,6 +26,13 @@ class Unlock(Request):
 
 
 @dataclass(frozen=True)
+class ForgedInput(Request):
+    """A browser sent input the page could not have sent (app/panels/base.py)."""
+
+    what: str = ""
+
+
+@dataclass(frozen=True)
 class TakeControl(Request):
     pass
 

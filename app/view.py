@@ -61,7 +61,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
             code.value = ""  # type: ignore[misc]
             self._send(rq.Unlock, code=value)
 
-        btn.on_click(unlock)
+        self._on_click(btn, unlock)
         self._prompt = [md, code, btn, self._prompt_msg]
 
     def refuse_code(self, wait: str | None = None) -> None:
@@ -100,11 +100,11 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
                                        hint="Stops any grasp at once and opens the glove")
         self.stop_btn.on_click(lambda _e: self._stop())
         self.control_btn = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
-        self.control_btn.on_click(lambda _e: self._send(rq.TakeControl))
+        self._on_click(self.control_btn, lambda _e: self._send(rq.TakeControl))
         self.alarm_md = gui.add_markdown("", visible=False)
         self.ack_btn = gui.add_button("Acknowledge alarm", color="orange", visible=False)
         self._alarm_id = 0
-        self.ack_btn.on_click(lambda _e: self._send(rq.AcknowledgeAlarm,
+        self._on_click(self.ack_btn, lambda _e: self._send(rq.AcknowledgeAlarm,
                                                      alarm_id=self._alarm_id))
         self.message_md = gui.add_markdown("")
 

@@ -14,6 +14,13 @@ same through the Host header. So, before viser sees a request:
 Anything else gets 403 before the handshake completes, so no app message is ever sent; the
 refusal goes to the log and, through `WebGuard.sink`, to the session store's security log.
 
+Then every frame a connection sends is screened before viser decodes it (`screen_frame`):
+binary msgpack only, at most MAX_FRAME_BYTES, one of the message types a viser browser sends
+and this app uses, decoding as that type, and a GUI update may only set a control's `value`
+(viser would set any property the client names: `disabled`, `visible`, even its callbacks).
+A frame that fails is dropped and reported as `forged_message`; a connection that sends
+MAX_BAD_FRAMES of them is closed.
+
 viser has no hook for this, and binds its own websockets server inside a thread. The one
 place that reaches in is `guarded_viser_server`: while it constructs the `ViserServer`, the
 `websockets.asyncio.server.serve` call viser makes gets our `process_request` in front of
@@ -26,6 +33,7 @@ import contextvars
 import http
 import ipaddress
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -34,7 +42,10 @@ from dataclasses import dataclass, field
 from typing import Any
 from urllib.parse import urlsplit
 
+import msgspec
 import websockets.asyncio.server as ws_server
+from viser import _messages as viser_messages
+from websockets.typing import Data
 
 from app.config import normalize_origin
 
@@ -43,6 +54,14 @@ log = logging.getLogger(__name__)
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "[::1]")
 WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 MAX_REPORTS_PER_MINUTE = 30     # stored refusals; beyond that, counted and summarised
+MAX_FRAME_BYTES = 1024 * 1024   # viser allows 50 MB; nothing this app takes is near 1 MB
+MAX_BAD_FRAMES = 1000           # dropped frames before a connection is closed
+# What a viser browser sends that this app uses (viser's client sends a few more: renders,
+# uploads, share links, transform controls, commands, local storage, none of them used here).
+CLIENT_MESSAGES = frozenset({
+    "ViewerCameraMessage", "GuiUpdateMessage", "GuiButtonHoldMessage",
+    "GuiFormSubmitMessage", "GuiFormDirtyMessage", "FileTransferPartAck",
+    "ScenePointerMessage", "SceneNodeClickMessage"})
 UNKNOWN_PEER = "unknown"        # a client whose address was not seen: all share one limit
 
 # The peer address of the websocket connection whose task is running: set by the handler
@@ -117,6 +136,8 @@ class WebGuard:
     policy: GuardPolicy
     sink: Callable[[Refusal], None] | None = None
     refused: int = 0
+    screened_frames: int = 0    # frames browsers sent after the handshake (all connections)
+    dropped_frames: int = 0     # of those, the frames `screen_frame` kept from viser
     _window: list[float] = field(default_factory=list, repr=False)
     _unreported: int = 0
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
@@ -176,6 +197,83 @@ class WebGuard:
             sink(refusal)
 
 
+def screen_frame(data: Data) -> str | None:
+    """None if a browser's frame may reach viser, else why not (see module doc)."""
+    if not isinstance(data, bytes):
+        return "a text frame"
+    if len(data) > MAX_FRAME_BYTES:
+        return f"a frame of {len(data)} bytes"
+    try:
+        mapping = msgspec.msgpack.decode(data)
+    except (msgspec.DecodeError, ValueError, TypeError, RecursionError):
+        return "not msgpack"
+    if not isinstance(mapping, dict) or not isinstance(mapping.get("type"), str):
+        return "no message type"
+    name = mapping["type"]
+    if name not in CLIENT_MESSAGES:
+        return f"message type {name[:40]!r}, which a browser of this app does not send"
+    if name == "GuiUpdateMessage":
+        updates = mapping.get("updates")
+        if not isinstance(updates, dict) or list(updates) != ["value"]:
+            keys = list(updates)[:4] if isinstance(updates, dict) else type(updates).__name__
+            return f"a GUI update of {keys!r}, not of a value"
+        if not _plain_value(updates["value"]):
+            return "a GUI value no control of a page holds"
+    try:
+        # Every field of its declared type (viser itself checks none), then viser's decode.
+        msgspec.convert({k: v for k, v in mapping.items() if k != "type"},
+                        _MESSAGE_TYPES[name])
+        viser_messages.Message.deserialize(data)
+    except Exception:  # noqa: BLE001 - any failure to decode is a malformed frame
+        return f"a malformed {name}"
+    return None
+
+
+_MESSAGE_TYPES = {n: c for n, c in viser_messages.Message._subclass_from_type_string().items()
+                  if n in CLIENT_MESSAGES}
+if CLIENT_MESSAGES - set(_MESSAGE_TYPES):   # a viser upgrade renamed one: fail at import
+    raise RuntimeError(f"viser has no message types {sorted(CLIENT_MESSAGES - set(_MESSAGE_TYPES))}"
+                       ": update CLIENT_MESSAGES in app/web_guard.py")
+MAX_TEXT_CHARS = 10_000
+
+
+def _plain_value(value: object, nested: bool = False) -> bool:
+    """A value a page's control can send: a flag, a finite number, a text, a short list."""
+    if value is None or isinstance(value, bool):
+        return True
+    if isinstance(value, int):
+        return abs(value) < 2**53
+    if isinstance(value, float):
+        return math.isfinite(value)
+    if isinstance(value, str):
+        return len(value) <= MAX_TEXT_CHARS
+    if isinstance(value, list | tuple) and not nested:
+        return len(value) <= 64 and all(_plain_value(v, nested=True) for v in value)
+    return False
+
+
+class ScreenedConnection(ws_server.ServerConnection):
+    """A websocket connection whose `recv` returns only frames `screen_frame` lets pass."""
+
+    guard: WebGuard   # set on the subclass `guarded_serve` makes for its guard
+    bad_frames = 0
+
+    async def recv(self, decode: bool | None = None) -> Data:  # type: ignore[override]
+        while True:
+            data = await super().recv(decode)
+            self.guard.screened_frames += 1
+            why = screen_frame(data)
+            if why is None:
+                return data
+            self.bad_frames += 1
+            self.guard.dropped_frames += 1
+            peer = self.remote_address
+            self.guard._report(Refusal("forged_message", f"{peer[0]}:{peer[1]}",
+                                       f"dropped {why}"))
+            if self.bad_frames >= MAX_BAD_FRAMES:
+                await self.close(1008, "too many malformed messages")
+
+
 _serve_lock = threading.Lock()
 
 
@@ -198,6 +296,9 @@ def guarded_serve(guard: WebGuard) -> Iterator[list[int]]:
             return process_request(connection, request)
 
         calls.append(1)
+        kwargs["max_size"] = MAX_FRAME_BYTES
+        kwargs["create_connection"] = type("ScreenedConnection", (ScreenedConnection,),
+                                           {"guard": guard})
         return real_serve(with_peer, *args, process_request=both, **kwargs)
 
     with _serve_lock:

@@ -27,6 +27,7 @@ from app.web_guard import UNKNOWN_PEER
 from glove.hand_pose import glove_pose
 
 log = logging.getLogger(__name__)
+FORGED_STORED_PER_BROWSER = 20
 
 
 class Clients:
@@ -42,6 +43,7 @@ class Clients:
         self._calibration = calibration
         self._sources: dict[int, str] = {}      # client id -> peer address
         self._lockouts_logged: set[tuple[str, int]] = set()
+        self._forged: dict[int, int] = {}       # client id -> forged inputs seen
 
     def on_joined(self, req: rq.ClientJoined) -> None:
         core = self._core
@@ -62,6 +64,7 @@ class Clients:
         with core.lock:
             core.views.pop(req.client_id, None)
         self._sources.pop(req.client_id, None)
+        self._forged.pop(req.client_id, None)
         if core.state.controller == req.client_id:
             # Documented rule: a grasp never runs unattended. If the browser in control goes
             # away mid-trial, the trial is stopped and the glove opens.
@@ -96,6 +99,16 @@ class Clients:
             core.log_security("code_failed", source,
                               f"browser {req.client_id}: wrong access code "
                               f"({verdict.failures} from this address)")
+
+    def on_forged(self, req: rq.ForgedInput) -> None:
+        """Store it (at most FORGED_STORED_PER_BROWSER per browser: a flood stays small)."""
+        n = self._forged[req.client_id] = self._forged.get(req.client_id, 0) + 1
+        if n <= FORGED_STORED_PER_BROWSER:
+            source = self._sources.get(req.client_id, UNKNOWN_PEER)
+            more = " (no more stored for this browser)" if n == FORGED_STORED_PER_BROWSER \
+                else ""
+            self._core.log_security("forged_message", source,
+                                    f"browser {req.client_id}: ignored {req.what}{more}")
 
     def on_take_control(self, req: rq.TakeControl) -> None:
         self._core.set(controller=req.client_id, message="")

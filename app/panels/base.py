@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import viser
 
@@ -49,3 +51,40 @@ class PanelBase:
 
     def _send(self, req_type: type, **kw: object) -> None:
         self._submit(req_type(client_id=self.id, **kw))
+
+    # Every control's callback goes through these (the top bar's Stop alone excepted: a
+    # stop is always safe, so it is never refused). viser runs a callback for any message
+    # naming the control, shown or not: a hand-made click on a disabled or hidden control,
+    # or a value no option offers, is dropped here and reported (rq.ForgedInput).
+    def _on_click(self, handle: Any, fn: Callable[[Any], None]) -> None:
+        handle.on_click(self._checked(handle, fn))
+
+    def _on_update(self, handle: Any, fn: Callable[[Any], None]) -> None:
+        handle.on_update(self._checked(handle, fn))
+
+    def _checked(self, handle: Any, fn: Callable[[Any], None]) -> Callable[[Any], None]:
+        def run(event: Any) -> None:
+            # The control itself, and every dropdown the callback may read.
+            for h in (handle, *(v for v in vars(self).values()
+                                if isinstance(v, viser.GuiDropdownHandle))):
+                why = refused_input(h)
+                if why is not None:
+                    self._send(rq.ForgedInput, what=f"{h.label!r}: {why}")
+                    return
+            fn(event)
+        return run
+
+
+def refused_input(handle: Any) -> str | None:
+    """Why a browser could not have sent this input through the page, or None."""
+    if getattr(handle, "disabled", False):
+        return "input on a disabled control"
+    if not getattr(handle, "visible", True):
+        return "input on a hidden control"
+    if isinstance(handle, viser.GuiDropdownHandle) and handle.value not in handle.options:
+        return f"value {str(handle.value)[:40]!r} is none of the options"
+    if isinstance(handle, viser.GuiSliderHandle):
+        value = float(handle.value)
+        if not (math.isfinite(value) and handle.min <= value <= handle.max):
+            return f"value {value!r} outside [{handle.min}, {handle.max}]"
+    return None

@@ -24,9 +24,10 @@ class GlovePanel(PanelBase):
         self.port_dd = gui.add_dropdown("Glove port", options=("emulator",),
                                         hint="'emulator' starts the firmware emulator")
         self.connect_btn = gui.add_button("Connect glove", icon=viser.Icon.PLUG_CONNECTED)
-        self.connect_btn.on_click(lambda _e: self._send(rq.ConnectGlove, port=self.port_dd.value))
+        self._on_click(self.connect_btn,
+                       lambda _e: self._send(rq.ConnectGlove, port=self.port_dd.value))
         self.disconnect_btn = gui.add_button("Disconnect glove")
-        self.disconnect_btn.on_click(lambda _e: self._send(rq.DisconnectGlove))
+        self._on_click(self.disconnect_btn, lambda _e: self._send(rq.DisconnectGlove))
         self.calibration_folder = gui.add_folder("Calibration", expand_by_default=True)
         with self.calibration_folder:
             self._build_calibration(gui)
@@ -39,20 +40,20 @@ class GlovePanel(PanelBase):
         self.cal_proc_dd = gui.add_dropdown("Procedure", options=labels)
         self.cal_target_dd = gui.add_dropdown("Actuator or sensor",
                                               options=TARGETS[PROCEDURE_LABELS[labels[0]]])
-        self.cal_proc_dd.on_update(lambda _e: self._cal_targets())
+        self._on_update(self.cal_proc_dd, lambda _e: self._cal_targets())
         self.cal_start_btn = gui.add_button("Start calibration", icon=viser.Icon.RULER_MEASURE)
-        self.cal_start_btn.on_click(lambda _e: self._send(
+        self._on_click(self.cal_start_btn, lambda _e: self._send(
             rq.CalibrationAction, action="start",
             procedure=PROCEDURE_LABELS[self.cal_proc_dd.value], target=self.cal_target_dd.value))
         self.cal_step_md = gui.add_markdown("")
         self.cal_value = gui.add_number("Reading", 0.0, step=0.1, visible=False)
         self.cal_next_btn = gui.add_button("Next", visible=False)
-        self.cal_next_btn.on_click(lambda _e: self._send(
+        self._on_click(self.cal_next_btn, lambda _e: self._send(
             rq.CalibrationAction, action="next",
             value=float(self.cal_value.value) if self.cal_value.visible else None))
         self.cal_cancel_btn = gui.add_button("Cancel calibration", color="gray", visible=False)
-        self.cal_cancel_btn.on_click(lambda _e: self._send(rq.CalibrationAction,
-                                                            action="cancel"))
+        self._on_click(self.cal_cancel_btn, lambda _e: self._send(rq.CalibrationAction,
+                                                                  action="cancel"))
         self.cal_result_md = gui.add_markdown("")
         self.cal_plot = gui.add_uplot(
             data=(np.zeros(2), np.zeros(2), np.zeros(2)),
@@ -62,7 +63,8 @@ class GlovePanel(PanelBase):
             title="Calibration: measured (dots) and fitted", scales={"x": {"time": False}},
             aspect=1.4, visible=False)
         self.cal_save_btn = gui.add_button("Save and apply", color="green", visible=False)
-        self.cal_save_btn.on_click(lambda _e: self._send(rq.CalibrationAction, action="save"))
+        self._on_click(self.cal_save_btn,
+                       lambda _e: self._send(rq.CalibrationAction, action="save"))
 
     def _cal_targets(self) -> None:
         from app.calibration_session import PROCEDURE_LABELS, TARGETS

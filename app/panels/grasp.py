@@ -25,13 +25,14 @@ class GraspPanel(PanelBase):
         self.grasp_dd = gui.add_dropdown("Grasp type", options=GRASP_TYPES,
                                          initial_value="cylinder")
         self.object_dd = gui.add_dropdown("Object", options=self._object_options("cylinder"))
-        self.grasp_dd.on_update(lambda _e: self._send(rq.ChooseGrasp, grasp=self.grasp_dd.value))
+        self._on_update(self.grasp_dd,
+                        lambda _e: self._send(rq.ChooseGrasp, grasp=self.grasp_dd.value))
         self.grasp_md = gui.add_markdown(GRASPS["cylinder"].label)
         self.preview_btn = gui.add_button("Preview in simulation", icon=viser.Icon.PLAYER_PLAY)
-        self.preview_btn.on_click(lambda _e: self._send(
+        self._on_click(self.preview_btn, lambda _e: self._send(
             rq.Preview, grasp=self.grasp_dd.value, object_name=self._object_name()))
         self.run_btn = gui.add_button("Run on glove", color="green", icon=viser.Icon.HAND_FINGER)
-        self.run_btn.on_click(lambda _e: self._confirm_run())
+        self._on_click(self.run_btn, lambda _e: self._confirm_run())
         self.result_md = gui.add_markdown("")
         x = np.zeros(2)
         series: list[uplot.Series] = [uplot.Series(label="t (s)")]
@@ -77,8 +78,8 @@ class GraspPanel(PanelBase):
                 modal.close()
                 self._send(rq.RunOnGlove, grasp=grasp, object_name=obj, confirmed=True)
 
-            go.on_click(start)
-            cancel.on_click(lambda _e: modal.close())
+            self._on_click(go, start)
+            self._on_click(cancel, lambda _e: modal.close())
 
     def show_plot(self, t: np.ndarray, planned: np.ndarray, measured: np.ndarray,
                   handle: viser.GuiUplotHandle | None = None) -> None:

@@ -24,7 +24,7 @@ class PatientPanel(PanelBase):
     def _build_patient(self, gui: viser.GuiApi) -> None:
         self.patient_dd = gui.add_dropdown("Patient", options=("—",), initial_value="—")
         use = gui.add_button("Use this patient")
-        use.on_click(lambda _e: self._send(rq.SelectPatient, code=self.patient_dd.value))
+        self._on_click(use, lambda _e: self._send(rq.SelectPatient, code=self.patient_dd.value))
         self.patient_md = gui.add_markdown("")
         with gui.add_folder("New patient", expand_by_default=False):
             self.new_code = gui.add_text("Patient code", initial_value="",
@@ -38,7 +38,7 @@ class PatientPanel(PanelBase):
                     f"{label(a)} limit ({'N·m' if i == ROTARY else 'N'})", dev, min=0.0,
                     max=dev, step=0.01 if i == ROTARY else 0.5))
             create = gui.add_button("Create patient")
-            create.on_click(lambda _e: self._send(
+            self._on_click(create, lambda _e: self._send(
                 rq.CreatePatient, code=self.new_code.value.strip(),
                 hand_side=self.new_hand.value, notes=self.new_notes.value,
                 force_limits=tuple(float(n.value) for n in self.new_limits)))

@@ -29,11 +29,11 @@ class ReviewPanel(PanelBase):
         self.review_md = gui.add_markdown("Choose a patient to see their sessions.")
         self.trial_dd = gui.add_dropdown("Trial", options=("—",))
         show = gui.add_button("Show trial")
-        show.on_click(lambda _e: self._send(rq.ShowTrial, trial_id=self._trial_id()))
+        self._on_click(show, lambda _e: self._send(rq.ShowTrial, trial_id=self._trial_id()))
         self.replay = gui.add_slider("Replay time (s)", min=0.0, max=1.0, step=0.1,
                                      initial_value=0.0)
-        self.replay.on_update(lambda _e: self._send(rq.ReplayAt, trial_id=self._trial_id(),
-                                                     t_s=float(self.replay.value)))
+        self._on_update(self.replay, lambda _e: self._send(
+            rq.ReplayAt, trial_id=self._trial_id(), t_s=float(self.replay.value)))
         self.review_plot = gui.add_uplot(
             data=tuple(np.zeros(2) for _ in range(1 + 2 * len(ACTUATORS))),
             series=(uplot.Series(label="t (s)"), *(
@@ -48,7 +48,7 @@ class ReviewPanel(PanelBase):
                   {"label": "torque (N·m)", "scale": "tq", "side": 1}), aspect=1.4)
         self.trends_md = gui.add_markdown("")
         export = gui.add_button("Export this patient (CSV)", icon=viser.Icon.DOWNLOAD)
-        export.on_click(lambda _e: self._send(rq.ExportPatient))
+        self._on_click(export, lambda _e: self._send(rq.ExportPatient))
         self._trial_ids: dict[str, int] = {}
 
     def _trial_id(self) -> int:
@@ -77,12 +77,12 @@ class ReviewPanel(PanelBase):
         for digit, stroke_m in zip(DIGITS, lim.stroke_max_m, strict=True):
             s = gui.add_slider(f"{digit.capitalize()} stroke (mm)", min=0.0,
                                max=round(stroke_m * 1e3, 2), step=0.05, initial_value=0.0)
-            s.on_update(lambda _e: self._pose_from_sliders())
+            self._on_update(s, lambda _e: self._pose_from_sliders())
             self._sliders.append(s)
         lo, hi = lim.position_min[ROTARY], lim.position_max[ROTARY]
         self._cmc = gui.add_slider("Thumb CMC angle (deg)", min=math.degrees(lo),
                                    max=math.degrees(hi), step=0.5, initial_value=0.0)
-        self._cmc.on_update(lambda _e: self._pose_from_sliders())
+        self._on_update(self._cmc, lambda _e: self._pose_from_sliders())
         self.angles_md = gui.add_markdown(joint_table(None))
 
     def _pose_from_sliders(self) -> None:

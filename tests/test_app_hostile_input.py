@@ -1,0 +1,119 @@
+"""Hostile websocket input, over real websockets to a live app: forged clicks (another
+browser's control, a disabled or hidden one, a value no option offers, a property a page
+never sets) are ignored and logged; malformed frames are dropped; a short fuzz campaign
+crashes nothing and changes nothing."""
+
+from __future__ import annotations
+
+import asyncio
+
+import msgspec
+import pytest
+
+from app.config import AppConfig
+from app.wiring import build_app
+from bench.fuzz_ws import ControlBook, camera_message, click, legit_browser, run
+
+
+@pytest.fixture()
+def app(tmp_path):
+    a = build_app(AppConfig(port=8250, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                            realtime=False)).start()
+    a.store.create_patient("P-0001", "right")
+    yield a
+    a.stop()
+
+
+def uuid_of(book: ControlBook, label: str) -> str:
+    found = [u for u, c in book.controls.items() if c.label == label]
+    assert len(found) == 1, (label, found)
+    return found[0]
+
+
+def forged(app) -> list[str]:
+    assert app.wait_idle()
+    return [e.detail for e in app.store.security_events("forged_message")]
+
+
+async def settle(app) -> None:
+    """Let viser's pool hand the last callbacks to the app's queue, then drain it."""
+    await asyncio.sleep(0.5)
+    assert await asyncio.to_thread(app.wait_idle)
+
+
+def test_forged_clicks_are_ignored_and_logged(app):
+    async def scenario() -> None:
+        a, book_a, reader_a = await legit_browser(app.port)   # first: it has control
+        b, book_b, reader_b = await legit_browser(app.port)
+        try:
+            await settle(app)
+            controller = app.state.controller
+            assert controller is not None and len(app.views) == 2
+            # A clicks B's "Take control" (B's view, never shown to A): viser finds no such
+            # control for A, so nothing happens.
+            await a.send(click(uuid_of(book_b, "Take control")))
+            # A clicks its own disabled Preview (no patient chosen) and hidden alarm button.
+            await a.send(click(uuid_of(book_a, "Preview in simulation")))
+            await a.send(click(uuid_of(book_a, "Acknowledge alarm")))
+            # A first tries to enable Preview, then clicks it: the property update is
+            # dropped at the door, the click refused.
+            await a.send(msgspec.msgpack.encode({
+                "type": "GuiUpdateMessage", "uuid": uuid_of(book_a, "Preview in simulation"),
+                "updates": {"disabled": False}}))
+            await a.send(click(uuid_of(book_a, "Preview in simulation")))
+            # A picks a patient no option offers and presses Use.
+            patients = [u for u, c in book_a.of_kind("GuiDropdownMessage")
+                        if "P-0001" in c.props.get("options", ())]
+            assert len(patients) == 1
+            await a.send(click(patients[0], "P-0666"))
+            await a.send(click(uuid_of(book_a, "Use this patient")))
+            await settle(app)
+            assert app.state.controller == controller          # B did not take control
+            assert app.state.patient is None and app.state.trial.phase == "idle"
+            assert not app.sim_runner.busy
+            view_a = app.views[controller]
+            assert view_a.preview_btn.disabled                  # still, on the server
+            details = forged(app)
+            assert any("'Preview in simulation': input on a disabled control" in d
+                       for d in details), details
+            assert any("'Acknowledge alarm': input on a hidden control" in d for d in details)
+            assert any("'P-0666' is none of the options" in d for d in details)
+            assert any("a GUI update of ['disabled'], not of a value" in d for d in details)
+        finally:
+            for ws, reader in ((a, reader_a), (b, reader_b)):
+                await ws.close()
+                reader.cancel()
+    asyncio.run(scenario())
+
+
+def test_malformed_frames_are_dropped_and_the_app_goes_on(app):
+    async def scenario() -> None:
+        a, book, reader = await legit_browser(app.port)
+        try:
+            frames: list[bytes | str] = [b"", b"\xc1", b"\x91" * 5000 + b"\xc0", "text",
+                                         msgspec.msgpack.encode([1, 2]),
+                                         msgspec.msgpack.encode({"type": "ShareUrlRequest"}),
+                                         camera_message()[:20],
+                                         msgspec.msgpack.encode({
+                                             "type": "GuiUpdateMessage", "uuid": [],
+                                             "updates": {"value": True}})]
+            for f in frames:
+                await a.send(f)
+            await settle(app)
+            assert app.core.guard.dropped_frames == len(frames)
+            assert len(forged(app)) == len(frames)
+            await a.send(click(uuid_of(book, "Use this patient")))   # a real click works
+            await settle(app)
+            assert app.state.patient == "P-0001"
+        finally:
+            await a.close()
+            reader.cancel()
+    asyncio.run(scenario())
+
+
+def test_short_fuzz_campaign_crashes_nothing_and_changes_nothing(app):
+    result = run(app, messages=3000, clients=2, seed=3)
+    assert result.crashes == 0
+    assert result.changed == {}
+    assert result.tally.sent >= 3000 and result.screened_frames > 2000
+    assert result.dropped_frames > 1000 and result.forged_logged > 0
