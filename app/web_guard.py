@@ -131,15 +131,16 @@ class GuardPolicy:
 @dataclass
 class WebGuard:
     """The policy plus where refusals go: `sink` (set by the app) gets at most
-    MAX_REPORTS_PER_MINUTE of them a minute; the rest are counted into the next one."""
+    MAX_REPORTS_PER_MINUTE of each kind a minute (a flood of one kind hides no other); the
+    rest are counted into the next one of that kind."""
 
     policy: GuardPolicy
     sink: Callable[[Refusal], None] | None = None
     refused: int = 0
     screened_frames: int = 0    # frames browsers sent after the handshake (all connections)
     dropped_frames: int = 0     # of those, the frames `screen_frame` kept from viser
-    _window: list[float] = field(default_factory=list, repr=False)
-    _unreported: int = 0
+    _windows: dict[str, list[float]] = field(default_factory=dict, repr=False)
+    _unreported: dict[str, int] = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _peers: dict[int, str] = field(default_factory=dict, repr=False)
 
@@ -179,22 +180,25 @@ class WebGuard:
                                   "own address.\n")
 
     def _report(self, refusal: Refusal) -> None:
-        log.warning("refused %s from %s: %s", refusal.kind, refusal.source, refusal.detail)
         now = time.monotonic()
         with self._lock:
             self.refused += 1
-            self._window = [t for t in self._window if now - t < 60.0]
-            if len(self._window) >= MAX_REPORTS_PER_MINUTE:
-                self._unreported += 1
+            kind = refusal.kind
+            window = self._windows[kind] = [t for t in self._windows.get(kind, [])
+                                            if now - t < 60.0]
+            if len(window) >= MAX_REPORTS_PER_MINUTE:
+                self._unreported[kind] = self._unreported.get(kind, 0) + 1
                 return
-            self._window.append(now)
-            extra, self._unreported = self._unreported, 0
+            window.append(now)
+            extra = self._unreported.pop(kind, 0)
             sink = self.sink
         if extra:
             refusal = Refusal(refusal.kind, refusal.source,
                               f"{refusal.detail} (+{extra} more refused, not stored)")
         if sink is not None:
-            sink(refusal)
+            sink(refusal)        # the app logs and stores it
+        else:
+            log.warning("refused %s from %s: %s", refusal.kind, refusal.source, refusal.detail)
 
 
 def screen_frame(data: Data) -> str | None:
