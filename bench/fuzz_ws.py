@@ -1,6 +1,6 @@
 """Websocket fuzz campaign against a live app: hostile browsers over real websockets.
 
-    .venv/bin/python -m bench.fuzz_ws                       # 100,000 messages, ~2-4 min here
+    .venv/bin/python -m bench.fuzz_ws                       # 100,000 read by the app, ~2-4 min
     .venv/bin/python -m bench.fuzz_ws --messages 20000 --clients 2 --seed 7
 
 A legitimate browser connects first and holds control (a Python client speaking viser's
@@ -35,6 +35,7 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -223,8 +224,8 @@ async def legit_browser(port: int) -> tuple[ClientConnection, ControlBook, async
 
 
 async def _hostile_client(port: int, rng: random.Random, foreign: list[str], tally: Tally,
-                          budget: int) -> None:
-    while tally.sent < budget:
+                          done: Callable[[], bool]) -> None:
+    while not done():
         tally.connections += 1
         bad_origin = rng.randrange(50) == 0
         origin = "http://evil.example" if bad_origin else f"http://127.0.0.1:{port}"
@@ -243,7 +244,7 @@ async def _hostile_client(port: int, rng: random.Random, foreign: list[str], tal
             await ws.send(camera_message())
             await _wait_for(book, "Stop", 30.0)
             for i in range(BURST):
-                if tally.sent >= budget:
+                if done():
                     break
                 if i % 200 == 199:     # keep pace with the app: its reads, not our sends
                     await asyncio.wait_for(await ws.ping(), 60.0)
@@ -266,14 +267,21 @@ async def _hostile_client(port: int, rng: random.Random, foreign: list[str], tal
             reader.cancel()
 
 
-async def campaign(port: int, messages: int, clients: int, seed: int) -> Tally:
-    """Run the hostile clients against the app on `port` until `messages` are sent."""
+async def campaign(port: int, messages: int, clients: int, seed: int,
+                   read: Callable[[], int] | None = None) -> Tally:
+    """Run the hostile clients against the app on `port` until `messages` are sent, or
+    (given `read`, the app's count of frames it read) until the app has read that many."""
     tally = Tally()
     holder, holder_book, reader = await legit_browser(port)
     foreign = [u for u, c in holder_book.controls.items() if c.kind == "GuiButtonMessage"]
+    start = read() if read is not None else 0
+
+    def done() -> bool:
+        return (read() - start if read is not None else tally.sent) >= messages
+
     try:
         await asyncio.gather(*(
-            _hostile_client(port, random.Random(seed * 1000 + i), foreign, tally, messages)
+            _hostile_client(port, random.Random(seed * 1000 + i), foreign, tally, done)
             for i in range(clients)))
     finally:
         await holder.close()
@@ -323,7 +331,8 @@ class Result:
 
 
 def run(app: Any, messages: int, clients: int, seed: int) -> Result:
-    """The campaign against a started app, and what it changed (nothing, if all is well)."""
+    """The campaign against a started app until it has read `messages` hostile frames, and
+    what it changed (nothing, if all is well)."""
     errors = _Errors()
     root = logging.getLogger()
     root.addHandler(errors)
@@ -333,7 +342,10 @@ def run(app: Any, messages: int, clients: int, seed: int) -> Result:
         before = _settled_snapshot(app)
         t0 = time.perf_counter()
         with contextlib.redirect_stderr(stderr):
-            tally = asyncio.run(campaign(app.port, messages, clients, seed))
+            guard = app.core.guard
+            screened0 = guard.screened_frames
+            tally = asyncio.run(campaign(app.port, messages, clients, seed,
+                                         read=lambda: guard.screened_frames))
             seconds = time.perf_counter() - t0
             after = _settled_snapshot(app)
         page_works = _page_works(app.port)
@@ -351,7 +363,7 @@ def run(app: Any, messages: int, clients: int, seed: int) -> Result:
     return Result(tally, seconds, crashes, changed, errors.records,
                   sum(e.kind == "forged_message" for e in events),
                   sum(e.kind == "origin_refused" for e in events),
-                  app.core.guard.dropped_frames, app.core.guard.screened_frames)
+                  app.core.guard.dropped_frames, app.core.guard.screened_frames - screened0)
 
 
 def _settled_snapshot(app: Any) -> dict[str, Any]:

@@ -6,6 +6,7 @@ crashes nothing and changes nothing."""
 from __future__ import annotations
 
 import asyncio
+import time
 
 import msgspec
 import pytest
@@ -35,6 +36,19 @@ def forged(app) -> list[str]:
     return [e.detail for e in app.store.security_events("forged_message")]
 
 
+async def until(predicate, what: str, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        await asyncio.sleep(0.05)
+
+
+def patient_dropdown(book: ControlBook) -> list[str]:
+    return [u for u, c in book.of_kind("GuiDropdownMessage")
+            if "P-0001" in c.props.get("options", ())]
+
+
 async def settle(app) -> None:
     """Let viser's pool hand the last callbacks to the app's queue, then drain it."""
     await asyncio.sleep(0.5)
@@ -62,11 +76,10 @@ def test_forged_clicks_are_ignored_and_logged(app):
                 "updates": {"disabled": False}}))
             await a.send(click(uuid_of(book_a, "Preview in simulation")))
             # A picks a patient no option offers and presses Use.
-            patients = [u for u, c in book_a.of_kind("GuiDropdownMessage")
-                        if "P-0001" in c.props.get("options", ())]
-            assert len(patients) == 1
-            await a.send(click(patients[0], "P-0666"))
+            await until(lambda: len(patient_dropdown(book_a)) == 1, "the patient list")
+            await a.send(click(patient_dropdown(book_a)[0], "P-0666"))
             await a.send(click(uuid_of(book_a, "Use this patient")))
+            await until(lambda: len(forged(app)) >= 5, "five forged inputs logged")
             await settle(app)
             assert app.state.controller == controller          # B did not take control
             assert app.state.patient is None and app.state.trial.phase == "idle"
@@ -99,12 +112,14 @@ def test_malformed_frames_are_dropped_and_the_app_goes_on(app):
                                              "updates": {"value": True}})]
             for f in frames:
                 await a.send(f)
+            await until(lambda: app.core.guard.dropped_frames >= len(frames), "the drops")
             await settle(app)
             assert app.core.guard.dropped_frames == len(frames)
             assert len(forged(app)) == len(frames)
-            await a.send(click(uuid_of(book, "Use this patient")))   # a real click works
-            await settle(app)
-            assert app.state.patient == "P-0001"
+            await until(lambda: len(patient_dropdown(book)) == 1, "the patient list")
+            await a.send(click(patient_dropdown(book)[0], "P-0001"))
+            await a.send(click(uuid_of(book, "Use this patient")))   # real clicks work
+            await until(lambda: app.state.patient == "P-0001", "the patient chosen")
         finally:
             await a.close()
             reader.cancel()
