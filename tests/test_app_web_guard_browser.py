@@ -21,6 +21,7 @@ from app.config import AppConfig
 from app.web_guard import GuardPolicy
 from app.wiring import build_app
 from tests.browser_util import open_app, wait_until
+from tests.conftest import CHROMIUM, CHROMIUM_ARGS
 
 pytestmark = pytest.mark.browser
 SUBPROTOCOL = f"viser-v{viser.__version__}"
@@ -111,6 +112,23 @@ def test_page_of_another_origin_cannot_open_the_websocket(app, evil_site, chromi
     wait_until(lambda: any(origin in d for d in _stored(app, "origin_refused")),
                what="the refusal in the security log")
     assert app.views == {}                  # the app never saw a browser
+
+
+def test_dns_rebinding_page_is_refused_in_chromium(app, chromium):
+    """A second Chromium resolving a foreign name to 127.0.0.1, as a rebinding DNS server
+    makes it: the page carries Host rebind.example:PORT and gets 403, nothing of the app."""
+    browser = chromium.browser_type.launch(executable_path=CHROMIUM, args=[
+        *CHROMIUM_ARGS, "--host-resolver-rules=MAP rebind.example 127.0.0.1"])
+    try:
+        page = browser.new_page()
+        response = page.goto(f"http://rebind.example:{app.port}/")
+        assert response is not None and response.status == 403
+        assert "viser" not in page.content().lower()
+    finally:
+        browser.close()
+    hosts = _stored(app, "host_refused")
+    assert hosts and all("rebind.example" in d for d in hosts)
+    assert app.views == {}
 
 
 def test_the_apps_own_page_works(app, chromium):
