@@ -19,7 +19,10 @@ binary msgpack only, at most MAX_FRAME_BYTES, one of the message types a viser b
 and this app uses, decoding as that type, and a GUI update may only set a control's `value`
 (viser would set any property the client names: `disabled`, `visible`, even its callbacks).
 A frame that fails is dropped and reported as `forged_message`; a connection that sends
-MAX_BAD_FRAMES of them is closed.
+MAX_BAD_FRAMES of them is closed. A value of the wrong type for its control (text for a
+slider) passes the screen, which does not know the controls; viser's handler raises on it
+before applying anything, and `quiet_value_errors` turns each of those tracebacks into a
+count and at most one log line a minute (else a hostile page could flood the log).
 
 viser has no hook for this, and binds its own websockets server inside a thread. The one
 place that reaches in is `guarded_viser_server`: while it constructs the `ViserServer`, the
@@ -29,6 +32,7 @@ viser's own. It checks that this happened and fails loudly if a viser upgrade ch
 
 from __future__ import annotations
 
+import asyncio
 import contextvars
 import http
 import ipaddress
@@ -139,6 +143,37 @@ class WebGuard:
     refused: int = 0
     screened_frames: int = 0    # frames browsers sent after the handshake (all connections)
     dropped_frames: int = 0     # of those, the frames `screen_frame` kept from viser
+    viser_refused: int = 0      # values viser's handler raised on (see module doc)
+    _quiet_loops: set[int] = field(default_factory=set, repr=False)
+    _last_refused_log_s: float = -math.inf
+
+    def quiet_value_errors(self, loop: asyncio.AbstractEventLoop) -> None:
+        """On viser's loop: count, rather than print, the ValueError and TypeError its
+        message handler raises on a mistyped value; any other task error is printed."""
+        if id(loop) in self._quiet_loops:
+            return
+        self._quiet_loops.add(id(loop))
+        previous = loop.get_exception_handler()
+
+        def handler(loop: asyncio.AbstractEventLoop, context: dict[str, Any]) -> None:
+            exc = context.get("exception")
+            task = context.get("future")
+            coro = getattr(task, "get_coro", lambda: None)()
+            if isinstance(exc, ValueError | TypeError) \
+                    and getattr(coro, "__qualname__", "").endswith("_handle_incoming_message"):
+                self.viser_refused += 1
+                now = time.monotonic()
+                if now - self._last_refused_log_s > 60.0:
+                    self._last_refused_log_s = now
+                    log.warning("viser refused a browser's value (%s: %s); %d so far",
+                                type(exc).__name__, str(exc)[:80], self.viser_refused)
+                return
+            if previous is not None:
+                previous(loop, context)
+            else:
+                loop.default_exception_handler(context)
+
+        loop.set_exception_handler(handler)
     _windows: dict[str, list[float]] = field(default_factory=dict, repr=False)
     _unreported: dict[str, int] = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
@@ -264,6 +299,7 @@ class ScreenedConnection(ws_server.ServerConnection):
 
     async def recv(self, decode: bool | None = None) -> Data:  # type: ignore[override]
         while True:
+            self.guard.quiet_value_errors(asyncio.get_running_loop())
             data = await super().recv(decode)
             self.guard.screened_frames += 1
             why = screen_frame(data)

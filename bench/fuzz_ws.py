@@ -328,6 +328,7 @@ class Result:
     refused_logged: int
     dropped_frames: int
     screened_frames: int
+    viser_refused: int
 
 
 def run(app: Any, messages: int, clients: int, seed: int) -> Result:
@@ -363,7 +364,8 @@ def run(app: Any, messages: int, clients: int, seed: int) -> Result:
     return Result(tally, seconds, crashes, changed, errors.records,
                   sum(e.kind == "forged_message" for e in events),
                   sum(e.kind == "origin_refused" for e in events),
-                  app.core.guard.dropped_frames, app.core.guard.screened_frames - screened0)
+                  app.core.guard.dropped_frames, app.core.guard.screened_frames - screened0,
+                  app.core.guard.viser_refused)
 
 
 def _settled_snapshot(app: Any) -> dict[str, Any]:
@@ -402,6 +404,7 @@ def print_result(r: Result, messages: int, clients: int, seed: int) -> None:
             ("frames dropped by the web guard", r.dropped_frames),
             ("forged-message rows in the security log", r.forged_logged),
             ("origin-refused rows in the security log", r.refused_logged),
+            ("mistyped values viser refused (counted, not logged)", r.viser_refused),
             ("errors logged by the app", len(r.errors)),
             ("crashes (loop dead or page gone)", r.crashes),
             ("state or rows changed", len(r.changed))]:

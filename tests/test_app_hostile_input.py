@@ -132,3 +132,5 @@ def test_short_fuzz_campaign_crashes_nothing_and_changes_nothing(app):
     assert result.changed == {}
     assert result.tally.sent >= 3000 and result.screened_frames > 2000
     assert result.dropped_frames > 1000 and result.forged_logged > 0
+    assert result.errors == []          # mistyped values are counted, not printed
+    assert result.viser_refused > 0
