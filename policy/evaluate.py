@@ -167,7 +167,8 @@ def run_device_episode(device: GloveDevice, controller: RunnerController, task: 
                        ) -> dict[str, float]:
     """One episode on `device` through the grasp runner (its safety limits, its pacing), as
     the app runs a grasp on the glove; success, slip and return are the device's judgement,
-    peak force and force smoothness come from the observations (as the environment's)."""
+    peak force and force smoothness come from the observations (as the environment's). A
+    safety stop (a firmware stop-fault) counts as a failure, as the environment ends on one."""
     from policy.runner import GraspRunner, RunnerSample, TrialRequest
     from policy.safety import SafetyLimits
 
@@ -194,15 +195,21 @@ def run_device_episode(device: GloveDevice, controller: RunnerController, task: 
     finally:
         runner.close()
     ret = device.episode_return()
-    if result.success is None or result.slip_m is None or ret is None:
+    success, slip = result.success, result.slip_m
+    if result.status == "safety_stopped":
+        # As the environment ends an episode on a stop-fault: a failure, judged up to there.
+        judged = device.grasp_outcome()
+        success = False
+        slip = slip if slip is not None else (judged.max_slip_m if judged else None)
+    if success is None or slip is None or ret is None:
         raise RuntimeError(f"the {device.info.kind} did not judge the {task.object_name} "
                            f"episode ({result.status}: {result.stop_reason})")
     forces = np.array([s.observation.force[:ROTARY] for s in samples])
     period = device.control_period_s
     # The glove is open at reset: the first step's rate is from zero force.
     rates = np.abs(np.diff(forces, axis=0, prepend=0.0)) / period
-    return {"success": float(result.success), "peak": result.peak_force,
-            "slip": result.slip_m, "rate": float(np.mean(rates)) if len(rates) else 0.0,
+    return {"success": float(success), "peak": result.peak_force,
+            "slip": slip, "rate": float(np.mean(rates)) if len(rates) else 0.0,
             "return": ret}
 
 

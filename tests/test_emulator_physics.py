@@ -66,6 +66,20 @@ def test_a_scripted_glue_jar_grasp_over_the_wire_is_judged_as_the_simulation_jud
     assert emu["return"] == pytest.approx(sim.mean_return, rel=0.05)
 
 
+def test_a_stall_safety_stop_on_the_emulator_is_a_failed_episode_as_in_the_simulation(
+        emulator: EmulatorProcess, device: EmulatorDevice) -> None:
+    """The lateral grasp's position-held digits press on the flat box and stall: the runner
+    safe-stops the glove, and the episode counts as a failure there as the environment's
+    episode ends as one on the same fault."""
+    seed = episode_seed(0, "flat_box", 0)
+    sim = evaluate(ScriptedController(), episodes=1, seed=0, objects=["flat_box"]).objects[0]
+    emu = run_device_episode(device, runner_controller(ScriptedController(), "scripted"),
+                             GraspTask("lateral", "flat_box", seed=seed),
+                             duration_s=GraspEnvCfg().episode_s)
+    assert sim.success_rate == 0.0 and emu["success"] == 0.0
+    assert device.observation().faults & Fault.STALL
+
+
 def test_a_plant_blow_up_faults_the_firmware_which_releases_and_the_emulator_serves_on(
         emulator: EmulatorProcess, device: EmulatorDevice) -> None:
     device.reset(GraspTask("cylinder", "glue_jar", seed=3))
