@@ -45,6 +45,8 @@ TABLE_DESCRIPTIONS = {
     "sample_faults": "One row per fault flag raised in a sample.",
     "event_faults": "One row per fault flag of an event.",
     "samples_named": "Samples with mode and fault names decoded.",
+    "security_events": "Refused web requests, wrong access codes, lock-outs and forged "
+                       "messages (never a code), with the source address.",
 }
 
 

@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
 
 import msgspec
 import pytest
@@ -14,6 +17,15 @@ import pytest
 from app.config import AppConfig
 from app.wiring import build_app
 from bench.fuzz_ws import ControlBook, camera_message, click, legit_browser, run
+
+T = TypeVar("T")
+
+
+def _in_thread(fn: Callable[[], T]) -> T:
+    """Run fn on a thread of its own: asyncio.run needs a thread without a running event loop,
+    and the browser tests' Playwright (sync API) keeps one on the main thread."""
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(fn).result()
 
 
 @pytest.fixture()
@@ -96,7 +108,7 @@ def test_forged_clicks_are_ignored_and_logged(app):
             for ws, reader in ((a, reader_a), (b, reader_b)):
                 await ws.close()
                 reader.cancel()
-    asyncio.run(scenario())
+    _in_thread(lambda: asyncio.run(scenario()))
 
 
 def test_malformed_frames_are_dropped_and_the_app_goes_on(app):
@@ -123,11 +135,11 @@ def test_malformed_frames_are_dropped_and_the_app_goes_on(app):
         finally:
             await a.close()
             reader.cancel()
-    asyncio.run(scenario())
+    _in_thread(lambda: asyncio.run(scenario()))
 
 
 def test_short_fuzz_campaign_crashes_nothing_and_changes_nothing(app):
-    result = run(app, messages=3000, clients=2, seed=3)
+    result = _in_thread(lambda: run(app, messages=3000, clients=2, seed=3))
     assert result.crashes == 0
     assert result.changed == {}
     assert result.tally.sent >= 3000 and result.screened_frames > 2000

@@ -116,9 +116,10 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
 
 
 @pytest.fixture()
-def app_4s(calibrated_db, tmp_path, firmware_built):
-    """The same clinic with glove trials of the environment's length (glove.limits.TRIAL_S)."""
-    a = build_app(AppConfig(port=8191, db_path=str(calibrated_db),
+def app_8s(calibrated_db, tmp_path, firmware_built):
+    """The same clinic with 8 s glove trials: long enough to hold the jar through the success
+    rule's last second, and to land Stop during the lift on a slow software-rendered page."""
+    a = build_app(AppConfig(port=8191, db_path=str(calibrated_db), glove_trial_duration_s=8.0,
                             export_dir=str(tmp_path / "exports"))).start()
     yield a
     a.stop()
@@ -137,11 +138,11 @@ def _run_on_glove(page, app) -> list[RunnerSample]:
 
 
 def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
-        app_4s, chromium, artifacts_dir):
+        app_8s, chromium, artifacts_dir):
     """Run on glove over the physics emulator: the jar rises with the hand in the 3D scene and
     the trial is stored with the physics' outcome; then Stop during the lift opens the hand and
     the jar does what the emulator's physics says, shown as it is."""
-    app = app_4s
+    app = app_8s
     page = open_app(chromium, app.port)
     page.get_by_text("New patient").click()
     field(page, "Patient code").fill("P-0043")
@@ -158,7 +159,7 @@ def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
     trial_id = app.state.trial.trial_id
     assert trial_id is not None
     page.get_by_text("glue_jar on EMULATED glove").wait_for(timeout=10_000)  # the top bar
-    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="glove trial ended")
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=40, what="glove trial ended")
     res = app.state.result
     assert res is not None and res.status == "completed", res
     assert res.success is not None and res.slip_m is not None  # judged, not left to "you"

@@ -98,7 +98,9 @@ struct Firmware::Handler {
     for (int i = 0; i < kNAxes; ++i) {
       AxisState& a = fw.axes_[i];
       uint32_t keep = 0;
-      if ((a.faults & proto::fault::OVER_FORCE) && a.force_fast > fw.force_limit(i)) keep |= proto::fault::OVER_FORCE;
+      // The cause is gone when the current now reads below the limit (any filter still
+      // remembers the fault's readings).
+      if ((a.faults & proto::fault::OVER_FORCE) && a.force_now > fw.force_limit(i)) keep |= proto::fault::OVER_FORCE;
       float margin = is_linear(i) ? fw.safety.position_margin_m : fw.safety.position_margin_rad;
       if ((a.faults & proto::fault::OVER_POSITION) &&
           (a.position > params::kPositionMax[i] + margin || a.position < params::kPositionMin[i] - margin))
@@ -281,10 +283,14 @@ void Firmware::sense(int i, float dt_s) {
   if (a.duty < 0) amps = -amps;  // VPROPI is unsigned: sign it by the drive direction
   a.current_a = float(filters_[i].step(amps));
   a.force = a.current_a >= 0 ? tables_[i].eval(a.current_a) : -tables_[i].eval(-a.current_a);
+  // A reading at full scale is no current (SENSOR_RANGE handles it): the supervisor's filter
+  // keeps what it had, so the fault is not also taken for an over-force.
   const float rc_s = 1.0f / (6.28318530718f * safety.over_force_cutoff_hz);
-  a.current_fast_a += dt_s / (rc_s + dt_s) * (amps - a.current_fast_a);
+  if (raw < kAdcFullScale) a.current_fast_a += dt_s / (rc_s + dt_s) * (amps - a.current_fast_a);
   a.force_fast = a.current_fast_a >= 0 ? tables_[i].eval(a.current_fast_a)
                                        : -tables_[i].eval(-a.current_fast_a);
+  a.force_now = raw >= kAdcFullScale ? 0.0f
+                                     : (amps >= 0 ? tables_[i].eval(amps) : -tables_[i].eval(-amps));
 }
 
 float Firmware::control(int i, float dt_s) {

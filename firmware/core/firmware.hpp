@@ -39,6 +39,7 @@ struct AxisState {
   float force = 0;           // N or N*m from the calibration table
   float current_fast_a = 0;  // the supervisor's current: first-order low-pass, signed
   float force_fast = 0;      // the supervisor's force: current_fast_a through the table
+  float force_now = 0;       // the last current sample through the table (ARM: cause gone?)
   float duty = 0;
   float release_target = 0;
   float stall_s = 0;
