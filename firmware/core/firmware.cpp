@@ -20,6 +20,10 @@ constexpr float kCurrentAuthorityBase = 0.05f;
 constexpr float kCurrentAuthorityShare = 0.3f;
 constexpr float kForceModeMinDuty = -0.3f;
 constexpr float kSpeedSmoothing = 0.3f;
+// POSITION shapes a digit, it does not squeeze: its drive is current-limited to this share of
+// the force limit, so a digit the object (or a stiff hand) blocks before its setpoint rests
+// there gently instead of pressing at the limit (and, driven hard against it, faulting STALL).
+constexpr float kPositionForceShare = 0.3f;
 
 // Gains: current loop error in A -> duty; position loop error in m (rad) -> duty.
 constexpr PidGains kCurrentGains{0.5f, 3.0f, 0.0f};
@@ -65,6 +69,18 @@ float Firmware::force_limit(int i) const {
 float Firmware::duty_cap(int i) const {
   float amps = tables_[i].inverse(force_limit(i) * safety.duty_cap_force_factor);
   return clampf(amps * kMotorResistanceOhm / params::kSupplyV, 0.0f, 1.0f);
+}
+
+// The closing duty of POSITION: the winding current I = (V duty - k_v v) / R stays below the
+// current of kPositionForceShare x the limit at the nut's present speed (back-EMF k_v v from
+// the no-load speed), so the approach in free space keeps full speed and a blocked digit's
+// drive falls to the stall duty of that force.
+float Firmware::position_duty_limit(int i) const {
+  const AxisState& a = axes_[i];
+  float amps = tables_[i].inverse(force_limit(i) * kPositionForceShare);
+  float noload = is_linear(i) ? params::kLinearSpeedMaxMps : params::kRotarySpeedMaxRadps;
+  float emf = a.speed > 0 ? a.speed / noload : 0.0f;
+  return clampf(amps * kMotorResistanceOhm / params::kSupplyV + emf, 0.0f, 1.0f);
 }
 
 struct Firmware::Handler {
@@ -307,7 +323,7 @@ float Firmware::control(int i, float dt_s) {
       return current_pid_[i].update(amps, a.current_a, dt_s, ff, lo, hi);
     }
     case Mode::POSITION:
-      return position_pid_[i].update(a.setpoint, a.position, dt_s, 0, -1, 1);
+      return position_pid_[i].update(a.setpoint, a.position, dt_s, 0, -1, position_duty_limit(i));
     case Mode::RELEASE: {
       float speed = is_linear(i) ? params::kLinearReleaseSpeedMps : params::kRotaryReleaseSpeedRadps;
       float lo = params::kPositionMin[i];

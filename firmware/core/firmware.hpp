@@ -80,6 +80,7 @@ class Firmware {
   template <class Msg> void send(const Msg& m);
   float force_limit(int i) const;
   float duty_cap(int i) const;
+  float position_duty_limit(int i) const;
 
   Hal& hal_;
   char device_id_[proto::kDeviceIdBytes] = {};

@@ -1,6 +1,7 @@
 // The firmware core against the plant on a simulated clock: control loops and the supervisor.
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 
 #include "../emulator/sim_set.hpp"
@@ -115,9 +116,11 @@ TEST(force_setpoints_are_clamped_to_the_limit) {
 TEST(measured_over_force_latches_and_releases) {
   Rig rig;
   rig.open_and_arm();
-  // A motor twice as strong as the nominal model: the duty cap lets too much current through.
+  // A motor twice as strong as the nominal model, held by a rigid object in FORCE mode: the
+  // duty cap (the nominal stall duty of the limit) lets twice the current through.
   rig.hal.plant.axis(kIndex).i_stall = 2 * kMotorStallCurrentA;
-  auto c = Rig::command(Mode::POSITION, params::kPositionMax[kIndex], kIndex);
+  rig.hal.plant.axis(kIndex).contact_k = 40000.0;
+  auto c = Rig::command(Mode::FORCE, params::kLinearForceMaxN, kIndex);
   rig.send(c);
   rig.run(4.0, &c);
   CHECK(has(rig.hal.events, "over_force"));
@@ -125,15 +128,52 @@ TEST(measured_over_force_latches_and_releases) {
   CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE || rig.fw.axis(kIndex).mode == Mode::OFF);
 }
 
-TEST(stall_is_detected_when_driven_against_a_block) {
+TEST(stall_is_detected_when_a_release_cannot_move) {
   Rig rig;
   rig.open_and_arm();
-  rig.hal.plant.axis(kIndex).contact_k = 40000.0;  // a rigid object
-  auto c = Rig::command(Mode::POSITION, params::kPositionMax[kIndex], kIndex);
+  auto c = Rig::command(Mode::POSITION, 0.006f, kIndex);
   rig.send(c);
-  rig.run(5.0, &c);
+  rig.run(2.0, &c);
+  rig.hal.plant.axis(kIndex).jammed = true;  // the lead screw seizes
+  auto r = Rig::command(Mode::RELEASE, 0.0f, kIndex);
+  rig.send(r);
+  rig.run(2.5);
   CHECK(has(rig.hal.events, "stall"));
   CHECK(rig.fw.faults() & fault::STALL);
+  // It stopped driving the seized motor.
+  CHECK(std::fabs(rig.hal.plant.axis(kIndex).amps) < 0.2 * kMotorStallCurrentA);
+}
+
+TEST(a_position_move_blocked_by_an_object_rests_on_it_gently) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.hal.plant.axis(kIndex).contact_at = 0.005;  // an object (4 N/mm) in the digit's way
+  auto c = Rig::command(Mode::POSITION, params::kPositionMax[kIndex], kIndex);
+  rig.send(c);
+  double peak = 0;
+  for (int k = 0; k < 50; ++k) { rig.run(0.1, &c); peak = std::max(peak, rig.hal.plant.axis(kIndex).load); }
+  double rest = rig.hal.plant.axis(kIndex).load;
+  std::printf("  blocked position move: peak %.2f N, resting %.2f N\n", peak, rest);
+  // It rests at about 0.3 x the limit (the motor's true gain differs from the nominal one),
+  // never near the limit, and holds five seconds without a fault.
+  CHECK(rest > 0.15 * params::kLinearForceMaxN && rest < 0.45 * params::kLinearForceMaxN);
+  CHECK(peak < 0.8 * params::kLinearForceMaxN);
+  CHECK(rig.fw.faults() == 0);
+  CHECK(!has(rig.hal.events, "stall"));
+}
+
+TEST(a_free_position_move_keeps_full_speed) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.hal.plant.set_object_in_way(kIndex, false);
+  auto c = Rig::command(Mode::POSITION, params::kPositionMax[kIndex], kIndex);
+  rig.send(c);
+  rig.run(0.4, &c);
+  std::printf("  free position move: %.1f mm/s after 0.4 s\n", rig.fw.axis(kIndex).speed * 1e3);
+  // The limit is on the winding current, not the duty: unloaded, the nut runs as fast as the
+  // supervisor's duty cap (the stall duty of the force limit, about 0.52) allows, about half
+  // its no-load speed, as before POSITION had a current limit.
+  CHECK(rig.fw.axis(kIndex).speed > 0.45 * params::kLinearSpeedMaxMps);
 }
 
 TEST(current_sense_at_full_scale_flags_sensor_range_and_releases) {
