@@ -16,13 +16,22 @@ from app.cli import main
 from firmware.emulator_device import BENCH_OBJECT, EmulatorDevice
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove import protocol as p
-from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, DeviceError, Fault, GraspTask, Mode
+from glove.device import (
+    N_ACTUATORS,
+    STOP_FAULTS,
+    ActuatorSetpoint,
+    Command,
+    DeviceError,
+    Fault,
+    GraspTask,
+    Mode,
+)
 from glove.kinematics import force_ratio
 from glove.params import GloveParams
 from glove.serial_config import SerialConfig
 from policy.evaluate import episode_seed, evaluate, run_device_episode, runner_controller
 from policy.scripted import ScriptedController
-from sim.env import GraspEnvCfg
+from sim.env import GraspEnv, GraspEnvCfg
 
 INDEX = 1
 
@@ -66,18 +75,36 @@ def test_a_scripted_glue_jar_grasp_over_the_wire_is_judged_as_the_simulation_jud
     assert emu["return"] == pytest.approx(sim.mean_return, rel=0.05)
 
 
-def test_a_stall_safety_stop_on_the_emulator_is_a_failed_episode_as_in_the_simulation(
+def test_the_flat_box_lateral_grasp_holds_on_both_paths(
         emulator: EmulatorProcess, device: EmulatorDevice) -> None:
-    """The lateral grasp's position-held digits press on the flat box and stall: the runner
-    safe-stops the glove, and the episode counts as a failure there as the environment's
-    episode ends as one on the same fault."""
+    """The lateral grasp's position-held digits meet the flat box before their pose: POSITION's
+    current limit rests them on it (they once pressed at 13 N and faulted STALL), and the grasp
+    holds over the wire as in the simulation, with no stop-fault."""
     seed = episode_seed(0, "flat_box", 0)
     sim = evaluate(ScriptedController(), episodes=1, seed=0, objects=["flat_box"]).objects[0]
     emu = run_device_episode(device, runner_controller(ScriptedController(), "scripted"),
                              GraspTask("lateral", "flat_box", seed=seed),
                              duration_s=GraspEnvCfg().episode_s)
-    assert sim.success_rate == 0.0 and emu["success"] == 0.0
-    assert device.observation().faults & Fault.STALL
+    assert sim.success_rate == 1.0 and emu["success"] == 1.0
+    assert not device.observation().faults & STOP_FAULTS
+
+
+def test_a_failed_current_sense_ends_the_simulated_episode_as_a_failure() -> None:
+    """A current sense that fails (pinned at full scale) during the lift: the firmware in the
+    loop faults SENSOR_RANGE and the environment's episode ends on it as a failure, as the
+    runner safe-stops the glove on it."""
+    env = GraspEnv(objects=("glue_jar",))
+    obs, _ = env.reset(seed=episode_seed(0, "glue_jar", 0), options={"object": "glue_jar"})
+    ctrl = ScriptedController()
+    for step in range(env.max_steps):
+        if step == 20:
+            assert env.scene is not None and env.scene.rig is not None
+            env.scene.rig.sim_set(int(p.SimKind["SENSOR_PIN"]), INDEX, 1.0)
+        obs, _, terminated, truncated, info = env.step(ctrl(obs))
+        if terminated or truncated:
+            break
+    env.close()
+    assert terminated and info["faults"] & Fault.SENSOR_RANGE and not info["is_success"]
 
 
 def test_a_plant_blow_up_faults_the_firmware_which_releases_and_the_emulator_serves_on(
