@@ -215,6 +215,14 @@ class ReportsLinkLoss(Protocol):
 
 
 @runtime_checkable
+class ObservesLatest(Protocol):
+    """A device whose actuators move on their own between commands (a glove behind a link:
+    its firmware releases in real time): the latest observation, without commanding."""
+
+    def observation(self) -> Observation: ...
+
+
+@runtime_checkable
 class ReportsGraspOutcome(Protocol):
     """A device that can judge the grasp it just ran (the simulation knows the object)."""
 

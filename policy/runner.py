@@ -19,12 +19,15 @@ from typing import Protocol
 
 from glove.device import (
     ROTARY,
+    STOP_FAULTS,
     Command,
     DeviceError,
+    Fault,
     GloveDevice,
     GraspTask,
     Mode,
     Observation,
+    ObservesLatest,
     ReportsGraspOutcome,
     SnapshotsScene,
 )
@@ -94,11 +97,16 @@ class RunnerCfg:
     period_s: float = field(default_factory=lambda: default_limits().control_period_s)
     """The control period: one telemetry period of the device (paper: 10 Hz)."""
     realtime: bool = True          # pace the loop to wall time (False: as fast as possible)
-    release_timeout_s: float = 3.0
+    release_timeout_s: float = 5.0
+    """After a stop, how long the runner watches a glove open (a full stroke opens in about
+    3.2 s at the 5 mm/s release speed; the firmware flags a release that cannot move after 1 s)."""
     nice: int | None = CONTROL_NICE  # the control thread's niceness (None: leave it)
 
 
 Listener = Callable[[object], None]
+
+_OPEN_MARGIN_M = 0.0005     # an actuator this near its open end counts as open
+_OPEN_MARGIN_RAD = 0.03
 
 
 class GraspRunner:
@@ -187,6 +195,35 @@ class GraspRunner:
             self._emit(RunnerEvent(trial, t, "fault", f"stop failed: {exc}"))
             return None
 
+    def _watch_release(self, trial: int, t: float, before: Fault) -> str | None:
+        """After a stop, watch a glove whose actuators open in real time until every one is
+        open (or `release_timeout_s`): a stop-fault that appears meanwhile (STALL: an
+        actuator that cannot open, a seized lead screw) is a safety stop the operator must
+        see, since the patient's hand may be held. Returns its reason, None if it opened.
+        The simulation opens within its stop() and is not watched."""
+        if not self.cfg.realtime or not isinstance(self.device, ObservesLatest):
+            return None
+        low = self.limits.position_min
+        margin = tuple(_OPEN_MARGIN_RAD if i == ROTARY else _OPEN_MARGIN_M
+                       for i in range(len(low)))
+        deadline = time.monotonic() + self.cfg.release_timeout_s
+        while time.monotonic() < deadline:
+            try:
+                latest = self.device.observation()
+            except DeviceError:
+                return None   # the link is gone: its loss is reported on its own
+            new = latest.faults & STOP_FAULTS & ~before & ~Fault.LINK_LOST
+            if new:
+                reason = (f"device_fault: while opening, the glove reports {new.name}: an "
+                          "actuator could not open")
+                self._emit(RunnerEvent(trial, t, "safety_stop", reason))
+                return reason
+            if all(x <= lo + m for x, lo, m in zip(latest.position, low, margin,
+                                                  strict=True)):
+                return None
+            time.sleep(min(self.cfg.period_s, 0.05))
+        return None
+
     def _run_trial(self, req: TrialRequest) -> TrialResult:
         trial, task = req.trial, req.task
         period = self.cfg.period_s
@@ -251,6 +288,9 @@ class GraspRunner:
                         time.sleep(min(left, 0.005))
         else:
             self._safe_stop(trial, t, "trial_ended", "time limit reached: releasing")
+        opening = self._watch_release(trial, t, obs.faults)
+        if opening is not None and status != "failed":
+            status, reason = "safety_stopped", opening
         success: bool | None = None
         slip: float | None = None
         if isinstance(self.device, ReportsGraspOutcome):

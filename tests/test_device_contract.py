@@ -343,14 +343,20 @@ def test_a_lost_link_is_reported(rig: Rig) -> None:
 # --- faults ---------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("rig", rigs(lambda s: s.injects_faults), indirect=True)
-def test_a_seized_actuator_is_reported(rig: Rig) -> None:
+def test_a_seized_actuator_is_reported_when_it_must_open(rig: Rig) -> None:
+    """POSITION drives a blocked digit only gently (a seized one too: it is not a stall), so a
+    seized lead screw shows when the digit must open: the release, driven hard and not
+    moving, faults STALL."""
     assert rig.stall is not None, "a rig that injects faults needs a stall hook"
     rig.device.reset(TASK)
+    for _ in range(5):
+        obs = rig.device.step(one(INDEX, Mode.POSITION, 0.004))
+    closed = obs.position[INDEX]
+    assert closed > 0.002 and not obs.faults & Fault.STALL
     rig.stall(INDEX)
-    obs = rig.device.step(one(INDEX, Mode.POSITION, 0.008))
     for _ in range(25):
-        obs = rig.device.step(one(INDEX, Mode.POSITION, 0.008))
+        obs = rig.device.step(one(INDEX, Mode.RELEASE, 0.0))
         if obs.faults & Fault.STALL:
             break
     assert obs.faults & Fault.STALL, repr(obs.faults)
-    assert obs.position[INDEX] < STILL_M
+    assert abs(obs.position[INDEX] - closed) < STILL_M   # it could not open

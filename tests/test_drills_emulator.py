@@ -9,7 +9,15 @@ import pytest
 
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove import protocol as p
-from glove.device import ActuatorSetpoint, Command, DeviceError, Fault, GraspTask, Mode
+from glove.device import (
+    N_ACTUATORS,
+    ActuatorSetpoint,
+    Command,
+    DeviceError,
+    Fault,
+    GraspTask,
+    Mode,
+)
 from glove.serial_device import SerialConfig, SerialDevice
 
 INDEX = 1
@@ -38,17 +46,21 @@ def _close_index(position_m: float) -> Command:
     return Command(tuple(sps))
 
 
-def test_jam_over_the_link_stalls_and_freeing_lets_it_move(rig):
+def test_jam_over_the_link_stalls_the_release_and_freeing_lets_it_move(rig):
     emu, dev = rig
     dev.reset(GraspTask("tip", "small_box"))
+    for _ in range(5):
+        obs = dev.step(_close_index(0.004))
+    closed = obs.position[INDEX]
     dev.sim_set(p.SimKind.JAM, INDEX, 1.0)                # in band, as a bench host would
-    obs = None
+    release = Command(tuple(ActuatorSetpoint(Mode.RELEASE if i == INDEX else Mode.OFF)
+                            for i in range(N_ACTUATORS)))
     for _ in range(25):                                   # 2.5 s of commands at 10 Hz
-        obs = dev.step(_close_index(0.008))
+        obs = dev.step(release)
         if obs.faults & Fault.STALL:
             break
-    assert obs is not None and obs.faults & Fault.STALL
-    assert obs.position[INDEX] < 0.0005                   # it never moved
+    assert obs.faults & Fault.STALL
+    assert abs(obs.position[INDEX] - closed) < 0.0003     # it could not open
     assert emu.events_named("stall")[0]["axis"] == INDEX
     emu.jam(INDEX, jammed=False)                          # out of band
     dev.reset(GraspTask("tip", "small_box"))              # re-arm clears the latched stall

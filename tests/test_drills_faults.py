@@ -161,8 +161,10 @@ def test_telemetry_stall_is_detected_and_the_watchdog_releases(app, emulator):
 # --- 4. a motor stalls -------------------------------------------------------------------
 
 def test_jammed_actuator_is_a_stall_fault_and_a_safety_stop(app, emulator):
-    # Tip grasp: middle, ring and little close in POSITION mode to 0.8 of their stroke (on
-    # the emulator nothing lies in their way, so only the jam can stall one).
+    # Tip grasp: middle, ring and little close in POSITION mode to 0.8 of their stroke. A
+    # seized middle finger is driven only gently there (POSITION's current limit: as a digit
+    # blocked by the object); when the glove must open, its release cannot move and faults
+    # STALL, which the runner, watching the glove open, makes a safety stop with an alarm.
     trial = start_glove_trial(app, emulator.port, grasp="tip", object_name="small_box",
                               min_samples=1)
     n = len(emulator.events)
