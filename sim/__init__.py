@@ -22,7 +22,7 @@ ENV_ID = "exoglove/Grasp-v0"
 MAKE_ID = f"sim:{ENV_ID}"
 """The id `gymnasium.make` accepts in any interpreter: it imports `sim`, which registers."""
 
-SIM_VERSION = "5"
+SIM_VERSION = "6"
 """Version of the grasp scene's dynamics, stored in every policy checkpoint; bump it on any
 change that alters what a controller meets (geometry, placement, contact or solver
 settings). 1: the sim as merged before it was versioned ("unversioned" in old
@@ -36,7 +36,10 @@ stroke, not 0.8 (`glove.grasps`); the pen sits 3 mm further out
 control core drives the actuator model, the hand and object load the nuts, forces are the
 firmware's estimates from filtered current, the joints carry the model's reflected inertia
 and back-EMF instead of the paper's actuator damping; an episode ends on a firmware fault the
-grasp runner would safe-stop on (`glove.device.STOP_FAULTS`)."""
+grasp runner would safe-stop on (`glove.device.STOP_FAULTS`). 6: every object at its grasp's
+natural spot (`sim.scene.placement`: no offsets chosen from a controller's results; the bowl's
+body at `layout.BOWL_BODY_ANGLE_RAD`); the firmware's POSITION mode is current-limited to 30 %
+of the force limit, so position-held digits rest on an object instead of stalling on it."""
 
 if ENV_ID not in registry:
     register(id=ENV_ID, entry_point="sim.env:GraspEnv", disable_env_checker=True)

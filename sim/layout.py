@@ -39,35 +39,19 @@ LINK_PLATE_HALF_T_M = 0.0015
 # Precision grasps: the object sits where thumb and index tips, each near this fraction of
 # its stroke, are the object's width apart (sim.scene.PinchGeometry).
 PINCH_STROKE_FRACTION = 0.6
-# Tripod: the pen sits this far (m, hand frame x) toward the fingertips from that pinch
-# point. At the pinch point the thumb's distal phalanx reached the pen before the index in
-# 15 of 20 episodes and pushed it over in its holder; 3 mm further out the index meets it
-# with or before the thumb in 16 of 20 (sim version 4, scripted grasp, seeds 0-19).
-TRIPOD_DISTAL_SHIFT_M = 0.003
 # Paper bowl: rim wall height (nominal bowl) and how far its top edge rises above the
 # pinch point (m).
 BOWL_WALL_HEIGHT_M = 0.040
 BOWL_RIM_ABOVE_PINCH_M = 0.008
 # Paper bowl: it lies on the index's side of the pinch (the index inside its rim, the thumb
-# outside, as a bowl is picked up by its edge), turned about world z through the pinch by
-# this angle (rad) from lying straight along the pinch axis; positive swings it from beyond
-# the fingertips toward the front of the palm. Measured with the scripted grasp (sim
-# version 4, seeds 0-19): 0.9 rad held 15 of 20, 1.0: 18, 1.1: 20 (and 40 of 40 on seeds
-# 7000.. and 50000..), 1.2: 19, 1.3: 12, 1.4: 3; at -0.6 it starts 16-25 mm inside the
-# palm. NOTE: on the thumb's side (sim version 3) the thumb's metacarpal and proximal
-# phalanx rested on the rim and tipped it: 3 of 20 held.
-BOWL_TURN_RAD = 1.1
+# outside, as a bowl is picked up by its edge), its body reaching out from the pinch halfway
+# between straight beyond the fingertips and straight out of the palm: this angle (rad) from
+# the fingertip direction toward the palm's normal, in the hand's flexion plane. The spot a
+# therapist aims for, from the hand's geometry alone. NOTE: sim versions 4-5 turned it by an
+# angle chosen from the scripted grasp's results (1.1 rad about the pinch, 0.16 rad less).
+BOWL_BODY_ANGLE_RAD = 0.7853981633974483
 # Power grasps: x of the object's centre in front of the palm (m).
 POWER_GRASP_X_M = 0.010
-# Power grasps: where the therapist sets a ball other than at the default spot, as a shift
-# (hand frame x toward the fingertips, y toward the thumb; m) of its centre. Measured with
-# the scripted grasp (sim version 4, seeds 0-19, 7000-7019 and 50000-50019): the 85 mm
-# orange at the default spot sank 1-2 cm into the hand as the lift began (14 of 20 held on
-# seeds 0-19); 24 mm further out all 60 held, with at most 1 mm of slip. The 67 mm tennis
-# ball at the default spot was lost once in 20 (seeds 0-19); 8 mm toward the thumb all 60
-# held.
-POWER_GRASP_SHIFT_M: dict[str, tuple[float, float]] = {
-    "orange": (0.024, 0.0), "tennis_ball": (0.0, 0.008)}
 # Power grasps: gap between the palm and the object at the start (m): just touching.
 POWER_GRASP_GAP_M = 0.0005
 # The thumb preshape stops this far (m) short of the object.

@@ -50,11 +50,12 @@ class Placement:
 def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement:
     """Object pose for its grasp type, from its size (fingers open, object within reach).
 
-    Power grasps (cylinder, sphere) put the object against the palm under the MCP heads, a
-    few mm clear of it (a ball where `layout.POWER_GRASP_SHIFT_M` says); precision grasps
-    put it where the opposed thumb tip and the index tip meet with the object's width
-    between them (`PinchGeometry`), its thin side across the pinch (the pen
-    `layout.TRIPOD_DISTAL_SHIFT_M` further out).
+    These are the grasps' natural spots, where a therapist aims, from the hand's geometry
+    alone (never from a controller's results): power grasps (cylinder, sphere) put the object
+    against the palm under the MCP heads, just clear of it; precision grasps put it where the
+    opposed thumb tip and the index tip meet with the object's width between them
+    (`PinchGeometry`), its thin side across the pinch (the bowl's rim, its body reaching out
+    as `layout.BOWL_BODY_ANGLE_RAD` says).
     """
     palm_z = layout.PALM_Z_M[0]
     upright = (1.0, 0.0, 0.0, 0.0)
@@ -62,8 +63,7 @@ def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement
         r = spec.size_m[0]
         y = 0.0 if spec.grasp == "cylinder" else 0.004
         x = layout.POWER_GRASP_X_M
-        dx, dy = layout.POWER_GRASP_SHIFT_M.get(spec.name, (0.0, 0.0))
-        return Placement((x + dx, y + dy, palm_z - r - layout.POWER_GRASP_GAP_M), upright)
+        return Placement((x, y, palm_z - r - layout.POWER_GRASP_GAP_M), upright)
     if pinch is None:
         raise ValueError("precision grasps need the hand's pinch geometry")
     width = pinch_width_m(spec)
@@ -73,10 +73,10 @@ def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement
     yaw = math.atan2(ax_w[1], ax_w[0])
     quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
     if spec.name == "paper_bowl":
-        # The bowl's rim wall (at +x of the bowl frame after the turn) sits in the pinch
-        # with the bowl on the index's side (half a turn), swung about the pinch by
-        # BOWL_TURN_RAD so that it clears the palm and the thumb's metacarpal.
-        yaw += math.pi + layout.BOWL_TURN_RAD
+        # The bowl's rim wall (at +x of the bowl frame after the turn) sits in the pinch and
+        # its centre lies at -x: toward (cos a, 0, -sin a) in the hand frame, a the body
+        # angle, which is world yaw a - pi (HAND_ROT maps hand (x, 0, z) to world (x, -z)).
+        yaw = layout.BOWL_BODY_ANGLE_RAD - math.pi
         quat = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         r, hh = spec.size_m
         rim_top = layout.BOWL_RIM_ABOVE_PINCH_M + hh - spec_bowl_wall_height(spec)
@@ -86,8 +86,6 @@ def placement(spec: ObjectSpec, pinch: PinchGeometry | None = None) -> Placement
         off_h = HAND_ROT.T @ c_w_off
         return Placement((float(c[0] + off_h[0]), float(c[1] + rim_top),
                           float(c[2] + off_h[2])), quat)
-    if spec.grasp == "tripod":
-        center = center + np.array([layout.TRIPOD_DISTAL_SHIFT_M, 0.0, 0.0])
     return Placement(tuple(map(float, center)), quat)  # type: ignore[arg-type]
 
 
