@@ -38,6 +38,7 @@ from sim.model import HAND_ROT, PatientProfile, SimCfg
 from sim.objects import check_grasp, object_spec
 from sim.outcome import OutcomeTracker
 from sim.scene import GraspScene
+from sim.suite import NOMINAL, SuiteCfg, draw_episode
 
 RANDOMIZE_FRACTION = 0.15
 
@@ -57,16 +58,20 @@ class SimDevice:
     """A simulated glove; one scene per object, built on first use.
 
     success: the success rule's thresholds (`GraspEnvCfg.success_*`; the environment's
-    defaults unless given)."""
+    defaults unless given). suite: what varies per episode (`sim.suite`; the placement,
+    friction, mass and stiffness the environment draws from the same seed; the patient's
+    force limits are the runner's `SafetyLimits`, not the device's)."""
 
     def __init__(self, params: GloveParams | None = None, cfg: SimCfg | None = None,
                  patient: PatientProfile | None = None,
                  randomize_fraction: float = RANDOMIZE_FRACTION,
-                 success: GraspEnvCfg | None = None) -> None:
+                 success: GraspEnvCfg | None = None, suite: SuiteCfg = NOMINAL) -> None:
         self.params = params or default_params()
         self.cfg = cfg or SimCfg()
         self.patient = patient or PatientProfile()
         self.randomize_fraction = randomize_fraction
+        suite.validate()
+        self.suite = suite
         self._scenes: dict[str, GraspScene] = {}
         self.scene: GraspScene | None = None
         self.task: GraspTask | None = None
@@ -90,8 +95,11 @@ class SimDevice:
         if spec.name not in self._scenes:
             self._scenes[spec.name] = GraspScene(self.params, spec, self.patient, self.cfg)
         self.scene = self._scenes[spec.name]
-        s, k, noise = episode_draw(task.seed, self.randomize_fraction)
-        self.scene.reset(grasp_type(task.grasp), s, k, noise_seed=noise)
+        draw = draw_episode(self.suite, np.random.default_rng(task.seed), spec.name,
+                            task.grasp, self.patient.mcp_stiffness_nm_per_rad,
+                            self.randomize_fraction)
+        self.scene.reset(grasp_type(task.grasp), draw.size_scale, draw.mass_scale,
+                         noise_seed=draw.noise_seed, variation=draw.variation())
         # Nothing moves until the first command: every actuator holds with zero force.
         self.scene.command([Mode.OFF] * N_ACTUATORS, np.zeros(N_ACTUATORS))
         self.task = task

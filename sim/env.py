@@ -3,8 +3,10 @@
 ## Action
 
 Box(-1, 1, (6,)) in ACTUATORS order (thumb, index, middle, ring, little, thumb_cmc), mapped
-affinely to 0-13 N per digit and 0-0.35 N·m for the thumb CMC: force = (a + 1) / 2 · max
-(the paper's sigmoid output times the force factor, Sec. 4.2.2). Digits the grasp type
+affinely to 0 up to the patient's force limit of each actuator (the device's 13 N per digit
+and 0.35 N·m for the thumb CMC unless the suite lowers them; `force_limits`,
+`info["force_limit"]`): force = (a + 1) / 2 · limit (the paper's sigmoid output times the
+force factor, Sec. 4.2.2), so no action exceeds the patient's limits. Digits the grasp type
 holds in position (glove.grasps control mask) ignore their action: their position loop
 closes them to the grasp's hold fraction of their stroke.
 
@@ -58,6 +60,7 @@ from sim.objects import OBJECT_NAMES, check_grasp, object_spec
 from sim.observation import OBS_SIZE, ObsRanges, normalize_arrays
 from sim.outcome import OutcomeTracker
 from sim.scene import GraspScene
+from sim.suite import NOMINAL, EpisodeDraw, SuiteCfg, draw_episode
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,9 @@ class GraspEnvCfg:
     reward: RewardCfg = field(default_factory=RewardCfg)
     sim: SimCfg = field(default_factory=SimCfg)
     patient: PatientProfile = field(default_factory=PatientProfile)
+    suite: SuiteCfg = NOMINAL
+    """What else varies per episode (`sim.suite`): the robust suite draws placement,
+    friction, mass, the patient's stiffness and force limits."""
 
     def validate(self) -> None:
         if self.episode_s < self.success_hold_s:
@@ -101,6 +107,7 @@ class GraspEnvCfg:
                              f"{self.randomize_fraction}")
         self.sim.validate()
         self.patient.validate()
+        self.suite.validate()
 
 
 def reward_terms(cfg: GraspEnvCfg, *, slip_m: float, raised_m: float, forces_n: np.ndarray,
@@ -156,6 +163,8 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = gym.spaces.Box(0.0, 1.0, (OBS_SIZE,), dtype=np.float32)
         self.limits = limits_of(self.params)
         self._fmax = np.array(self.limits.force_max)
+        self.force_limits: tuple[float, ...] = self.limits.force_max
+        """This episode's patient force limits (N, N·m): the action maps into them."""
         self._ranges = ObsRanges.of(self.params)
         self._scenes: dict[str, GraspScene] = {}
         self.scene: GraspScene | None = None
@@ -188,10 +197,15 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
         self._grasp_type = grasp_type(self.grasp)
         self._grasp_index = GRASP_TYPES.index(self.grasp)
         self.scene = self._scene(spec.name)
-        f = self.cfg.randomize_fraction
-        s, k = self.np_random.uniform(1 - f, 1 + f, size=2)
-        noise = int(self.np_random.integers(2**32))  # the firmware actuators' sensor noise
-        self.scene.reset(self._grasp_type, float(s), float(k), noise_seed=noise)
+        # Size, mass, the firmware's sensor noise (and the robust suite's draws).
+        draw = draw_episode(self.cfg.suite, self.np_random, spec.name, self.grasp,
+                            self.cfg.patient.mcp_stiffness_nm_per_rad,
+                            self.cfg.randomize_fraction)
+        self.draw: EpisodeDraw = draw
+        self.scene.reset(self._grasp_type, draw.size_scale, draw.mass_scale,
+                         noise_seed=draw.noise_seed, variation=draw.variation())
+        self.force_limits = draw.force_limits(self.limits.force_max)
+        self._fmax = np.array(self.force_limits)
         self._force_mask = np.array(self._grasp_type.force_mask)
         fingers = np.array(LINEAR[1:])             # index..little
         self._fingers_force = fingers[self._force_mask[fingers]]
@@ -308,6 +322,7 @@ class GraspEnv(gym.Env[np.ndarray, np.ndarray]):
             "slip_m": sc.vertical_slip_m(), "object_raise_m": sc.object_raise_m(),
             "hand_raise_m": sc.hand_raise_m(), "lifted": sc.lifted,
             "size_scale": sc.size_scale, "mass_scale": sc.mass_scale,
+            "force_limit": self._fmax.copy(),
             "is_success": False,
         }
         for k, v in terms.items():

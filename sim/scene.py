@@ -40,6 +40,22 @@ _CONTACT_NONE, _CONTACT_THUMB, _CONTACT_INDEX = 0, 1, 2  # geom codes: 1 + digit
 
 
 @dataclass(frozen=True)
+class EpisodeVariation:
+    """What the robust suite (`sim.suite`) varies in a scene at reset: candidate placement
+    offsets (dx, dy m in the world's horizontal plane, yaw rad about world z), tried in
+    order until one starts clear of the hand (the last is used regardless), hand-object
+    friction and passive finger stiffness as multiples of nominal."""
+
+    placements: tuple[tuple[float, float, float], ...] = ((0.0, 0.0, 0.0),)
+    friction_scale: float = 1.0
+    stiffness_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not self.placements:
+            raise ValueError("EpisodeVariation placements must hold at least one offset")
+
+
+@dataclass(frozen=True)
 class Placement:
     """Where the object sits: its centre in the hand frame (m) and its world orientation."""
 
@@ -221,6 +237,18 @@ class GraspScene:
         # ignores geom_pos; the support's geoms are re-posed per episode, so clear the flag.
         m.geom_sameframe[list(self._support.values())] = 0
         self.pinch = self._pinch_geometry()
+        # Per-episode variation (sim.suite): hand and object friction, finger stiffness.
+        self._is_hand_geom = (m.body_rootid[m.geom_bodyid] == self._hand_body) & (
+            m.geom_contype > 0)
+        self._friction_geoms = np.flatnonzero(self._is_hand_geom | self._is_obj_geom)
+        self._nom_friction = m.geom_friction[self._friction_geoms, 0].copy()
+        self._finger_joints = np.array([
+            j for j in range(m.njnt) if m.joint(j).name.rsplit("_", 1)[-1] in
+            ("mcp", "pip", "dip", "ip") and m.joint(j).name.split("_")[0] in DIGITS])
+        self._nom_stiffness = m.jnt_stiffness[self._finger_joints].copy()
+        self.friction_scale = 1.0
+        self.stiffness_scale = 1.0
+        self.placement_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self.size_scale = 1.0
         self.mass_scale = 1.0
         self.lifted = False
@@ -262,32 +290,37 @@ class GraspScene:
                              layout.FINGER_RADIUS_M["thumb"] + layout.FINGER_RADIUS_M["index"])
 
     def reset(self, grasp: GraspType, size_scale: float = 1.0, mass_scale: float = 1.0,
-              noise_seed: int = 0, keep_firmware: bool = False) -> None:
+              noise_seed: int = 0, keep_firmware: bool = False,
+              variation: EpisodeVariation | None = None) -> None:
         """Place a (scaled) copy of the object for `grasp`; with firmware actuators the
         firmware boots and is armed, its sensor noise drawn from noise_seed, and is sent the
         grasp's modes.
 
         keep_firmware: the physics emulator's placement: the firmware keeps running (no boot,
-        nothing sent: its host commands it over the link); the rig is bound to this scene."""
+        nothing sent: its host commands it over the link); the rig is bound to this scene.
+        variation: the robust suite's placement offsets, friction and stiffness (`sim.suite`);
+        None: the nominal episode."""
         if keep_firmware and self.rig is None:
             raise ValueError("keep_firmware needs firmware actuators (SimCfg.actuators "
                              "'firmware')")
+        var = variation or EpisodeVariation()
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
         self._scale_object(size_scale, mass_scale)
+        self._set_friction_and_stiffness(var.friction_scale, var.stiffness_scale)
         spec = self.spec.scaled(size_scale, mass_scale)
         pl = placement(spec, self.pinch)
-        hand_pos = np.array([0.0, 0.0, self.cfg.hand_height_m])
-        center = hand_pos + HAND_ROT @ np.asarray(pl.center_hand_m)
-        bottom = center[2] - spec.half_height_m
-        self._place_support(spec, center, bottom)
-        d.qpos[self._obj_q:self._obj_q + 3] = center
-        d.qpos[self._obj_q + 3:self._obj_q + 7] = pl.quat_world
         d.qpos[self._abd_q] = np.clip(grasp.abduction_rad, m.jnt_range[
             [m.joint(f"{x}_abd").id for x in DIGITS], 0], m.jnt_range[
             [m.joint(f"{x}_abd").id for x in DIGITS], 1])
         d.ctrl[self._u_abd] = d.qpos[self._abd_q]
-        self._preshape_thumb()
+        # The first candidate offset that starts clear of the hand (the last is the spot).
+        for k, offset in enumerate(var.placements):
+            self._pose_object(spec, pl, offset)
+            self._preshape_thumb()
+            if k == len(var.placements) - 1 or self.object_clear_of_hand():
+                self.placement_offset = offset
+                break
         self.lifted = False
         self.contact_time_s = None
         self.plant_ok = True
@@ -310,6 +343,59 @@ class GraspScene:
         mujoco.mj_forward(m, d)
         self.obj_z0 = float(d.xpos[self._obj_body, 2])
         self._rel0 = self._obj_rel()
+
+    def _pose_object(self, spec: ObjectSpec, pl: Placement,
+                     offset: tuple[float, float, float]) -> None:
+        """Put the object (and its support) at `pl` moved by offset (dx, dy in the world's
+        horizontal plane, m; yaw about world z, rad: about the object's centre, or for the
+        bowl about its pinched rim)."""
+        d = self.data
+        dx, dy, yaw = offset
+        hand_pos = np.array([0.0, 0.0, self.cfg.hand_height_m])
+        center = hand_pos + HAND_ROT @ np.asarray(pl.center_hand_m)
+        quat = np.asarray(pl.quat_world, dtype=float)
+        if yaw:
+            pivot = center
+            if spec.name == "paper_bowl":
+                pivot = hand_pos + HAND_ROT @ self.pinch.center_for(pinch_width_m(spec))[0]
+            c, s = math.cos(yaw), math.sin(yaw)
+            rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            center = pivot + rz @ (center - pivot)
+            turned = np.zeros(4)
+            mujoco.mju_mulQuat(turned, np.array([math.cos(yaw / 2), 0.0, 0.0,
+                                                 math.sin(yaw / 2)]), quat)
+            quat = turned
+        center = center + np.array([dx, dy, 0.0])
+        self._place_support(spec, center, center[2] - spec.half_height_m)
+        d.qpos[self._obj_q:self._obj_q + 3] = center
+        d.qpos[self._obj_q + 3:self._obj_q + 7] = quat
+        d.qpos[self._qadr] = self.model.qpos0[self._qadr]
+
+    def object_clear_of_hand(self) -> bool:
+        """Whether no hand geom interpenetrates the object as the scene stands (contacts
+        recomputed)."""
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        for c in d.contact[:d.ncon]:
+            g1, g2 = int(c.geom[0]), int(c.geom[1])
+            pair = (self._is_obj_geom[g1] and self._is_hand_geom[g2]) or (
+                self._is_obj_geom[g2] and self._is_hand_geom[g1])
+            if pair and c.dist < 0.0:
+                return False
+        return True
+
+    def _set_friction_and_stiffness(self, friction_scale: float, stiffness_scale: float
+                                    ) -> None:
+        """Hand-object friction (both sides' sliding coefficient: MuJoCo takes the larger)
+        and the patient's passive finger stiffness, × their nominal values."""
+        for name, v in (("friction_scale", friction_scale),
+                        ("stiffness_scale", stiffness_scale)):
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        m = self.model
+        m.geom_friction[self._friction_geoms, 0] = self._nom_friction * friction_scale
+        m.jnt_stiffness[self._finger_joints] = self._nom_stiffness * stiffness_scale
+        self.friction_scale, self.stiffness_scale = friction_scale, stiffness_scale
 
     def _preshape_thumb(self) -> None:
         """Turn the thumb CMC toward opposition as far as it goes without touching the object
