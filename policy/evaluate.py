@@ -23,6 +23,7 @@ import numpy as np
 
 from glove.device import ROTARY, GloveDevice, GraspTask, ReportsGraspOutcome
 from glove.params import GloveParams, default_params
+from policy.safety import AcceptsForceLimits
 from sim.env import GraspEnv, GraspEnvCfg
 from sim.objects import OBJECT_NAMES, object_spec
 
@@ -72,6 +73,8 @@ def run_episode(env: GraspEnv, controller: Controller, seed: int, obj: str
     if hasattr(controller, "reset"):
         controller.reset()
     obs, info = env.reset(seed=seed, options={"object": obj})
+    if isinstance(controller, AcceptsForceLimits):
+        controller.set_force_limits(env.force_limits)   # the episode's patient limits
     peak, slip, rates, ret, success = 0.0, 0.0, [], 0.0, False
     while True:
         obs, r, term, trunc, info = env.step(np.asarray(controller(obs), dtype=np.float32))
@@ -149,6 +152,11 @@ class VectorPolicy:
     def reset(self) -> None:
         if hasattr(self.controller, "reset"):
             self.controller.reset()
+
+    def set_force_limits(self, force_max: tuple[float, ...]) -> None:
+        """Passed on to a controller that shapes its output to the patient's limits."""
+        if isinstance(self.controller, AcceptsForceLimits):
+            self.controller.set_force_limits(force_max)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return np.asarray(self.controller(obs), dtype=np.float32)

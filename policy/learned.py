@@ -4,7 +4,9 @@
 `policy.evaluate` and training use). `LearnedController` is the runner's `Controller`: it
 normalizes a device `Observation` with `sim.observation` (the same function the environment
 uses) and turns the action into a `Command` exactly as the environment applies it, so the
-simulated glove and the real one see the same policy.
+simulated glove and the real one see the same policy. The action maps into the patient's
+force limits (the runner gives them, `set_force_limits`), as the environment maps it into
+its episode's.
 
 Inference runs on one torch thread without autograd: about 0.1 ms per control step.
 """
@@ -21,6 +23,7 @@ from glove.grasps import grasp_type
 from glove.limits import limits_of
 from glove.params import GloveParams, default_params
 from policy.checkpoint import LoadedPolicy, load_grasp_policy
+from policy.safety import AcceptsForceLimits, checked_force_limits
 from policy.train import DEFAULT_POLICY_PATH
 
 
@@ -52,17 +55,22 @@ class LearnedPolicy:
             return self.actor(x).numpy()
 
 
-def action_to_command(action: np.ndarray, grasp: str, params: GloveParams) -> Command:
+def action_to_command(action: np.ndarray, grasp: str, params: GloveParams,
+                      force_max: tuple[float, ...] | None = None) -> Command:
     """The command the grasp environment applies for `action` (Box(-1, 1), ACTUATORS
-    order): FORCE digits get (a + 1) / 2 of their maximum force (the paper's sigmoid times
-    the force factor, Sec. 4.2.2); digits the grasp type holds in position get POSITION at
-    the grasp's hold fraction of their stroke (their action is ignored)."""
+    order): FORCE actuators get (a + 1) / 2 of their force limit (the paper's sigmoid times
+    the force factor, Sec. 4.2.2): `force_max`, the patient's limits (N, N·m), or the
+    device's when None, so every action lies within them; digits the grasp type holds in
+    position get POSITION at the grasp's hold fraction of their stroke (their action is
+    ignored)."""
     a = np.asarray(action, dtype=np.float64).reshape(len(ACTUATORS))
     if not np.all(np.isfinite(a)):
         raise ValueError(f"action must be finite, got {a}")
     g = grasp_type(grasp)
     lim = limits_of(params)
-    fmax, pmax = lim.force_max, lim.position_max
+    fmax = lim.force_max if force_max is None else checked_force_limits(force_max,
+                                                                        lim.force_max)
+    pmax = lim.position_max
     sps = []
     for i, mode in enumerate(g.control):
         if mode == Mode.FORCE:
@@ -85,6 +93,14 @@ class LearnedController:
         self.version = policy.version
         self._normalize = normalize_observation
         self._grasp: str | None = None
+        self._force_max: tuple[float, ...] | None = None
+
+    def set_force_limits(self, force_max: tuple[float, ...]) -> None:
+        """Map the policy's actions into these limits (the patient's, from the runner); a
+        wrapped policy that shapes its own output to them is told too."""
+        self._force_max = checked_force_limits(force_max, limits_of(self.params).force_max)
+        if isinstance(self.policy, AcceptsForceLimits):
+            self.policy.set_force_limits(self._force_max)
 
     def reset(self, task: GraspTask) -> None:
         grasp_type(task.grasp)  # refuses an unknown grasp type
@@ -95,7 +111,7 @@ class LearnedController:
         if self._grasp is None:
             raise RuntimeError("call reset(task) before the first observation")
         vec = self._normalize(obs, self.params, self._grasp)
-        return action_to_command(self.policy(vec), self._grasp, self.params)
+        return action_to_command(self.policy(vec), self._grasp, self.params, self._force_max)
 
 
 def load_controller(path: str | Path | None = None, params: GloveParams | None = None

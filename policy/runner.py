@@ -30,13 +30,21 @@ from glove.device import (
 )
 from glove.limits import TRIAL_S, default_limits
 from glove.realtime import CONTROL_NICE, raise_priority
-from policy.safety import SafetyLimits, Violation, check_command, check_observation
+from policy.safety import (
+    AcceptsForceLimits,
+    SafetyLimits,
+    Violation,
+    check_command,
+    check_observation,
+)
 
 log = logging.getLogger(__name__)
 
 
 class Controller(Protocol):
-    """Maps observations to commands: the DDPG policy, the scripted baseline, a hold."""
+    """Maps observations to commands: the DDPG policy, the scripted baseline, a hold. One
+    that is also `policy.safety.AcceptsForceLimits` is given the runner's force limits
+    before each trial."""
 
     name: str
     version: str
@@ -195,6 +203,9 @@ class GraspRunner:
         self._emit(RunnerEvent(trial, 0.0, "trial_started", f"{task.grasp} / {task.object_name}"))
         try:
             obs = self.device.reset(task)
+            if isinstance(self.controller, AcceptsForceLimits):
+                # The controller shapes its output to the patient's limits.
+                self.controller.set_force_limits(self.limits.force_max)
             self.controller.reset(task)
         except DeviceError as exc:
             self._safe_stop(trial, 0.0, "fault", f"reset failed: {exc}")

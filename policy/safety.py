@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 from glove.device import ACTUATORS, STOP_FAULTS, Command, Fault, Mode, Observation
 from glove.limits import force_unit, limits_of
@@ -40,6 +41,30 @@ class SafetyLimits:
             dev = tuple(patient_force_max)
         return SafetyLimits(force_max=dev, position_min=lim.position_min,
                             position_max=lim.position_max)
+
+
+@runtime_checkable
+class AcceptsForceLimits(Protocol):
+    """A controller that shapes its output to the patient's force limits: the grasp runner
+    (and the evaluator) give it the limits in force before each trial, so none of its legal
+    outputs is refused; the runner's `check_command` stays the second line of defence."""
+
+    def set_force_limits(self, force_max: tuple[float, ...]) -> None:
+        """The largest force (N) or torque (N·m) of each actuator, ACTUATORS order."""
+        ...
+
+
+def checked_force_limits(force_max: tuple[float, ...] | list[float],
+                         device_max: tuple[float, ...]) -> tuple[float, ...]:
+    """`force_max` as a tuple, refused unless it has one finite entry per actuator within
+    [0, the device's maximum]."""
+    if len(force_max) != len(ACTUATORS):
+        raise ValueError(f"force limits must have {len(ACTUATORS)} entries (ACTUATORS "
+                         f"order), got {len(force_max)}")
+    for name, p, d in zip(ACTUATORS, force_max, device_max, strict=True):
+        if not (math.isfinite(p) and 0 <= p <= d + 1e-9):
+            raise ValueError(f"force limit for {name} must be in [0, {d:.4g}], got {p}")
+    return tuple(float(p) for p in force_max)
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,11 @@ constant force per digit. The floor every learned policy must beat.
 It reads only the normalized observation (as a learned policy does): a digit counts as in
 contact once its actuator has stopped (speed near zero) after moving, or when its
 fingertip sensor (thumb, index) reads a force.
+
+Its forces are fractions of the device's maxima, clamped to the patient's force limits when
+it is given them (`set_force_limits`; the runner and the evaluator do): with the device's
+limits it is the max-force baseline, with a patient's it squeezes at the patient's maximum.
+Its action is in the space the environment maps into the patient's limits.
 """
 
 from __future__ import annotations
@@ -14,7 +19,9 @@ import numpy as np
 
 from glove.device import ACTUATORS, FINGERTIP_SENSORS, LINEAR, N_ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, grasp_type
+from glove.limits import limits_of
 from glove.params import GloveParams, default_params
+from policy.safety import checked_force_limits
 from sim.observation import N_PHYSICAL, ObsRanges
 
 # The actuators of the digits that carry a fingertip sensor (thumb, index).
@@ -48,8 +55,17 @@ class ScriptedController:
         self.cfg = cfg or ScriptedCfg()
         self._close = np.asarray(self.cfg.close_fraction, dtype=float)
         self._hold = np.asarray(self.cfg.hold_fraction, dtype=float)
-        self._ranges = ObsRanges.of(params or default_params())
+        params = params or default_params()
+        self._ranges = ObsRanges.of(params)
+        self._device_max = limits_of(params).force_max
+        self._cap = np.ones(N_ACTUATORS)
         self.reset()
+
+    def set_force_limits(self, force_max: tuple[float, ...]) -> None:
+        """Clamp every force to these limits (N, N·m; the patient's); the action then maps
+        into them (fraction of each limit), as the environment and the runner apply it."""
+        fmax = np.array(checked_force_limits(force_max, self._device_max))
+        self._cap = fmax / np.array(self._device_max)
 
     def reset(self) -> None:
         self._t = 0
@@ -75,4 +91,8 @@ class ScriptedController:
         if self._t < self.cfg.thumb_delay_steps:
             frac[ROTARY] = 0.0
         self._t += 1
-        return (2.0 * frac - 1.0).astype(np.float32)
+        # A fraction of the device's maximum, clamped to the patient's, as a fraction of it.
+        cap = self._cap
+        of_limit = np.divide(np.minimum(frac, cap), cap, out=np.zeros(N_ACTUATORS),
+                             where=cap > 0)
+        return (2.0 * of_limit - 1.0).astype(np.float32)

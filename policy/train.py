@@ -43,6 +43,7 @@ from policy.checkpoint import (
     save_train_state,
 )
 from policy.ddpg import Actor, DDPGAgent, DDPGCfg, ExplorationNoise, ReplayBuffer
+from policy.safety import AcceptsForceLimits
 
 DEFAULT_POLICY_PATH = Path(__file__).parent / "checkpoints" / "ddpg_grasp.pt"
 
@@ -217,6 +218,9 @@ def evaluate_actor(actor: Actor | Callable[[np.ndarray], np.ndarray], env: gym.E
             obs, _ = env.reset(seed=seed + i, options=options)
             if hasattr(actor, "reset") and not isinstance(actor, Actor):
                 actor.reset()
+            limits = getattr(env.unwrapped, "force_limits", None)
+            if isinstance(actor, AcceptsForceLimits) and limits is not None:
+                actor.set_force_limits(limits)   # the episode's patient limits
             total, done = 0.0, False
             info: dict[str, Any] = {}
             while not done:
