@@ -23,9 +23,11 @@ import numpy as np
 
 from glove.device import ROTARY, GloveDevice, GraspTask, ReportsGraspOutcome
 from glove.params import GloveParams, default_params
+from policy.holding import MinHold, closing_digits, hold_stats, min_holding_force, probe_env
 from policy.safety import AcceptsForceLimits
 from sim.env import GraspEnv, GraspEnvCfg
 from sim.objects import OBJECT_NAMES, object_spec
+from sim.outcome import hold_steps
 
 if TYPE_CHECKING:
     from policy.runner import Controller as RunnerController
@@ -46,6 +48,29 @@ class ObjectResult:
     mean_force_rate_n_s: float
     """Force smoothness: mean |dF/dt| over steps and linear actuators (N/s)."""
     mean_return: float
+    mean_hold_force_n: float | None = None
+    """Mean measured force of the closing digits over the last second (the hold), over the
+    successful episodes (`policy.holding.hold_stats`); None if none succeeded."""
+    mean_ripple: float | None = None
+    """Hold-phase ripple (each closing digit's std over mean in the last second, averaged),
+    over the successful episodes; None if none succeeded."""
+    min_hold_force_n: float | None = None
+    """Mean minimum holding force (N, `policy.holding`) over the episodes within the
+    patient's limits where the device maximum held; None if not measured or none."""
+    beyond_limits: int = 0
+    """Episodes whose minimum holding force lies beyond the patient's limits: reported
+    apart from the others."""
+    within_success_rate: float | None = None
+    """Success rate over the episodes whose minimum holding force lies within the patient's
+    limits (None: min force not measured, or no such episode)."""
+    beyond_success_rate: float | None = None
+    """Success rate over the episodes beyond them (None: none)."""
+    unheld: int = 0
+    """Episodes that no constant force up to the device maximum holds (apart too)."""
+    unheld_success_rate: float | None = None
+    """Success rate over those (None: none)."""
+    successes: tuple[bool, ...] = ()
+    """Each episode's strict success, in seed order (to compare controllers per episode)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +81,8 @@ class EvaluationResult:
     objects: tuple[ObjectResult, ...]
     actuators: str
     """The sim's actuator model (sim.model.ACTUATOR_MODELS) the episodes ran with."""
+    suite: str = "nominal"
+    """The evaluation suite (`sim.suite`) the episodes were drawn from."""
 
     @property
     def mean_success(self) -> float:
@@ -63,30 +90,40 @@ class EvaluationResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {"controller": self.controller, "actuators": self.actuators, "seed": self.seed,
-                "episodes_per_object": self.episodes_per_object,
+                "suite": self.suite, "episodes_per_object": self.episodes_per_object,
                 "mean_success_rate": self.mean_success,
                 "objects": {o.object: asdict(o) for o in self.objects}}
 
 
 def run_episode(env: GraspEnv, controller: Controller, seed: int, obj: str
-                ) -> dict[str, float]:
+                ) -> dict[str, Any]:
+    """One episode of `controller`: success, peak force, slip, force smoothness, return,
+    and (a successful episode) the hold phase's mean force and ripple; "limits": the
+    episode's patient force limits."""
     if hasattr(controller, "reset"):
         controller.reset()
     obs, info = env.reset(seed=seed, options={"object": obj})
     if isinstance(controller, AcceptsForceLimits):
         controller.set_force_limits(env.force_limits)   # the episode's patient limits
     peak, slip, rates, ret, success = 0.0, 0.0, [], 0.0, False
+    forces = []
     while True:
         obs, r, term, trunc, info = env.step(np.asarray(controller(obs), dtype=np.float32))
         ret += r
+        forces.append(info["force"])
         peak = max(peak, float(np.max(info["force"][:ROTARY])))
         slip = max(slip, float(info["slip_m"]))
         rates.append(float(np.mean(np.abs(info["force_rate_n_s"]))))
         if term or trunc:
             success = bool(info["is_success"])
             break
-    return {"success": float(success), "peak": peak, "slip": slip,
-            "rate": float(np.mean(rates)), "return": ret}
+    out: dict[str, Any] = {"success": float(success), "peak": peak, "slip": slip,
+                           "rate": float(np.mean(rates)), "return": ret,
+                           "limits": env.force_limits}
+    if success:
+        n = hold_steps(env.cfg, env.control_period_s)
+        out["hold"], out["ripple"] = hold_stats(np.array(forces), closing_digits(env.grasp), n)
+    return out
 
 
 def episode_seed(seed: int, obj: str, i: int) -> int:
@@ -104,29 +141,84 @@ def _objects(episodes: int, objects: Sequence[str] | None) -> tuple[str, ...]:
     return names
 
 
-def _object_result(obj: str, eps: list[dict[str, float]]) -> ObjectResult:
+def _mean_or_none(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _object_result(obj: str, eps: list[dict[str, Any]],
+                   mins: list[MinHold] | None = None) -> ObjectResult:
+    ok = [bool(e["success"]) for e in eps]
+    held = [e for e in eps if e["success"]]
+    within_ok: list[bool] = []
+    beyond_ok: list[bool] = []
+    unheld_ok: list[bool] = []
+    min_n: list[float] = []
+    for e, m in zip(eps, mins or [], strict=False):
+        ok_e = bool(e["success"])
+        if m.force_n is None:
+            unheld_ok.append(ok_e)
+        elif m.beyond_limits:
+            beyond_ok.append(ok_e)
+        else:
+            within_ok.append(ok_e)
+            min_n.append(m.force_n)
     return ObjectResult(
         object=obj, grasp=object_spec(obj).grasp, episodes=len(eps),
-        success_rate=float(np.mean([e["success"] for e in eps])),
+        success_rate=float(np.mean(ok)),
         mean_peak_force_n=float(np.mean([e["peak"] for e in eps])),
         mean_slip_m=float(np.mean([e["slip"] for e in eps])),
         mean_force_rate_n_s=float(np.mean([e["rate"] for e in eps])),
-        mean_return=float(np.mean([e["return"] for e in eps])))
+        mean_return=float(np.mean([e["return"] for e in eps])),
+        mean_hold_force_n=_mean_or_none([e["hold"] for e in held if "hold" in e]),
+        mean_ripple=_mean_or_none([e["ripple"] for e in held if "ripple" in e]),
+        min_hold_force_n=_mean_or_none(min_n),
+        beyond_limits=len(beyond_ok),
+        within_success_rate=_mean_or_none([float(x) for x in within_ok]),
+        beyond_success_rate=_mean_or_none([float(x) for x in beyond_ok]),
+        unheld=len(unheld_ok),
+        unheld_success_rate=_mean_or_none([float(x) for x in unheld_ok]),
+        successes=tuple(ok))
+
+
+def minimum_holding_forces(episodes: int, seed: int = 0, objects: Sequence[str] | None = None,
+                           cfg: GraspEnvCfg | None = None) -> dict[str, list[MinHold]]:
+    """Each episode's minimum holding force (`policy.holding`), per object, on `evaluate`'s
+    seeds: controller-independent, so one call serves every controller evaluated on them."""
+    objects = _objects(episodes, objects)
+    env, probes = GraspEnv(cfg), probe_env(cfg)
+    out: dict[str, list[MinHold]] = {}
+    for obj in objects:
+        out[obj] = []
+        for i in range(episodes):
+            s = episode_seed(seed, obj, i)
+            env.reset(seed=s, options={"object": obj})   # this episode's patient limits
+            out[obj].append(min_holding_force(probes, s, obj, env.force_limits))
+    env.close()
+    probes.close()
+    return out
 
 
 def evaluate(controller: Controller, episodes: int = 10, seed: int = 0,
              objects: Sequence[str] | None = None, cfg: GraspEnvCfg | None = None,
-             name: str = "controller") -> EvaluationResult:
-    """Per-object success rate, peak force, slip and force smoothness over `episodes`."""
+             name: str = "controller",
+             min_hold: dict[str, list[MinHold]] | None = None) -> EvaluationResult:
+    """Per-object success rate, peak force, slip, force smoothness, hold force and ripple
+    over `episodes`; with `min_hold` (`minimum_holding_forces` of the same episodes) also
+    the minimum holding force and the episodes beyond the patient's limits, apart."""
     objects = _objects(episodes, objects)
     env = GraspEnv(cfg)
     results = []
     for obj in objects:
         eps = [run_episode(env, controller, episode_seed(seed, obj, i), obj)
                for i in range(episodes)]
-        results.append(_object_result(obj, eps))
+        mins = None if min_hold is None else min_hold[obj]
+        if mins is not None and len(mins) != episodes:
+            raise ValueError(f"min_hold for {obj} has {len(mins)} episodes, expected "
+                             f"{episodes}")
+        results.append(_object_result(obj, eps, mins))
     env.close()
-    return EvaluationResult(name, seed, episodes, tuple(results), env.cfg.sim.actuators)
+    return EvaluationResult(name, seed, episodes, tuple(results), env.cfg.sim.actuators,
+                            env.cfg.suite.name)
 
 
 # --- on a glove device --------------------------------------------------------------------
@@ -172,7 +264,7 @@ def runner_controller(controller: Controller, name: str,
 
 def run_device_episode(device: GloveDevice, controller: RunnerController, task: GraspTask,
                        duration_s: float, params: GloveParams | None = None
-                       ) -> dict[str, float]:
+                       ) -> dict[str, Any]:
     """One episode on `device` through the grasp runner (its safety limits, its pacing), as
     the app runs a grasp on the glove; success, slip and return are the device's judgement,
     peak force and force smoothness come from the observations (as the environment's). A
@@ -216,9 +308,13 @@ def run_device_episode(device: GloveDevice, controller: RunnerController, task: 
     period = device.control_period_s
     # The glove is open at reset: the first step's rate is from zero force.
     rates = np.abs(np.diff(forces, axis=0, prepend=0.0)) / period
-    return {"success": float(success), "peak": result.peak_force,
-            "slip": slip, "rate": float(np.mean(rates)) if len(rates) else 0.0,
-            "return": ret}
+    out: dict[str, Any] = {"success": float(success), "peak": result.peak_force,
+                           "slip": slip, "rate": float(np.mean(rates)) if len(rates) else 0.0,
+                           "return": ret}
+    n = hold_steps(GraspEnvCfg(), period)
+    if success and len(forces) >= n:
+        out["hold"], out["ripple"] = hold_stats(forces, closing_digits(task.grasp), n)
+    return out
 
 
 def evaluate_on_device(device: GloveDevice, controller: RunnerController, episodes: int = 10,
@@ -271,12 +367,35 @@ def evaluate_on_emulator(controller: Controller, episodes: int = 10, seed: int =
         emu.stop()
 
 
+def _opt(v: float | None, fmt: str, scale: float = 1.0) -> str:
+    return "-" if v is None else format(v * scale, fmt)
+
+
 def format_table(result: EvaluationResult) -> str:
-    rows = [f"{'object':<13} {'grasp':<9} {'success':>8} {'peak F (N)':>10} "
-            f"{'slip (mm)':>9} {'|dF/dt| (N/s)':>13}"]
+    """One row per object: success (all episodes; within / beyond the patient's limits
+    where the minimum holding force was measured), peak force, slip, smoothness, the hold's
+    mean force and ripple, the minimum holding force."""
+    rows = [f"suite {result.suite}, {result.episodes_per_object} episodes per object, "
+            f"{result.actuators} actuators, seed {result.seed}",
+            f"{'object':<13} {'grasp':<9} {'success':>8} {'peak F (N)':>10} "
+            f"{'slip (mm)':>9} {'|dF/dt| (N/s)':>13} {'hold F (N)':>10} {'ripple':>7} "
+            f"{'min F (N)':>9} {'within':>7} {'beyond':>10} {'unheld':>10}"]
     for o in result.objects:
+        beyond = "-" if o.beyond_success_rate is None else (
+            f"{o.beyond_limits} ({o.beyond_success_rate:.0%})")
+        unheld = "-" if o.unheld_success_rate is None else (
+            f"{o.unheld} ({o.unheld_success_rate:.0%})")
         rows.append(f"{o.object:<13} {o.grasp:<9} {o.success_rate:>8.0%} "
                     f"{o.mean_peak_force_n:>10.2f} {o.mean_slip_m * 1e3:>9.1f} "
-                    f"{o.mean_force_rate_n_s:>13.2f}")
+                    f"{o.mean_force_rate_n_s:>13.2f} {_opt(o.mean_hold_force_n, '.2f'):>10} "
+                    f"{_opt(o.mean_ripple, '.1%'):>7} {_opt(o.min_hold_force_n, '.2f'):>9} "
+                    f"{_opt(o.within_success_rate, '.0%'):>7} {beyond:>10} {unheld:>10}")
     rows.append(f"{'mean':<23} {result.mean_success:>8.0%}")
+    if any(o.within_success_rate is not None or o.beyond_limits or o.unheld
+           for o in result.objects):
+        rows.append("min F: mean minimum holding force (constant, the same on each closing "
+                    "digit) of the episodes within the patient's limits; within: success "
+                    "over those; beyond: episodes beyond this patient's limits (their "
+                    "success); unheld: episodes no constant force up to the device maximum "
+                    "holds (their success); both reported apart")
     return "\n".join(rows)

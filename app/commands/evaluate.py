@@ -1,4 +1,10 @@
-"""`exoglove evaluate`: success rate per object of a controller over randomized episodes."""
+"""`exoglove evaluate`: success rate per object of a controller over randomized episodes.
+
+On the simulation it also reports each object's hold-phase force and ripple and the minimum
+holding force of the same episodes (`policy.holding`; `--no-min-force` skips that, it costs
+about six episodes each); episodes whose minimum holding force lies beyond the episode's
+patient limits are reported apart. `--suite robust` draws placement, friction, mass, the
+patient's stiffness and force limits per episode (`sim.suite`)."""
 
 from __future__ import annotations
 
@@ -23,10 +29,15 @@ class EvaluateConfig:
     """sim.model.ACTUATOR_MODELS: the firmware in the loop, or ideal motors (for comparison)."""
     glove: str = "sim"
     """Where the episodes run: "sim" (in process) or "emulator" (the physics emulator)."""
+    suite: str = "nominal"
+    """sim.suite.SUITES: what varies per episode."""
+    min_force: bool = True
+    """Measure each episode's minimum holding force (sim only; about six episodes each)."""
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from sim.model import ACTUATOR_MODELS, SimCfg
+    from sim.suite import SUITES
     p = subparsers.add_parser(
         "evaluate", help="success rate per object of a controller in simulation",
         description="Run N randomized episodes per Table 3 object and print the strict "
@@ -47,6 +58,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--glove", choices=GLOVES, default="sim",
                    help="sim: in process (default); emulator: the firmware behind a pty with "
                         "the simulated hand as its plant, over the wire at real time")
+    p.add_argument("--suite", choices=SUITES, default="nominal",
+                   help="nominal: size and mass +-15 %% and sensor noise (default); robust: "
+                        "also placement, friction, mass, the patient's finger stiffness and "
+                        "force limits (sim.suite, README)")
+    p.add_argument("--no-min-force", action="store_true",
+                   help="skip the minimum holding force (a bisection of about six episodes "
+                        "per episode)")
     p.set_defaults(func=_main)
 
 
@@ -56,7 +74,8 @@ def _main(args: argparse.Namespace) -> int:
     cfg = EvaluateConfig(controller=args.controller, policy=args.policy,
                          episodes=args.episodes, seed=args.seed,
                          objects=tuple(args.objects or ()), json=args.json,
-                         actuators=args.actuators, glove=args.glove)
+                         actuators=args.actuators, glove=args.glove, suite=args.suite,
+                         min_force=not args.no_min_force)
     print(run_evaluate(cfg))
     return 0
 
@@ -73,22 +92,36 @@ def make_controller(name: str, policy: str | None = None):  # noqa: ANN201 - any
 
 def run_evaluate(cfg: EvaluateConfig) -> str:
     """The evaluation's printed output (a table, or JSON with cfg.json)."""
-    from policy.evaluate import evaluate, evaluate_on_emulator, format_table
-    if cfg.glove == "emulator":
-        evaluate = evaluate_on_emulator  # the same episodes, through the wire
+    from policy.evaluate import (
+        evaluate,
+        evaluate_on_emulator,
+        format_table,
+        minimum_holding_forces,
+    )
     if cfg.episodes < 1:
         raise ValueError(f"--episodes must be >= 1, got {cfg.episodes}")
     if cfg.glove == "emulator" and cfg.actuators != "firmware":
         raise ValueError(f"--actuators {cfg.actuators} applies to --glove sim only: the "
                          "emulator always runs the firmware")
+    if cfg.glove == "emulator" and cfg.suite != "nominal":
+        raise ValueError(f"--suite {cfg.suite} applies to --glove sim only: the emulator "
+                         "runs the nominal suite")
     from sim.objects import object_spec
     for name in cfg.objects:
         object_spec(name)  # an unknown object is refused before a policy is loaded
     from sim.env import GraspEnvCfg
     from sim.model import SimCfg
-    env_cfg = GraspEnvCfg(sim=SimCfg(actuators=cfg.actuators))
+    from sim.suite import suite_named
+    env_cfg = GraspEnvCfg(sim=SimCfg(actuators=cfg.actuators), suite=suite_named(cfg.suite))
     env_cfg.validate()  # an unknown actuator model is refused before a policy is loaded
-    result = evaluate(make_controller(cfg.controller, cfg.policy), episodes=cfg.episodes,
-                      seed=cfg.seed,
-                      objects=cfg.objects or None, cfg=env_cfg, name=cfg.controller)
+    controller = make_controller(cfg.controller, cfg.policy)
+    objects = cfg.objects or None
+    if cfg.glove == "emulator":
+        result = evaluate_on_emulator(controller, episodes=cfg.episodes, seed=cfg.seed,
+                                      objects=objects, cfg=env_cfg, name=cfg.controller)
+    else:
+        mins = (minimum_holding_forces(cfg.episodes, cfg.seed, objects, env_cfg)
+                if cfg.min_force else None)
+        result = evaluate(controller, episodes=cfg.episodes, seed=cfg.seed, objects=objects,
+                          cfg=env_cfg, name=cfg.controller, min_hold=mins)
     return json.dumps(result.to_dict(), indent=2) if cfg.json else format_table(result)
