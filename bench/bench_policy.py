@@ -1,16 +1,27 @@
-"""Benchmark: the shipped DDPG policy against the scripted baseline, as one table.
+"""Benchmark: the shipped DDPG policy against the scripted baseline on the robust suite.
 
-Run: `python -m bench.bench_policy [--episodes N] [--train-steps N] [--sb3-steps N]`.
+Run: `python -m bench.bench_policy [--episodes N] [--seed S] [--train-steps N] [--sb3-steps N]`.
 
-Rows: training wall time to the goal (strict success >= 95 % on every object) on this
-machine, inference latency per 10 Hz control step (p50, p99: Observation -> normalization ->
-actor -> Command, the runner's path; the scripted controller timed the same way), and the
-strict success rate per object over N randomized episodes (seeded, deterministic actions;
-the same episodes for every column). Training time comes from the shipped checkpoint's run
-record unless `--train-steps` retrains here (fresh, `exoglove train`'s recipe, stopping at
-the goal). With `--sb3-steps`, Stable-Baselines3 TD3 (if installed) trains on the same
-environment and is a third column (its wall time for that budget in the training row).
-The machine's load average is printed: other processes share these two cores.
+Every row is measured in this run on the same episodes for both columns: the robust suite
+(`sim.suite`: placement, friction, mass, the patient's finger stiffness and force limits
+40-100 %, the firmware's sensor noise and actuators), on seeds that no training or selection
+used (`bench_seeds`, checked against `policy.train.TrainCfg`). Rows:
+
+- strict success per object, and the failures on the same episodes (both fail / only the
+  policy / only the baseline);
+- mean hold force (the closing digits' measured force over the last second of a successful
+  episode) against the baseline's and against the episode's minimum holding force
+  (`policy.holding`: the smallest constant force that holds, by bisection on the same seeds);
+  hold-phase ripple (std over mean of each digit's force in the last second);
+- episodes whose minimum holding force lies beyond the patient's limits, apart;
+- the 40 %-limits run: every episode again on the simulated glove (`SimDevice`) through the
+  grasp runner with the patient's limits at 40 % of the device's, as the app previews: safety
+  stops by kind (a bad command: the controller's output refused; over-force: the measured
+  force above limit x 1.25) and success per object;
+- training wall time to the goal (the shipped run record, or `--train-steps` retrains here)
+  and inference latency per 10 Hz control step (p50, p99).
+
+The machine's load average is printed: other processes share these cores.
 """
 
 from __future__ import annotations
@@ -19,7 +30,7 @@ import argparse
 import json
 import os
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -27,12 +38,25 @@ import numpy as np
 import torch
 
 from glove.device import GraspTask
-from policy.evaluate import EvaluationResult, evaluate
+from glove.limits import TRIAL_S, limits_of
+from glove.params import default_params
+from policy.evaluate import (
+    EvaluationResult,
+    episode_seed,
+    evaluate,
+    minimum_holding_forces,
+    runner_controller,
+)
+from policy.holding import MinHold
 from policy.learned import LearnedController, LearnedPolicy
+from policy.runner import GraspRunner, RunnerCfg, TrialRequest
+from policy.safety import SafetyLimits
 from policy.scripted import ScriptedController
 from policy.train import DEFAULT_POLICY_PATH, TrainCfg, run_train
 from sim.device import SimDevice
-from sim.observation import normalize_observation
+from sim.env import GraspEnvCfg
+from sim.objects import OBJECT_NAMES, object_spec
+from sim.suite import ROBUST, SuiteCfg
 
 
 def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
@@ -65,26 +89,10 @@ def inference_latency(controller: Any, steps: int = 2000) -> tuple[float, float]
     return _percentiles_ms(times)
 
 
-class _ScriptedRunnerController:
-    """The scripted baseline behind the runner's Controller shape (for the latency row)."""
-
-    name, version = "scripted", "1"
-
-    def __init__(self) -> None:
-        from glove.params import default_params
-        from policy.learned import action_to_command
-        self._p = default_params()
-        self._to_cmd = action_to_command
-        self._c = ScriptedController()
-        self._grasp = "cylinder"
-
-    def reset(self, task: GraspTask) -> None:
-        self._grasp = task.grasp
-        self._c.reset()
-
-    def __call__(self, obs):  # noqa: ANN001, ANN204
-        v = normalize_observation(obs, self._p, self._grasp)
-        return self._to_cmd(self._c(v), self._grasp, self._p)
+def _scripted_runner_controller() -> Any:
+    """The scripted baseline behind the runner's Controller shape, told the patient's limits
+    (it clamps to them) as the app's preview would."""
+    return runner_controller(ScriptedController(), "scripted")
 
 
 def _train_record(policy_path: Path) -> dict[str, Any]:
@@ -119,12 +127,116 @@ def sb3_td3(steps: int, seed: int) -> tuple[Any, float] | None:
     return _Peer(), wall
 
 
-def run_bench(episodes: int = 20, seed: int = 0, policy_path: Path | None = None,
+BENCH_SEED = 5_000_000
+"""The benchmark's episode seeds start here (`policy.evaluate.episode_seed`)."""
+
+
+def bench_seeds(seed: int, episodes: int) -> set[int]:
+    """Every episode seed the benchmark runs."""
+    return {episode_seed(seed, o, i) for o in OBJECT_NAMES for i in range(episodes)}
+
+
+def training_seeds(train: TrainCfg) -> set[int]:
+    """Seeds a fresh training run resets with (its envs' first resets) and its selection
+    (evaluation) seeds."""
+    fresh = {train.seed * 1000 + i for i in range(train.n_envs)}
+    selection = {train.eval_seed + i for i in range(train.eval_episodes)}
+    return fresh | selection
+
+
+def check_disjoint(seed: int, episodes: int, record: dict[str, Any]) -> str:
+    """Refuse benchmark seeds that a training or selection run used; say which were checked."""
+    train = TrainCfg()
+    rec_cfg = record.get("cfg", {})
+    train = replace(train, seed=int(record.get("seed", train.seed)),
+                    n_envs=int(rec_cfg.get("n_envs", train.n_envs)),
+                    eval_seed=int(rec_cfg.get("eval_seed", train.eval_seed)),
+                    eval_episodes=int(rec_cfg.get("eval_episodes", train.eval_episodes)))
+    used = training_seeds(train) | training_seeds(TrainCfg())
+    clash = bench_seeds(seed, episodes) & used
+    if clash:
+        raise ValueError(f"benchmark seeds {sorted(clash)[:5]} were used by training or "
+                         f"selection; pick another --seed")
+    return (f"seeds {seed}+ disjoint from training (seed {train.seed}: {train.seed * 1000}.."
+            f"{train.seed * 1000 + train.n_envs - 1}) and selection ({train.eval_seed}.."
+            f"{train.eval_seed + train.eval_episodes - 1})")
+
+
+@dataclass(frozen=True)
+class LimitedRun:
+    """One controller's episodes on the simulated glove at fixed patient limits."""
+
+    success: dict[str, float]
+    stops: dict[str, int]
+    """Safety stops by kind (bad_command, over_force, device_fault, ...)."""
+    episodes: int
+
+
+def run_at_limits(controller: Any, fraction: float, episodes: int, seed: int,
+                  suite: SuiteCfg = ROBUST) -> LimitedRun:
+    """`controller` (a runner Controller) on a `SimDevice` of `suite` through the grasp
+    runner, as fast as it computes, with the patient's limits at `fraction` of the device's."""
+    params = default_params()
+    limits = SafetyLimits.for_device(params, tuple(fraction * f for f in
+                                                   limits_of(params).force_max))
+    dev = SimDevice(params, suite=suite)
+    runner = GraspRunner(dev, controller, limits, RunnerCfg(realtime=False))
+    success: dict[str, float] = {}
+    stops: dict[str, int] = {}
+    try:
+        for obj in OBJECT_NAMES:
+            ok = 0
+            for i in range(episodes):
+                task = GraspTask(object_spec(obj).grasp, obj, seed=episode_seed(seed, obj, i))
+                runner.last_result = None
+                runner.request_trial(TrialRequest(task, duration_s=TRIAL_S))
+                deadline = time.monotonic() + 120.0
+                while runner.last_result is None:
+                    if time.monotonic() > deadline:
+                        raise RuntimeError(f"the {obj} episode at {fraction:.0%} limits did "
+                                           "not end")
+                    time.sleep(0.005)
+                res = runner.last_result
+                ok += bool(res.success)
+                if res.status == "safety_stopped":
+                    kind = res.stop_reason.split(":", 1)[0]
+                    stops[kind] = stops.get(kind, 0) + 1
+            success[obj] = ok / episodes
+    finally:
+        runner.close()
+        dev.close()
+    return LimitedRun(success, stops, episodes * len(OBJECT_NAMES))
+
+
+def _mean(vals: list[float | None]) -> float | None:
+    v = [x for x in vals if x is not None]
+    return float(np.mean(v)) if v else None
+
+
+def _fmt(v: float | None, fmt: str) -> str:
+    return "-" if v is None else format(v, fmt)
+
+
+def hold_over_min(result: EvaluationResult, mins: dict[str, list[MinHold]]) -> float | None:
+    """Mean over successful episodes within the patient's limits of hold force / minimum
+    holding force (episode by episode)."""
+    ratios: list[float] = []
+    for o in result.objects:
+        for ok, hold, m in zip(o.successes, o.hold_forces_n, mins[o.object], strict=True):
+            if ok and hold is not None and m.force_n and not m.beyond_limits:
+                ratios.append(hold / m.force_n)
+    return float(np.mean(ratios)) if ratios else None
+
+
+def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | None = None,
               train_steps: int = 0, sb3_steps: int = 0) -> str:
     torch.set_num_threads(1)
     policy_path = Path(policy_path or DEFAULT_POLICY_PATH)
     load0 = os.getloadavg()
+    t_start = time.perf_counter()
     train_note, train_s = "", None
+    rec = _train_record(policy_path)
+    seeds_note = check_disjoint(seed, episodes, rec)
     if train_steps > 0:
         out = Path("runs/bench_policy.pt")
         res = run_train(replace(TrainCfg(), steps=train_steps, out=out, stop_at_goal=True,
@@ -132,8 +244,8 @@ def run_bench(episodes: int = 20, seed: int = 0, policy_path: Path | None = None
         train_s = res.goal_reached_s
         train_note = (f"fresh run here, {res.steps} steps, {res.wall_s:.0f} s"
                       + ("" if train_s is not None else ": goal not reached"))
+        policy_path = out
     else:
-        rec = _train_record(policy_path)
         train_s = rec.get("goal_reached_s")
         if rec:
             train_note = (f"from {policy_path.with_suffix('.json').name}: "
@@ -141,72 +253,132 @@ def run_bench(episodes: int = 20, seed: int = 0, policy_path: Path | None = None
                           f"{rec.get('machine_before', {}).get('load_avg', '?')}")
     policy = LearnedPolicy.from_path(policy_path)
     p50, p99 = inference_latency(LearnedController(policy))
-    obs_v = np.random.default_rng(0).random((256, policy.actor.obs_size)).astype(np.float32)
-    times = []
-    for i in range(4000):
-        t0 = time.perf_counter()
-        policy(obs_v[i % 256])
-        times.append(time.perf_counter() - t0)
-    a50, a99 = _percentiles_ms(times)
-    s50, s99 = inference_latency(_ScriptedRunnerController())
-    ours = evaluate(policy, episodes=episodes, seed=seed, name="ddpg")
-    base = evaluate(ScriptedController(), episodes=episodes, seed=seed, name="scripted")
+    s50, s99 = inference_latency(_scripted_runner_controller())
+    env_cfg = GraspEnvCfg(suite=ROBUST)
+    t0 = time.perf_counter()
+    mins = minimum_holding_forces(episodes, seed, cfg=env_cfg)
+    t_min = time.perf_counter() - t0
+    ours = evaluate(policy, episodes=episodes, seed=seed, cfg=env_cfg, name="ddpg",
+                    min_hold=mins)
+    base = evaluate(ScriptedController(), episodes=episodes, seed=seed, cfg=env_cfg,
+                    name="scripted", min_hold=mins)
     peer: EvaluationResult | None = None
     peer_wall = None
     if sb3_steps > 0:
         got = sb3_td3(sb3_steps, seed)
         if got is not None:
             peer_ctrl, peer_wall = got
-            peer = evaluate(peer_ctrl, episodes=episodes, seed=seed, name="sb3-td3")
+            peer = evaluate(peer_ctrl, episodes=episodes, seed=seed, cfg=env_cfg,
+                            name="sb3-td3", min_hold=mins)
+    t0 = time.perf_counter()
+    lim_ours = run_at_limits(LearnedController(policy), 0.4, episodes, seed)
+    lim_base = run_at_limits(_scripted_runner_controller(), 0.4, episodes, seed)
+    t_lim = time.perf_counter() - t0
 
     cols = ["shipped DDPG", "scripted"] + (["SB3 TD3"] if peer else [])
     w = 14
-    head = f"{'':<34}" + "".join(f"{c:>{w}}" for c in cols)
-    lines = [f"policy benchmark: {episodes} randomized episodes per object (seed {seed}), "
+    head = f"{'':<40}" + "".join(f"{c:>{w}}" for c in cols)
+    lines = [f"policy benchmark, robust suite: {episodes} episodes per object ({seeds_note}); "
              f"one torch thread; load avg {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} "
              f"on {os.cpu_count()} CPUs", head, "-" * len(head)]
 
     def row(label: str, vals: list[str]) -> None:
-        lines.append(f"{label:<34}" + "".join(f"{v:>{w}}" for v in vals))
+        lines.append(f"{label:<40}" + "".join(f"{v:>{w}}" for v in vals))
 
-    tr = "not reached" if train_s is None else f"{train_s:.0f} s"
-    row("training wall time to goal", [tr, "n/a"]
-        + ([f"{peer_wall:.0f} s*"] if peer else []))
-    row("inference p50 per step (ms)", [f"{p50:.3f}", f"{s50:.3f}"] + (["-"] if peer else []))
-    row("inference p99 per step (ms)", [f"{p99:.3f}", f"{s99:.3f}"] + (["-"] if peer else []))
-    row("  actor alone p50 / p99 (ms)", [f"{a50:.3f}/{a99:.3f}", "-"] + (["-"] if peer else []))
     results = [ours, base] + ([peer] if peer else [])
+    tr = "not reached" if train_s is None else f"{train_s:.0f} s"
+    row("training wall time to goal", [tr, "n/a"] + ([f"{peer_wall:.0f} s*"] if peer else []))
+    row("inference p50 / p99 per step (ms)", [f"{p50:.3f}/{p99:.3f}", f"{s50:.3f}/{s99:.3f}"]
+        + (["-"] if peer else []))
     for i, o in enumerate(ours.objects):
         row(f"success {o.object} ({o.grasp})",
             [f"{r.objects[i].success_rate:.0%}" for r in results])
     row("success mean", [f"{r.mean_success:.0%}" for r in results])
     row("success worst object", [f"{min(x.success_rate for x in r.objects):.0%}"
                                  for r in results])
+    both = only_ours = only_base = 0
+    for a, b in zip(ours.objects, base.objects, strict=True):
+        for sa, sb in zip(a.successes, b.successes, strict=True):
+            both += (not sa) and (not sb)
+            only_ours += (not sa) and sb
+            only_base += sa and (not sb)
+    fails_ours, fails_base = both + only_ours, both + only_base
+    row("failures (same episodes)", [str(fails_ours), str(fails_base)] + (["-"] if peer else []))
+    row("  both fail / only this one fails", [f"{both} / {only_ours}", f"{both} / {only_base}"]
+        + (["-"] if peer else []))
+    hold = [_mean([x.mean_hold_force_n for x in r.objects]) for r in results]
+    row("mean hold force, mean of objects (N)", [_fmt(h, ".2f") for h in hold])
+    row("  vs the baseline's", [_fmt(None if h is None or hold[1] is None else h / hold[1],
+                                     ".0%") for h in hold])
+    row("  hold / min holding force (per ep.)",
+        [_fmt(hold_over_min(r, mins), ".2f") for r in results])
+    row("hold-phase ripple, mean", [_fmt(_mean([x.mean_ripple for x in r.objects]), ".1%")
+                                    for r in results])
     row("mean peak force (N)", [f"{np.mean([x.mean_peak_force_n for x in r.objects]):.2f}"
                                 for r in results])
-    row("mean |dF/dt| (N/s)", [f"{np.mean([x.mean_force_rate_n_s for x in r.objects]):.2f}"
-                               for r in results])
-    beats = all(a.success_rate >= b.success_rate for a, b in
-                zip(ours.objects, base.objects, strict=True))
     lines.append("-" * len(head))
-    lines.append(f"shipped >= scripted on every object: {'yes' if beats else 'NO'}; goals: "
-                 f"success >= 95 % each ({'met' if min(o.success_rate for o in ours.objects) >= 0.95 else 'NOT met'}), "
-                 f"training < 20 min ({'met' if train_s is not None and train_s < 1200 else 'NOT met'}), "
-                 f"p99 < 1 ms ({'met' if p99 < 1.0 else 'NOT met'})")
+    lines.append("minimum holding force (same episodes, controller-independent; N: mean over "
+                 "episodes within the patient's limits):")
+    for o in ours.objects:
+        ms = mins[o.object]
+        beyond = sum(m.beyond_limits for m in ms)
+        unheld = sum(not m.held_at_max for m in ms)
+        within_ok = [a for a, m in zip(o.successes, ms, strict=True)
+                     if m.held_at_max and not m.beyond_limits]
+        base_ok = [b for b, m in zip(base.objects[ours.objects.index(o)].successes, ms,
+                                     strict=True) if m.held_at_max and not m.beyond_limits]
+        lines.append(f"  {o.object:<13} min F {_fmt(o.min_hold_force_n, '.2f'):>6} N; beyond "
+                     f"this patient's limits {beyond}, no constant force holds {unheld}; "
+                     f"success within: ddpg {_fmt(_mean([float(x) for x in within_ok]), '.0%')}"
+                     f", scripted {_fmt(_mean([float(x) for x in base_ok]), '.0%')}")
+    lines.append("-" * len(head))
+    lines.append(f"patient limits at 40 % of the device's, simulated glove through the runner "
+                 f"({lim_ours.episodes} episodes each; beyond those limits: "
+                 f"{sum(m.fraction is not None and m.fraction > 0.4 for ms in mins.values() for m in ms)}"
+                 f" episodes of {lim_ours.episodes}, no constant force holds: "
+                 f"{sum(not m.held_at_max for ms in mins.values() for m in ms)})")
+    lim = [lim_ours, lim_base]
+    for obj in OBJECT_NAMES:
+        row(f"  success {obj}", [f"{r.success[obj]:.0%}" for r in lim])
+    row("  success mean", [f"{np.mean(list(r.success.values())):.0%}" for r in lim])
+    for kind in sorted(set(lim_ours.stops) | set(lim_base.stops) | {"bad_command"}):
+        row(f"  safety stops: {kind}", [str(r.stops.get(kind, 0)) for r in lim])
+    lines.append("-" * len(head))
+    worst = min(o.success_rate for o in ours.objects)
+    ratio = None if hold[0] is None or hold[1] is None else hold[0] / hold[1]
+    hmin = hold_over_min(ours, mins)
+    ripple = _mean([x.mean_ripple for x in ours.objects])
+    lines.append(
+        "goals (shipped policy): success >= 95 % each: "
+        f"{'met' if worst >= 0.95 else 'NOT met'} (worst {worst:.0%}); failures <= half the "
+        f"baseline's: {'met' if fails_ours <= fails_base / 2 else 'NOT met'} ({fails_ours} vs "
+        f"{fails_base}); hold force <= 50 % of the baseline's: "
+        f"{'met' if ratio is not None and ratio <= 0.5 else 'NOT met'} ({_fmt(ratio, '.0%')}); "
+        f"within 1.5x the minimum holding force: "
+        f"{'met' if hmin is not None and hmin <= 1.5 else 'NOT met'} ({_fmt(hmin, '.2f')}x); "
+        f"ripple <= 2 %: {'met' if ripple is not None and ripple <= 0.02 else 'NOT met'} "
+        f"({_fmt(ripple, '.1%')}); no safety stop from a policy output at 40 %: "
+        f"{'met' if not lim_ours.stops else 'NOT met'} ({sum(lim_ours.stops.values())}); "
+        f"training < 20 min: {'met' if train_s is not None and train_s < 1200 else 'NOT met'}; "
+        f"p99 < 1 ms: {'met' if p99 < 1.0 else 'NOT met'}")
     if train_note:
         lines.append(f"training: {train_note}")
     if peer:
         lines.append(f"* SB3 TD3: wall time of its {sb3_steps}-step budget (same env, "
                      "net 128x128, default hyperparameters otherwise), not time to goal")
     load1 = os.getloadavg()
-    lines.append(f"load avg at the end: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    lines.append(f"wall: minimum holding forces {t_min:.0f} s, 40 % run {t_lim:.0f} s, all "
+                 f"{time.perf_counter() - t_start:.0f} s; load avg at the end: {load1[0]:.2f} "
+                 f"{load1[1]:.2f} {load1[2]:.2f}")
     return "\n".join(lines)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--episodes", type=int, default=10, help="episodes per object")
+    p.add_argument("--seed", type=int, default=BENCH_SEED,
+                   help=f"first episode seed (default {BENCH_SEED}: no training or selection "
+                        "seed)")
     p.add_argument("--policy", type=Path, default=None)
     p.add_argument("--train-steps", type=int, default=0,
                    help="retrain from scratch here (stop at the goal) instead of reading the "

@@ -71,6 +71,8 @@ class ObjectResult:
     """Success rate over those (None: none)."""
     successes: tuple[bool, ...] = ()
     """Each episode's strict success, in seed order (to compare controllers per episode)."""
+    hold_forces_n: tuple[float | None, ...] = ()
+    """Each episode's hold force (N; None: it did not succeed), in seed order."""
 
 
 @dataclass(frozen=True)
@@ -177,7 +179,8 @@ def _object_result(obj: str, eps: list[dict[str, Any]],
         beyond_success_rate=_mean_or_none([float(x) for x in beyond_ok]),
         unheld=len(unheld_ok),
         unheld_success_rate=_mean_or_none([float(x) for x in unheld_ok]),
-        successes=tuple(ok))
+        successes=tuple(ok),
+        hold_forces_n=tuple(e.get("hold") if e["success"] else None for e in eps))
 
 
 def minimum_holding_forces(episodes: int, seed: int = 0, objects: Sequence[str] | None = None,

@@ -182,6 +182,14 @@ def _objects(env: gym.Env) -> tuple[str, ...]:
     return tuple(getattr(env.unwrapped, "objects", ()) or ())
 
 
+def _tell_limits(demo: Any, info: dict[str, Any], i: int) -> None:
+    """Give a demonstration controller that shapes its output to the patient's limits env
+    i's episode limits (`info["force_limit"]`, the grasp env's), if it reports them."""
+    limits = info.get("force_limit")
+    if isinstance(demo, AcceptsForceLimits) and limits is not None:
+        demo.set_force_limits(tuple(float(x) for x in limits[i]))
+
+
 def resolve_controller(spec: str) -> Callable[[], Any]:
     """A controller factory from "scripted" or "module:attr"."""
     if spec == "scripted":
@@ -304,9 +312,10 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
     # Seeds: fresh runs start at seed*1000 + i; a resumed run re-seeds from its step count.
     base = cfg.seed * 1000 + (step // max(cfg.n_envs, 1)) * 7919
     # Sync/AsyncVectorEnv take one seed per env; VectorEnv.reset is typed for one int.
-    obs, _ = envs.reset(seed=[base + i for i in range(cfg.n_envs)])  # type: ignore[arg-type]
-    for d in demos:
+    obs, reset_info = envs.reset(seed=[base + i for i in range(cfg.n_envs)])  # type: ignore[arg-type]
+    for k, d in enumerate(demos):
         getattr(d, "reset", lambda: None)()
+        _tell_limits(d, reset_info, k)
     noise.reset()
     update_credit = 0.0
     bc_done = step > cfg.warm_start_steps
@@ -399,6 +408,7 @@ def run_train(cfg: TrainCfg, on_eval: Callable[[EvalResult], None] | None = None
                     noise.reset(int(i))
                     if demos:
                         getattr(demos[i], "reset", lambda: None)()
+                        _tell_limits(demos[i], info, int(i))   # the new episode's (same step)
                     fi = info.get("final_info", {})
                     if "is_success" in fi:
                         recent_success.append(bool(fi["is_success"][i]))

@@ -150,3 +150,15 @@ def test_evaluate_command_reports_the_suite_and_the_hold():
     assert (o["mean_hold_force_n"] is None) == (o["success_rate"] == 0.0)
     with pytest.raises(ValueError, match="--suite robust applies to --glove sim only"):
         run_evaluate(EvaluateConfig(glove="emulator", suite="robust"))
+
+
+def test_train_command_takes_the_suite():
+    import argparse
+
+    from app.commands.train import command_line, config_from_args, register
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    cfg = config_from_args(parser.parse_args(["train", "--suite", "robust"]))
+    assert cfg.env_kwargs["cfg"].suite == ROBUST
+    assert command_line(cfg).endswith("--suite robust")
+    assert "cfg" not in config_from_args(parser.parse_args(["train"])).env_kwargs

@@ -52,6 +52,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="the grasp env's actuators: firmware (default: the firmware's control "
                         "core drives the actuator model) or ideal (motors apply the commanded "
                         "force exactly)")
+    p.add_argument("--suite", choices=_suites(), default="nominal",
+                   help="what varies per episode (sim.suite): nominal (default: size and mass "
+                        "+-15 %%, sensor noise) or robust (also placement, friction, mass, the "
+                        "patient's finger stiffness and force limits)")
     p.set_defaults(func=_main)
 
 
@@ -65,11 +69,25 @@ def config_from_args(args: argparse.Namespace) -> TrainCfg:
                   progress=not args.no_progress)
     if args.no_warm_start:
         cfg = replace(cfg, warm_start="", warm_start_steps=0)
-    if args.actuators != _default_actuators():
+    suite = getattr(args, "suite", "nominal")
+    if args.actuators != _default_actuators() or suite != "nominal":
         from sim.env import GraspEnvCfg
         from sim.model import SimCfg
-        cfg = replace(cfg, env_kwargs={"cfg": GraspEnvCfg(sim=SimCfg(actuators=args.actuators))})
+        from sim.suite import suite_named
+        cfg = replace(cfg, env_kwargs={"cfg": GraspEnvCfg(sim=SimCfg(actuators=args.actuators),
+                                                          suite=suite_named(suite))})
     return cfg
+
+
+def _suites() -> tuple[str, ...]:
+    from sim.suite import SUITES
+    return SUITES
+
+
+def suite_of(cfg: TrainCfg) -> str:
+    """The evaluation suite (`sim.suite`) of the grasp env `cfg` trains on."""
+    env_cfg = cfg.env_kwargs.get("cfg")
+    return env_cfg.suite.name if env_cfg is not None else "nominal"
 
 
 def _default_actuators() -> str:
@@ -137,6 +155,8 @@ def command_line(cfg: TrainCfg) -> str:
         parts.append("--stop-at-goal")
     if actuators_of(cfg) != _default_actuators():
         parts += ["--actuators", actuators_of(cfg)]
+    if suite_of(cfg) != "nominal":
+        parts += ["--suite", suite_of(cfg)]
     return " ".join(shlex.quote(p) for p in parts)
 
 
