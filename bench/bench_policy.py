@@ -55,8 +55,9 @@ from policy.scripted import ScriptedController
 from policy.train import DEFAULT_POLICY_PATH, TrainCfg, run_train
 from sim.device import SimDevice
 from sim.env import GraspEnvCfg
+from sim.model import PatientProfile
 from sim.objects import OBJECT_NAMES, object_spec
-from sim.suite import ROBUST, SuiteCfg
+from sim.suite import ROBUST, SuiteCfg, draw_episode
 
 
 def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
@@ -208,6 +209,24 @@ def run_at_limits(controller: Any, fraction: float, episodes: int, seed: int,
     return LimitedRun(success, stops, episodes * len(OBJECT_NAMES))
 
 
+STIFFNESS_BANDS = ((0.03, 0.06), (0.06, 0.15), (0.15, 0.65))
+"""MCP passive stiffness bands (N·m/rad) the success is broken down by: flaccid or healthy,
+mild, spastic (Modified Ashworth 2-3 at the top)."""
+
+
+def episode_mcp_stiffness(episodes: int, seed: int, suite: SuiteCfg = ROBUST
+                          ) -> dict[str, list[float]]:
+    """Each benchmark episode's MCP stiffness (N·m/rad), drawn as the environment draws it."""
+    mcp = PatientProfile().mcp_stiffness_nm_per_rad
+    out: dict[str, list[float]] = {}
+    for obj in OBJECT_NAMES:
+        grasp = object_spec(obj).grasp
+        out[obj] = [mcp * draw_episode(suite, np.random.default_rng(episode_seed(seed, obj, i)),
+                                       obj, grasp, mcp).stiffness_scale
+                    for i in range(episodes)]
+    return out
+
+
 def _mean(vals: list[float | None]) -> float | None:
     v = [x for x in vals if x is not None]
     return float(np.mean(v)) if v else None
@@ -316,6 +335,13 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
                                     for r in results])
     row("mean peak force (N)", [f"{np.mean([x.mean_peak_force_n for x in r.objects]):.2f}"
                                 for r in results])
+    stiff = episode_mcp_stiffness(episodes, seed)
+    for lo, hi in STIFFNESS_BANDS:
+        def band(r: EvaluationResult, lo: float = lo, hi: float = hi) -> str:
+            ok = [x for o in r.objects for x, k in zip(o.successes, stiff[o.object],
+                                                       strict=True) if lo <= k < hi]
+            return f"{np.mean(ok):.0%} of {len(ok)}" if ok else "-"
+        row(f"success, MCP stiffness {lo:.2f}-{hi:.2f} N·m/rad", [band(r) for r in results])
     lines.append("-" * len(head))
     lines.append("minimum holding force (same episodes, controller-independent; N: mean over "
                  "episodes within the patient's limits):")
