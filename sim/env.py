@@ -30,6 +30,13 @@ R_h = 3 if the object is raised >= 3 mm, R_f = -Σ f_n (N, five linear actuators
 R_fd = -Σ |df_n/dt| (N/s), R_c = T_s / T_f while thumb and index touch the object.
 Each term is in `info` under `reward_<name>` (weighted), and their sum is the reward.
 
+## Episode start
+
+Each reset draws the episode from its seed (`sim.suite`, `GraspEnvCfg.suite`): nominal, the
+object's size and mass ±15 % and the firmware's sensor noise; robust, also the placement
+(offset and yaw, redrawn until clear of the hand), hand-object friction, extra mass, the
+patient's passive finger stiffness and force limits (`self.draw`, `self.force_limits`).
+
 ## Episode end
 
 terminated: slip (object drop relative to the hand since contact) > 3 cm, or finger spread

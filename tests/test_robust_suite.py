@@ -162,3 +162,19 @@ def test_train_command_takes_the_suite():
     assert cfg.env_kwargs["cfg"].suite == ROBUST
     assert command_line(cfg).endswith("--suite robust")
     assert "cfg" not in config_from_args(parser.parse_args(["train"])).env_kwargs
+
+
+def test_simulated_glove_places_the_episode_as_the_environment_does(robust_env):
+    from glove.device import GraspTask
+    from sim.device import SimDevice
+
+    dev = SimDevice(suite=ROBUST)
+    for obj, seed in (("water_bottle", 21), ("flat_box", 22)):
+        robust_env.reset(seed=seed, options={"object": obj})
+        dev.reset(GraspTask(robust_env.grasp, obj, seed=seed))
+        assert dev.scene is not None
+        assert dev.scene.placement_offset == robust_env.scene.placement_offset
+        assert dev.scene.friction_scale == robust_env.scene.friction_scale
+        np.testing.assert_allclose(dev.scene.data.body("object").xpos,
+                                   robust_env.scene.data.body("object").xpos, atol=1e-12)
+    dev.close()
