@@ -1,6 +1,7 @@
 """Benchmark: the shipped DDPG policy against the scripted baseline on the robust suite.
 
-Run: `python -m bench.bench_policy [--episodes N] [--seed S] [--train-steps N] [--sb3-steps N]`.
+Run: `python -m bench.bench_policy [--episodes N] [--seed S] [--suite robust|nominal]
+[--train-steps N] [--sb3-steps N]`.
 
 Every row is measured in this run on the same episodes for both columns: the robust suite
 (`sim.suite`: placement, friction, mass, the patient's finger stiffness and force limits
@@ -57,7 +58,7 @@ from sim.device import SimDevice
 from sim.env import GraspEnvCfg
 from sim.model import PatientProfile
 from sim.objects import OBJECT_NAMES, object_spec
-from sim.suite import ROBUST, SuiteCfg, draw_episode
+from sim.suite import ROBUST, SUITES, SuiteCfg, draw_episode, suite_named
 
 
 def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
@@ -248,7 +249,7 @@ def hold_over_min(result: EvaluationResult, mins: dict[str, list[MinHold]]) -> f
 
 
 def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | None = None,
-              train_steps: int = 0, sb3_steps: int = 0) -> str:
+              train_steps: int = 0, sb3_steps: int = 0, suite: SuiteCfg = ROBUST) -> str:
     torch.set_num_threads(1)
     policy_path = Path(policy_path or DEFAULT_POLICY_PATH)
     load0 = os.getloadavg()
@@ -273,7 +274,7 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
     policy = LearnedPolicy.from_path(policy_path)
     p50, p99 = inference_latency(LearnedController(policy))
     s50, s99 = inference_latency(_scripted_runner_controller())
-    env_cfg = GraspEnvCfg(suite=ROBUST)
+    env_cfg = GraspEnvCfg(suite=suite)
     t0 = time.perf_counter()
     mins = minimum_holding_forces(episodes, seed, cfg=env_cfg)
     t_min = time.perf_counter() - t0
@@ -290,14 +291,14 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
             peer = evaluate(peer_ctrl, episodes=episodes, seed=seed, cfg=env_cfg,
                             name="sb3-td3", min_hold=mins)
     t0 = time.perf_counter()
-    lim_ours = run_at_limits(LearnedController(policy), 0.4, episodes, seed)
-    lim_base = run_at_limits(_scripted_runner_controller(), 0.4, episodes, seed)
+    lim_ours = run_at_limits(LearnedController(policy), 0.4, episodes, seed, suite)
+    lim_base = run_at_limits(_scripted_runner_controller(), 0.4, episodes, seed, suite)
     t_lim = time.perf_counter() - t0
 
     cols = ["shipped DDPG", "scripted"] + (["SB3 TD3"] if peer else [])
     w = 14
     head = f"{'':<40}" + "".join(f"{c:>{w}}" for c in cols)
-    lines = [f"policy benchmark, robust suite: {episodes} episodes per object ({seeds_note}); "
+    lines = [f"policy benchmark, {suite.name} suite: {episodes} episodes per object ({seeds_note}); "
              f"one torch thread; load avg {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} "
              f"on {os.cpu_count()} CPUs", head, "-" * len(head)]
 
@@ -335,7 +336,7 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
                                     for r in results])
     row("mean peak force (N)", [f"{np.mean([x.mean_peak_force_n for x in r.objects]):.2f}"
                                 for r in results])
-    stiff = episode_mcp_stiffness(episodes, seed)
+    stiff = episode_mcp_stiffness(episodes, seed, suite)
     for lo, hi in STIFFNESS_BANDS:
         def band(r: EvaluationResult, lo: float = lo, hi: float = hi) -> str:
             ok = [x for o in r.objects for x, k in zip(o.successes, stiff[o.object],
@@ -410,8 +411,11 @@ def main() -> None:
                    help="retrain from scratch here (stop at the goal) instead of reading the "
                         "shipped run record")
     p.add_argument("--sb3-steps", type=int, default=0, help="train SB3 TD3 as a peer")
+    p.add_argument("--suite", choices=SUITES, default="robust",
+                   help="the evaluation suite (default robust; nominal for comparison)")
     a = p.parse_args()
-    print(run_bench(a.episodes, a.seed, a.policy, a.train_steps, a.sb3_steps))
+    print(run_bench(a.episodes, a.seed, a.policy, a.train_steps, a.sb3_steps,
+                    suite_named(a.suite)))
 
 
 if __name__ == "__main__":

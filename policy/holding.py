@@ -9,7 +9,10 @@ each probe closes as the scripted baseline does (the device's full force until a
 touches) and then holds every force-controlled actuator at the probe's fraction of its
 device maximum (linear digits: fraction × 13 N, the thumb CMC: fraction × 0.35 N·m). The
 probes run at the device's limits, not the patient's, so that a need beyond the patient's
-limits shows as such (`beyond_limits`). Bisection assumes that a grasp that holds at some
+limits shows as such (`beyond_limits`). Digits the grasp type holds in position (lateral and
+tip grasps: middle, ring, little) keep their position loop, so where they carry the object
+the minimum holding force of the force-controlled digits can be far below its weight's
+need (0.1-0.2 N for the heavy box and the bowl). Bisection assumes that a grasp that holds at some
 force holds at every larger one; the result is the smallest probe that held (an upper bound
 within `MinHoldCfg.iterations`' resolution).
 """
