@@ -238,14 +238,17 @@ def _fmt(v: float | None, fmt: str) -> str:
 
 
 def hold_over_min(result: EvaluationResult, mins: dict[str, list[MinHold]]) -> float | None:
-    """Mean over successful episodes within the patient's limits of hold force / minimum
-    holding force (episode by episode)."""
-    ratios: list[float] = []
+    """Mean hold force over mean minimum holding force, on the same episodes: the successful
+    ones whose minimum holding force lies within the patient's limits (a ratio of means: an
+    episode whose constant-force probe held at 0.1 N would dominate a mean of ratios)."""
+    holds: list[float] = []
+    needs: list[float] = []
     for o in result.objects:
         for ok, hold, m in zip(o.successes, o.hold_forces_n, mins[o.object], strict=True):
             if ok and hold is not None and m.force_n and not m.beyond_limits:
-                ratios.append(hold / m.force_n)
-    return float(np.mean(ratios)) if ratios else None
+                holds.append(hold)
+                needs.append(m.force_n)
+    return float(np.mean(holds) / np.mean(needs)) if holds else None
 
 
 def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | None = None,
@@ -330,7 +333,7 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
     row("mean hold force, mean of objects (N)", [_fmt(h, ".2f") for h in hold])
     row("  vs the baseline's", [_fmt(None if h is None or hold[1] is None else h / hold[1],
                                      ".0%") for h in hold])
-    row("  hold / min holding force (per ep.)",
+    row("  vs min holding force (same eps.)",
         [_fmt(hold_over_min(r, mins), ".2f") for r in results])
     row("hold-phase ripple, mean", [_fmt(_mean([x.mean_ripple for x in r.objects]), ".1%")
                                     for r in results])
