@@ -76,10 +76,10 @@ def test_action_maps_into_the_limits_it_is_given(params):
         action_to_command(np.ones(6), "cylinder", params, (99.0,) + half[1:])
 
 
-@pytest.mark.xfail(strict=True, reason="the firmware's current loop overshoots at contact: "
-                   "commanded 5.2 N, the nut sees up to about 8.7 N for a few tenths of a "
-                   "second, so the runner's over-force check (limit x 1.25) stops the grasp")
 def test_forty_percent_patient_jar_grasp_is_not_stopped_for_over_force(params):
+    """The current loop once overshot a contact (5.2 N commanded, up to 8.7 N on the nut), so
+    the runner's over-force check (limit x 1.25) stopped the grasp; FORCE's current cap bounds
+    the overshoot."""
     ctrl = runner_controller(ScriptedController(params=params), "scripted", params)
     status, reason, _ = _preview(ctrl, _forty_percent(params), TASKS[0])
     assert status == "completed", reason

@@ -81,6 +81,7 @@ class Firmware {
   float force_limit(int i) const;
   float duty_cap(int i) const;
   float position_duty_limit(int i) const;
+  float current_duty_limit(int i, float amps) const;
 
   Hal& hal_;
   char device_id_[proto::kDeviceIdBytes] = {};

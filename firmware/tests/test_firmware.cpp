@@ -76,6 +76,22 @@ TEST(force_loop_holds_a_force_within_ten_percent) {
   CHECK(rig.telemetry.back().faults == 0);
 }
 
+TEST(force_loop_overshoots_a_contact_by_little) {
+  // Closing in FORCE onto an object (4 N/mm) at 5 N: the 2 Hz filtered current lags the
+  // contact, so the drive that carried the approach would press on; the current cap bounds it.
+  Rig rig;
+  rig.open_and_arm();
+  rig.hal.plant.axis(kIndex).contact_at = 0.004;
+  auto c = Rig::command(Mode::FORCE, 5.0f, kIndex);
+  rig.send(c);
+  double peak = 0;
+  for (int k = 0; k < 40; ++k) { rig.run(0.1, &c); peak = std::max(peak, rig.hal.plant.axis(kIndex).load); }
+  double gain = rig.hal.plant.axis(kIndex).true_force(0.15) / (kNominalNPerA * 0.15);
+  std::printf("  5 N force onto an object: peak %.2f N (true/nominal gain %.3f)\n", peak, gain);
+  // The margin is 10 % on the current; without the cap this contact peaked at 1.23 x.
+  CHECK(peak < 1.15 * 5.0 * gain);
+}
+
 TEST(watchdog_releases_within_300_ms_at_the_safe_speed) {
   Rig rig;
   rig.open_and_arm();
