@@ -88,8 +88,8 @@ float Firmware::position_duty_limit(int i) const {
 float Firmware::current_duty_limit(int i, float amps) const {
   const AxisState& a = axes_[i];
   float noload = is_linear(i) ? params::kLinearSpeedMaxMps : params::kRotarySpeedMaxRadps;
-  float emf = a.speed > 0 ? a.speed / noload : 0.0f;
-  return clampf(amps * kMotorResistanceOhm / params::kSupplyV + emf, 0.0f, 1.0f);
+  float emf = a.speed / noload;  // opening (back-driven): less drive, the current stays bounded
+  return clampf(amps * kMotorResistanceOhm / params::kSupplyV + emf, -1.0f, 1.0f);
 }
 
 struct Firmware::Handler {

@@ -92,6 +92,32 @@ TEST(force_loop_overshoots_a_contact_by_little) {
   CHECK(peak < 1.15 * 5.0 * gain);
 }
 
+TEST(force_loop_yields_when_the_object_pushes_the_digit_open) {
+  // A held object that pushes the digit open (here at 4 mm/s, as a heavy object does when the
+  // arm lifts): the back-EMF of the opening would drive the current up; FORCE yields instead.
+  Rig rig;
+  rig.open_and_arm();
+  auto& ax = rig.hal.plant.axis(kIndex);
+  ax.contact_at = 0.006;
+  auto c = Rig::command(Mode::FORCE, 5.0f, kIndex);
+  rig.send(c);
+  rig.run(3.0, &c);
+  // The rotor's inertia (20 kg reflected) resists the first tenths of a second of any
+  // push; what the yield bounds is the force while the push goes on.
+  double sum = 0;
+  int n = 0;
+  for (int k = 0; k < 100; ++k) {
+    ax.contact_at -= 0.00004;  // 4 mm/s toward open
+    rig.run(0.01, &c);
+    if (k >= 50) { sum += ax.load; ++n; }
+  }
+  double gain = ax.true_force(0.15) / (kNominalNPerA * 0.15);
+  std::printf("  5 N held while pushed open: %.2f N on the object (true/nominal gain %.3f)\n",
+              sum / n, gain);
+  CHECK(sum / n < 1.2 * 5.0 * gain);
+  CHECK(rig.fw.faults() == 0);
+}
+
 TEST(watchdog_releases_within_300_ms_at_the_safe_speed) {
   Rig rig;
   rig.open_and_arm();
