@@ -63,17 +63,19 @@ class ExoGloveApp:
         self.review = Review(core)
         self.sessions = Sessions(core)
         self.patients = Patients(core, self.runners, self.sessions, self.review)
-        self.stop_alarms = StopAndAlarms(core, self.runners)
         self.calibration = CalibrationControl(core)
+        self.stop_alarms = StopAndAlarms(core, self.runners, self.calibration)
         self.glove_link = GloveLink(core, self.runners, self.calibration)
         self.trials = Trials(core, self.runners, self.sessions, self.calibration, self.review)
-        self.clients = Clients(core, self.runners, self.stop_alarms, self.patients,
+        self.clients = Clients(core, self.stop_alarms, self.patients,
                                self.review, self.glove_link, self.calibration)
         self.dispatch: dict[type, Handler] = self._dispatch_table()
         # Refusals at the web door go to the security log through the queue (the loop
         # thread alone writes the store); those before this line are only logged.
         parts.guard.sink = lambda r: self.submit(msg.SecurityNotice(r.kind, r.source,
                                                                     r.detail))
+        # The Stop bar on every page reaches the runners from the server's thread.
+        parts.door.on_stop = self.stop_alarms.stop_now
         # Browsers that open the page before `start` are queued and handled once it runs.
         parts.server.on_client_connect(lambda c: self.submit(rq.ClientJoined(c.client_id, c)))
         parts.server.on_client_disconnect(lambda c: self.submit(rq.ClientLeft(c.client_id)))

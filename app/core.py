@@ -1,9 +1,10 @@
 """What every handler shares: the wired parts, the state snapshot, the browsers' views.
 
 `Parts` is what the factory (app/wiring.py) builds once: settings, glove parameters, access
-gate, store, recorder, devices, the viser server and its web guard. `AppCore` adds the immutable `AppState`
-that views render, the views themselves, the alarm list's ids and the event log. Only the
-app's loop thread calls its methods, except `views_snapshot` (the animator's thread reads it).
+gate, store, recorder, devices, the viser server, its web guard and its Stop door. `AppCore`
+adds the immutable `AppState` that views render, the views themselves, the alarm list's ids
+and the event log. Only the app's loop thread calls its methods, except `views_snapshot` (the
+animator's thread reads it).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from app.animator import Animator
 from app.config import AppConfig
 from app.devices import DeviceHub
 from app.state import Alarm, AppState
+from app.stop_bar import StopDoor
 from app.view import ClientView
 from app.web_guard import WebGuard
 from glove.params import GloveParams
@@ -44,6 +46,7 @@ class Parts:
     hub: DeviceHub
     server: viser.ViserServer
     guard: WebGuard
+    door: StopDoor          # the Stop bar's door (app/stop_bar.py)
 
 
 class AppCore:
@@ -58,6 +61,7 @@ class AppCore:
         self.hub = parts.hub
         self.server = parts.server
         self.guard = parts.guard
+        self.door = parts.door
         self.submit = submit
         self.lock = threading.Lock()          # guards `state` and `views`
         controller = parts.hub.controller

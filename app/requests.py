@@ -39,7 +39,11 @@ class TakeControl(Request):
 
 @dataclass(frozen=True)
 class Stop(Request):
-    """Any browser may stop, with or without control."""
+    """Any browser may stop, with or without control or the access code: the Stop bar's
+    press (app/stop_bar.py) has already stopped everything; this request logs it."""
+
+    address: str = ""     # the browser's IP address, as the server saw it
+    how: str = ""         # "button" or "key" (the Esc key)
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
-"""The Viser server with ExoGlove's safe defaults: loopback only, no share link, and every
-request checked by the web guard (app/web_guard.py) before viser sees it."""
+"""The Viser server with ExoGlove's safe defaults: loopback only, no share link, every
+request checked by the web guard (app/web_guard.py) before viser sees it, and a page that
+carries the Stop bar (app/stop_bar.py)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import logging
 
 import viser
 
+from app.stop_bar import StopDoor
 from app.web_guard import GuardPolicy, WebGuard, guarded_serve
 
 log = logging.getLogger(__name__)
@@ -14,12 +16,14 @@ log = logging.getLogger(__name__)
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
 
 
-def start_server(host: str = "127.0.0.1", port: int = 8080,
-                 guard: WebGuard | None = None) -> viser.ViserServer:
-    """Start Viser bound to `host` behind `guard` (by default: the app's own origin only);
-    the port may move up if taken: read `server.get_port()`."""
+def start_server(host: str = "127.0.0.1", port: int = 8080, guard: WebGuard | None = None,
+                 door: StopDoor | None = None) -> viser.ViserServer:
+    """Start Viser bound to `host` behind `guard` (by default: the app's own origin only),
+    its page carrying the Stop bar that `door` answers (app/stop_bar.py); the port may move
+    up if taken: read `server.get_port()`."""
     guard = guard or WebGuard(GuardPolicy(host))
-    with guarded_serve(guard) as guarded:
+    door = door or StopDoor()
+    with guarded_serve(guard, door.process_request) as guarded:
         server = viser.ViserServer(host=host, port=port, label="ExoGlove", verbose=False)
     guard.attach(server)
     if not guarded:

@@ -32,10 +32,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
     the 3D scene."""
 
     def __init__(self, client: viser.ClientHandle, params: GloveParams, submit: Submit,
-                 objects_for: Callable[[str], Sequence[tuple[str, str]]], locked: bool,
-                 stop_now: Callable[[], None]) -> None:
+                 objects_for: Callable[[str], Sequence[tuple[str, str]]], locked: bool
+                 ) -> None:
         self.client = client
-        self._stop_now = stop_now
         self.params = params
         self._submit = submit
         self._objects_for = objects_for
@@ -95,10 +94,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
 
     # --- top bar ---------------------------------------------------------------------------
     def _build_top_bar(self, gui: viser.GuiApi) -> None:
+        # Stop is not here: it is the Stop bar fixed on the page (app/stop_bar.py), which no
+        # scrolling, collapsing or modal of this panel can hide.
         self.status_md = gui.add_markdown("")
-        self.stop_btn = gui.add_button("Stop", color="red", icon=viser.Icon.HAND_STOP,
-                                       hint="Stops any grasp at once and opens the glove")
-        self.stop_btn.on_click(lambda _e: self._stop())
         self.control_btn = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
         self._on_click(self.control_btn, lambda _e: self._send(rq.TakeControl))
         self.alarm_md = gui.add_markdown("", visible=False)
@@ -107,12 +105,6 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         self._on_click(self.ack_btn, lambda _e: self._send(rq.AcknowledgeAlarm,
                                                      alarm_id=self._alarm_id))
         self.message_md = gui.add_markdown("")
-
-    def _stop(self) -> None:
-        # Stop sets the runners' stop events at once (thread-safe, no device access), then
-        # queues the request that logs it and updates the state.
-        self._stop_now()
-        self._send(rq.Stop)
 
     def show_state(self, s: AppState) -> None:
         if not self.unlocked:

@@ -318,9 +318,12 @@ _serve_lock = threading.Lock()
 
 
 @contextmanager
-def guarded_serve(guard: WebGuard) -> Iterator[list[int]]:
+def guarded_serve(guard: WebGuard,
+                  pages: Callable[[Any, Any], Any] | None = None) -> Iterator[list[int]]:
     """While inside, every `websockets.asyncio.server.serve` call gets `guard` in front of
-    its own `process_request`. Yields a list that holds one entry per guarded call."""
+    its own `process_request`, then `pages` (the app's own answers: app/stop_bar.py), which
+    sees only requests the guard let pass. Yields a list that holds one entry per guarded
+    call."""
     real_serve = ws_server.serve
     calls: list[int] = []
 
@@ -331,8 +334,11 @@ def guarded_serve(guard: WebGuard) -> Iterator[list[int]]:
 
         def both(connection: ws_server.ServerConnection, request: Any) -> Any:
             refused = guard.process_request(connection, request)
-            if refused is not None or process_request is None:
+            if refused is not None:
                 return refused
+            ours = pages(connection, request) if pages is not None else None
+            if ours is not None or process_request is None:
+                return ours
             return process_request(connection, request)
 
         calls.append(1)

@@ -18,6 +18,7 @@ from app.config import AppConfig
 from app.core import Parts
 from app.devices import DeviceHub
 from app.server import start_server
+from app.stop_bar import StopDoor
 from app.web_guard import GuardPolicy, WebGuard
 from glove.limits import limits_of
 from glove.params import default_params, load_params
@@ -33,6 +34,7 @@ def build_parts(cfg: AppConfig) -> Parts:
     params = load_params(cfg.params_path) if cfg.params_path else default_params()
     gate = AccessGate.for_host(cfg.host, cfg.access_code)
     guard = WebGuard(GuardPolicy(cfg.host, cfg.allowed_origins))
+    door = StopDoor()
     with ExitStack() as undo:
         private_dir(Path(cfg.db_path).expanduser().parent)
         store = SessionStore(cfg.db_path, limits=limits_of(params))
@@ -41,9 +43,9 @@ def build_parts(cfg: AppConfig) -> Parts:
         undo.callback(recorder.close)
         hub = DeviceHub(params, cfg.policy_path)
         undo.callback(hub.close)
-        server = start_server(cfg.host, cfg.port, guard)
+        server = start_server(cfg.host, cfg.port, guard, door)
         undo.pop_all()
-    return Parts(cfg, params, gate, store, recorder, hub, server, guard)
+    return Parts(cfg, params, gate, store, recorder, hub, server, guard, door)
 
 
 def build_app(cfg: AppConfig) -> ExoGloveApp:

@@ -218,7 +218,7 @@ async def legit_browser(port: int) -> tuple[ClientConnection, ControlBook, async
     book = ControlBook()
     reader = asyncio.create_task(_drain(ws, book))
     await ws.send(camera_message())
-    if not await _wait_for(book, "Stop", 60.0):
+    if not await _wait_for(book, "Take control", 60.0):
         raise RuntimeError("the legitimate browser got no page within 60 s")
     return ws, book, reader
 
@@ -242,7 +242,7 @@ async def _hostile_client(port: int, rng: random.Random, foreign: list[str], tal
                 tally.sent += 1
                 tally.kinds["before_camera"] += 1
             await ws.send(camera_message())
-            await _wait_for(book, "Stop", 30.0)
+            await _wait_for(book, "Take control", 30.0)
             for i in range(BURST):
                 if done():
                     break

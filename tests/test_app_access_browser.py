@@ -90,7 +90,8 @@ def test_locked_browser_sees_only_the_prompt(gated_app, chromium, artifacts_dir,
     page.goto(f"http://127.0.0.2:{gated_app.port}/")
     page.get_by_text("needs its access code").wait_for(timeout=30_000)
     dismiss_webgl_toast(page)
-    assert page.get_by_role("button", name="Stop").count() == 0
+    # The Stop bar is on every page, the prompt's too: anyone beside the patient may stop.
+    assert page.get_by_role("button", name="Stop (Esc key)").count() == 1
     assert page.get_by_role("tab", name="Patient").count() == 0
     wait_until(lambda: len(gated_app.views) == 1, what="view")
     cid, view = next(iter(gated_app.views.items()))
@@ -108,7 +109,7 @@ def test_locked_browser_sees_only_the_prompt(gated_app, chromium, artifacts_dir,
     # Right code: the app appears.
     field(page, "Access code").fill(CODE)
     page.get_by_role("button", name="Unlock").click()
-    page.get_by_role("button", name="Stop").wait_for(timeout=60_000)
+    page.get_by_role("tab", name="Patient").wait_for(timeout=60_000)
     assert view.unlocked
     assert CODE not in caplog.text and "not-the-code" not in caplog.text
 
@@ -144,7 +145,7 @@ def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog):
         assert len(sources) == 1 and next(iter(sources)).startswith("127."), sources
         assert len(app.store.security_events("code_locked_out")) == 1
         clock.now_s += BACKOFF_BASE_S                       # the wait is over
-        try_code(CODE, "Stop")
+        try_code(CODE, "Now:")
         stored = " ".join(e.detail for e in app.store.security_events())
     finally:
         app.stop()

@@ -133,7 +133,7 @@ def test_dns_rebinding_page_is_refused_in_chromium(app, chromium):
 
 def test_the_apps_own_page_works(app, chromium):
     page = open_app(chromium, app.port)
-    page.get_by_role("button", name="Stop").wait_for(timeout=60_000)
+    page.get_by_role("tab", name="Patient").wait_for(timeout=60_000)
     assert len(app.views) == 1
     assert app.store.security_events() == []
     page.close()

@@ -21,7 +21,6 @@ from app.handlers.glove_link import GloveLink
 from app.handlers.patients import Patients
 from app.handlers.review import Review
 from app.handlers.stop import StopAndAlarms
-from app.runners import Runners
 from app.view import ClientView
 from app.web_guard import UNKNOWN_PEER
 from glove.hand_pose import glove_pose
@@ -31,11 +30,10 @@ FORGED_STORED_PER_BROWSER = 20
 
 
 class Clients:
-    def __init__(self, core: AppCore, runners: Runners, stop: StopAndAlarms,
+    def __init__(self, core: AppCore, stop: StopAndAlarms,
                  patients: Patients, review: Review, glove_link: GloveLink,
                  calibration: CalibrationControl) -> None:
         self._core = core
-        self._runners = runners
         self._stop = stop
         self._patients = patients
         self._review = review
@@ -51,7 +49,7 @@ class Clients:
         if not isinstance(client, viser.ClientHandle):
             raise TypeError(f"ClientJoined.handle must be a viser ClientHandle, got {client!r}")
         view = ClientView(client, core.params, core.submit, core.hub.objects_for,
-                          locked=core.gate.required, stop_now=self._runners.stop_now)
+                          locked=core.gate.required)
         # Where it came from, read now: the guard forgets it when the browser leaves.
         self._sources[req.client_id] = core.guard.peer_of(req.client_id)
         with core.lock:

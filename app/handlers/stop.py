@@ -1,7 +1,8 @@
 """Stop and alarms: the Stop button from any browser, and acknowledging an alarm.
 
-Stop takes effect before its request is handled: the view's callback calls
-`Runners.stop_now` directly; the request that follows logs it and shows "Stopping".
+Stop takes effect before its request is handled: the Stop bar's door (app/stop_bar.py) calls
+`stop_now` on the server's thread, which sets the runners' stop events and cancels a running
+calibration; the request that follows logs it and shows "Stopping".
 Alarms are raised by the glove link and the trials (`AppCore.raise_alarm`); a grasp cannot
 start until each is acknowledged.
 """
@@ -13,24 +14,63 @@ from dataclasses import replace
 
 from app import requests as rq
 from app.core import AppCore
+from app.handlers.calibration import CalibrationControl
 from app.runners import Runners
 from sessions.errors import SessionStoreError
 
 log = logging.getLogger(__name__)
 
 
+PRESSED = {"button": "Stop button", "key": "Esc key"}
+
+
 class StopAndAlarms:
-    def __init__(self, core: AppCore, runners: Runners) -> None:
+    def __init__(self, core: AppCore, runners: Runners,
+                 calibration: CalibrationControl) -> None:
         self._core = core
         self._runners = runners
+        self._calibration = calibration
+
+    def stop_now(self, address: str, how: str) -> str:
+        """The Stop bar's press, on the server's thread: stop everything that moves at once
+        (thread-safe, no wait), queue the request that logs it, and say what was stopped."""
+        what = self.moving()
+        self._runners.stop_now()
+        cal = self._calibration.session
+        if cal is not None and not cal.finished:
+            cal.cancel()          # thread-safe: opens the glove at the safe speed
+        self._core.submit(rq.Stop(client_id=-1, address=address, how=how))
+        return {"glove": "Stopped: the glove is opening.",
+                "calibration": "Stopped: the calibration ends and the glove opens.",
+                "sim": "Stopped: the simulation preview ends (no glove was moving).",
+                "": "Nothing was moving. Stop stays ready."}[what]
+
+    def moving(self) -> str:
+        """What a stop now would stop: "glove", "calibration", "sim" or "" (any thread)."""
+        glove, sim = self._runners.glove, self._runners.sim
+        cal = self._calibration.session
+        if glove is not None and glove.busy:
+            return "glove"
+        if cal is not None and not cal.finished:
+            return "calibration"
+        if sim is not None and sim.busy:
+            return "sim"
+        return ""
 
     def on_stop(self, req: rq.Stop) -> None:
-        self.stop_all(f"Stop pressed in browser {req.client_id}")
+        """Log the Stop bar's press and show "Stopping" (`stop_now` has stopped already: a
+        second stop here would only move `Runners.stop_clicked_at` past the real press)."""
+        pressed = PRESSED.get(req.how, "Stop")
+        self._stopping(f"{pressed} pressed in the browser at "
+                       f"{req.address or 'an unknown address'}")
 
     def stop_all(self, why: str) -> None:
         """Stop both runners, show that the grasp is stopping, and log why."""
-        core = self._core
         self._runners.stop_now()
+        self._stopping(why)
+
+    def _stopping(self, why: str) -> None:
+        core = self._core
         if core.state.trial.phase == "running":
             core.set(trial=replace(core.state.trial, phase="stopping"),
                      message=f"Stopping: {why}")

@@ -25,8 +25,11 @@ from glove.device import GraspTask
 from glove.grasps import GRASP_TYPES
 from policy.runner import GraspRunner, RunnerEvent, RunnerSample, TrialRequest, TrialResult
 
-RESULT_WORDS = {"completed": "The grasp ended and the glove opened.",
-                "stopped": "Stopped. The glove opened."}
+# What the therapist reads as a trial ends, by where it ran: a preview moves no glove.
+RESULT_WORDS = {("glove", "completed"): "The grasp ended and the glove opened.",
+                ("glove", "stopped"): "Stopped. The glove opened.",
+                ("sim", "completed"): "The simulation preview ended.",
+                ("sim", "stopped"): "Stopped. The simulation preview ended."}
 STORE_STATUS = {"completed": "completed", "stopped": "stopped", "safety_stopped": "stopped",
                 "failed": "stopped"}   # runner status -> the store's trial status
 
@@ -163,8 +166,8 @@ class Trials:
                                 stop_reason=item.stop_reason).result(timeout=10.0)
         self._live = None
         core.event_trial_id = None
-        done = {**RESULT_WORDS, "safety_stopped": f"Stopped for safety: {item.stop_reason}",
+        done = {"safety_stopped": f"Stopped for safety: {item.stop_reason}",
                 "failed": f"The grasp could not start: {item.stop_reason}"}
         core.set(trial=TrialStatus(), result=item, result_source=source,
-                 message=done.get(item.status, ""))
+                 message=RESULT_WORDS.get((source, item.status), done.get(item.status, "")))
         self._review.refresh()

@@ -70,7 +70,8 @@ class GraspPanel(PanelBase):
             self.client.gui.add_markdown(
                 f"The glove will close the patient's hand around the **{label}** "
                 f"(**{grasp}** grasp). Check the patient is ready and the object is in the "
-                "hand. **Stop** opens the glove at any time.")
+                "hand. The red **STOP** button (bottom left of the page) or the **Esc** key "
+                "opens the glove at any time.")
             go = self.client.gui.add_button("Yes, start the glove", color="green")
             cancel = self.client.gui.add_button("Cancel")
 
