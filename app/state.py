@@ -25,9 +25,15 @@ class GloveStatus:
 
 @dataclass(frozen=True)
 class CalibrationStatus:
-    label: str = "none"             # e.g. "v3 current_force (index) …"
-    created_at: float | None = None  # epoch seconds
-    valid: bool = False
+    """The connected glove's stored calibrations, as every panel shows them: built from the
+    store each time one is saved or a glove connects (app/stored_calibrations.py), so the
+    top bar and the Glove tab say the same thing at once (`calibration_words`)."""
+
+    label: str = "none"             # what is calibrated, plain words: "actuator force v1"
+    created_at: float | None = None  # epoch seconds of the oldest one a grasp uses
+    valid: bool = False             # everything a grasp on the glove needs is calibrated
+    missing: tuple[str, ...] = ()   # what a grasp on the glove still needs, plain words
+    table_md: str = ""              # the Glove tab's table of the active calibrations
 
 
 @dataclass(frozen=True)
@@ -77,3 +83,29 @@ def age_words(created_at: float | None, now: float | None = None) -> str:
     if s < 172800:
         return f"{s / 3600:.1f} h old"
     return f"{int(s // 86400)} days old"
+
+
+def calibration_words(cal: CalibrationStatus, glove: GloveStatus,
+                      now: float | None = None) -> str:
+    """The top bar's calibration line: true for the glove connected now."""
+    if glove.kind == "none":
+        return "no glove connected"
+    if cal.valid:
+        return f"ready for grasps ({cal.label}, {age_words(cal.created_at, now)})"
+    if cal.label != "none":
+        return (f"{cal.label} saved; still needed before a grasp on the glove: "
+                f"{', '.join(cal.missing)}")
+    return "none yet: calibrate the glove in the Glove tab"
+
+
+def calibration_panel_words(cal: CalibrationStatus, glove: GloveStatus) -> str:
+    """The Glove tab's calibration summary and table, from the same status."""
+    if glove.kind == "none":
+        return "Connect the glove to see its calibration."
+    if cal.valid:
+        head = "**This glove is calibrated and ready for grasps.**"
+    elif cal.label != "none":
+        head = (f"**Not ready for grasps yet.** Still needed: {', '.join(cal.missing)}.")
+    else:
+        head = "This glove has no calibration yet: run the procedures below."
+    return head + ("\n\n" + cal.table_md if cal.table_md else "")

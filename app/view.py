@@ -23,7 +23,7 @@ from app.panels.calibration import GlovePanel
 from app.panels.grasp import GraspPanel
 from app.panels.patient import PatientPanel
 from app.panels.review import ReviewPanel
-from app.state import AppState, age_words
+from app.state import AppState, calibration_panel_words, calibration_words
 from glove.params import GloveParams
 
 
@@ -116,7 +116,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
                  f"{'connected' if g.connected else 'NOT connected'}") if g.kind != "none" \
             else "no glove connected (simulation only)"
         cal = s.calibration
-        cal_txt = f"{cal.label}, {age_words(cal.created_at)}" if cal.valid else "none"
+        cal_txt = calibration_words(cal, g)
         trial = "idle"
         if s.trial.phase != "idle":
             trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of {s.trial.object_name} on "
@@ -127,6 +127,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
             f"**Calibration:** {cal_txt}  ",
             f"**Now:** {trial}  ",
             f"**Control:** {control}"])
+        self.active_cal_md.content = calibration_panel_words(cal, g)
         self.control_btn.visible = not you
         if s.alarms:
             a = s.alarms[0]

@@ -79,8 +79,10 @@ class CalibrationControl:
         self._saved = True
         core.log_event("operator_action", f"calibration saved and applied: {rec.kind} "
                                           f"v{rec.version} ({cal.proc.target})")
+        # One status for every panel: the top bar and the Glove tab render it at once.
         core.set(calibration=stored_calibrations.status(core.store, g.identity),
-                 message=f"Calibration {rec.kind} v{rec.version} saved and applied.")
+                 message=f"Calibration saved and applied: "
+                         f"{stored_calibrations.kind_words(rec.kind)}, version {rec.version}.")
         self.show()
 
     def on_progress(self, msg: CalibrationProgress) -> None:

@@ -122,7 +122,5 @@ class Clients:
         self._patients.refresh([view])
         self._review.refresh([view])
         view.show_pose(glove_pose(core.params, {}))
-        if core.state.glove.connected:
-            self._glove_link.show_table(view)
         self._calibration.show_current(view)
         core.animator.refresh()

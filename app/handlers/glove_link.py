@@ -15,7 +15,6 @@ from app.handlers.calibration import CalibrationControl
 from app.messages import Tick
 from app.runners import Runners
 from app.state import CalibrationStatus, GloveStatus
-from app.view import ClientView
 from glove.device import DeviceError, Fault, ReportsLinkLoss, SnapshotsScene
 from glove.serial_device import SerialDevice
 from sessions.errors import SessionStoreError
@@ -55,8 +54,6 @@ class GloveLink:
                                        + (f" Calibration sent: {len(applied)} table(s)."
                                           if applied else ""),
                  calibration=stored_calibrations.status(core.store, status.identity))
-        for v in core.views_snapshot():
-            self.show_table(v)
         core.log_event("operator_action", f"glove connected on {status.port}")
         if isinstance(device, SerialDevice) and device.observation().faults & Fault.RESET:
             core.log_event("fault", f"glove {status.identity} reports RESET: its firmware "
@@ -76,11 +73,6 @@ class GloveLink:
         self._calibration.close()
         self._runners.close_glove()
         self._core.hub.disconnect_glove()
-
-    def show_table(self, view: ClientView) -> None:
-        """The connected glove's active calibrations, in the Glove tab."""
-        identity = self._core.state.glove.identity
-        view.show_calibration_active(stored_calibrations.table(self._core.store, identity))
 
     def _follow_glove(self, dev: object, lost: bool) -> None:
         """Between trials the 3D view keeps showing the glove it last ran on as the glove

@@ -96,7 +96,9 @@ class Trials:
         if problem is None and self._calibration.running:
             problem = "A calibration is running on the glove."
         if problem is None and not core.state.calibration.valid:
-            problem = "The glove has no valid calibration: calibrate it first (Glove tab)."
+            still = ", ".join(core.state.calibration.missing) or "its calibration"
+            problem = f"The glove is not calibrated for grasps yet: still needed: {still} " \
+                      "(Glove tab)."
         if problem:
             core.set(message=problem)
             return

@@ -71,10 +71,6 @@ class GlovePanel(PanelBase):
 
         self.cal_target_dd.options = TARGETS[PROCEDURE_LABELS[self.cal_proc_dd.value]]
 
-    def show_calibration_active(self, text: str) -> None:
-        if self.unlocked:
-            self.active_cal_md.content = text
-
     def show_calibration(self, state, result, error: str, saved: bool) -> None:
         """Render a procedure snapshot (glove.calibration_procedure.ProcedureState)."""
         if not self.unlocked:
