@@ -7,7 +7,12 @@ and the last model pose (what the Model tab shows; the browser test reads it).
 
 from __future__ import annotations
 
+import io
+import re
+import tempfile
 import time
+import zipfile
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +24,27 @@ from glove.device import N_ACTUATORS
 from glove.hand_pose import GlovePose, glove_pose
 from glove.params import DIGITS
 from sessions.review import TrialSamples
+from sessions.store import SessionStore
+
+
+def export_name(patient: str, at_epoch_s: float) -> str:
+    """The download's file name: the patient's code (characters a file name may not hold
+    become "_") and the local date and time, e.g. P-0042-2026-12-17-0915.zip."""
+    code = re.sub(r"[^A-Za-z0-9._-]", "_", patient) or "patient"
+    return f"{code}-{datetime.fromtimestamp(at_epoch_s):%Y-%m-%d-%H%M}.zip"
+
+
+def export_zip(store: SessionStore, patient: str, folder: str) -> bytes:
+    """The patient's CSV export (sessions.export) as a zip whose files sit in `folder`."""
+    from sessions.export import export
+
+    buffer = io.BytesIO()
+    with tempfile.TemporaryDirectory(prefix="exoglove-export-") as tmp:
+        files = export(store, Path(tmp) / "export", patient_code=patient)
+        with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            for path in files.values():
+                z.write(path, f"{folder}/{path.name}")
+    return buffer.getvalue()
 
 
 class Review:
@@ -89,20 +115,24 @@ class Review:
                                   float(s.position[k, N_ACTUATORS - 1])))
 
     def on_export(self, req: rq.ExportPatient) -> None:
-        """Export the patient's records to the export folder and send them to the browser."""
-        from sessions.export import export
-
+        """Send the patient's records to the browser that asked, as one zip of CSV tables
+        (sessions.export: one file per table, their columns' units, a manifest). The files
+        are written to a private temporary folder, zipped in memory and deleted: the
+        download is the export, no copy of the patient's data stays on the server."""
         core = self._core
         view = core.views.get(req.client_id)
-        if view is None or not core.state.patient:
+        patient = core.state.patient
+        if view is None or not patient:
             return
         core.recorder.flush()
-        out = Path(core.cfg.export_dir).expanduser() / f"{core.state.patient}-{int(time.time())}"
-        files = export(core.store, out, patient_code=core.state.patient)
-        view.notify("Export", f"Saved {len(files)} file(s) to {out}")
-        for f in files:
-            p = Path(f)
-            view.client.send_file_download(p.name, p.read_bytes())
+        name = export_name(patient, time.time())
+        payload = export_zip(core.store, patient, name.removesuffix(".zip"))
+        view.client.send_file_download(name, payload, save_immediately=True)
+        view.notify("Export", f"{name} is downloading to this computer (the browser's "
+                              "downloads): the patient's sessions, trials and samples as "
+                              "tables that open in a spreadsheet.", color="green")
+        core.log_event("operator_action", f"patient {patient} exported to a browser as "
+                                          f"{name} ({len(payload)} bytes)")
 
     def on_pose(self, req: rq.PoseFromSliders) -> None:
         """Model tab: pose the glove from the stroke sliders (display only, nothing moves)."""
