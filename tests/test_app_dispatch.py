@@ -72,6 +72,7 @@ def test_update_patient_limits_refused_beyond_the_device(app):
     assert app.state.patient == "P-0321"
     before = app.store.get_patient("P-0321")
     msg = handle(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(13.5,) * 5 + (0.3,)))
-    assert msg.startswith("Limits not changed:") and "force_limits" in msg, msg
+    assert msg.startswith("Limits not changed: Thumb limit (N): 13.5 is above the glove's "
+                          "maximum of 13 N"), msg
     assert app.store.get_patient("P-0321") == before
     assert app.sim_runner.limits.force_max == before.force_limits

@@ -12,10 +12,11 @@ import logging
 from app import requests as rq
 from app.core import AppCore
 from app.handlers.review import Review
+from app.patient_limits import limit_problems, new_patient_limits
 from app.runners import Runners
 from app.state import Source
 from app.view import ClientView
-from glove.device import ACTUATORS
+from glove.device import ACTUATORS, ROTARY
 from sessions.errors import SessionStoreError
 
 log = logging.getLogger(__name__)
@@ -70,7 +71,14 @@ class Patients:
         core = self._core
         if not core.needs_control(req):
             return
-        limits = dict(zip(ACTUATORS, req.force_limits, strict=True)) if req.force_limits else None
+        # A new patient gets the new-patient limits unless the therapist typed others, and a
+        # typed limit out of range is refused by name, never changed (app/patient_limits.py).
+        typed = req.force_limits or new_patient_limits(core.params)
+        problems = limit_problems(typed, core.params)
+        if problems:
+            core.set(message="Patient not created: " + "; ".join(problems) + ".")
+            return
+        limits = dict(zip(ACTUATORS, typed, strict=True))
         try:
             core.store.create_patient(req.code, req.hand_side, notes=req.notes,
                                       force_limits=limits)
@@ -108,6 +116,10 @@ class Patients:
         if core.state.trial.phase != "idle":
             core.set(message="Wait for the grasp to end before changing limits.")
             return
+        problems = limit_problems(req.force_limits, core.params) if req.force_limits else []
+        if problems:
+            core.set(message="Limits not changed: " + "; ".join(problems) + ".")
+            return
         try:
             core.store.update_patient(code, changed_by=core.cfg.operator, notes=req.notes,
                                       force_limits=req.force_limits or None)
@@ -132,7 +144,9 @@ class Patients:
         summary = ""
         if core.state.patient:
             p = core.store.get_patient(core.state.patient)
-            lim = ", ".join(f"{a} {p.force_limit(a):g}" for a in ACTUATORS)
+            lim = ", ".join(
+                f"{'thumb base' if a == 'thumb_cmc' else a} {p.force_limit(a):g} "
+                f"{'N·m' if i == ROTARY else 'N'}" for i, a in enumerate(ACTUATORS))
             summary = (f"**{p.code}** ({p.hand_side} hand). Force limits: {lim}.  \n"
                        f"Notes: {p.notes or '—'}")
         for v in views or core.views_snapshot():

@@ -14,9 +14,9 @@ from collections.abc import Sequence
 import viser
 
 from app import requests as rq
-from app.panels.base import PanelBase, label
-from glove.device import ACTUATORS, ROTARY
-from glove.limits import limits_of
+from app.panels.base import PanelBase
+from app.patient_limits import device_max, limit_label, limit_problems, new_patient_limits
+from glove.device import ROTARY
 
 
 class PatientPanel(PanelBase):
@@ -31,20 +31,29 @@ class PatientPanel(PanelBase):
                                          hint="A pseudonymous code, e.g. P-0042 (no names)")
             self.new_hand = gui.add_dropdown("Hand", options=("right", "left"))
             self.new_notes = gui.add_text("Notes", initial_value="", multiline=True)
+            # No min or max on these boxes: the browser would clamp a typed -3 to 0 or 20
+            # to 13 without a word. The app checks them instead (app/patient_limits.py).
             self.new_limits = []
-            for i, a in enumerate(ACTUATORS):
-                dev = self._device_max(i)
-                self.new_limits.append(gui.add_number(
-                    f"{label(a)} limit ({'N·m' if i == ROTARY else 'N'})", dev, min=0.0,
-                    max=dev, step=0.01 if i == ROTARY else 0.5))
+            for i, value in enumerate(new_patient_limits(self.params)):
+                box = gui.add_number(limit_label(i), value,
+                                     step=0.005 if i == ROTARY else 0.5,
+                                     hint=f"At most {device_max(self.params)[i]:g} "
+                                          f"{'N·m' if i == ROTARY else 'N'} (the glove's "
+                                          "maximum).")
+                self._on_update(box, lambda _e: self._show_limit_problems())
+                self.new_limits.append(box)
+            self.limits_hint_md = gui.add_markdown("")
             create = gui.add_button("Create patient")
             self._on_click(create, lambda _e: self._send(
                 rq.CreatePatient, code=self.new_code.value.strip(),
                 hand_side=self.new_hand.value, notes=self.new_notes.value,
                 force_limits=tuple(float(n.value) for n in self.new_limits)))
 
-    def _device_max(self, i: int) -> float:
-        return limits_of(self.params).force_max[i]
+    def _show_limit_problems(self) -> None:
+        """Say at once, under the boxes, which typed limit cannot be taken (display only:
+        the app checks them again when the patient is created)."""
+        problems = limit_problems([n.value for n in self.new_limits], self.params)
+        self.limits_hint_md.content = "\n\n".join(f"**Not taken:** {p}" for p in problems)
 
     def show_patients(self, codes: Sequence[str], current: str | None, summary: str) -> None:
         if not self.unlocked:
