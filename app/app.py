@@ -114,6 +114,7 @@ class ExoGloveApp:
             rq.ShowTrial: self.review.on_show_trial,
             rq.ReplayAt: self.review.on_replay_at,
             rq.ExportPatient: self.review.on_export,
+            rq.RecordVerdict: self.review.on_verdict,
             rq.PoseFromSliders: self.review.on_pose,
             # the security log
             msg.SecurityNotice: self._on_security_notice,

@@ -126,3 +126,14 @@ class CalibrationAction(Request):
     procedure: str = ""       # current-force, current-torque, fsr
     target: str = ""          # digit, thumb_cmc, or FSR sensor
     value: float | None = None
+
+
+@dataclass(frozen=True)
+class RecordVerdict(Request):
+    """The therapist's verdict on an ended glove trial (sessions: trial_verdicts)."""
+
+    trial_id: int = 0
+    outcome: str = ""              # held, partly, dropped
+    pain: int | None = None        # 0-10, None where not asked
+    fatigue: int | None = None
+    note: str = ""

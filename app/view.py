@@ -146,6 +146,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         self.disconnect_btn.disabled = not (you and g.kind != "none" and s.trial.phase == "idle")
         if self.scene is not None and s.trial.source is not None:
             self.scene.set_source(f"Showing: {source_words(s.trial.source, g.kind)}")
+        self.show_verdict_form(s.result.trial if s.result is not None
+                               and s.result_source == "glove" and s.trial.phase == "idle"
+                               else None)
         if s.result is not None:
             r = s.result
             ok = {True: "**Success**", False: "**Not successful**",

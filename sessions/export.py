@@ -1,7 +1,7 @@
 """Export a session or a patient to CSV (or Parquet, with pyarrow) for review and research.
 
 One file per table (patients, patient_changes, gloves, calibrations, sessions, session_calibrations, trials,
-samples, events), with the database's column names, which carry their units
+trial_verdicts, samples, events), with the database's column names, which carry their units
 (`index_force_n`, `thumb_cmc_torque_nm`, `t_s`, ...). `columns.csv` lists every column's
 unit and `export.json` the scope, schema version and row counts. Samples also get
 `fault_names`, the decoded fault flags. Sample time `t_s` is exact (`t_us` / 1e6, see
@@ -30,7 +30,8 @@ from sessions.store import SessionStore
 
 ExportFormat = Literal["csv", "parquet"]
 TABLES: tuple[str, ...] = ("patients", "patient_changes", "gloves", "calibrations", "sessions",
-                           "session_calibrations", "trials", "samples", "events")
+                           "session_calibrations", "trials", "trial_verdicts", "samples",
+                           "events")
 BATCH_ROWS = 50_000
 REDACTED = "(redacted)"
 
@@ -98,6 +99,7 @@ def _where(table: str, scope: Scope) -> str:
         "session_calibrations": f"session_id IN ({s})",
         "trials": f"session_id IN ({s})",
         "samples": f"trial_id IN (SELECT id FROM trials WHERE session_id IN ({s}))",
+        "trial_verdicts": f"trial_id IN (SELECT id FROM trials WHERE session_id IN ({s}))",
         "events": f"session_id IN ({s})",
     }[table]
 
@@ -116,14 +118,16 @@ def _redact(table: str, columns: list[str], row: list[Any]) -> None:
     """Blank free-text notes (which might name someone) for an export that leaves the clinic."""
     if table in ("patients", "sessions"):
         row[columns.index("notes")] = ""
+    elif table == "trial_verdicts":
+        row[columns.index("note")] = ""
     elif table == "patient_changes" and row[columns.index("field")] == "notes":
         row[columns.index("old_value")] = row[columns.index("new_value")] = REDACTED
 
 
 def _rows(db: sqlite_utils.Database, table: str, scope: Scope, *, include_notes: bool = True
           ) -> Iterator[list[Any]]:
-    order = "trial_id, t_us, id" if table == "samples" else (
-        "session_id, calibration_id" if table == "session_calibrations" else "id")
+    order = {"samples": "trial_id, t_us, id", "trial_verdicts": "trial_id",
+             "session_calibrations": "session_id, calibration_id"}.get(table, "id")
     cur = db.conn.execute(f"SELECT * FROM {table} WHERE {_where(table, scope)} ORDER BY {order}",
                           scope.params)
     columns = [d[0] for d in cur.description]

@@ -201,3 +201,21 @@ class SecurityEvent:
     def from_row(row: dict[str, Any]) -> SecurityEvent:
         return SecurityEvent(id=row["id"], kind=row["kind"], source=row["source"] or "",
                              detail=row["detail"] or "", created_at=row["created_at"])
+
+
+@dataclass(frozen=True)
+class TrialVerdict:
+    """The therapist's verdict on a glove trial: outcome held, partly or dropped; pain and
+    fatigue 0-10 where asked (None where not); a note; who judged and when (ISO UTC)."""
+
+    trial_id: int
+    outcome: str
+    pain: int | None
+    fatigue: int | None
+    note: str | None
+    judged_by: str
+    judged_at: str
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> TrialVerdict:
+        return TrialVerdict(**{k: row[k] for k in TrialVerdict.__dataclass_fields__})

@@ -83,14 +83,22 @@ class TrendPoint:
     """One patient's results for one grasp type in one session.
 
     n_trials counts the trials that ended (completed, stopped, interrupted); a stopped or
-    interrupted trial counts as not successful. Peak forces are means over those trials.
+    interrupted trial counts as not successful. n_success is the device's own judgement
+    (the simulation's or the emulator's physics; a real glove judges none). On the glove the
+    therapist's verdicts count: n_judged trials have one, n_held were held, n_partly partly
+    held. device_kind tells previews ("sim") from trials on a glove. Peak forces are means
+    over the ended trials.
     """
 
     session_id: int
     started_at: str
+    device_kind: str
     grasp_type: str
     n_trials: int
     n_success: int
+    n_judged: int
+    n_held: int
+    n_partly: int
     mean_peak_force_n: float | None
     max_peak_force_n: float | None
     mean_peak_torque_nm: float | None
@@ -98,6 +106,11 @@ class TrendPoint:
     @property
     def success_rate(self) -> float:
         return self.n_success / self.n_trials if self.n_trials else float("nan")
+
+    @property
+    def held_rate(self) -> float:
+        """Held, of the trials the therapist judged (NaN if none)."""
+        return self.n_held / self.n_judged if self.n_judged else float("nan")
 
 
 def patient_sessions(store: SessionStore, patient_code: str) -> list[SessionSummary]:
@@ -149,15 +162,20 @@ def trial_samples(store: SessionStore, trial_id: int, *, after_t_s: float | None
 
 
 def patient_trends(store: SessionStore, patient_code: str) -> list[TrendPoint]:
-    """Success rate and peak force per grasp type per session, oldest session first."""
+    """Success, the therapist's verdicts and peak force per grasp type per session, oldest
+    session first."""
     patient = store.get_patient(patient_code)
     with store.reading() as db:
         rows = list(db.query(
-            "SELECT s.id AS session_id, s.started_at, t.grasp_type, COUNT(*) AS n_trials,"
-            " SUM(COALESCE(t.success, 0)) AS n_success,"
+            "SELECT s.id AS session_id, s.started_at, s.device_kind, t.grasp_type,"
+            " COUNT(*) AS n_trials, SUM(COALESCE(t.success, 0)) AS n_success,"
+            " COUNT(v.trial_id) AS n_judged,"
+            " SUM(CASE WHEN v.outcome = 'held' THEN 1 ELSE 0 END) AS n_held,"
+            " SUM(CASE WHEN v.outcome = 'partly' THEN 1 ELSE 0 END) AS n_partly,"
             " AVG(t.peak_force_n) AS mean_peak_force_n, MAX(t.peak_force_n) AS max_peak_force_n,"
             " AVG(t.peak_torque_nm) AS mean_peak_torque_nm"
             " FROM trials t JOIN sessions s ON s.id = t.session_id"
+            " LEFT JOIN trial_verdicts v ON v.trial_id = t.id"
             " WHERE s.patient_id = ? AND t.status != 'running'"
             " GROUP BY s.id, t.grasp_type ORDER BY s.started_at, s.id, t.grasp_type",
             (patient.id,)))

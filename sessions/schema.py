@@ -346,8 +346,29 @@ CREATE INDEX security_events_kind ON security_events(kind, created_at);
 """)
 
 
+VERDICT_OUTCOMES = ("held", "partly", "dropped")
+
+
+def _v6_trial_verdicts(db: sqlite_utils.Database) -> None:
+    """The therapist's verdict on a trial on the glove, which only the therapist can judge:
+    the object held, partly held or dropped, pain and fatigue 0-10 if asked (NULL if not),
+    a note; who gave it and when. One per trial: a new verdict replaces the last."""
+    db.executescript(f"""
+CREATE TABLE trial_verdicts (
+  trial_id INTEGER PRIMARY KEY REFERENCES trials(id),
+  outcome TEXT NOT NULL CHECK (outcome IN {_in(VERDICT_OUTCOMES)}),
+  pain INTEGER CHECK (pain BETWEEN 0 AND 10),
+  fatigue INTEGER CHECK (fatigue BETWEEN 0 AND 10),
+  note TEXT CHECK (note <> ''),
+  judged_by TEXT NOT NULL,
+  judged_at TEXT NOT NULL
+);
+""")
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
-                                     _v4_exact_time_nulls_lookups, _v5_security_events)
+                                     _v4_exact_time_nulls_lookups, _v5_security_events,
+                                     _v6_trial_verdicts)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -4,6 +4,7 @@ and its events (safety stops, faults, operator actions) with their acknowledgeme
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 from glove.device import DeviceKind
@@ -19,8 +20,8 @@ from sessions.db import (
     write_txn,
 )
 from sessions.errors import SessionStoreError
-from sessions.records import Calibration, Event, Session, Trial
-from sessions.schema import DEVICE_KINDS
+from sessions.records import Calibration, Event, Session, Trial, TrialVerdict
+from sessions.schema import DEVICE_KINDS, VERDICT_OUTCOMES
 from sessions.store_base import StoreBase, locked
 
 
@@ -122,6 +123,30 @@ class SessionQueries(StoreBase):
         return self._get_trial(trial_id)
 
     @locked
+    def record_verdict(self, trial_id: int, outcome: str, *, judged_by: str,
+                       pain: int | None = None, fatigue: int | None = None,
+                       note: str = "") -> TrialVerdict:
+        """Store the therapist's verdict on an ended trial (replacing an earlier one):
+        outcome held / partly / dropped, pain and fatigue 0-10 or None, a note."""
+        trial = self._get_trial(trial_id)
+        if trial.status == "running":
+            raise v.fail("trial", f"trial {trial.id} is still running: judge it once it ends")
+        verdict = TrialVerdict(
+            trial.id, v.choice("outcome", outcome, VERDICT_OUTCOMES), _score("pain", pain),
+            _score("fatigue", fatigue),
+            v.text("note", note, max_len=v.MAX_NOTES_LEN, required=False) or None,
+            v.text("judged_by", judged_by), utc_now())
+        with write_txn(self.db):
+            self.db.table("trial_verdicts").insert(dataclasses.asdict(verdict), replace=True)
+        return verdict
+
+    @locked
+    def verdict(self, trial_id: int) -> TrialVerdict | None:
+        rows = list(self.db.query("SELECT * FROM trial_verdicts WHERE trial_id = ?",
+                                  (v.record_id("trial id", trial_id),)))
+        return TrialVerdict.from_row(rows[0]) if rows else None
+
+    @locked
     def log_event(self, session_id: int, kind: str, detail: str = "", *,
                   trial_id: int | None = None, t_s: float | None = None,
                   faults: int | None = None) -> Event:
@@ -160,3 +185,12 @@ class SessionQueries(StoreBase):
             where.append("acknowledged = 0")
         return [Event.from_row(r) for r in self.db.query(
             f"SELECT * FROM events WHERE {' AND '.join(where)} ORDER BY id", params)]
+
+
+def _score(field: str, value: object) -> int | None:
+    """A 0-10 score (pain, fatigue), or None where it was not asked."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 10:
+        raise v.fail(field, f"must be a whole number from 0 to 10, or none, got {value!r}")
+    return value

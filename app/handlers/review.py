@@ -23,8 +23,37 @@ from app.view import ClientView
 from glove.device import N_ACTUATORS
 from glove.hand_pose import GlovePose, glove_pose
 from glove.params import DIGITS
-from sessions.review import TrialSamples
+from sessions.errors import SessionStoreError
+from sessions.review import TrendPoint, TrialSamples
 from sessions.store import SessionStore
+
+OUTCOME_WORDS = {"held": "held", "partly": "partly held", "dropped": "dropped"}
+
+
+def trend_rows(points: list[TrendPoint]) -> str:
+    """The trends as two tables, previews and trials on a glove apart: a preview is judged
+    by the simulation, a glove trial by the therapist's verdict (and, on the emulator, also
+    by its physics)."""
+    sim = [p for p in points if p.device_kind == "sim"]
+    glove = [p for p in points if p.device_kind != "sim"]
+    out = []
+    if glove:
+        out += ["**Trials on the glove**", "",
+                "| grasp | session | trials | held (your verdict) | partly | not judged | "
+                "peak force N |", "|---|---|---|---|---|---|---|"]
+        for p in glove:
+            held = "—" if not p.n_judged else f"{p.n_held} ({p.held_rate:.0%})"
+            out.append(f"| {p.grasp_type} | {p.session_id} | {p.n_trials} | {held} | "
+                       f"{p.n_partly} | {p.n_trials - p.n_judged} | "
+                       f"{(p.mean_peak_force_n or 0):.2f} |")
+    if sim:
+        out += ["", "**Previews in simulation**", "",
+                "| grasp | session | previews | success (simulation) | peak force N |",
+                "|---|---|---|---|---|"]
+        for p in sim:
+            out.append(f"| {p.grasp_type} | {p.session_id} | {p.n_trials} | "
+                       f"{p.success_rate:.0%} | {(p.mean_peak_force_n or 0):.2f} |")
+    return "\n".join(out)
 
 
 def export_name(patient: str, at_epoch_s: float) -> str:
@@ -73,13 +102,32 @@ class Review:
                 mark = {True: "success", False: "no success", None: "—"}[tr.success]
                 trials[f"#{tr.id} {tr.grasp_type}/{tr.object_name} · {s.session.device_kind} · "
                        f"{tr.status} · {mark}"] = tr.id
-        trends = patient_trends(core.store, patient)
-        rows = ["| grasp | session | success | peak force N |", "|---|---|---|---|"]
-        for p in trends:
-            rows.append(f"| {p.grasp_type} | {p.session_id} | {p.success_rate:.0%} | "
-                        f"{(p.mean_peak_force_n or 0):.2f} |")
+        trends = trend_rows(patient_trends(core.store, patient))
         for v in views or core.views_snapshot():
-            v.show_review("\n".join(lines), trials, "\n".join(rows) if trends else "")
+            v.show_review("\n".join(lines), trials, trends)
+
+    def on_verdict(self, req: rq.RecordVerdict) -> None:
+        """Store the therapist's verdict on a glove trial and count it in the trends."""
+        core = self._core
+        if not core.needs_control(req):
+            return
+        try:
+            trial = core.store.get_trial(req.trial_id)
+            session = core.store.get_session(trial.session_id)
+            if session.device_kind == "sim":
+                raise SessionStoreError("a preview in simulation is judged by the "
+                                        "simulation; verdicts are for trials on the glove")
+            verdict = core.store.record_verdict(
+                req.trial_id, req.outcome, judged_by=core.cfg.operator, pain=req.pain,
+                fatigue=req.fatigue, note=req.note)
+        except SessionStoreError as exc:
+            core.set(message=f"Verdict not saved: {exc}")
+            return
+        words = OUTCOME_WORDS[verdict.outcome]
+        core.log_event("operator_action", f"verdict on trial {trial.id}: {verdict.outcome}"
+                                          f" (pain {verdict.pain}, fatigue {verdict.fatigue})")
+        core.set(message=f"Verdict saved for this glove trial: {words}.")
+        self.refresh()
 
     def on_show_trial(self, req: rq.ShowTrial) -> None:
         """Plot a stored trial planned against measured (Fig. 10) and pose its first sample."""

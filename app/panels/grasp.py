@@ -18,6 +18,15 @@ from app.panels.base import PLOT_COLORS, PanelBase, label
 from glove.device import ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, GRASPS
 
+# The verdict form's choices as the therapist reads them -> what the store keeps.
+VERDICTS = {"Held": "held", "Partly held": "partly", "Dropped": "dropped"}
+NOT_ASKED = "not asked"
+SCORES = (NOT_ASKED, *(str(i) for i in range(11)))
+
+
+def _score(choice: str) -> int | None:
+    return None if choice == NOT_ASKED else int(choice)
+
 
 class GraspPanel(PanelBase):
     # --- grasp ---------------------------------------------------------------------------
@@ -34,6 +43,7 @@ class GraspPanel(PanelBase):
         self.run_btn = gui.add_button("Run on glove", color="green", icon=viser.Icon.HAND_FINGER)
         self._on_click(self.run_btn, lambda _e: self._confirm_run())
         self.result_md = gui.add_markdown("")
+        self._build_verdict(gui)
         x = np.zeros(2)
         series: list[uplot.Series] = [uplot.Series(label="t (s)")]
         data = [x]
@@ -51,6 +61,33 @@ class GraspPanel(PanelBase):
             axes=({"label": "time (s)"}, {"label": "force (N)", "scale": "n"},
                   {"label": "torque (N·m)", "scale": "tq", "side": 1}),
             aspect=1.4)
+
+    def _build_verdict(self, gui: viser.GuiApi) -> None:
+        """Your verdict on the glove trial that just ended: only you can judge a real glove
+        (and the patient's pain and fatigue); it is stored with the trial and counted in the
+        Review tab's trends. Shown after a trial on the glove, never after a preview."""
+        self.verdict_folder = gui.add_folder("Your verdict on this glove trial",
+                                             expand_by_default=True, visible=False)
+        self._verdict_trial = 0
+        with self.verdict_folder:
+            self.verdict_dd = gui.add_dropdown("The object was", options=tuple(VERDICTS))
+            self.pain_dd = gui.add_dropdown("Pain (0-10)", options=SCORES,
+                                            hint="As the patient reports it; 0 is none")
+            self.fatigue_dd = gui.add_dropdown("Fatigue (0-10)", options=SCORES,
+                                               hint="As the patient reports it; 0 is none")
+            self.verdict_note = gui.add_text("Note", initial_value="", multiline=True)
+            save = gui.add_button("Save verdict", color="green", icon=viser.Icon.CHECK)
+            self._on_click(save, lambda _e: self._send(
+                rq.RecordVerdict, trial_id=self._verdict_trial,
+                outcome=VERDICTS[self.verdict_dd.value], pain=_score(self.pain_dd.value),
+                fatigue=_score(self.fatigue_dd.value), note=self.verdict_note.value))
+
+    def show_verdict_form(self, trial_id: int | None) -> None:
+        """Offer the verdict form for `trial_id` (a glove trial that ended), or hide it."""
+        if trial_id != self._verdict_trial:
+            self.verdict_note.value = ""  # type: ignore[misc]
+        self._verdict_trial = trial_id or 0
+        self.verdict_folder.visible = trial_id is not None
 
     def _object_options(self, grasp: str) -> tuple[str, ...]:
         pairs = self._objects_for(grasp)
