@@ -39,7 +39,11 @@ class TakeControl(Request):
 
 @dataclass(frozen=True)
 class Stop(Request):
-    """Any browser may stop, with or without control."""
+    """Any browser may stop, with or without control or the access code: the Stop bar's
+    press (app/stop_bar.py) has already stopped everything; this request logs it."""
+
+    address: str = ""     # the browser's IP address, as the server saw it
+    how: str = ""         # "button" or "key" (the Esc key)
 
 
 @dataclass(frozen=True)
@@ -122,3 +126,14 @@ class CalibrationAction(Request):
     procedure: str = ""       # current-force, current-torque, fsr
     target: str = ""          # digit, thumb_cmc, or FSR sensor
     value: float | None = None
+
+
+@dataclass(frozen=True)
+class RecordVerdict(Request):
+    """The therapist's verdict on an ended glove trial (sessions: trial_verdicts)."""
+
+    trial_id: int = 0
+    outcome: str = ""              # held, partly, dropped
+    pain: int | None = None        # 0-10, None where not asked
+    fatigue: int | None = None
+    note: str = ""

@@ -23,7 +23,7 @@ from app.panels.calibration import GlovePanel
 from app.panels.grasp import GraspPanel
 from app.panels.patient import PatientPanel
 from app.panels.review import ReviewPanel
-from app.state import AppState, age_words
+from app.state import AppState, calibration_panel_words, calibration_words
 from glove.params import GloveParams
 
 
@@ -32,10 +32,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
     the 3D scene."""
 
     def __init__(self, client: viser.ClientHandle, params: GloveParams, submit: Submit,
-                 objects_for: Callable[[str], Sequence[tuple[str, str]]], locked: bool,
-                 stop_now: Callable[[], None]) -> None:
+                 objects_for: Callable[[str], Sequence[tuple[str, str]]], locked: bool
+                 ) -> None:
         self.client = client
-        self._stop_now = stop_now
         self.params = params
         self._submit = submit
         self._objects_for = objects_for
@@ -95,10 +94,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
 
     # --- top bar ---------------------------------------------------------------------------
     def _build_top_bar(self, gui: viser.GuiApi) -> None:
+        # Stop is not here: it is the Stop bar fixed on the page (app/stop_bar.py), which no
+        # scrolling, collapsing or modal of this panel can hide.
         self.status_md = gui.add_markdown("")
-        self.stop_btn = gui.add_button("Stop", color="red", icon=viser.Icon.HAND_STOP,
-                                       hint="Stops any grasp at once and opens the glove")
-        self.stop_btn.on_click(lambda _e: self._stop())
         self.control_btn = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
         self._on_click(self.control_btn, lambda _e: self._send(rq.TakeControl))
         self.alarm_md = gui.add_markdown("", visible=False)
@@ -107,12 +105,6 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         self._on_click(self.ack_btn, lambda _e: self._send(rq.AcknowledgeAlarm,
                                                      alarm_id=self._alarm_id))
         self.message_md = gui.add_markdown("")
-
-    def _stop(self) -> None:
-        # Stop sets the runners' stop events at once (thread-safe, no device access), then
-        # queues the request that logs it and updates the state.
-        self._stop_now()
-        self._send(rq.Stop)
 
     def show_state(self, s: AppState) -> None:
         if not self.unlocked:
@@ -124,7 +116,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
                  f"{'connected' if g.connected else 'NOT connected'}") if g.kind != "none" \
             else "no glove connected (simulation only)"
         cal = s.calibration
-        cal_txt = f"{cal.label}, {age_words(cal.created_at)}" if cal.valid else "none"
+        cal_txt = calibration_words(cal, g)
         trial = "idle"
         if s.trial.phase != "idle":
             trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of {s.trial.object_name} on "
@@ -135,6 +127,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
             f"**Calibration:** {cal_txt}  ",
             f"**Now:** {trial}  ",
             f"**Control:** {control}"])
+        self.active_cal_md.content = calibration_panel_words(cal, g)
         self.control_btn.visible = not you
         if s.alarms:
             a = s.alarms[0]
@@ -153,6 +146,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         self.disconnect_btn.disabled = not (you and g.kind != "none" and s.trial.phase == "idle")
         if self.scene is not None and s.trial.source is not None:
             self.scene.set_source(f"Showing: {source_words(s.trial.source, g.kind)}")
+        self.show_verdict_form(s.result.trial if s.result is not None
+                               and s.result_source == "glove" and s.trial.phase == "idle"
+                               else None)
         if s.result is not None:
             r = s.result
             ok = {True: "**Success**", False: "**Not successful**",

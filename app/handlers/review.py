@@ -7,7 +7,12 @@ and the last model pose (what the Model tab shows; the browser test reads it).
 
 from __future__ import annotations
 
+import io
+import re
+import tempfile
 import time
+import zipfile
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +23,57 @@ from app.view import ClientView
 from glove.device import N_ACTUATORS
 from glove.hand_pose import GlovePose, glove_pose
 from glove.params import DIGITS
-from sessions.review import TrialSamples
+from sessions.errors import SessionStoreError
+from sessions.review import TrendPoint, TrialSamples
+from sessions.store import SessionStore
+
+OUTCOME_WORDS = {"held": "held", "partly": "partly held", "dropped": "dropped"}
+
+
+def trend_rows(points: list[TrendPoint]) -> str:
+    """The trends as two tables, previews and trials on a glove apart: a preview is judged
+    by the simulation, a glove trial by the therapist's verdict (and, on the emulator, also
+    by its physics)."""
+    sim = [p for p in points if p.device_kind == "sim"]
+    glove = [p for p in points if p.device_kind != "sim"]
+    out = []
+    if glove:
+        out += ["**Trials on the glove**", "",
+                "| grasp | session | trials | held (your verdict) | partly | not judged | "
+                "peak force N |", "|---|---|---|---|---|---|---|"]
+        for p in glove:
+            held = "—" if not p.n_judged else f"{p.n_held} ({p.held_rate:.0%})"
+            out.append(f"| {p.grasp_type} | {p.session_id} | {p.n_trials} | {held} | "
+                       f"{p.n_partly} | {p.n_trials - p.n_judged} | "
+                       f"{(p.mean_peak_force_n or 0):.2f} |")
+    if sim:
+        out += ["", "**Previews in simulation**", "",
+                "| grasp | session | previews | success (simulation) | peak force N |",
+                "|---|---|---|---|---|"]
+        for p in sim:
+            out.append(f"| {p.grasp_type} | {p.session_id} | {p.n_trials} | "
+                       f"{p.success_rate:.0%} | {(p.mean_peak_force_n or 0):.2f} |")
+    return "\n".join(out)
+
+
+def export_name(patient: str, at_epoch_s: float) -> str:
+    """The download's file name: the patient's code (characters a file name may not hold
+    become "_") and the local date and time, e.g. P-0042-2026-12-17-0915.zip."""
+    code = re.sub(r"[^A-Za-z0-9._-]", "_", patient) or "patient"
+    return f"{code}-{datetime.fromtimestamp(at_epoch_s):%Y-%m-%d-%H%M}.zip"
+
+
+def export_zip(store: SessionStore, patient: str, folder: str) -> bytes:
+    """The patient's CSV export (sessions.export) as a zip whose files sit in `folder`."""
+    from sessions.export import export
+
+    buffer = io.BytesIO()
+    with tempfile.TemporaryDirectory(prefix="exoglove-export-") as tmp:
+        files = export(store, Path(tmp) / "export", patient_code=patient)
+        with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as z:
+            for path in files.values():
+                z.write(path, f"{folder}/{path.name}")
+    return buffer.getvalue()
 
 
 class Review:
@@ -47,13 +102,32 @@ class Review:
                 mark = {True: "success", False: "no success", None: "—"}[tr.success]
                 trials[f"#{tr.id} {tr.grasp_type}/{tr.object_name} · {s.session.device_kind} · "
                        f"{tr.status} · {mark}"] = tr.id
-        trends = patient_trends(core.store, patient)
-        rows = ["| grasp | session | success | peak force N |", "|---|---|---|---|"]
-        for p in trends:
-            rows.append(f"| {p.grasp_type} | {p.session_id} | {p.success_rate:.0%} | "
-                        f"{(p.mean_peak_force_n or 0):.2f} |")
+        trends = trend_rows(patient_trends(core.store, patient))
         for v in views or core.views_snapshot():
-            v.show_review("\n".join(lines), trials, "\n".join(rows) if trends else "")
+            v.show_review("\n".join(lines), trials, trends)
+
+    def on_verdict(self, req: rq.RecordVerdict) -> None:
+        """Store the therapist's verdict on a glove trial and count it in the trends."""
+        core = self._core
+        if not core.needs_control(req):
+            return
+        try:
+            trial = core.store.get_trial(req.trial_id)
+            session = core.store.get_session(trial.session_id)
+            if session.device_kind == "sim":
+                raise SessionStoreError("a preview in simulation is judged by the "
+                                        "simulation; verdicts are for trials on the glove")
+            verdict = core.store.record_verdict(
+                req.trial_id, req.outcome, judged_by=core.cfg.operator, pain=req.pain,
+                fatigue=req.fatigue, note=req.note)
+        except SessionStoreError as exc:
+            core.set(message=f"Verdict not saved: {exc}")
+            return
+        words = OUTCOME_WORDS[verdict.outcome]
+        core.log_event("operator_action", f"verdict on trial {trial.id}: {verdict.outcome}"
+                                          f" (pain {verdict.pain}, fatigue {verdict.fatigue})")
+        core.set(message=f"Verdict saved for this glove trial: {words}.")
+        self.refresh()
 
     def on_show_trial(self, req: rq.ShowTrial) -> None:
         """Plot a stored trial planned against measured (Fig. 10) and pose its first sample."""
@@ -89,20 +163,24 @@ class Review:
                                   float(s.position[k, N_ACTUATORS - 1])))
 
     def on_export(self, req: rq.ExportPatient) -> None:
-        """Export the patient's records to the export folder and send them to the browser."""
-        from sessions.export import export
-
+        """Send the patient's records to the browser that asked, as one zip of CSV tables
+        (sessions.export: one file per table, their columns' units, a manifest). The files
+        are written to a private temporary folder, zipped in memory and deleted: the
+        download is the export, no copy of the patient's data stays on the server."""
         core = self._core
         view = core.views.get(req.client_id)
-        if view is None or not core.state.patient:
+        patient = core.state.patient
+        if view is None or not patient:
             return
         core.recorder.flush()
-        out = Path(core.cfg.export_dir).expanduser() / f"{core.state.patient}-{int(time.time())}"
-        files = export(core.store, out, patient_code=core.state.patient)
-        view.notify("Export", f"Saved {len(files)} file(s) to {out}")
-        for f in files:
-            p = Path(f)
-            view.client.send_file_download(p.name, p.read_bytes())
+        name = export_name(patient, time.time())
+        payload = export_zip(core.store, patient, name.removesuffix(".zip"))
+        view.client.send_file_download(name, payload, save_immediately=True)
+        view.notify("Export", f"{name} is downloading to this computer (the browser's "
+                              "downloads): the patient's sessions, trials and samples as "
+                              "tables that open in a spreadsheet.", color="green")
+        core.log_event("operator_action", f"patient {patient} exported to a browser as "
+                                          f"{name} ({len(payload)} bytes)")
 
     def on_pose(self, req: rq.PoseFromSliders) -> None:
         """Model tab: pose the glove from the stroke sliders (display only, nothing moves)."""
