@@ -23,7 +23,6 @@ EMULATOR_FIRST_OBJECT = "glue_jar"
 """The object in the emulated hand until the first task places its own."""
 
 if TYPE_CHECKING:
-    import numpy as np
 
     from firmware.emulator_process import EmulatorProcess
     from policy.learned import LearnedController
@@ -150,25 +149,12 @@ class DeviceHub:
             self._sim.close()
 
 
-class ScriptedPolicy:
-    """The scripted baseline in the learned policy's shape (bench-testing the app)."""
-
-    name = "scripted"
-    version = "baseline"
-
-    def __init__(self, params: GloveParams) -> None:
-        from policy.scripted import ScriptedController
-
-        self._c = ScriptedController(params=params)
-
-    def reset(self) -> None:
-        self._c.reset()
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return self._c(obs)
-
-
 def scripted_controller(params: GloveParams) -> LearnedController:
+    """The scripted baseline as the runner's controller (bench-testing the app): it is told
+    the patient's limits before each trial and clamps to them, as in `exoglove evaluate`."""
+    from policy.evaluate import VectorPolicy
     from policy.learned import LearnedController
+    from policy.scripted import ScriptedController
 
-    return LearnedController(ScriptedPolicy(params), params)  # type: ignore[arg-type]
+    policy = VectorPolicy(ScriptedController(params=params), "scripted", "baseline")
+    return LearnedController(policy, params)  # type: ignore[arg-type]

@@ -6,25 +6,29 @@ number, is 0 or below, or is above the glove's maximum; nothing is saved until e
 is in range (a silent clamp of -3 to 0 or 20 to 13 is what the browser's own number box
 did, so the form's boxes have no min or max of their own).
 
-New patients: NEW_PATIENT_FRACTION of the glove's maximum, today 1.0 (13 N per finger,
-0.35 N·m at the thumb base). A lower, cautious start (half) was the aim, and is what a new
-patient whose tolerance is unknown should get; it waits on the grasp controllers. NOTE: at
-a limit below the maximum the grasp is stopped for safety in every run measured: the
-simulation preview of the cylinder grasp of the glue jar, realtime off, this code, one run
-each:
+New patients: NEW_PATIENT_FRACTION of the glove's maximum, half (6.5 N per finger, 0.175 N·m
+at the thumb base): a patient whose tolerance is not yet known starts cautious, and the
+therapist raises a limit once the patient tolerates it. The controllers map their output
+into the patient's limits (`policy.safety.AcceptsForceLimits`) and the firmware caps the
+winding current at 1.1 x the setpoint's, so a grasp under a lowered limit runs rather than
+being refused. Measured (simulation preview through the runner, realtime off, the shipped
+policy of sim version 6 and the scripted baseline, one episode each; peak is the highest
+measured force of a finger):
 
-| patient limit | learned policy | scripted baseline |
-|---|---|---|
-| 13 N (the maximum) | completed, success, peak 15.0 N | completed, success, peak 14.9 N |
-| 10 N | refused at once: command 10.02 N above 10 | refused at once: 13 N above 10 |
-| 6.5 N (half) | refused at once: command 10.02 N above 6.5 | refused at once: 13 N above 6.5 |
+| patient limit | glue jar | pen | small box (tip grasp) |
+|---|---|---|---|
+| 13 N (the maximum) | held by both, peak 15.1 N | held by both, peak 13.7 N | held by both, peak 14.8-15.4 N |
+| 9.75 N (75 %) | held by both, peak 12.0 N | held by both, peak 11.5 N | dropped by both, peak 11.4-12.1 N |
+| 6.5 N (half) | held by the policy, dropped by the baseline, peak 7.9 N | held by both, peak 7.5-7.6 N | dropped by both |
+| 5.2 N (40 %) | held by the policy, dropped by the baseline, peak 6.4 N | dropped by both | dropped by both |
 
-Both controllers command forces scaled to the glove's maximum, not to the patient's, and
-the runner refuses a command above the patient's limit (the glove does not move). Capping
-the commands at the limit instead (tried, not kept) let the glove move and overshoot: 10.4
-N measured at a 6.5 N cap and 13.0 N at a 10 N cap, stopped for over-force, i.e. the patient
-felt 60 % above the limit; the measured force overshoots the command by 3-4 N at contact.
-Lower the fraction once the controllers keep a grasp under a patient's limit.
+No run was refused or stopped for safety. The small box needs more than half the glove's
+force in its tip grasp (its minimum holding force is about 9.7 N, `bench/bench_policy.py`),
+so for such objects the therapist raises the limit. The peak measured force lies about
+20 % above the limit: 1.1 x from the current cap, the rest the 2 Hz filter's overshoot on a
+step in current (a filter artifact the runner's over-force check, at 1.25 x, allows for).
+NOTE: before the limits shaped the controllers' output, any limit below the maximum
+refused the first command (both commanded forces scaled to the glove's maximum).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from glove.device import ACTUATORS, ROTARY
 from glove.limits import limits_of
 from glove.params import GloveParams
 
-NEW_PATIENT_FRACTION = 1.0    # see NOTE in the module doc: 0.5 is the aim
+NEW_PATIENT_FRACTION = 0.5    # a cautious start (module doc)
 
 
 def limit_label(i: int) -> str:

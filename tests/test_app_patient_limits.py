@@ -10,9 +10,8 @@ import pytest
 from app.patient_limits import limit_problems, new_patient_limits
 
 
-def test_in_range_limits_pass_and_defaults_are_the_maximum_for_now(params):
-    # app/patient_limits.py says why not half (6.5 N, 0.175 N·m) yet.
-    assert new_patient_limits(params) == (13.0, 13.0, 13.0, 13.0, 13.0, 0.35)
+def test_in_range_limits_pass_and_new_patients_start_at_half(params):
+    assert new_patient_limits(params) == (6.5, 6.5, 6.5, 6.5, 6.5, 0.175)
     assert limit_problems(new_patient_limits(params), params) == []
     assert limit_problems((6.5, 6.5, 6.5, 6.5, 6.5, 0.175), params) == []
 
