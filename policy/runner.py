@@ -139,6 +139,11 @@ class GraspRunner:
         self.counters = _Counters()
         self.last_result: TrialResult | None = None
         self.last_stop_command_at: float | None = None   # monotonic time of the last stop
+        self.stop_requested_period: int | None = None
+        """`counters.periods` when the last stop was requested."""
+        self.last_stop_period: int | None = None
+        """`counters.periods` when the last stop was commanded: at most one more than
+        `stop_requested_period` (the loop checks for a stop before every command)."""
         self._thread = threading.Thread(target=self._loop, name="grasp-runner", daemon=True)
         self._thread.start()
 
@@ -152,6 +157,7 @@ class GraspRunner:
 
     def request_stop(self) -> None:
         """Stop the running trial: the next period commands release instead of the policy."""
+        self.stop_requested_period = self.counters.periods
         self._stop_trial.set()
 
     @property
@@ -196,6 +202,7 @@ class GraspRunner:
 
     def _safe_stop(self, trial: int, t: float, kind: str, detail: str) -> Observation | None:
         self.last_stop_command_at = time.monotonic()
+        self.last_stop_period = self.counters.periods
         self._emit(RunnerEvent(trial, t, kind, detail))
         try:
             return self.device.stop()

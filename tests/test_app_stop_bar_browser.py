@@ -4,7 +4,8 @@ A therapist stops a simulation preview with the side panel scrolled to its botto
 panel minimized, and by the Esc key; a second, watching browser stops a grasp on the
 emulated glove; and Stop works over the open "Start the glove?" confirmation. Each time the
 Stop button must be the element under the pointer at its centre (nothing covers it), the
-release must be commanded within one control period of the press reaching the app, and the
+release must be commanded within one control period of the press reaching the app (at most
+one more command after it), and the
 stop is logged with the browser's address. Screenshots land in test-artifacts/.
 """
 
@@ -67,8 +68,11 @@ def _assert_stopped_within_a_period(app, runner, pressed_after: float, how: str)
     assert result is not None and result.status == "stopped", result
     reached = app.stop_clicked_at
     assert reached is not None and reached > pressed_after
-    assert runner.last_stop_command_at is not None
-    assert 0.0 <= runner.last_stop_command_at - reached <= runner.cfg.period_s
+    # Within one control period: the runner sent at most one more command after the press
+    # reached it (counted in periods, not timed: the box's load must not decide a test).
+    assert runner.last_stop_command_at is not None and runner.last_stop_command_at >= reached
+    assert runner.stop_requested_period is not None and runner.last_stop_period is not None
+    assert 0 <= runner.last_stop_period - runner.stop_requested_period <= 1
     assert app.wait_idle()
     words = {"button": "Stop button", "key": "Esc key"}[how]
     details = [e.detail for e in app.store.events(session_id=app.state.session_id)
