@@ -54,6 +54,7 @@ from glove.calibration_steps import (
     check_input,
 )
 from glove.device import (
+    ACTUATORS,
     N_ACTUATORS,
     ActuatorSetpoint,
     Command,
@@ -68,6 +69,9 @@ from glove.limits import DeviceLimits, limits_of
 from glove.params import DIGITS, GloveParams, default_params
 
 HAND_PROCEDURE = "hand"
+PATIENT_ABORT_FACTOR = 1.25
+"""With a patient's force limit below the plan's cap, a measured force above this times the
+limit ends the sweep (the grasp runner's measured-force margin, `SafetyLimits`)."""
 STORE_KIND_HAND = "hand_stiffness"
 
 
@@ -206,17 +210,20 @@ Prompt = tuple[Phase, str, str, ExpectedInput]
 
 class HandProcedure:
     """The hand-stiffness identification as a step machine (the interface of
-    `glove.calibration_procedure.CalibrationProcedure`: state, advance, cancel, result).
-    Thread-safe: one thread advances, any thread may read `state` or call `cancel()`."""
+    `glove.calibration_procedure.CalibrationProcedure`: state, advance, cancel, result;
+    `state.n_fit` counts the telemetry samples recorded so far). Thread-safe: one thread
+    advances, any thread may read `state` or call `cancel()`."""
 
     def __init__(self, device: HandDevice, rig: HandRig, plan: HandPlan | None = None, *,
-                 params: GloveParams | None = None, force_limit_n: float | None = None,
+                 params: GloveParams | None = None,
+                 patient_force_max: tuple[float, ...] | None = None,
                  force_table: str = "", force_scale_rel_sd: float = 0.0,
                  reference: tuple[float, float, float] = REFERENCE_STIFFNESS) -> None:
-        """force_limit_n: the patient's force limit (N), if lower than the plan's cap.
-        force_table: which current-force table the glove's estimate rests on (stored);
-        force_scale_rel_sd: how far (relative, 1 sd) that table may be off in scale, which
-        widens the intervals (`fit_hand`)."""
+        """patient_force_max: the patient's force limits (ACTUATORS order, N / N·m, as
+        `SafetyLimits.for_device` takes them): the cap is the lowest of the swept digits' if
+        that is below the plan's. force_table: which current-force table the glove's
+        estimate rests on (stored); force_scale_rel_sd: how far (relative, 1 sd) that table
+        may be off in scale, which widens the intervals (`fit_hand`)."""
         self._device = device
         self._rig = rig
         self.plan = plan or HandPlan()
@@ -224,13 +231,20 @@ class HandProcedure:
         self._limits: DeviceLimits = limits_of(self._params)
         fmax = self._limits.linear_force_max_n
         self.cap_n = self.plan.force_cap_frac * fmax
-        if force_limit_n is not None:
-            if not (math.isfinite(force_limit_n) and force_limit_n > 0):
-                raise ValueError(f"force_limit_n must be a positive number of newtons, got "
-                                 f"{force_limit_n}")
-            self.cap_n = min(self.cap_n, force_limit_n)
-        self.abort_n = max(self.plan.abort_frac * fmax, 1.25 * self.cap_n) if (
-            force_limit_n is None) else min(self.plan.abort_frac * fmax, 1.25 * self.cap_n)
+        self.abort_n = self.plan.abort_frac * fmax
+        if patient_force_max is not None:
+            if len(patient_force_max) != N_ACTUATORS:
+                raise ValueError(f"patient_force_max must have {N_ACTUATORS} entries "
+                                 f"({', '.join(ACTUATORS)}), got {len(patient_force_max)}")
+            for d in self.plan.digits:
+                lim = patient_force_max[DIGITS.index(d)]
+                if not (math.isfinite(lim) and 0 < lim <= fmax):
+                    raise ValueError(f"the patient's force limit for {d} must be in (0, "
+                                     f"{fmax:g}] N to sweep it, got {lim}")
+            lowest = min(patient_force_max[DIGITS.index(d)] for d in self.plan.digits)
+            if lowest < self.cap_n:
+                self.cap_n = lowest
+                self.abort_n = min(self.abort_n, PATIENT_ABORT_FACTOR * lowest)
         self._force_table = force_table
         if not (math.isfinite(force_scale_rel_sd) and 0 <= force_scale_rel_sd < 1):
             raise ValueError(f"force_scale_rel_sd must be in [0, 1), got {force_scale_rel_sd}")

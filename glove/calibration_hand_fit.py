@@ -30,7 +30,20 @@ millimetre or two, cannot tell the joints apart: the separate model is reported 
 estimate only where its intervals say the data resolve it (`SEPARATE_MAX_REL_HALF_WIDTH`).
 Intervals are 95 % normal intervals from a heteroscedasticity and autocorrelation
 consistent (Newey-West) covariance: the 10 Hz samples of a 2 Hz-filtered signal are far
-from independent, and ordinary least-squares errors would be several times too narrow.
+from independent, and ordinary least-squares errors would be several times too narrow. To
+that the uncertainty of the force estimate's own scale is added (`force_scale_rel_sd`: each
+actuator's current-force table may be off by a few per cent, which moves its digit's
+estimate by as much): with it the intervals cover what the glove cannot know, without it
+only the scatter.
+
+What the model leaves out, and where it shows: the weight of the phalanges. In the
+handshake pose gravity acts along the fingers' flexion axes, but not along the thumb's once
+its CMC has opened; on the emulator's flaccid hand (MCP 0.03 N·m/rad) that reads as a
+thumb about 13 % less stiff than it is (in process, with gravity off, the thumb's force
+slope matches the model within 0.1 %); on a stiff hand it is lost in the stiffness. The
+glove's friction is fitted as f tanh(v / v_s), v_s one per glove from a grid
+(`FRICTION_SPEEDS_MM_S`), because a stiff digit, pressed against the hand, creeps toward its
+position command slower than the friction's saturation speed.
 """
 
 from __future__ import annotations
