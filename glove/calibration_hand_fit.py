@@ -26,8 +26,13 @@ Two models: "proportional" (one scale per digit on a reference profile, PIP and 
 proportion `REFERENCE_STIFFNESS` has them), and "separate" (MCP, PIP and DIP stiffness
 free, pooled over the digits, whose different linkages give the joints different shapes).
 Near full extension every θ_j J_j is close to linear in x, so a stiff hand, swept over a
-millimetre or two, cannot tell the joints apart: the separate model is reported as the hand's
-estimate only where its intervals say the data resolve it (`SEPARATE_MAX_REL_HALF_WIDTH`).
+millimetre or two, cannot tell the joints apart. The proportion is tested, not assumed: a
+Wald test of the separate model's MCP, PIP and DIP against the reference proportion (with
+the separate model's full covariance); where the data reject it (p < `PROPORTION_ALPHA`) the
+separate model, with its wider intervals, is the hand's estimate, otherwise the
+proportional one (NOTE: choosing the separate model only when its intervals were narrow,
+an MCP-heavy hand, MCP 0.15, PIP 0.03, DIP 0.015, got the proportional model's MCP 0.073
+with an interval of ±6 %: half the truth, the interval far from it).
 Intervals are 95 % normal intervals from a heteroscedasticity and autocorrelation
 consistent (Newey-West) covariance: the 10 Hz samples of a 2 Hz-filtered signal are far
 from independent, and ordinary least-squares errors would be several times too narrow. To
@@ -66,9 +71,8 @@ PROFILE_FIELDS: dict[str, str] = {
     "mcp": "mcp_stiffness_nm_per_rad", "pip": "pip_stiffness_nm_per_rad",
     "dip": "dip_stiffness_nm_per_rad", "damping": "joint_damping_nms_per_rad"}
 CONFIDENCE = 0.95
-SEPARATE_MAX_REL_HALF_WIDTH = 0.10
-"""The separate model is the hand's estimate only if each joint group's 95 % interval is
-within ±10 % of its value; otherwise the proportional one is."""
+PROPORTION_ALPHA = 0.05
+"""The reference proportion is rejected (and the separate model reported) below this p."""
 HAC_LAG_S = 1.5
 """Newey-West lag: the filter's memory and the position loop's wander (samples further apart
 than this are treated as independent)."""
@@ -151,7 +155,7 @@ class HandIdentification:
     status: str
     reason: str = ""
     faults: int = 0
-    model: str = ""                                 # "separate" or "proportional"
+    model: str = ""                                 # "proportional" or "separate"
     hand: dict[str, Estimate] = field(default_factory=dict)
     proportional: dict[str, Estimate] = field(default_factory=dict)
     separate: dict[str, Estimate] = field(default_factory=dict)
@@ -160,6 +164,7 @@ class HandIdentification:
     force_table: str = ""                           # which current-force table the glove used
     force_scale_rel_sd: float = 0.0                 # its scale uncertainty, in the intervals
     glove_friction_speed_mm_s: float = 0.0          # v_s of the glove's friction f tanh(v/v_s)
+    proportion_p_value: float = 1.0                 # Wald test of the reference proportion
     confidence: float = CONFIDENCE
     version: int = 1
 
@@ -202,6 +207,7 @@ class HandIdentification:
             force_table=d.get("force_table", ""),
             force_scale_rel_sd=float(d.get("force_scale_rel_sd", 0.0)),
             glove_friction_speed_mm_s=float(d.get("glove_friction_speed_mm_s", 0.0)),
+            proportion_p_value=float(d.get("proportion_p_value", 1.0)),
             confidence=float(d["confidence"]),
             version=int(d["version"]))
 
@@ -434,9 +440,20 @@ def scale_covariance(a: np.ndarray, fitted: np.ndarray, owner: np.ndarray,
     return cov
 
 
+def proportion_p_value(coef: np.ndarray, cov: np.ndarray,
+                       reference: tuple[float, float, float]) -> float:
+    """p of the Wald test that (k_mcp, k_pip, k_dip) = coef lie in `reference`'s proportion
+    (k_pip = r_p k_mcp, k_dip = r_d k_mcp), with their covariance `cov` (3 x 3)."""
+    r = np.array([[-reference[1] / reference[0], 1.0, 0.0],
+                  [-reference[2] / reference[0], 0.0, 1.0]])
+    g = r @ coef
+    w = float(g @ np.linalg.pinv(r @ cov @ r.T) @ g)
+    return float(stats.chi2.sf(w, df=2))
+
+
 def _pooled(params: GloveParams, rec: HandSweepRecord, data: list[_DigitData],
             reference: tuple[float, float, float] | None, force_scale_rel_sd: float
-            ) -> dict[str, Estimate]:
+            ) -> tuple[dict[str, Estimate], np.ndarray, np.ndarray]:
     """One fit over every digit: shared stiffness (one scale on `reference`, or MCP, PIP, DIP
     free with reference None) and damping; each actuator its own glove force and inertia."""
     n_dig = len(data)
@@ -468,7 +485,7 @@ def _pooled(params: GloveParams, rec: HandSweepRecord, data: list[_DigitData],
             out[j] = _est(coef[0] * reference[i], se[0] * reference[i], "N·m/rad")
         k = 1
     out["damping"] = _est(coef[k], se[k], "N·m·s/rad")
-    return out
+    return out, coef[:k], cov[:k, :k]
 
 
 def _pooled_residual(params: GloveParams, sweeps: list[_DigitSweep], v_s: float,
@@ -501,16 +518,16 @@ def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
     digits = tuple(fit_digit(params, rec, sw.digit, reference, v_s, sw, force_scale_rel_sd)
                    for sw in sweeps)
     data = [sw.data(params, v_s) for sw in sweeps]
-    prop = _pooled(params, rec, data, reference, force_scale_rel_sd)
-    sep = _pooled(params, rec, data, None, force_scale_rel_sd)
-    resolved = all(k in sep and sep[k].value > 0
-                   and sep[k].rel_half_width <= SEPARATE_MAX_REL_HALF_WIDTH for k in JOINTS)
+    prop, _, _ = _pooled(params, rec, data, reference, force_scale_rel_sd)
+    sep, coef, cov = _pooled(params, rec, data, None, force_scale_rel_sd)
+    p_value = proportion_p_value(coef, cov, reference) if len(coef) == 3 else 1.0
+    resolved = p_value < PROPORTION_ALPHA
     model = "separate" if resolved else "proportional"
     return HandIdentification(status="identified", model=model,
                               hand=sep if resolved else prop, proportional=prop, separate=sep,
                               digits=digits, reference_stiffness=reference,
                               force_table=force_table, force_scale_rel_sd=force_scale_rel_sd,
-                              glove_friction_speed_mm_s=v_s * 1e3)
+                              glove_friction_speed_mm_s=v_s * 1e3, proportion_p_value=p_value)
 
 
 __all__ = ["DIGITS", "Estimate", "DigitFit", "HandIdentification", "HandSweepRecord",

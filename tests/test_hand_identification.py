@@ -67,6 +67,39 @@ def test_calibrate_hand_recovers_each_joint_groups_stiffness(name, tmp_path, cap
     assert all(g["reach_limited_by"] in ("force cap", "stroke range") for g in ident["digits"])
 
 
+def test_a_hand_out_of_the_reference_proportion_is_told_apart(tmp_path, capsys):
+    """The proportional model must not decide the answer: an MCP-heavy hand (PIP and DIP a
+    fifth of MCP, not two and one thirds) rejects the reference proportion and gets the
+    separate model, MCP and PIP within the tolerance; its DIP, which the couplings hide
+    behind the PIP, only within its (wide) interval."""
+    truth = PatientProfile(0.15, 0.03, 0.015, 0.002)
+    hand = write_hand_profile(tmp_path / "mcp_heavy.toml", truth)
+    argv = ["calibrate", "--glove", "emulator", "--procedure", "hand", "--hand", str(hand),
+            "--db", str(tmp_path / "s.db"), "--json"]
+    rc = main(argv)
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    res = json.loads(out.out)
+    est = res["estimates"]
+    lines = [f"mcp-heavy {g}: {est[g]['value']:.4g} [{est[g]['lo']:.4g}, {est[g]['hi']:.4g}] "
+             f"truth {getattr(truth, f):.4g}" for g, f in GROUPS.items()]
+    print("\n".join(lines), "p", res["identification"]["proportion_p_value"])
+    assert res["model"] == "separate", lines
+    for group in ("mcp", "pip"):
+        assert abs(est[group]["value"] / getattr(truth, GROUPS[group]) - 1) <= TOLERANCE, lines
+    assert est["dip"]["lo"] <= truth.dip_stiffness_nm_per_rad <= est["dip"]["hi"], lines
+
+
+def test_the_emulator_command_runs_with_a_patients_hand(tmp_path, capsys):
+    hand = write_hand_profile(tmp_path / "stiff.toml", HANDS["stiff"])
+    argv = ["emulator", "--object", "glue_jar", "--hand", str(hand), "--link", "",
+            "--duration-s", "1"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"the hand of {hand}" in out
+    assert "stiffness" not in out     # the hand is the plant's secret, not the wire's
+
+
 @pytest.fixture(scope="module")
 def emulated_glove():
     """A physics emulator with the stiff hand and its object out of the hand."""
