@@ -26,7 +26,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 from glove.calibration_hand import HAND_PROCEDURE, CallbackHandRig, HandProcedure
 from glove.calibration_procedure import (
@@ -151,7 +151,18 @@ def _auto(state: ProcedureState) -> float | bool | None | str:
     return True if e.kind is InputKind.CONFIRM else None
 
 
-def drive(proc: CalibrationProcedure, answer: Callable[[ProcedureState], Any],
+class SteppedProcedure(Protocol):
+    """What `drive` needs of a procedure: CalibrationProcedure and HandProcedure both."""
+
+    @property
+    def state(self) -> ProcedureState: ...
+
+    def advance(self, value: float | bool | None = None) -> ProcedureState: ...
+
+    def cancel(self) -> None: ...
+
+
+def drive(proc: SteppedProcedure, answer: Callable[[ProcedureState], Any],
           say: Callable[[str], None]) -> ProcedureState:
     """Run the step machine to its end, answering prompts with `answer`."""
     shown = -1
@@ -263,7 +274,7 @@ def run_hand_identification(cfg: CalibrateConfig) -> int:
             proc = HandProcedure(device, rig, force_table=table,
                                  force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD)
             auto = (emu is not None) if cfg.auto is None else cfg.auto
-            state = drive(proc, _auto if auto else _ask, say)  # type: ignore[arg-type]
+            state = drive(proc, _auto if auto else _ask, say)
             ident = proc.result() if state.phase in (Phase.DONE, Phase.FAILED) else None
             if state.phase is not Phase.DONE:
                 print(f"exoglove calibrate: {state.phase.value}: {state.message or state.instruction}",
