@@ -382,7 +382,10 @@ class HandProcedure:
         self._rec.add(obs, self._targets)
         faults = Fault(obs.faults) & FAULTS_THAT_END
         if faults:
-            raise StepFailed(f"the glove reported {faults!r} during the sweep", faults)
+            hint = (": a digit driven hard that does not move (an object or a hard stop in "
+                    "its way, or a jam)" if faults & Fault.STALL else "")
+            raise StepFailed(f"the glove reported {faults!r} during {self._state.title!r}"
+                             f"{hint}", faults)
         for d in self.plan.digits:
             f = obs.force[DIGITS.index(d)]
             if f > self.abort_n:

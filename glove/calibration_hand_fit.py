@@ -71,6 +71,15 @@ PROFILE_FIELDS: dict[str, str] = {
     "mcp": "mcp_stiffness_nm_per_rad", "pip": "pip_stiffness_nm_per_rad",
     "dip": "dip_stiffness_nm_per_rad", "damping": "joint_damping_nms_per_rad"}
 CONFIDENCE = 0.95
+MISFIT_RATIO = 3.0
+MISFIT_FLOOR_N = 0.1
+"""A digit whose fit leaves more than MISFIT_RATIO times its held-still force noise, and at
+least MISFIT_FLOOR_N, is flagged: its force does not follow a passive hand (an object or a
+hard stop in its way, a patient who helped or resisted). On the emulator, sweeps of an
+empty hand leave 0.03-0.06 N rms (flaccid to stiff, MCP-heavy); with the glue jar left in
+a flaccid hand the digits pressing it left 0.09-0.32 N (NOTE: with the floor at 0.03 N and
+4x the noise, which pressing the jar raises to 0.07-0.16 N, one such run got no warning and
+a separate-model MCP 40 % high)."""
 PROPORTION_ALPHA = 0.05
 """The reference proportion is rejected (and the separate model reported) below this p."""
 HAC_LAG_S = 1.5
@@ -165,6 +174,7 @@ class HandIdentification:
     force_scale_rel_sd: float = 0.0                 # its scale uncertainty, in the intervals
     glove_friction_speed_mm_s: float = 0.0          # v_s of the glove's friction f tanh(v/v_s)
     proportion_p_value: float = 1.0                 # Wald test of the reference proportion
+    warnings: tuple[str, ...] = ()                  # for the therapist: digits that misfit
     confidence: float = CONFIDENCE
     version: int = 1
 
@@ -208,6 +218,7 @@ class HandIdentification:
             force_scale_rel_sd=float(d.get("force_scale_rel_sd", 0.0)),
             glove_friction_speed_mm_s=float(d.get("glove_friction_speed_mm_s", 0.0)),
             proportion_p_value=float(d.get("proportion_p_value", 1.0)),
+            warnings=tuple(d.get("warnings", ())),
             confidence=float(d["confidence"]),
             version=int(d["version"]))
 
@@ -216,7 +227,8 @@ class HandIdentification:
             return f"hand identification {self.status}: {self.reason}"
         parts = [f"{k} {e.value:.4g} [{e.lo:.4g}, {e.hi:.4g}] {e.unit}"
                  for k, e in self.hand.items()]
-        return f"hand ({self.model} model): " + "; ".join(parts)
+        return f"hand ({self.model} model): " + "; ".join(parts) + "".join(
+            f". Note: {w}" for w in self.warnings)
 
 
 def _finite(x: Any) -> Any:
@@ -521,13 +533,19 @@ def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
     prop, _, _ = _pooled(params, rec, data, reference, force_scale_rel_sd)
     sep, coef, cov = _pooled(params, rec, data, None, force_scale_rel_sd)
     p_value = proportion_p_value(coef, cov, reference) if len(coef) == 3 else 1.0
+    warnings = tuple(
+        f"{g.digit}'s force departs from a passive hand's (fit residual {g.rms_residual_n:.3f}"
+        f" N rms against {g.noise_rms_n:.3f} N of noise): an object or a hard stop in its "
+        "way, or the patient helped or resisted?" for g in digits
+        if g.rms_residual_n > max(MISFIT_FLOOR_N, MISFIT_RATIO * g.noise_rms_n))
     resolved = p_value < PROPORTION_ALPHA
     model = "separate" if resolved else "proportional"
     return HandIdentification(status="identified", model=model,
                               hand=sep if resolved else prop, proportional=prop, separate=sep,
                               digits=digits, reference_stiffness=reference,
                               force_table=force_table, force_scale_rel_sd=force_scale_rel_sd,
-                              glove_friction_speed_mm_s=v_s * 1e3, proportion_p_value=p_value)
+                              glove_friction_speed_mm_s=v_s * 1e3, proportion_p_value=p_value,
+                              warnings=warnings)
 
 
 __all__ = ["DIGITS", "Estimate", "DigitFit", "HandIdentification", "HandSweepRecord",

@@ -159,6 +159,27 @@ def test_a_sweep_that_meets_a_jam_ends_safely_with_the_reason(emulated_glove):
         emu.jam(1, jammed=False)
 
 
+def test_a_sweep_that_meets_an_object_left_in_the_hand_ends_safely(tmp_path):
+    """Nobody took the glue jar out of the (flaccid) hand: the digits close onto it, a hard
+    stop within their sweep. Either the sweep ends on the glove's fault (the supervisor's
+    STALL, pressing the jar), with the reason, or it completes and the identification says
+    which digits' forces do not follow a passive hand: never a quiet wrong answer."""
+    hand = write_hand_profile(tmp_path / "flaccid.toml", HANDS["flaccid"])
+    with EmulatorProcess(EmulatorConfig(object="glue_jar", hand=hand)) as emu, \
+            SerialDevice(SerialConfig(emu.port, kind="emulator")) as dev:
+        proc = HandProcedure(dev, CallbackHandRig(None))   # the set-up leaves the jar
+        _run_in_thread(proc).join(timeout=120.0)
+        res = proc.result()
+        print("object left in the hand:", proc.state.phase, res.reason, res.warnings)
+        if proc.state.phase is Phase.FAILED:
+            assert res.status == "failed" and res.reason
+            assert res.faults & Fault.STALL or "hard stop" in res.reason
+        else:
+            assert proc.state.phase is Phase.DONE, proc.state
+            assert res.warnings and "passive hand" in res.warnings[0]
+        assert _released(dev)
+
+
 def test_cancel_stops_the_sweep_at_once_and_opens_the_glove(emulated_glove):
     emu, dev = emulated_glove
     proc = HandProcedure(dev, CallbackHandRig(emu.clear), HandPlan(digits=("middle", "ring")))
