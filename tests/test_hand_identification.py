@@ -63,6 +63,9 @@ def test_calibrate_hand_recovers_each_joint_groups_stiffness(name, tmp_path, cap
     print(f"{name} damping: {d['value']:.4g} [{d['lo']:.4g}, {d['hi']:.4g}] truth "
           f"{truth.joint_damping_nms_per_rad:.4g}")
     ident = res["identification"]
+    print(f"{name}: {res['model']} model (proportion p {ident['proportion_p_value']:.3g}); "
+          + ", ".join(f"{g['digit']} {g['stiffness']['mcp']['value']:.4g}" for g in
+                      ident["digits"]) + f"; warnings {ident['warnings']}")
     assert len(ident["digits"]) == 5 and ident["force_scale_rel_sd"] > 0
     assert all(g["reach_limited_by"] in ("force cap", "stroke range") for g in ident["digits"])
 
