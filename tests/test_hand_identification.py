@@ -154,6 +154,7 @@ def test_a_sweep_that_meets_a_jam_ends_safely_with_the_reason(emulated_glove):
     try:
         assert proc.state.phase is Phase.FAILED
         res = proc.result()
+        print("jammed index:", res.reason)
         assert res.status == "failed" and res.reason == proc.state.message
         assert ("index" in res.reason) or (res.faults & Fault.STALL)
         assert res.to_dict()["reason"] == res.reason
