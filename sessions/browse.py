@@ -47,6 +47,8 @@ TABLE_DESCRIPTIONS = {
     "samples_named": "Samples with mode and fault names decoded.",
     "security_events": "Refused web requests, wrong access codes, lock-outs and forged "
                        "messages (never a code), with the source address.",
+    "trial_verdicts": "The therapist's verdict on a glove trial: held, partly or dropped, "
+                      "pain and fatigue 0-10 if asked, a note; one per trial.",
 }
 
 

@@ -47,15 +47,14 @@ def test_silicone_sleeves_carry_the_water_bottle() -> None:
     assert o.mean_slip_m < 0.01
 
 
-@pytest.mark.parametrize("name", ["orange", "tennis_ball", "pen", "paper_bowl"])
-def test_sim_4_placements_let_the_baseline_hold(name: str) -> None:
-    """Sim version 4: where each object sits in the hand (`sim.layout`) and the tripod's
-    resting ring and little fingers. On sim version 3 the baseline held 3 of these 5 oranges
-    (they sank into the hand), 4 pens (tipped over by the curled ring and little fingers or
-    the thumb) and 1 bowl (tipped by the thumb's metacarpal on its rim); the tennis ball was
-    held 19 of 20 on seeds 0-19. Measured with ideal actuators, as when the placements were
-    chosen (sim version 5 put the firmware in the loop; what the baseline holds there is
-    `bench/bench_policy.py`'s to report)."""
+@pytest.mark.parametrize("name", ["pen", "paper_bowl"])
+def test_natural_spots_let_the_ideal_baseline_hold_the_pen_and_the_bowl(name: str) -> None:
+    """The pen and the bowl at their grasp's natural spot (sim version 6, `sim.scene.placement`)
+    with the tripod's resting ring and little fingers: held with ideal actuators, as on sim
+    version 4's tuned spots. NOTE: sim version 6 took away the orange's and the tennis ball's
+    offsets (chosen from this baseline's results); at their natural spots the same check holds
+    2 and 4 of these 5 (orange, tennis ball), which `bench/bench_policy.py` reports rather than
+    a test asserting it."""
     ideal = GraspEnvCfg(sim=SimCfg(actuators="ideal"))
     res = evaluate(ScriptedController(), episodes=5, seed=0, objects=[name], cfg=ideal)
     (o,) = res.objects

@@ -128,7 +128,8 @@ def test_exoglove_train_cli_trains_the_grasp_env_and_writes_its_record(tmp_path)
 
 def test_train_cli_defaults_are_the_shipped_recipe():
     """`exoglove train` with no flags is TrainCfg(), the recipe of the shipped policy but for
-    its seed (1), and the recorded command line reproduces a run's config."""
+    its seed (1) and suite (robust), and the recorded command line reproduces a run's
+    config."""
     import argparse
 
     from app.commands.train import command_line, config_from_args, register
@@ -148,6 +149,11 @@ def test_train_cli_defaults_are_the_shipped_recipe():
     assert ideal.env_kwargs["cfg"].sim.actuators == "ideal"
     assert command_line(ideal).endswith("--actuators ideal")
     assert config_from_args(parser.parse_args(command_line(ideal).split()[1:])) == ideal
-    shipped = json.loads(DEFAULT_POLICY_PATH.with_suffix(".json").read_text())["cfg"]
+    # The shipped policy: these defaults but for its seed, the robust suite and no progress
+    # bar (policy/checkpoints/README.md), as its recorded command line says.
+    record = json.loads(DEFAULT_POLICY_PATH.with_suffix(".json").read_text())
+    shipped = record["cfg"]
     differs = {k for k, v in TrainCfg().to_dict().items() if shipped.get(k) != v}
-    assert differs <= {"seed", "out"}, differs
+    assert differs <= {"seed", "out", "progress", "env_kwargs"}, differs
+    assert shipped["env_kwargs"]["cfg"]["suite"]["name"] == "robust"
+    assert "--suite robust" in record["command"]
