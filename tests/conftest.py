@@ -6,6 +6,7 @@ import os
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -30,8 +31,8 @@ def artifacts_dir() -> Path:
 
 
 @pytest.fixture(scope="session")
-def chromium() -> Iterator[object]:
-    """A real Chromium (Debian's package) driven by Playwright."""
+def _chromium_browser() -> Iterator[object]:
+    """One real Chromium (Debian's package) driven by Playwright, for the whole run."""
     if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
         pytest.fail(f"Chromium not found at {CHROMIUM}: apt-get install chromium "
                     "(browser tests are part of the suite and must not be skipped)")
@@ -41,6 +42,20 @@ def chromium() -> Iterator[object]:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield browser
         browser.close()
+
+
+@pytest.fixture()
+def chromium(_chromium_browser: Any) -> Iterator[object]:
+    """The shared Chromium, with every page a test opened closed after it. A page left open
+    keeps rendering its 3D view in software (WebGL without a GPU) and reconnecting to its
+    stopped server, so pages piling up over a run would load the box and slow every later
+    browser test: a Stop press that takes seconds to arrive is one such test's failure."""
+    browser = _chromium_browser
+    before = set(browser.contexts)
+    yield browser
+    for context in browser.contexts:
+        if context not in before:
+            context.close()
 
 
 @pytest.fixture(scope="session")

@@ -65,8 +65,9 @@ def _start_preview(page, app) -> int:
 def _assert_stopped_within_a_period(app, runner, pressed_after: float, how: str) -> None:
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=20, what="the grasp ended")
     result = runner.last_result
-    assert result is not None and result.status == "stopped", result
     reached = app.stop_clicked_at
+    assert result is not None and result.status == "stopped", (
+        f"{result}; the press reached the app: {reached is not None and reached > pressed_after}")
     assert reached is not None and reached > pressed_after
     # Within one control period: the runner sent at most one more command after the press
     # reached it (counted in periods, not timed: the box's load must not decide a test).

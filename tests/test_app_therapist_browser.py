@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -116,10 +117,10 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
 
 
 @pytest.fixture()
-def app_8s(calibrated_db, tmp_path, firmware_built):
-    """The same clinic with 8 s glove trials: long enough to hold the jar through the success
+def app_12s(calibrated_db, tmp_path, firmware_built):
+    """The same clinic with 12 s glove trials: long enough to hold the jar through the success
     rule's last second, and to land Stop during the lift on a slow software-rendered page."""
-    a = build_app(AppConfig(port=8191, db_path=str(calibrated_db), glove_trial_duration_s=8.0,
+    a = build_app(AppConfig(port=8191, db_path=str(calibrated_db), glove_trial_duration_s=12.0,
                             export_dir=str(tmp_path / "exports"))).start()
     yield a
     a.stop()
@@ -138,11 +139,11 @@ def _run_on_glove(page, app) -> list[RunnerSample]:
 
 
 def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
-        app_8s, chromium, artifacts_dir):
+        app_12s, chromium, artifacts_dir):
     """Run on glove over the physics emulator: the jar rises with the hand in the 3D scene and
     the trial is stored with the physics' outcome; then Stop during the lift opens the hand and
     the jar does what the emulator's physics says, shown as it is."""
-    app = app_8s
+    app = app_12s
     page = open_app(chromium, app.port)
     page.get_by_text("New patient").click()
     field(page, "Patient code").fill("P-0043")
@@ -180,11 +181,17 @@ def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
 
     # 2. Stop during the lift: the hand opens, the jar falls or stays as the physics says.
     samples = _run_on_glove(page, app)
+    running_at = time.monotonic()
     wait_until(lambda: any(s.scene is not None and s.scene["hand_lift_m"] > 0.0005
-                           for s in samples), timeout_s=20, what="the lift starting")
+                           for s in samples) or app.state.trial.phase != "running",
+               timeout_s=20, what="the lift starting")
+    assert app.state.trial.phase == "running", \
+        f"the trial ended before the lift started: {app.state.result}"
     _click(page, "Stop")
-    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=15, what="trial stopped")
-    assert app.state.result.status == "stopped"
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=20, what="trial stopped")
+    assert app.state.result.status == "stopped", (
+        f"{app.state.result}; the Stop press reached the app "
+        f"{(app.stop_clicked_at or running_at) - running_at:.1f} s after the trial started")
     emu = app.hub.emulator
     assert emu is not None
     closing = max(s.observation.position[1] for s in samples)
