@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.panels.base import source_words
+from app.words import source_words
 from glove.device import N_ACTUATORS, Observation
 from glove.hand_pose import glove_pose
 from glove.limits import limits_of

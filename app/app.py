@@ -227,7 +227,9 @@ class ExoGloveApp:
                 self._handle(item)
             except Exception as exc:  # one failed request must not stop the app
                 log.exception("request %r failed", item)
-                self.core.set(message=f"Could not do that: {exc}")
+                del exc
+                self.core.set(message="That could not be done: the station hit an error it "
+                                      "did not expect. The station's log has the details.")
 
     def _handle(self, item: object) -> None:
         handler = self.dispatch.get(type(item))

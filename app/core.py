@@ -106,10 +106,11 @@ class AppCore:
         log.warning("security: %s from %s: %s", kind, source, detail)
         self.store.log_security_event(kind, source, detail)
 
-    def raise_alarm(self, message: str, kind: str = "fault") -> None:
-        """Log an event and show an alarm the operator must acknowledge."""
+    def raise_alarm(self, message: str, kind: str = "fault", detail: str = "") -> None:
+        """Log an event and show an alarm the operator must acknowledge. `message` is what
+        the operator reads; `detail`, the technical line, is stored after it."""
         self._alarm_seq += 1
-        event_id = self.log_event(kind, message)
+        event_id = self.log_event(kind, f"{message} [{detail}]" if detail else message)
         self.set(alarms=(*self.state.alarms, Alarm(self._alarm_seq, message,
                                                    event_id=event_id)))
         for v in self.views_snapshot():

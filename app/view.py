@@ -18,12 +18,13 @@ import viser
 
 from app import requests as rq
 from app.glove_scene import GloveScene
-from app.panels.base import Submit, source_words
+from app.panels.base import Submit
 from app.panels.calibration import GlovePanel
 from app.panels.grasp import GraspPanel
 from app.panels.patient import PatientPanel
 from app.panels.review import ReviewPanel
 from app.state import AppState, calibration_panel_words, calibration_words
+from app.words import object_words, result_stop_words, source_words, status_words
 from glove.params import GloveParams
 
 
@@ -119,7 +120,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         cal_txt = calibration_words(cal, g)
         trial = "idle"
         if s.trial.phase != "idle":
-            trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of {s.trial.object_name} on "
+            trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of the {object_words(s.trial.object_name)} on "
                      f"{source_words(s.trial.source, g.kind)}")
         self.status_md.content = "\n".join([
             f"**Patient:** {s.patient or '— choose one in the Patient tab'}  ",
@@ -155,10 +156,10 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
                   None: "**Ended** (success is judged by you on the glove)"}[r.success]
             slip = "—" if r.slip_m is None else f"{r.slip_m * 1000:.1f} mm"
             where = source_words(s.result_source, g.kind)
-            self.result_md.content = (f"{ok} ({where}) — {r.status}; peak force "
+            self.result_md.content = (f"{ok} ({where}) — {status_words(r.status)}; peak force "
                                       f"{r.peak_force:.2f} N; slip {slip}; time "
                                       f"{r.duration_s:.1f} s"
-                                      + (f"; {r.stop_reason}" if r.stop_reason else ""))
+                                      + (f". {why}" if (why := result_stop_words(r)) else ""))
 
     def notify(self, title: str, body: str,
                color: Literal["blue", "red", "orange", "green"] = "blue") -> None:

@@ -72,6 +72,7 @@ class RunnerEvent:
     t_s: float
     kind: str                  # trial_started, trial_ended, safety_stop, operator_stop, fault
     detail: str = ""
+    violation: Violation | None = None   # safety_stop and fault: what stopped it
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,8 @@ class TrialResult:
     peak_force: float          # largest linear actuator force measured, N
     slip_m: float | None
     duration_s: float
-    stop_reason: str = ""
+    stop_reason: str = ""      # the technical line, stored with the trial
+    stop: Violation | None = None   # safety_stopped: the facts behind stop_reason
 
 
 @dataclass(frozen=True)
@@ -200,17 +202,19 @@ class GraspRunner:
             finally:
                 self._busy.clear()
 
-    def _safe_stop(self, trial: int, t: float, kind: str, detail: str) -> Observation | None:
+    def _safe_stop(self, trial: int, t: float, kind: str, detail: str,
+                   violation: Violation | None = None) -> Observation | None:
         self.last_stop_command_at = time.monotonic()
         self.last_stop_period = self.counters.periods
-        self._emit(RunnerEvent(trial, t, kind, detail))
+        self._emit(RunnerEvent(trial, t, kind, detail, violation))
         try:
             return self.device.stop()
         except DeviceError as exc:
-            self._emit(RunnerEvent(trial, t, "fault", f"stop failed: {exc}"))
+            self._emit(RunnerEvent(trial, t, "fault", f"stop failed: {exc}",
+                                   Violation("device", f"stop failed: {exc}")))
             return None
 
-    def _watch_release(self, trial: int, t: float, before: Fault) -> str | None:
+    def _watch_release(self, trial: int, t: float, before: Fault) -> Violation | None:
         """After a stop, watch a glove whose actuators open in real time until every one is
         open (or `release_timeout_s`): a stop-fault that appears meanwhile (STALL: an
         actuator that cannot open, a seized lead screw) is a safety stop the operator must
@@ -229,10 +233,10 @@ class GraspRunner:
                 return None   # the link is gone: its loss is reported on its own
             new = latest.faults & STOP_FAULTS & ~before & ~Fault.LINK_LOST
             if new:
-                reason = (f"device_fault: while opening, the glove reports {new.name}: an "
-                          "actuator could not open")
-                self._emit(RunnerEvent(trial, t, "safety_stop", reason))
-                return reason
+                v = Violation("device_fault", f"while opening, the glove reports {new.name}: "
+                                              "an actuator could not open", faults=int(new))
+                self._emit(RunnerEvent(trial, t, "safety_stop", f"{v.kind}: {v.detail}", v))
+                return v
             if all(x <= lo + m for x, lo, m in zip(latest.position, low, margin,
                                                   strict=True)):
                 return None
@@ -252,9 +256,11 @@ class GraspRunner:
                 self.controller.set_force_limits(self.limits.force_max)
             self.controller.reset(task)
         except DeviceError as exc:
-            self._safe_stop(trial, 0.0, "fault", f"reset failed: {exc}")
+            self._safe_stop(trial, 0.0, "fault", f"reset failed: {exc}",
+                            Violation("device", f"reset failed: {exc}"))
             return TrialResult(trial, task, "failed", None, 0.0, None, 0.0, str(exc))
         status, reason = "completed", ""
+        stop: Violation | None = None
         start = time.monotonic()
         next_tick = start
         steps = max(1, int(round(req.duration_s / period)))
@@ -274,14 +280,16 @@ class GraspRunner:
                     violation = check_command(cmd, self.limits)
             if violation is not None:
                 status, reason = "safety_stopped", f"{violation.kind}: {violation.detail}"
-                self._safe_stop(trial, t, "safety_stop", reason)
+                stop = violation
+                self._safe_stop(trial, t, "safety_stop", reason, violation)
                 break
             assert cmd is not None
             try:
                 obs = self.device.step(cmd)
             except DeviceError as exc:
                 status, reason = "safety_stopped", f"device: {exc}"
-                self._safe_stop(trial, t, "fault", reason)
+                stop = Violation("device", str(exc))
+                self._safe_stop(trial, t, "fault", reason, stop)
                 break
             t = (k + 1) * period   # a product, not a running sum: no drift over a trial
             peak = max(peak, max(obs.force[:ROTARY]))
@@ -308,7 +316,7 @@ class GraspRunner:
             self._safe_stop(trial, t, "trial_ended", "time limit reached: releasing")
         opening = self._watch_release(trial, t, obs.faults)
         if opening is not None and status != "failed":
-            status, reason = "safety_stopped", opening
+            status, reason, stop = "safety_stopped", f"{opening.kind}: {opening.detail}", opening
         success: bool | None = None
         slip: float | None = None
         if isinstance(self.device, ReportsGraspOutcome):
@@ -319,7 +327,7 @@ class GraspRunner:
             success = False if success is not None else None
         self._emit(RunnerEvent(trial, t, "trial_ended", status))
         return TrialResult(trial, task, status, success, peak, slip,
-                           time.monotonic() - start, reason)
+                           time.monotonic() - start, reason, stop)
 
 
 class HoldController:

@@ -67,10 +67,40 @@ def checked_force_limits(force_max: tuple[float, ...] | list[float],
     return tuple(float(p) for p in force_max)
 
 
+VIOLATION_KINDS = ("bad_command", "over_force", "over_position", "device_fault", "device")
+"""What can stop a trial for safety: a refused command, a measured force or position out of
+its limits, a fault the glove reports, a device (link) error."""
+
+
 @dataclass(frozen=True)
 class Violation:
-    kind: str      # "bad_command", "over_force", "over_position", "device_fault"
+    """Why the runner stopped a trial for safety: `detail` is the technical line that is
+    stored; the other fields are the facts a sentence for the therapist is made of
+    (app/words.py). `quantity` is what `value` and `limit` measure: "force" (N, or N·m for
+    the thumb's rotation), "position" (m, or rad), or "" where they do not apply."""
+
+    kind: str
     detail: str
+    actuator: int | None = None     # index into ACTUATORS
+    quantity: str = ""
+    value: float | None = None
+    limit: float | None = None      # the bound that `value` crossed
+    faults: int = 0                 # Fault bits, for device_fault
+
+    def __post_init__(self) -> None:
+        if self.kind not in VIOLATION_KINDS:
+            raise ValueError(f"Violation.kind must be one of {', '.join(VIOLATION_KINDS)}, "
+                             f"got {self.kind!r}")
+        if self.actuator is not None and not 0 <= self.actuator < len(ACTUATORS):
+            raise ValueError(f"Violation.actuator must index ACTUATORS, got {self.actuator}")
+        if self.quantity not in ("", "force", "position"):
+            raise ValueError(f"Violation.quantity must be '', 'force' or 'position', got "
+                             f"{self.quantity!r}")
+
+
+def _outside(value: float, low: float, high: float) -> float:
+    """The bound of [low, high] that `value` crossed."""
+    return low if value < low else high
 
 
 def check_command(cmd: Command, limits: SafetyLimits) -> Violation | None:
@@ -78,31 +108,41 @@ def check_command(cmd: Command, limits: SafetyLimits) -> Violation | None:
     for i, sp in enumerate(cmd.setpoints):
         name = ACTUATORS[i]
         if not math.isfinite(sp.value):
-            return Violation("bad_command", f"{name}: non-finite setpoint {sp.value}")
+            return Violation("bad_command", f"{name}: non-finite setpoint {sp.value}",
+                             actuator=i)
         if sp.mode == Mode.FORCE and not 0.0 <= sp.value <= limits.force_max[i] + 1e-9:
             unit = force_unit(i)
             return Violation("bad_command", f"{name}: force {sp.value:.4g} {unit} outside "
-                                            f"[0, {limits.force_max[i]:.4g}]")
+                                            f"[0, {limits.force_max[i]:.4g}]",
+                             actuator=i, quantity="force", value=sp.value,
+                             limit=_outside(sp.value, 0.0, limits.force_max[i]))
         if sp.mode == Mode.POSITION and not (
                 limits.position_min[i] - 1e-9 <= sp.value <= limits.position_max[i] + 1e-9):
             return Violation("bad_command", f"{name}: position {sp.value:.4g} outside "
                                             f"[{limits.position_min[i]:.4g}, "
-                                            f"{limits.position_max[i]:.4g}]")
+                                            f"{limits.position_max[i]:.4g}]",
+                             actuator=i, quantity="position", value=sp.value,
+                             limit=_outside(sp.value, limits.position_min[i],
+                                            limits.position_max[i]))
     return None
 
 
 def check_observation(obs: Observation, limits: SafetyLimits) -> Violation | None:
     """Measured state that calls for a safe stop."""
     if obs.faults & STOP_FAULTS:
-        return Violation("device_fault", f"device reports {Fault(obs.faults & STOP_FAULTS)!r}")
+        return Violation("device_fault", f"device reports {Fault(obs.faults & STOP_FAULTS)!r}",
+                         faults=int(obs.faults & STOP_FAULTS))
     for i, (f, p) in enumerate(zip(obs.force, obs.position, strict=True)):
         name = ACTUATORS[i]
         if f > limits.force_max[i] * limits.measured_force_margin:
             return Violation("over_force", f"{name}: measured {f:.4g} above limit "
-                                           f"{limits.force_max[i]:.4g}")
+                                           f"{limits.force_max[i]:.4g}",
+                             actuator=i, quantity="force", value=f, limit=limits.force_max[i])
         span = limits.position_max[i] - limits.position_min[i]
         if not (limits.position_min[i] - 0.05 * span <= p <= limits.position_max[i] + 0.05 * span):
             return Violation("over_position", f"{name}: position {p:.4g} outside "
                                               f"[{limits.position_min[i]:.4g}, "
-                                              f"{limits.position_max[i]:.4g}]")
+                                              f"{limits.position_max[i]:.4g}]",
+                             actuator=i, quantity="position", value=p,
+                             limit=_outside(p, limits.position_min[i], limits.position_max[i]))
     return None

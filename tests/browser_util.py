@@ -49,3 +49,16 @@ def choose(page, label: str, option: str) -> None:
     """Pick an option of a viser dropdown."""
     page.get_by_role("combobox", name=label).click()
     page.get_by_role("option", name=option, exact=True).click()
+
+
+def assert_plain_words(text: str) -> None:
+    """What a therapist reads names no code identifier (app.words.RAW_IDENTIFIERS)."""
+    from app.words import RAW_IDENTIFIERS
+
+    raw = [r for r in RAW_IDENTIFIERS if r in text]
+    assert not raw, f"a therapist would read {raw} in: {text!r}"
+
+
+def assert_page_plain(page) -> None:
+    """The page's visible text (hidden panels excluded) is plain words."""
+    assert_plain_words(page.inner_text("body"))

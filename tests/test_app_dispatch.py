@@ -11,6 +11,7 @@ import pytest
 
 from app import messages
 from app import requests as rq
+from tests.browser_util import assert_plain_words
 from tests.drill_util import handle, make_app
 
 
@@ -38,12 +39,16 @@ def test_every_request_and_message_has_a_handler(app):
     assert all(callable(h) for h in app.dispatch.values())
 
 
-def test_a_type_missing_from_the_table_is_refused_with_a_message(app):
+def test_a_type_missing_from_the_table_is_refused_with_a_message(app, caplog):
     class Unknown(rq.Request):
         pass
 
     msg = handle(app, Unknown(client_id=-1))
-    assert msg.startswith("Could not do that: no handler for"), msg
+    # The therapist reads plain words; the log keeps the engineer's.
+    assert msg.startswith("That could not be done"), msg
+    assert_plain_words(msg)
+    assert any("no handler for" in r.getMessage() or "no handler for" in (r.exc_text or "")
+               for r in caplog.records), caplog.text
 
 
 def test_update_patient_limits_changes_store_and_runners(app):

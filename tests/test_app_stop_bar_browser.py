@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 import urllib.error
 import urllib.request
 
@@ -30,6 +31,17 @@ STOP = "Stop (Esc key)"
 
 def _stop_button(page):
     return page.get_by_role("button", name=STOP)
+
+
+def _press_stop(page) -> float:
+    """Press Stop with the pointer at its centre (where `_assert_stop_in_reach` found it on
+    top): a real press, without Playwright's waits for a still page, which on a software-
+    rendered 3D scene under load take seconds. Returns when the press began (monotonic)."""
+    box = _stop_button(page).bounding_box()
+    assert box is not None
+    began = time.monotonic()
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    return began
 
 
 def _assert_stop_in_reach(page) -> None:
@@ -62,12 +74,16 @@ def _start_preview(page, app) -> int:
     return runner.counters.periods
 
 
-def _assert_stopped_within_a_period(app, runner, pressed_after: float, how: str) -> None:
+def _assert_stopped_within_a_period(app, runner, pressed_after: float, how: str,
+                                    began: float | None = None) -> None:
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=20, what="the grasp ended")
     result = runner.last_result
     reached = app.stop_clicked_at
+    arrived = reached is not None and reached > pressed_after
+    took = f", {reached - began:.2f} s after the press began" if (
+        arrived and began is not None and reached is not None) else ""
     assert result is not None and result.status == "stopped", (
-        f"{result}; the press reached the app: {reached is not None and reached > pressed_after}")
+        f"{result}; the press reached the app: {arrived}{took}")
     assert reached is not None and reached > pressed_after
     # Within one control period: the runner sent at most one more command after the press
     # reached it (counted in periods, not timed: the box's load must not decide a test).
@@ -117,7 +133,7 @@ def test_stop_in_reach_scrolled_collapsed_and_by_the_esc_key(sim_app, chromium,
     _assert_stop_in_reach(page)
     page.screenshot(path=str(artifacts_dir / "stop_1_panel_scrolled.png"))
     pressed = app.runners.stop_clicked_at or 0.0
-    _stop_button(page).click()
+    _press_stop(page)
     _assert_stopped_within_a_period(app, runner, pressed, "button")
     page.get_by_text("Stopped: the simulation preview ends").wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "stop_1_panel_scrolled_stopped.png"))
@@ -130,7 +146,7 @@ def test_stop_in_reach_scrolled_collapsed_and_by_the_esc_key(sim_app, chromium,
     _assert_stop_in_reach(page)
     page.screenshot(path=str(artifacts_dir / "stop_2_panel_minimized.png"))
     pressed = app.stop_clicked_at or 0.0
-    _stop_button(page).click()
+    _press_stop(page)
     _assert_stopped_within_a_period(app, runner, pressed, "button")
     page.screenshot(path=str(artifacts_dir / "stop_2_panel_minimized_stopped.png"))
     page.get_by_role("button", name="Expand").click()      # the panel back
@@ -148,7 +164,7 @@ def test_stop_in_reach_scrolled_collapsed_and_by_the_esc_key(sim_app, chromium,
     page.screenshot(path=str(artifacts_dir / "stop_3_esc_key.png"))
 
     # Nothing moving: Stop says so and is still ready.
-    _stop_button(page).click()
+    _press_stop(page)
     page.get_by_text("Nothing was moving").wait_for(timeout=10_000)
 
 
@@ -222,8 +238,8 @@ def test_a_watching_browser_stops_the_glove_and_stop_works_over_the_modal(
     closing = app.hub.glove.observation().position[1]
     _assert_stop_in_reach(watcher)
     pressed = app.stop_clicked_at or 0.0
-    _stop_button(watcher).click()
-    _assert_stopped_within_a_period(app, runner, pressed, "button")
+    began = _press_stop(watcher)
+    _assert_stopped_within_a_period(app, runner, pressed, "button", began)
     watcher.get_by_text("Stopped: the glove is opening.").wait_for(timeout=10_000)
     watcher.screenshot(path=str(artifacts_dir / "stop_4_watcher_stops_glove.png"))
     wait_until(lambda: app.hub.glove.observation().position[1] < closing - 0.0002,
@@ -241,7 +257,7 @@ def test_a_watching_browser_stops_the_glove_and_stop_works_over_the_modal(
     _assert_stop_in_reach(holder)
     holder.screenshot(path=str(artifacts_dir / "stop_5_over_the_modal.png"))
     pressed = app.stop_clicked_at or 0.0
-    _stop_button(holder).click()
+    _press_stop(holder)
     _assert_stopped_within_a_period(app, app.sim_runner, pressed, "button")
     holder.get_by_text("Stopped: the simulation preview ends").wait_for(timeout=10_000)
     holder.screenshot(path=str(artifacts_dir / "stop_5_over_the_modal_stopped.png"))

@@ -14,7 +14,14 @@ import pytest
 from app.config import AppConfig
 from app.wiring import build_app
 from policy.runner import RunnerSample
-from tests.browser_util import choose, field, open_app, wait_until
+from tests.browser_util import (
+    assert_page_plain,
+    assert_plain_words,
+    choose,
+    field,
+    open_app,
+    wait_until,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -74,6 +81,7 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     assert app.state.result_source == "sim" and app.state.result.status == "completed"
     page.get_by_text("SIMULATION preview) — completed").wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "therapist_2_preview_result.png"))
+    assert_page_plain(page)
 
     # 3. Connect the emulated glove and run the same grasp on it.
     _tab(page, "Glove")
@@ -84,6 +92,7 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     page.get_by_text("— connected").first.wait_for(timeout=10_000)
     assert app.glove_runner is not None and app.state.calibration.valid
     page.screenshot(path=str(artifacts_dir / "therapist_3_glove_connected.png"))
+    assert_page_plain(page)
     samples = _run_on_glove(page, app)
     wait_until(lambda: len(samples) >= 8, timeout_s=15, what="glove moving")
 
@@ -100,6 +109,8 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     page.get_by_text("EMULATED glove: simulated hand and object) — stopped").wait_for(
         timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "therapist_4_glove_stopped.png"))
+    assert_page_plain(page)
+    page.get_by_text("Stopped by the operator.").first.wait_for(timeout=10_000)
     wait_until(lambda: app.hub.glove.observation().position[1] < closing - 0.0002,
                timeout_s=10, what="the glove opening after Stop")
     assert len(samples) == n_at_stop            # no policy command after the stop
@@ -109,11 +120,13 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     page.get_by_text("session(s)").first.wait_for(timeout=10_000)
     page.get_by_role("combobox", name="Trial").click()
     options = page.get_by_role("option").all_inner_texts()
-    assert any("sim" in o and "glue_jar" in o and "completed" in o for o in options), options
+    assert any("sim" in o and "glue jar" in o and "completed" in o for o in options), options
+    assert_plain_words(" ".join(options))
     assert any("emulator" in o and "stopped" in o for o in options), options
     page.get_by_role("option").filter(has_text="emulator").first.click()
     _click(page, "Show trial")
     page.screenshot(path=str(artifacts_dir / "therapist_5_review.png"))
+    assert_page_plain(page)
 
 
 @pytest.fixture()
@@ -159,7 +172,8 @@ def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
     samples = _run_on_glove(page, app)
     trial_id = app.state.trial.trial_id
     assert trial_id is not None
-    page.get_by_text("glue_jar on EMULATED glove").wait_for(timeout=10_000)  # the top bar
+    page.get_by_text("grasp of the glue jar on EMULATED glove").wait_for(timeout=10_000)  # top bar
+    assert_page_plain(page)
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=40, what="glove trial ended")
     res = app.state.result
     assert res is not None and res.status == "completed", res
@@ -178,6 +192,7 @@ def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
     page.get_by_text("EMULATED glove: simulated hand and object) — completed").wait_for(
         timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "therapist_6_emulated_lift.png"))
+    assert_page_plain(page)
 
     # 2. Stop during the lift: the hand opens, the jar falls or stays as the physics says.
     samples = _run_on_glove(page, app)
@@ -208,3 +223,4 @@ def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
                 and abs(f.object_pos_m[1] - sc["object_pos_m"][1]) < 0.005)
     wait_until(view_follows, timeout_s=10, what="the 3D view following the opening glove")
     page.screenshot(path=str(artifacts_dir / "therapist_7_emulated_stop.png"))
+    assert_page_plain(page)

@@ -15,7 +15,7 @@ from app import requests as rq
 from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, Fault, Mode
 from policy.learned import LearnedController
 from policy.runner import HoldController
-from tests.browser_util import wait_until
+from tests.browser_util import assert_plain_words, wait_until
 from tests.drill_util import (
     GloveTrial,
     connect_glove,
@@ -51,6 +51,8 @@ def _assert_stopped_with_alarm(trial: GloveTrial, *kinds: str) -> None:
     tid = app.state.result.trial
     assert app.store.get_trial(tid).status == "stopped"
     assert app.state.alarms, "the operator must see an alarm"
+    for text in (*(a.message for a in app.state.alarms), app.state.message):
+        assert_plain_words(text)
     stored = trial.kinds()
     for kind in kinds:
         assert kind in stored, stored
@@ -175,6 +177,7 @@ def test_jammed_actuator_is_a_stall_fault_and_a_safety_stop(app, emulator):
     assert "STALL" in app.state.result.stop_reason  # type: ignore[union-attr]
     stop = [e for e in trial.events() if e.kind == "safety_stop"]
     assert stop and "STALL" in stop[-1].detail
+    assert any("did not move" in a.message for a in app.state.alarms), app.state.alarms
 
 
 # --- 5. a sensor reads out of range ----------------------------------------------------------
@@ -230,3 +233,6 @@ def test_policy_nan_or_out_of_range_is_a_safety_stop(app, emulator, params, bad)
     assert n == (3 if bad == "nan" else 0)       # the bad command never reached the glove
     stop = [e for e in trial.events() if e.kind == "safety_stop"]
     assert stop and "bad_command" in stop[-1].detail
+    said = "The grasp controller failed" if bad == "nan" else \
+        "asked the index finger for a force beyond what is allowed (40.00 N"
+    assert said in app.state.message, app.state.message

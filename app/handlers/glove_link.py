@@ -38,7 +38,9 @@ class GloveLink:
         try:
             device, status = core.hub.connect_glove(req.port)
         except (OSError, RuntimeError, ValueError) as exc:
-            core.set(glove=GloveStatus(detail=str(exc)), message=f"Could not connect: {exc}")
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            core.set(glove=GloveStatus(detail=str(exc)),
+                     message=f"Could not connect to the glove on {req.port}: {why}.")
             return
         core.store.register_glove(status.identity, status.firmware)
         applied: list[str] = []

@@ -20,6 +20,7 @@ import numpy as np
 from app import requests as rq
 from app.core import AppCore
 from app.view import ClientView
+from app.words import object_words, status_words
 from glove.device import N_ACTUATORS
 from glove.hand_pose import GlovePose, glove_pose
 from glove.params import DIGITS
@@ -100,8 +101,8 @@ class Review:
             for t in s.trials:
                 tr = t.trial
                 mark = {True: "success", False: "no success", None: "—"}[tr.success]
-                trials[f"#{tr.id} {tr.grasp_type}/{tr.object_name} · {s.session.device_kind} · "
-                       f"{tr.status} · {mark}"] = tr.id
+                trials[f"#{tr.id} {tr.grasp_type} grasp, {object_words(tr.object_name)} · "
+                       f"{s.session.device_kind} · {status_words(tr.status)} · {mark}"] = tr.id
         trends = trend_rows(patient_trends(core.store, patient))
         for v in views or core.views_snapshot():
             v.show_review("\n".join(lines), trials, trends)

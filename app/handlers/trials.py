@@ -21,6 +21,7 @@ from app.handlers.review import Review
 from app.messages import RunnerMessage
 from app.runners import Runners
 from app.state import Source, TrialStatus
+from app.words import object_words, result_stop_words, stop_words
 from glove.device import GraspTask
 from glove.grasps import GRASP_TYPES
 from policy.runner import GraspRunner, RunnerEvent, RunnerSample, TrialRequest, TrialResult
@@ -32,6 +33,14 @@ RESULT_WORDS = {("glove", "completed"): "The grasp ended and the glove opened.",
                 ("sim", "stopped"): "Stopped. The simulation preview ended."}
 STORE_STATUS = {"completed": "completed", "stopped": "stopped", "safety_stopped": "stopped",
                 "failed": "stopped"}   # runner status -> the store's trial status
+
+
+
+def _event_words(item: RunnerEvent) -> str:
+    """A runner's safety stop or fault, as the alarm and the message say it."""
+    if item.violation is not None:
+        return stop_words(item.violation)
+    return "The glove stopped for safety; the event log has the details."
 
 
 @dataclass
@@ -69,7 +78,7 @@ class Trials:
         if core.state.alarms:
             return "Acknowledge the alarm first."
         if grasp not in GRASP_TYPES or obj not in {n for n, _ in core.hub.objects_for(grasp)}:
-            return f"'{obj}' is not an object for the {grasp} grasp."
+            return f"The {object_words(obj)} is not an object for the {grasp} grasp."
         return None
 
     def on_preview(self, req: rq.Preview) -> None:
@@ -154,11 +163,12 @@ class Trials:
         if item.kind not in ("safety_stop", "fault"):
             return
         if source == "glove":
-            core.raise_alarm(f"The glove stopped: {item.detail}",
-                             kind="safety_stop" if item.kind == "safety_stop" else "fault")
+            core.raise_alarm(_event_words(item),
+                             kind="safety_stop" if item.kind == "safety_stop" else "fault",
+                             detail=item.detail)
         else:
             core.log_event("safety_stop", f"simulation: {item.detail}")
-            core.set(message=f"Simulation stopped: {item.detail}")
+            core.set(message=f"In the simulation preview: {_event_words(item)}")
 
     def _result(self, source: Source, item: TrialResult) -> None:
         core = self._core
@@ -168,8 +178,6 @@ class Trials:
                                 stop_reason=item.stop_reason).result(timeout=10.0)
         self._live = None
         core.event_trial_id = None
-        done = {"safety_stopped": f"Stopped for safety: {item.stop_reason}",
-                "failed": f"The grasp could not start: {item.stop_reason}"}
         core.set(trial=TrialStatus(), result=item, result_source=source,
-                 message=RESULT_WORDS.get((source, item.status), done.get(item.status, "")))
+                 message=RESULT_WORDS.get((source, item.status), result_stop_words(item)))
         self._review.refresh()

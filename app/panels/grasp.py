@@ -14,7 +14,8 @@ import viser
 from viser import uplot
 
 from app import requests as rq
-from app.panels.base import PLOT_COLORS, PanelBase, label
+from app.panels.base import PLOT_COLORS, PanelBase
+from app.words import actuator_label
 from glove.device import ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, GRASPS
 
@@ -48,10 +49,10 @@ class GraspPanel(PanelBase):
         series: list[uplot.Series] = [uplot.Series(label="t (s)")]
         data = [x]
         for i, a in enumerate(ACTUATORS):
-            series.append(uplot.Series(label=f"{label(a)} planned", stroke=PLOT_COLORS[i],
+            series.append(uplot.Series(label=f"{actuator_label(a)} planned", stroke=PLOT_COLORS[i],
                                        dash=(6, 4), width=1.5,
                                        scale="tq" if i == ROTARY else "n"))
-            series.append(uplot.Series(label=f"{label(a)} measured", stroke=PLOT_COLORS[i],
+            series.append(uplot.Series(label=f"{actuator_label(a)} measured", stroke=PLOT_COLORS[i],
                                        width=2, scale="tq" if i == ROTARY else "n"))
             data += [np.zeros(2), np.zeros(2)]
         self.plot = gui.add_uplot(

@@ -16,7 +16,8 @@ import viser
 from viser import uplot
 
 from app import requests as rq
-from app.panels.base import PLOT_COLORS, PanelBase, label
+from app.panels.base import PLOT_COLORS, PanelBase
+from app.words import actuator_label
 from glove.device import ACTUATORS, ROTARY
 from glove.hand_pose import GlovePose
 from glove.limits import limits_of
@@ -37,7 +38,7 @@ class ReviewPanel(PanelBase):
         self.review_plot = gui.add_uplot(
             data=tuple(np.zeros(2) for _ in range(1 + 2 * len(ACTUATORS))),
             series=(uplot.Series(label="t (s)"), *(
-                uplot.Series(label=f"{label(a)} {k}", stroke=PLOT_COLORS[i],
+                uplot.Series(label=f"{actuator_label(a)} {k}", stroke=PLOT_COLORS[i],
                              dash=(6, 4) if k == "planned" else (),
                              scale="tq" if i == ROTARY else "n")
                 for i, a in enumerate(ACTUATORS) for k in ("planned", "measured"))),

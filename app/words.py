@@ -1,0 +1,137 @@
+"""The therapist's words: objects, digits, where a trial runs and why it stopped, in plain
+sentences made from the facts (never from the identifiers the code and the store use).
+
+The technical line stays where an engineer looks for it (the stored trial's stop reason, the
+event log); what a clinician reads on the screen comes from here. `RAW_IDENTIFIERS` lists the
+names that must never reach the screen; the browser tests check each page against it.
+"""
+
+from __future__ import annotations
+
+import math
+
+from glove.device import ACTUATORS, ROTARY, Fault
+from policy.runner import TrialResult
+from policy.safety import VIOLATION_KINDS, Violation
+from sim.objects import OBJECTS
+
+ACTUATOR_WORDS: dict[str, str] = {
+    "thumb": "thumb", "index": "index finger", "middle": "middle finger",
+    "ring": "ring finger", "little": "little finger", "thumb_cmc": "thumb's rotation",
+}
+assert tuple(ACTUATOR_WORDS) == ACTUATORS
+
+SOURCE_WORDS = {"sim": "SIMULATION preview", "glove": "GLOVE"}
+STATUS_WORDS = {"completed": "completed", "stopped": "stopped", "running": "running",
+                "safety_stopped": "stopped for safety", "failed": "did not start"}
+"""A trial's status (the runner's or the store's) as the result line and review say it."""
+
+FAULT_WORDS: dict[Fault, str] = {
+    Fault.HEARTBEAT_TIMEOUT: "the glove heard no command for 0.3 s and opened itself",
+    Fault.OVER_FORCE: "the glove measured a force above its limit",
+    Fault.OVER_POSITION: "a digit left its safe range of motion",
+    Fault.STALL: "a motor was driven but did not move (something blocked it, or the hand "
+                 "resisted)",
+    Fault.SENSOR_RANGE: "a sensor gave a reading that cannot be true",
+    Fault.LINK_LOST: "the connection to the glove was lost",
+    Fault.RESET: "the glove restarted",
+}
+
+RAW_IDENTIFIERS: tuple[str, ...] = (
+    *(name for name in OBJECTS if "_" in name),
+    *(name for name in ACTUATORS if "_" in name),
+    *(kind for kind in VIOLATION_KINDS if "_" in kind),
+    *(f.name for f in FAULT_WORDS if f.name is not None),
+    "safety_stopped", "current_force", "Errno", "MAPE", "Eq. ", "Traceback",
+)
+"""What a clinician must never read: the code's and the store's names, and the machine's
+own words for an error."""
+
+
+def object_words(name: str) -> str:
+    """An object as a therapist says it ("glue jar"); an unknown name is shown as it is."""
+    spec = OBJECTS.get(name)
+    return spec.label.lower() if spec is not None else name.replace("_", " ")
+
+
+def actuator_words(index: int) -> str:
+    """A digit as a therapist says it ("index finger")."""
+    return ACTUATOR_WORDS[ACTUATORS[index]]
+
+
+def actuator_label(name: str) -> str:
+    """A digit's name on a plot legend ("Index", "Thumb rotation")."""
+    words = ACTUATOR_WORDS[name]
+    return "Thumb rotation" if name == "thumb_cmc" else words.split()[0].capitalize()
+
+
+def source_words(source: str | None, glove_kind: str) -> str:
+    """Which glove a trial runs on, as the therapist must read it: the simulation preview,
+    the emulated glove (firmware with a simulated hand and object) or the real glove."""
+    if source == "sim":
+        return SOURCE_WORDS["sim"]
+    if source != "glove":
+        return ""
+    if glove_kind == "emulator":
+        return "EMULATED glove: simulated hand and object"
+    return "REAL glove"
+
+
+def status_words(status: str) -> str:
+    return STATUS_WORDS.get(status, status.replace("_", " "))
+
+
+def fault_words(faults: int) -> str:
+    """Fault bits as one sentence part; unnamed bits as "a fault the glove reported"."""
+    parts = [words for flag, words in FAULT_WORDS.items() if faults & flag]
+    return "; ".join(parts) or "the glove reported a fault"
+
+
+def _amount(v: Violation) -> str:
+    """`value` against `limit` in the digit's own units, rounded for reading."""
+    assert v.actuator is not None and v.value is not None and v.limit is not None
+    rotary = v.actuator == ROTARY
+    if v.quantity == "force":
+        unit = "N·m" if rotary else "N"
+        return f"{v.value:.2f} {unit} against its limit of {v.limit:.2f} {unit}"
+    if rotary:
+        return f"{math.degrees(v.value):.0f}° against its limit of {math.degrees(v.limit):.0f}°"
+    return f"{v.value * 1000:.1f} mm against its limit of {v.limit * 1000:.1f} mm"
+
+
+def stop_words(v: Violation) -> str:
+    """Why the glove stopped, in one sentence a clinician can act on."""
+    digit = actuator_words(v.actuator) if v.actuator is not None else None
+    measured = (v.value is not None and v.limit is not None and digit is not None
+                and v.quantity != "")
+    amount = f" ({_amount(v)})" if measured else ""
+    who = f"The {digit}" if digit is not None else "A digit"
+    if v.kind == "over_force":
+        return f"{who} pressed too hard{amount}, so the glove stopped and opened."
+    if v.kind == "over_position":
+        return f"{who} moved outside its safe range{amount}, so the glove stopped and opened."
+    if v.kind == "bad_command":
+        if measured:
+            asked = "force" if v.quantity == "force" else "position"
+            return (f"The grasp controller asked the {digit} for a {asked} beyond what is "
+                    f"allowed ({_amount(v)}); the glove refused it, stopped and opened.")
+        if digit is not None:
+            return (f"The grasp controller gave an invalid command for the {digit}; the glove "
+                    "refused it, stopped and opened.")
+        return "The grasp controller failed; the glove stopped and opened."
+    if v.kind == "device_fault":
+        return f"The glove stopped: {fault_words(v.faults)}."
+    return ("The glove stopped answering as expected; its own watchdog opens it. Check the "
+            "cable and the glove's power.")
+
+
+def result_stop_words(result: TrialResult) -> str:
+    """Why a trial ended early, for the result line; "" for a trial that ran its course."""
+    if result.status == "stopped":
+        return "Stopped by the operator."
+    if result.status == "safety_stopped":
+        return stop_words(result.stop) if result.stop is not None else (
+            "The glove stopped for safety.")
+    if result.status == "failed":
+        return "The grasp could not start: the glove did not get ready."
+    return ""

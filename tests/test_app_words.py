@@ -1,0 +1,83 @@
+"""The therapist's words (app/words.py): every stop, digit and object in a plain sentence."""
+
+from __future__ import annotations
+
+import math
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from app.words import (
+    RAW_IDENTIFIERS,
+    actuator_label,
+    actuator_words,
+    object_words,
+    result_stop_words,
+    stop_words,
+)
+from glove.device import ACTUATORS, ROTARY, STOP_FAULTS, Fault, GraspTask, Observation
+from policy.runner import TrialResult
+from policy.safety import VIOLATION_KINDS, SafetyLimits, Violation, check_observation
+from sim.objects import OBJECTS
+from tests.browser_util import assert_plain_words
+
+
+def test_every_object_and_digit_has_words():
+    for name in OBJECTS:
+        assert "_" not in object_words(name) and object_words(name)
+    for i, name in enumerate(ACTUATORS):
+        assert "_" not in actuator_words(i) and "_" not in actuator_label(name)
+    assert "glue_jar" in RAW_IDENTIFIERS and "thumb_cmc" in RAW_IDENTIFIERS
+
+
+finite = st.floats(-100.0, 100.0, allow_nan=False)
+
+
+@given(kind=st.sampled_from(VIOLATION_KINDS),
+       actuator=st.none() | st.integers(0, len(ACTUATORS) - 1),
+       quantity=st.sampled_from(("", "force", "position")),
+       value=st.none() | finite, limit=st.none() | finite,
+       faults=st.integers(0, (1 << 9) - 1))
+def test_every_stop_is_one_plain_sentence(kind, actuator, quantity, value, limit, faults):
+    v = Violation(kind, "technical line: over_force index 9.1", actuator, quantity, value,
+                  limit, faults)
+    words = stop_words(v)
+    assert_plain_words(words)
+    assert words.endswith(".") and "nan" not in words.lower() and "None" not in words
+    if actuator is not None and kind in ("over_force", "over_position", "bad_command"):
+        assert actuator_words(actuator) in words
+
+
+def test_a_measured_over_force_names_the_digit_and_both_forces(params):
+    limits = SafetyLimits.for_device(params, (6.0, 6.0, 6.0, 6.0, 6.0, 0.2))
+    force = [1.0] * len(ACTUATORS)
+    force[1] = 6.0 * limits.measured_force_margin + 0.5
+    obs = Observation(0.0, tuple([0.005] * ROTARY + [0.1]), tuple(force),
+                      tuple([0.0] * len(ACTUATORS)), (0.0, 0.0))
+    v = check_observation(obs, limits)
+    assert v is not None and v.kind == "over_force"
+    words = stop_words(v)
+    assert words.startswith("The index finger pressed too hard")
+    assert f"{force[1]:.2f} N against its limit of 6.00 N" in words
+
+
+def test_a_stall_while_opening_says_what_happened():
+    v = Violation("device_fault", "while opening, the glove reports STALL",
+                  faults=int(Fault.STALL))
+    assert "did not move" in stop_words(v)
+    assert int(Fault.STALL) & int(STOP_FAULTS)
+
+
+def test_result_words_by_status():
+    task = GraspTask("cylinder", "glue_jar", seed=0)
+
+    def result(status: str, stop: Violation | None = None) -> TrialResult:
+        return TrialResult(1, task, status, None, 0.0, None, 1.0, "raw_reason", stop)
+
+    assert result_stop_words(result("completed")) == ""
+    assert result_stop_words(result("stopped")) == "Stopped by the operator."
+    rotary = Violation("over_position", "x", ROTARY, "position", math.radians(70),
+                       math.radians(60))
+    assert "70° against its limit of 60°" in result_stop_words(result("safety_stopped", rotary))
+    for status in ("safety_stopped", "failed"):
+        assert_plain_words(result_stop_words(result(status)))
