@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import os
 import shutil
+import sqlite3
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -65,3 +68,52 @@ def firmware_built() -> Path:
     from firmware.build import build_firmware
 
     return build_firmware()
+
+
+def _calibrate(db: Path, *procedure: str) -> None:
+    done = subprocess.run([sys.executable, "-m", "app.cli", "calibrate", "--glove", "emulator",
+                           "--db", str(db), "--operator", "tech", "--json", *procedure],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+
+
+def copy_db(src: Path, dst: Path) -> None:
+    """Copy an SQLite store whole (the backup API: safe whatever its journal mode)."""
+    a, b = sqlite3.connect(src), sqlite3.connect(dst)
+    try:
+        a.backup(b)
+    finally:
+        a.close()
+        b.close()
+
+
+@pytest.fixture(scope="session")
+def _calibrated_stores(tmp_path_factory: pytest.TempPathFactory,
+                       firmware_built: Path) -> dict[str, Path]:
+    """A technician calibrated the emulated glove beforehand, with the real procedures, once
+    for the whole run (each takes a minute or two): the thumb's current->torque ("torque"),
+    then the middle finger's current->force too, shared by the five identical linear
+    actuators as in the paper ("both"). Tests get copies, never these."""
+    del firmware_built
+    folder = tmp_path_factory.mktemp("calibrated")
+    torque, both = folder / "torque.db", folder / "both.db"
+    _calibrate(torque, "--procedure", "current-torque")
+    copy_db(torque, both)
+    _calibrate(both, "--procedure", "current-force", "--digit", "middle")
+    return {"torque": torque, "both": both}
+
+
+@pytest.fixture()
+def calibrated_db(_calibrated_stores: dict[str, Path], tmp_path: Path) -> Path:
+    """A clinic's store whose emulated glove is calibrated for grasps (force and torque)."""
+    db = tmp_path / "calibrated.db"
+    copy_db(_calibrated_stores["both"], db)
+    return db
+
+
+@pytest.fixture()
+def torque_calibrated_db(_calibrated_stores: dict[str, Path], tmp_path: Path) -> Path:
+    """A clinic's store whose emulated glove has only its thumb torque calibrated."""
+    db = tmp_path / "torque_calibrated.db"
+    copy_db(_calibrated_stores["torque"], db)
+    return db

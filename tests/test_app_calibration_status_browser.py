@@ -10,8 +10,6 @@ opened afterwards must say the same. Screenshots land in test-artifacts/.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import pytest
@@ -22,17 +20,6 @@ from app.wiring import build_app
 from tests.browser_util import choose, open_app, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-
-
-@pytest.fixture()
-def torque_calibrated_db(tmp_path, firmware_built):
-    db = tmp_path / "sessions.db"
-    done = subprocess.run([sys.executable, "-m", "app.cli", "calibrate", "--glove", "emulator",
-                           "--db", str(db), "--operator", "tech", "--json",
-                           "--procedure", "current-torque"],
-                          capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr
-    return db
 
 
 @pytest.fixture()

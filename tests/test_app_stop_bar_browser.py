@@ -11,8 +11,6 @@ stop is logged with the browser's address. Screenshots land in test-artifacts/.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 import urllib.error
 import urllib.request
@@ -182,22 +180,6 @@ def test_stop_door_takes_only_the_apps_own_page(sim_app):
         url, headers={"X-ExoGlove-Stop": "button"}), timeout=10)
     assert ok.status == 200 and b"Nothing was moving" in ok.read()
     assert sim_app.stop_clicked_at is not None and sim_app.core.door.stops == 1
-
-
-@pytest.fixture(scope="module")
-def calibrated_db(tmp_path_factory, firmware_built):
-    """The emulated glove calibrated beforehand by the real procedures (as in
-    tests/test_app_therapist_browser.py): the middle finger's current->force and the thumb's
-    current->torque."""
-    db = tmp_path_factory.mktemp("clinic") / "sessions.db"
-    base = [sys.executable, "-m", "app.cli", "calibrate", "--glove", "emulator", "--db",
-            str(db), "--operator", "tech", "--json"]
-    for procedure in (["--procedure", "current-force", "--digit", "middle"],
-                      ["--procedure", "current-torque"]):
-        done = subprocess.run([*base, *procedure], capture_output=True, text=True,
-                              timeout=600)
-        assert done.returncode == 0, done.stderr
-    return db
 
 
 @pytest.fixture()

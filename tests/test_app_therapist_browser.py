@@ -5,8 +5,6 @@ Screenshots land in test-artifacts/ for inspection.
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import pytest
@@ -24,24 +22,6 @@ from tests.browser_util import (
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-
-
-@pytest.fixture(scope="module")
-def calibrated_db(tmp_path_factory, firmware_built):
-    """A technician calibrated the emulated glove beforehand: the middle finger's current->
-    force (shared by the five identical linear actuators, as in the paper) and the thumb's
-    current->torque, with the real procedures on two emulators of the same glove."""
-    db = tmp_path_factory.mktemp("clinic") / "sessions.db"
-    base = [sys.executable, "-m", "app.cli", "calibrate", "--glove", "emulator", "--db",
-            str(db), "--operator", "tech", "--json"]
-    procs = [subprocess.Popen([*base, "--procedure", "current-force", "--digit", "middle"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
-             subprocess.Popen([*base, "--procedure", "current-torque"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)]
-    for p in procs:
-        out, err = p.communicate(timeout=600)
-        assert p.returncode == 0, err
-    return db
 
 
 @pytest.fixture()

@@ -6,9 +6,6 @@ test-artifacts/."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import pytest
 
 from app import requests as rq
@@ -21,16 +18,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
-def app(tmp_path, firmware_built):
-    db = tmp_path / "sessions.db"
-    base = [sys.executable, "-m", "app.cli", "calibrate", "--glove", "emulator", "--db",
-            str(db), "--operator", "tech", "--json"]
-    for procedure in (["--procedure", "current-force", "--digit", "middle"],
-                      ["--procedure", "current-torque"]):
-        done = subprocess.run([*base, *procedure], capture_output=True, text=True,
-                              timeout=600)
-        assert done.returncode == 0, done.stderr
-    a = build_app(AppConfig(port=8370, db_path=str(db), glove_trial_duration_s=6.0,
+def app(calibrated_db, tmp_path, firmware_built):
+    a = build_app(AppConfig(port=8370, db_path=str(calibrated_db), glove_trial_duration_s=6.0,
                             policy_path="scripted", operator="dr-verdict",
                             export_dir=str(tmp_path / "exports"))).start()
     yield a
