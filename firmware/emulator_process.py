@@ -11,8 +11,8 @@ not in `events`.
 Fault injection goes out of band, on the emulator's stdin (`--control-stdin`), as a bench
 fixture would be wired: the host's serial link is left alone. `reset_firmware`,
 `stall_telemetry`, `jam` and `pin_sensor` each wait for the emulator's `injected` event;
-on the physics emulator `place` puts a task's object in the hand and `poison` blows its
-physics up (a test hook). Nothing here imports the simulation: it runs in its own process.
+on the physics emulator `place` puts a task's object in the hand, `clear` takes it out (the
+relaxed hand alone) and `poison` blows its physics up (a test hook). Nothing here imports the simulation: it runs in its own process.
 """
 
 from __future__ import annotations
@@ -44,7 +44,9 @@ _LATEST_ONLY = frozenset({"scene"})  # high-rate lines: kept as the latest of th
 class EmulatorConfig:
     """seed: the glove unit (the actuator model's hidden constants). object: a Table 3 object
     name for the physics emulator (None: the spring plant, with object_at, telemetry_hz and
-    reveal_truth, which only it has); grasp: its grasp type (None: the object's)."""
+    reveal_truth, which only it has); grasp: its grasp type (None: the object's). hand: a
+    hand file (`sim.hand_profile`, PatientProfile fields) for the physics emulator's hand, its
+    hidden truth (None: the simulation's default hand)."""
 
     seed: int = 1
     object_at: float = 0.6          # spring plant: finger contact at this fraction of stroke
@@ -54,6 +56,7 @@ class EmulatorConfig:
     reveal_truth: bool = False      # tests only: emit the hidden calibration truth (`truth`)
     object: str | None = None
     grasp: str | None = None
+    hand: Path | None = None
 
     def __post_init__(self) -> None:
         hz_max = SPEC.telemetry_hz_max
@@ -65,6 +68,9 @@ class EmulatorConfig:
             raise ValueError(f"seed must be in 0..{2**32 - 1}, got {self.seed}")
         if self.object is None and self.grasp is not None:
             raise ValueError("grasp needs an object (the physics emulator)")
+        if self.object is None and self.hand is not None:
+            raise ValueError("hand needs an object (the physics emulator: the spring plant "
+                             "has no hand)")
         if self.object is not None and (self.telemetry_hz is not None or self.reveal_truth):
             raise ValueError("telemetry_hz and reveal_truth are the spring plant's; with an "
                              "object (the physics emulator) leave them unset")
@@ -86,6 +92,8 @@ class EmulatorConfig:
                     "--device-id", self.device_id, "--control-stdin"]
             if self.grasp is not None:
                 args += ["--grasp", self.grasp]
+            if self.hand is not None:
+                args += ["--hand", str(self.hand)]
             if self.link is not None:
                 args += ["--link", str(self.link)]
             return args
@@ -245,6 +253,14 @@ class EmulatorProcess:
         if not ev["ok"]:
             raise ValueError(f"the emulator refused the task: {ev['error']}")
         return ev
+
+    def clear(self, timeout_s: float = 5.0) -> dict[str, Any]:
+        """Take the object out of the simulated hand (the relaxed hand alone, for hand
+        identification); the firmware keeps running. Returns the `placed` event."""
+        self._physics_only("clear")
+        n = len(self.events)
+        self._write_line("clear")
+        return self.wait_for("placed", timeout_s=timeout_s, after=n)
 
     def poison(self, timeout_s: float = 5.0) -> dict[str, Any]:
         """Test hook: the physics blows up (NaN) at its next step. Returns `poisoned`; the

@@ -23,12 +23,19 @@ Every `t_us` is the firmware's clock: simulated time, which follows the wall clo
 With --control-stdin, lines on stdin (a bench fixture's wiring, out of band):
   task GRASP OBJECT SEED   place that task's object, drawn from SEED as `SimDevice.reset` does
                            (the firmware keeps running); answers `placed`
+  clear                    the relaxed hand alone: the object is taken out of the hand (set
+                           down on the floor out of reach) for hand identification; answers
+                           `placed` with object null (the next `task` puts one back)
   sim KIND TARGET VALUE    a SimKind setting (JAM, SENSOR_PIN, DIGIT_FREE, the bench's
                            LOAD_CELL_ANGLE_RAD and FSR_WEIGHT_G, UNPLUG_S); answers `injected`
   nan                      test hook: the physics blows up at the next step; answers `poisoned`
   timing                   a `timing` line now
 and the emulator exits when stdin closes. SIGUSR1 unplugs the link, SIGUSR2 plugs a new one
 in; SIGINT/SIGTERM exit.
+
+With --hand FILE.toml the simulated hand is that patient (`sim.hand_profile`: the joint
+stiffness and damping of `PatientProfile`); it is the plant's hidden truth, as the glove
+unit's constants are: nothing of it goes over the link.
 
 The calibration bench: a SIM_SET LOAD_CELL_ANGLE_RAD or FSR_WEIGHT_G (over the link or here)
 puts the glove on the bench (the actuator model's spring-damper finger, load cell and FSR
@@ -52,6 +59,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TextIO
 
+import mujoco
 import numpy as np
 
 from glove.device import ROTARY, Mode
@@ -60,7 +68,8 @@ from glove.params import GloveParams, default_params
 from glove.protocol import SimKind
 from sim.device import episode_draw, scene_snapshot_of
 from sim.env import GraspEnvCfg, scene_reward_terms
-from sim.model import SimCfg
+from sim.hand_profile import load_hand_profile
+from sim.model import PatientProfile, SimCfg
 from sim.objects import OBJECT_NAMES, check_grasp, object_spec
 from sim.outcome import OutcomeTracker
 from sim.scene import GraspScene
@@ -71,6 +80,9 @@ CATCH_UP_MAX_S = 0.25
 """Further behind the wall clock than this (the process was stopped, the machine starved),
 physics gives the lost time up rather than run it in a burst; counted as `skipped_s`."""
 _UNPLUG_S = SimKind["UNPLUG_S"]
+OBJECT_PARKED_AT_M = (0.45, 0.45)
+"""Where `clear` sets the object down (world x, y on the 1.2 m floor): 0.45 m from the
+hand, out of reach of every digit."""
 
 
 @dataclass(frozen=True)
@@ -81,9 +93,12 @@ class EmulatorCfg:
     link: Path | None = None        # symlink kept pointing at the current pseudo-terminal
     device_id: str = DEVICE_ID
     control_stdin: bool = False
+    hand: PatientProfile = PatientProfile()
+    """The patient's hand (hidden truth): joint stiffness and damping of the simulated hand."""
 
     def __post_init__(self) -> None:
         check_grasp(object_spec(self.object_name).name, self.grasp_name)
+        self.hand.validate()
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"seed must be in 0..{2**32 - 1}, got {self.seed}")
         if not 0 < len(self.device_id.encode("ascii", "replace")) <= 16:
@@ -248,8 +263,8 @@ class PhysicsEmulator:
     def _scene_for(self, name: str) -> GraspScene:
         if name not in self._scenes:
             shared = next(iter(self._scenes.values())).rig if self._scenes else None
-            self._scenes[name] = GraspScene(self.params, object_spec(name), cfg=self.sim_cfg,
-                                            rig=shared)
+            self._scenes[name] = GraspScene(self.params, object_spec(name),
+                                            patient=self.cfg.hand, cfg=self.sim_cfg, rig=shared)
         return self._scenes[name]
 
     def _place(self, grasp: str, name: str, seed: int | None) -> None:
@@ -266,6 +281,23 @@ class PhysicsEmulator:
         self._fault_reported = False
         self.task = {"grasp": grasp, "object": spec.name, "seed": seed, "size_scale": s,
                      "mass_scale": k}
+
+    def _clear(self) -> None:
+        """The relaxed hand alone: the current object's world is reset (the firmware keeps
+        running) and the object is set down on the floor out of the hand's reach, so the
+        only load on the nuts is the hand itself."""
+        sc = self.scene
+        self._place(self.task["grasp"], sc.spec.name, None)
+        m, d = sc.model, sc.data
+        q = m.jnt_qposadr[m.joint("object_free").id]
+        v = m.jnt_dofadr[m.joint("object_free").id]
+        half_h = sc.spec.half_height_m
+        d.qpos[q:q + 3] = OBJECT_PARKED_AT_M[0], OBJECT_PARKED_AT_M[1], half_h + 0.002
+        d.qpos[q + 3:q + 7] = 1.0, 0.0, 0.0, 0.0
+        d.qvel[v:v + 6] = 0.0
+        mujoco.mj_forward(m, d)
+        self.task = {"grasp": self.task["grasp"], "object": None, "seed": None,
+                     "size_scale": 1.0, "mass_scale": 1.0}
 
     def _scene_line(self) -> None:
         sc = self.scene
@@ -310,6 +342,10 @@ class PhysicsEmulator:
             self._control_task(words[1], words[2], words[3])
         elif words[0] == "sim" and len(words) == 4:
             self._control_sim(words[1:])
+        elif words == ["clear"]:
+            self._clear()
+            self.emit("placed", ok=True, placement=self.placement, t_us=self._t_us(),
+                      **self.task)
         elif words == ["nan"]:
             self.rig.poison()
             self.emit("poisoned", placement=self.placement, t_us=self._t_us())
@@ -317,8 +353,8 @@ class PhysicsEmulator:
             self._timing()
         else:
             self.emit("refused", line=line[:200],
-                      error="expected 'task GRASP OBJECT SEED', 'sim KIND TARGET VALUE', "
-                            "'nan' or 'timing'")
+                      error="expected 'task GRASP OBJECT SEED', 'clear', 'sim KIND TARGET "
+                            "VALUE', 'nan' or 'timing'")
 
     def _control_task(self, grasp: str, name: str, seed_text: str) -> None:
         try:
@@ -474,6 +510,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "simulation's)")
     p.add_argument("--link", default=None, help="symlink kept pointing at the current pty")
     p.add_argument("--device-id", default=DEVICE_ID)
+    p.add_argument("--hand", default=None, metavar="FILE.toml",
+                   help="the patient's hand (PatientProfile fields, sim.hand_profile; default: "
+                        "the simulation's default hand)")
     p.add_argument("--control-stdin", action="store_true",
                    help="take task/sim/nan lines on stdin; exit when it closes")
     return p
@@ -483,9 +522,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        hand = load_hand_profile(args.hand) if args.hand else PatientProfile()
         cfg = EmulatorCfg(object_name=args.object, grasp=args.grasp, seed=args.seed,
                           link=Path(args.link) if args.link else None,
-                          device_id=args.device_id, control_stdin=args.control_stdin)
+                          device_id=args.device_id, control_stdin=args.control_stdin,
+                          hand=hand)
     except ValueError as exc:
         parser.error(str(exc))
     if args.control_stdin:

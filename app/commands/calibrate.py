@@ -3,6 +3,14 @@ store it as a new version in the session database and send it to the glove.
 
   exoglove calibrate --glove emulator --procedure current-force --digit index
   exoglove calibrate --glove /dev/ttyACM0 --procedure fsr --digit thumb --operator "A. Tech"
+  exoglove calibrate --glove emulator --procedure hand --hand truth.toml --json
+
+`--procedure hand` identifies the patient's hand instead (issue 19): with the relaxed hand in
+the glove it sweeps every digit slowly and fits each joint group's passive stiffness and the
+joint damping with 95 % intervals (glove.calibration_hand). On the emulator, --hand FILE.toml
+is the simulated hand's hidden truth (PatientProfile fields; default: the simulation's
+default hand), and the object is taken out of the hand first. It prints the estimate; it
+stores nothing yet (the app will keep it per patient) and sends nothing to the glove.
 
 On the emulator the simulated bench mounts the load cell and places the weights, and every
 prompt takes its suggested value. On a real glove each prompt waits for the technician
@@ -17,8 +25,10 @@ import json
 import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Any, Literal
+from pathlib import Path
+from typing import Any, Literal, Protocol
 
+from glove.calibration_hand import HAND_PROCEDURE, CallbackHandRig, HandProcedure
 from glove.calibration_procedure import (
     PROCEDURE_TARGETS,
     PROCEDURES,
@@ -31,6 +41,11 @@ from glove.calibration_rig import EmulatorRig, HardwareRig
 from glove.params import GloveParams
 from glove.serial_device import SerialConfig, SerialDevice
 from sessions.store import DEFAULT_DB_PATH, SessionStore
+
+NOMINAL_TABLE_SCALE_SD = 0.05
+"""How far (1 sd) a glove's force estimate may be off in scale on the boot-time current-force
+table: the spread of the motor gain between glove units (the emulated glove's, 5 %,
+firmware/emulator/plant.hpp). The hand identification's intervals include it."""
 
 DEFAULT_TARGET = {"current-force": "middle", "fsr": "index", "current-torque": "thumb_cmc"}
 
@@ -46,6 +61,7 @@ class CalibrateConfig:
     seed: int = 1
     auto: bool | None = None   # None: auto on the emulator, interactive on hardware
     apply: bool = True
+    hand: Path | None = None   # procedure "hand" on the emulator: the true hand's file
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -54,7 +70,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ps.add_argument("--glove", required=True, metavar="emulator|PORT",
                     help="'emulator' (launches one) or the glove's serial port")
-    ps.add_argument("--procedure", required=True, choices=PROCEDURES)
+    ps.add_argument("--procedure", required=True, choices=(*PROCEDURES, HAND_PROCEDURE))
     ps.add_argument("--digit", default=None,
                     help="current-force: thumb/index/middle/ring/little (default middle, as in"
                          " the paper); fsr: thumb/index (default index)")
@@ -69,6 +85,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       help="ask at every prompt, even on the emulator")
     ps.add_argument("--no-apply", dest="apply", action="store_false",
                     help="store the calibration but do not send it to the glove")
+    ps.add_argument("--hand", default=None, metavar="FILE.toml",
+                    help="procedure hand on the emulator: the simulated patient's hand, the "
+                         "hidden truth (PatientProfile fields; default: the default hand)")
     ps.add_argument("--json", action="store_true", help="print the result as one JSON object")
     ps.set_defaults(func=_main)
 
@@ -76,7 +95,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _main(args: argparse.Namespace) -> int:
     cfg = CalibrateConfig(glove=args.glove, procedure=args.procedure, digit=args.digit,
                           db=args.db, operator=args.operator or _login(), json=args.json,
-                          seed=args.seed, auto=args.auto, apply=args.apply)
+                          seed=args.seed, auto=args.auto, apply=args.apply,
+                          hand=Path(args.hand) if args.hand else None)
+    if cfg.procedure == HAND_PROCEDURE:
+        return run_hand_identification(cfg)
     return run_calibrate(cfg)
 
 
@@ -129,7 +151,18 @@ def _auto(state: ProcedureState) -> float | bool | None | str:
     return True if e.kind is InputKind.CONFIRM else None
 
 
-def drive(proc: CalibrationProcedure, answer: Callable[[ProcedureState], Any],
+class SteppedProcedure(Protocol):
+    """What `drive` needs of a procedure: CalibrationProcedure and HandProcedure both."""
+
+    @property
+    def state(self) -> ProcedureState: ...
+
+    def advance(self, value: float | bool | None = None) -> ProcedureState: ...
+
+    def cancel(self) -> None: ...
+
+
+def drive(proc: SteppedProcedure, answer: Callable[[ProcedureState], Any],
           say: Callable[[str], None]) -> ProcedureState:
     """Run the step machine to its end, answering prompts with `answer`."""
     shown = -1
@@ -154,6 +187,8 @@ def drive(proc: CalibrationProcedure, answer: Callable[[ProcedureState], Any],
 
 
 def run_calibrate(cfg: CalibrateConfig) -> int:
+    if cfg.hand is not None:
+        raise ValueError("--hand is for --procedure hand")
     target = resolve_target(cfg.procedure, cfg.digit)
     emu = None
     kind: Literal["emulator", "hardware"]
@@ -204,3 +239,67 @@ def _report(proc: CalibrationProcedure, record: Any, identity: str, cfg: Calibra
     print(res.summary())
     print(f"stored as {record.kind} version {record.version} for glove {identity} "
           f"(id {record.id})" + ("; sent to the glove" if cfg.apply else ""))
+
+
+def run_hand_identification(cfg: CalibrateConfig) -> int:
+    """`--procedure hand`: identify the patient's hand; print the estimate and intervals.
+
+    On the emulator the physics emulator runs with the --hand file as its hidden hand, and
+    the object is taken out of the simulated hand before the sweeps (the rig's set-up); the
+    glove's force estimate rests on its current-force table as the firmware has it (the
+    emulator boots with the nominal one), which the result names."""
+    if cfg.digit is not None:
+        raise ValueError("--digit is not for --procedure hand (every digit is swept)")
+    emu = None
+    kind: Literal["emulator", "hardware"]
+    if cfg.glove == "emulator":
+        from firmware.emulator_process import EmulatorConfig, EmulatorProcess
+        from sim.hand_profile import load_hand_profile
+
+        if cfg.hand is not None:
+            load_hand_profile(cfg.hand)   # refused here, naming the field
+        emu = EmulatorProcess(EmulatorConfig(seed=cfg.seed, object="glue_jar", hand=cfg.hand))
+        port, kind = emu.start(), "emulator"
+    else:
+        if cfg.hand is not None:
+            raise ValueError("--hand is the emulator's hidden hand: a real glove holds the "
+                             "patient's own")
+        port, kind = cfg.glove, "hardware"
+    say: Callable[[str], None] = (lambda m: print(m, file=sys.stderr)) if cfg.json else print
+    try:
+        with SerialDevice(SerialConfig(port, kind=kind)) as device:
+            rig = CallbackHandRig(emu.clear if emu is not None else None)
+            table = ("the emulator's boot-time (nominal) current-force table" if emu
+                     is not None else "the glove's active current-force table")
+            proc = HandProcedure(device, rig, force_table=table,
+                                 force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD)
+            auto = (emu is not None) if cfg.auto is None else cfg.auto
+            state = drive(proc, _auto if auto else _ask, say)
+            ident = proc.result() if state.phase in (Phase.DONE, Phase.FAILED) else None
+            if state.phase is not Phase.DONE:
+                print(f"exoglove calibrate: {state.phase.value}: {state.message or state.instruction}",
+                      file=sys.stderr)
+                if cfg.json and ident is not None:
+                    print(json.dumps(_hand_json(ident, device.info.identity), allow_nan=False))
+                return 1
+            assert ident is not None
+            if cfg.json:
+                print(json.dumps(_hand_json(ident, device.info.identity), allow_nan=False))
+            else:
+                from glove.calibration_hand import reach_summary
+
+                print(ident.summary())
+                print(reach_summary(ident))
+    finally:
+        if emu is not None:
+            emu.stop()
+    return 0
+
+
+def _hand_json(ident: Any, identity: str) -> dict[str, Any]:
+    """The identification as printed: the estimate with its intervals first, then the whole
+    stored form (HandIdentification.to_dict)."""
+    return {"procedure": HAND_PROCEDURE, "glove": identity, "status": ident.status,
+            "reason": ident.reason, "model": ident.model,
+            "estimates": {k: asdict(e) for k, e in ident.hand.items()},
+            "identification": ident.to_dict()}

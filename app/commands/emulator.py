@@ -40,6 +40,7 @@ class EmulatorCmdConfig:
     duration_s: float | None
     object: str | None = None        # a Table 3 object: the physics plant
     grasp: str | None = None         # its grasp type (None: the object's)
+    hand: Path | None = None         # physics plant: the patient's hand file (hidden truth)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,6 +54,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                          "the spring plant of the calibration benches)")
     ps.add_argument("--grasp", choices=GRASP_TYPES, default=None,
                     help="grasp type with --object (default: the object's Table 3 grasp)")
+    ps.add_argument("--hand", default=None, metavar="FILE.toml",
+                    help="with --object: the simulated hand is this patient (TOML with the "
+                         "PatientProfile fields: mcp/pip/dip_stiffness_nm_per_rad, "
+                         "joint_damping_nms_per_rad), hidden from the host (default: the "
+                         "simulation's default hand)")
     ps.add_argument("--seed", type=int, default=1,
                     help="the glove unit: the actuator model's hidden calibration truth")
     ps.add_argument("--object-at", type=float, default=None,
@@ -72,7 +78,8 @@ def _main(args: argparse.Namespace) -> int:
     link = Path(args.link) if args.link else None
     cfg = EmulatorCmdConfig(seed=args.seed, object_at=args.object_at,
                             telemetry_hz=args.telemetry_hz, link=link,
-                            duration_s=args.duration_s, object=args.object, grasp=args.grasp)
+                            duration_s=args.duration_s, object=args.object, grasp=args.grasp,
+                            hand=Path(args.hand) if args.hand else None)
     return run_emulator(cfg)
 
 
@@ -83,6 +90,9 @@ def emulator_config(cfg: EmulatorCmdConfig):  # noqa: ANN201 - EmulatorConfig, i
     if cfg.object is None:
         if cfg.grasp is not None:
             raise ValueError("--grasp needs --object (the physics plant)")
+        if cfg.hand is not None:
+            raise ValueError("--hand needs --object (the physics plant: the spring plant has "
+                             "no hand)")
         object_at = SPRING_OBJECT_AT if cfg.object_at is None else cfg.object_at
         if not 0.05 < object_at <= 1.5:  # also refuses NaN
             raise ValueError(f"--object-at must be in (0.05, 1.5], got {object_at}")
@@ -95,7 +105,12 @@ def emulator_config(cfg: EmulatorCmdConfig):  # noqa: ANN201 - EmulatorConfig, i
     for flag, value in (("--object-at", cfg.object_at), ("--telemetry-hz", cfg.telemetry_hz)):
         if value is not None:
             raise ValueError(f"{flag} is the spring plant's: leave it out with --object")
-    return EmulatorConfig(seed=cfg.seed, link=cfg.link, object=spec.name, grasp=cfg.grasp)
+    if cfg.hand is not None:
+        from sim.hand_profile import load_hand_profile
+
+        load_hand_profile(cfg.hand)   # refused here, naming the field, before the launch
+    return EmulatorConfig(seed=cfg.seed, link=cfg.link, object=spec.name, grasp=cfg.grasp,
+                          hand=cfg.hand)
 
 
 def run_emulator(cfg: EmulatorCmdConfig) -> int:
@@ -118,6 +133,8 @@ def run_emulator(cfg: EmulatorCmdConfig) -> int:
     emu = EmulatorProcess(emu_cfg)
     port = emu.start()
     plant = f"{cfg.object} in the simulated hand" if cfg.object else "spring plant"
+    if cfg.hand is not None:
+        plant += f" (the hand of {cfg.hand})"
     print(f"emulated glove on {port}" + (f" (link {cfg.link})" if cfg.link else "")
           + f", {plant}", flush=True)
     shown = 1

@@ -1,0 +1,92 @@
+"""A patient's hand as a file: `sim.model.PatientProfile` (passive joint stiffness and damping)
+read from and written to TOML.
+
+    # truth.toml: a stiff hand (Modified Ashworth 2-3)
+    mcp_stiffness_nm_per_rad = 0.5
+    pip_stiffness_nm_per_rad = 0.333
+    dip_stiffness_nm_per_rad = 0.167
+    joint_damping_nms_per_rad = 0.002
+
+The fields are PatientProfile's, by name; every one must be there (a hand file says what
+hand it is, it does not lean on defaults that may change), finite and >= 0. A missing,
+unknown, non-numeric, negative or non-finite field is refused with a `HandProfileError`
+naming the field, the file and the value expected. The physics emulator takes one as its
+true hand (`exoglove emulator --hand FILE.toml`), and hand identification reports its
+estimate in the same fields.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+from sim.model import PatientProfile
+
+FIELDS: tuple[str, ...] = tuple(f.name for f in fields(PatientProfile))
+UNITS: dict[str, str] = {
+    "mcp_stiffness_nm_per_rad": "N·m/rad",
+    "pip_stiffness_nm_per_rad": "N·m/rad",
+    "dip_stiffness_nm_per_rad": "N·m/rad",
+    "joint_damping_nms_per_rad": "N·m·s/rad",
+}
+
+
+class HandProfileError(ValueError):
+    """A hand file that is not a valid PatientProfile (the message names the field)."""
+
+
+def parse_hand_profile(raw: dict[str, Any], source: str = "hand profile") -> PatientProfile:
+    """The PatientProfile a parsed TOML table describes; HandProfileError naming the field
+    that is missing, unknown, not a number, negative or non-finite."""
+    unknown = sorted(set(raw) - set(FIELDS))
+    if unknown:
+        raise HandProfileError(f"{source}: unknown field {unknown[0]!r}; the fields are "
+                               f"{', '.join(FIELDS)}")
+    values: dict[str, float] = {}
+    for name in FIELDS:
+        if name not in raw:
+            raise HandProfileError(f"{source}: missing field {name!r} (a number >= 0 in "
+                                   f"{UNITS[name]})")
+        v = raw[name]
+        if isinstance(v, bool) or not isinstance(v, int | float):
+            raise HandProfileError(f"{source}: {name} must be a number >= 0 in {UNITS[name]}, "
+                                   f"got {v!r}")
+        x = float(v)
+        if not math.isfinite(x) or x < 0:
+            raise HandProfileError(f"{source}: {name} must be finite and >= 0 "
+                                   f"({UNITS[name]}), got {v!r}")
+        values[name] = x
+    profile = PatientProfile(**values)
+    profile.validate()
+    return profile
+
+
+def load_hand_profile(path: str | Path) -> PatientProfile:
+    """Read a hand file (TOML); HandProfileError naming the file and the field at fault."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise HandProfileError(f"{p}: cannot read the hand file ({exc.strerror})") from exc
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise HandProfileError(f"{p}: not valid TOML ({exc})") from exc
+    return parse_hand_profile(raw, str(p))
+
+
+def hand_profile_toml(profile: PatientProfile, comment: str = "") -> str:
+    """The TOML text of a profile (loads back to an equal one)."""
+    profile.validate()
+    lines = [f"# {line}" for line in comment.splitlines()]
+    lines += [f"{name} = {getattr(profile, name)!r}  # {UNITS[name]}" for name in FIELDS]
+    return "\n".join(lines) + "\n"
+
+
+def write_hand_profile(path: str | Path, profile: PatientProfile, comment: str = "") -> Path:
+    p = Path(path)
+    p.write_text(hand_profile_toml(profile, comment), encoding="utf-8")
+    return p

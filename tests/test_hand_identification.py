@@ -1,0 +1,199 @@
+"""Hand-stiffness identification against the physics emulator with a known hand (issue 19):
+`exoglove calibrate --glove emulator --procedure hand --hand truth.toml --json` recovers each
+joint group's stiffness for a flaccid, a moderate and a stiff hand (17x apart), and a sweep
+that meets a fault, or is cancelled, ends safely with the reason in its result.
+
+Real parts: the physics emulator (MuJoCo hand, the firmware core and actuator model) behind a
+pseudo-terminal, the SerialDevice, the command line. Each identification takes about a
+minute of real time (the sweeps run at real time).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import pytest
+
+from app.cli import main
+from firmware.emulator_process import EmulatorConfig, EmulatorProcess
+from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure
+from glove.calibration_steps import Phase
+from glove.device import Fault, Mode
+from glove.serial_device import SerialConfig, SerialDevice
+from sim.hand_profile import write_hand_profile
+from sim.model import PatientProfile
+
+TOLERANCE = 0.15   # issue 19: within 15 % of the truth (goal 10 %)
+
+HANDS = {
+    # MCP 0.03 N·m/rad: flaccid or healthy (the simulation's default hand).
+    "flaccid": PatientProfile(0.03, 0.02, 0.01, 0.002),
+    "moderate": PatientProfile(0.1, 0.2 / 3, 0.1 / 3, 0.002),
+    # MCP 0.5 N·m/rad: Modified Ashworth 2-3 (0.52-0.64, Front. Bioeng. Biotechnol. 2020).
+    "stiff": PatientProfile(0.5, 1.0 / 3, 0.5 / 3, 0.002),
+}
+GROUPS = {"mcp": "mcp_stiffness_nm_per_rad", "pip": "pip_stiffness_nm_per_rad",
+          "dip": "dip_stiffness_nm_per_rad"}
+
+
+@pytest.mark.parametrize("name", list(HANDS))
+def test_calibrate_hand_recovers_each_joint_groups_stiffness(name, tmp_path, capsys):
+    truth = HANDS[name]
+    hand = write_hand_profile(tmp_path / f"{name}.toml", truth, comment=f"{name} hand")
+    argv = ["calibrate", "--glove", "emulator", "--procedure", "hand", "--hand", str(hand),
+            "--db", str(tmp_path / "s.db"), "--json"]
+    rc = main(argv)
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    res = json.loads(out.out)
+    assert res["status"] == "identified" and res["model"] in ("proportional", "separate")
+    est = res["estimates"]
+    lines = []
+    for group, field in GROUPS.items():
+        e, true = est[group], getattr(truth, field)
+        err = e["value"] / true - 1
+        lines.append(f"{name} {group}: {e['value']:.4g} [{e['lo']:.4g}, {e['hi']:.4g}] "
+                     f"truth {true:.4g} ({err:+.1%})")
+        assert e["lo"] < e["value"] < e["hi"]
+        assert abs(err) <= TOLERANCE, "\n".join(lines)
+    print("\n".join(lines))
+    d = est["damping"]
+    print(f"{name} damping: {d['value']:.4g} [{d['lo']:.4g}, {d['hi']:.4g}] truth "
+          f"{truth.joint_damping_nms_per_rad:.4g}")
+    ident = res["identification"]
+    print(f"{name}: {res['model']} model (proportion p {ident['proportion_p_value']:.3g}); "
+          + ", ".join(f"{g['digit']} {g['stiffness']['mcp']['value']:.4g}" for g in
+                      ident["digits"]) + f"; warnings {ident['warnings']}")
+    assert len(ident["digits"]) == 5 and ident["force_scale_rel_sd"] > 0
+    assert all(g["reach_limited_by"] in ("force cap", "stroke range") for g in ident["digits"])
+
+
+def test_a_hand_out_of_the_reference_proportion_is_told_apart(tmp_path, capsys):
+    """The proportional model must not decide the answer: an MCP-heavy hand (PIP and DIP a
+    fifth of MCP, not two and one thirds) rejects the reference proportion and gets the
+    separate model, MCP and PIP within the tolerance; its DIP, which the couplings hide
+    behind the PIP, only within its (wide) interval."""
+    truth = PatientProfile(0.15, 0.03, 0.015, 0.002)
+    hand = write_hand_profile(tmp_path / "mcp_heavy.toml", truth)
+    argv = ["calibrate", "--glove", "emulator", "--procedure", "hand", "--hand", str(hand),
+            "--db", str(tmp_path / "s.db"), "--json"]
+    rc = main(argv)
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    res = json.loads(out.out)
+    est = res["estimates"]
+    lines = [f"mcp-heavy {g}: {est[g]['value']:.4g} [{est[g]['lo']:.4g}, {est[g]['hi']:.4g}] "
+             f"truth {getattr(truth, f):.4g}" for g, f in GROUPS.items()]
+    print("\n".join(lines), "p", res["identification"]["proportion_p_value"])
+    assert res["model"] == "separate", lines
+    for group in ("mcp", "pip"):
+        assert abs(est[group]["value"] / getattr(truth, GROUPS[group]) - 1) <= TOLERANCE, lines
+    assert est["dip"]["lo"] <= truth.dip_stiffness_nm_per_rad <= est["dip"]["hi"], lines
+
+
+def test_the_emulator_command_runs_with_a_patients_hand(tmp_path, capsys):
+    hand = write_hand_profile(tmp_path / "stiff.toml", HANDS["stiff"])
+    argv = ["emulator", "--object", "glue_jar", "--hand", str(hand), "--link", "",
+            "--duration-s", "1"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert f"the hand of {hand}" in out
+    assert "stiffness" not in out     # the hand is the plant's secret, not the wire's
+
+
+@pytest.fixture(scope="module")
+def emulated_glove():
+    """A physics emulator with the stiff hand and its object out of the hand."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        hand = write_hand_profile(Path(tmp) / "stiff.toml", HANDS["stiff"])
+        emu = EmulatorProcess(EmulatorConfig(object="glue_jar", hand=hand))
+        port = emu.start()
+        try:
+            with SerialDevice(SerialConfig(port, kind="emulator")) as dev:
+                yield emu, dev
+        finally:
+            emu.stop()
+
+
+def _run_in_thread(proc: HandProcedure) -> threading.Thread:
+    def run() -> None:
+        while not proc.state.finished:
+            s = proc.state
+            proc.advance(True if s.expects.kind.value == "confirm" else None)
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    return th
+
+
+def _wait_samples(proc: HandProcedure, n: int, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while proc.state.n_fit < n and not proc.state.finished:
+        assert time.monotonic() < deadline, f"no {n} samples in {timeout_s} s"
+        time.sleep(0.05)
+
+
+def _released(dev: SerialDevice) -> bool:
+    """Every actuator off or opening (the firmware's own telemetry, after the stop)."""
+    time.sleep(3 * dev.control_period_s)        # telemetry keeps coming while disarmed
+    return all(Mode(m) in (Mode.OFF, Mode.RELEASE) for m in dev.telemetry.mode)
+
+
+def test_a_sweep_that_meets_a_jam_ends_safely_with_the_reason(emulated_glove):
+    emu, dev = emulated_glove
+    proc = HandProcedure(dev, CallbackHandRig(emu.clear), HandPlan(digits=("index",)))
+    th = _run_in_thread(proc)
+    _wait_samples(proc, 8)
+    emu.jam(1)                                  # the index lead screw seizes mid-probe
+    th.join(timeout=30.0)
+    try:
+        assert proc.state.phase is Phase.FAILED
+        res = proc.result()
+        print("jammed index:", res.reason)
+        assert res.status == "failed" and res.reason == proc.state.message
+        assert ("index" in res.reason) or (res.faults & Fault.STALL)
+        assert res.to_dict()["reason"] == res.reason
+        assert _released(dev)
+    finally:
+        emu.jam(1, jammed=False)
+
+
+def test_a_sweep_that_meets_an_object_left_in_the_hand_ends_safely(tmp_path):
+    """Nobody took the glue jar out of the (flaccid) hand: the digits close onto it, a hard
+    stop within their sweep. Either the sweep ends on the glove's fault (the supervisor's
+    STALL, pressing the jar), with the reason, or it completes and the identification says
+    which digits' forces do not follow a passive hand: never a quiet wrong answer."""
+    hand = write_hand_profile(tmp_path / "flaccid.toml", HANDS["flaccid"])
+    with EmulatorProcess(EmulatorConfig(object="glue_jar", hand=hand)) as emu, \
+            SerialDevice(SerialConfig(emu.port, kind="emulator")) as dev:
+        proc = HandProcedure(dev, CallbackHandRig(None))   # the set-up leaves the jar
+        _run_in_thread(proc).join(timeout=120.0)
+        res = proc.result()
+        print("object left in the hand:", proc.state.phase, res.reason, res.warnings)
+        if proc.state.phase is Phase.FAILED:
+            assert res.status == "failed" and res.reason
+            assert res.faults & Fault.STALL or "hard stop" in res.reason
+        else:
+            assert proc.state.phase is Phase.DONE, proc.state
+            assert res.warnings and "passive hand" in res.warnings[0]
+        assert _released(dev)
+
+
+def test_cancel_stops_the_sweep_at_once_and_opens_the_glove(emulated_glove):
+    emu, dev = emulated_glove
+    proc = HandProcedure(dev, CallbackHandRig(emu.clear), HandPlan(digits=("middle", "ring")))
+    th = _run_in_thread(proc)
+    _wait_samples(proc, 8)
+    n_before = proc.state.n_fit
+    proc.cancel()
+    th.join(timeout=10.0)
+    assert not th.is_alive()
+    assert proc.state.phase is Phase.CANCELLED and proc.result().status == "cancelled"
+    # It stopped within a telemetry period or two of the request, not at the end of a sweep.
+    assert len(proc.record.time_s) <= n_before + 3
+    assert _released(dev)
