@@ -243,6 +243,10 @@ def params_header(p: GloveParams | None = None) -> str:
         f"constexpr int kEncoderCpr = {a.encoder_cpr};",
         f"constexpr float kGearRatio = {_f(a.gear_ratio)};",
         f"constexpr float kSupplyV = {_f(a.supply_v)};",
+        "// POSITION's closing winding current is limited to this share of the force limit.",
+        f"constexpr float kPositionForceShare = {_f(a.position_force_share)};",
+        "// FORCE's winding current may exceed the setpoint's by this share at most.",
+        f"constexpr float kForceCurrentMargin = {_f(a.force_current_margin)};",
         f"constexpr float kFsrForceMaxN = {_f(lim.fsr_force_max_n)};",
         f"constexpr float kFsrSupplyV = {_f(s.fsr_supply_v)};",
         f"constexpr float kFsrPulldownOhm = {_f(s.fsr_pulldown_ohm)};",
@@ -367,7 +371,8 @@ def _doc_limits(p: GloveParams | None = None) -> list[str]:
     from glove.limits import limits_of
     from glove.params import default_params
 
-    lim = limits_of(p or default_params())
+    p_ = p or default_params()
+    lim = limits_of(p_)
 
     def num(x: float) -> str:
         return _f(x)[:-1]
@@ -381,7 +386,12 @@ def _doc_limits(p: GloveParams | None = None) -> list[str]:
                      f"{num(lim.release_speed[i])} {ang}/s"])
     return ["### Setpoint ranges (glove_params.toml, params version " + lim.params_version + ")",
             "", "COMMAND setpoints outside these ranges are clamped to the nearer end and "
-            "answered with ACK CLAMPED; the glove still moves, to the clamped value.", "",
+            "answered with ACK CLAMPED; the glove still moves, to the clamped value. "
+            f"POSITION closes under a current limit: the winding current of "
+            f"{num(p_.actuators.position_force_share)} x the FORCE limit (a digit blocked "
+            f"before its setpoint rests there at about that force); FORCE's winding current "
+            f"stays within {num(1.0 + p_.actuators.force_current_margin)} x the setpoint's "
+            f"(actuators.position_force_share, actuators.force_current_margin).", "",
             *_md_table(["actuator", "name", "FORCE setpoint", "POSITION setpoint",
                         "release speed"], rows, "rllll")]
 

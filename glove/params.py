@@ -91,6 +91,10 @@ class ActuatorParams:
     encoder_cpr: int
     gear_ratio: float
     supply_v: float
+    position_force_share: float
+    """POSITION's closing current limit, as a share of the force limit (the firmware's)."""
+    force_current_margin: float
+    """FORCE's winding current may exceed the setpoint's by this share at most (firmware)."""
 
 
 @dataclass(frozen=True)
@@ -287,7 +291,14 @@ def _parse(raw: dict[str, Any], source: str) -> GloveParams:
         encoder_cpr=int(r.number(act, "encoder_cpr", "actuators", positive=True)),
         gear_ratio=r.number(act, "gear_ratio", "actuators", positive=True),
         supply_v=r.number(act, "supply_v", "actuators", positive=True),
+        position_force_share=r.number(act, "position_force_share", "actuators", lo=0.0,
+                                      hi=1.0),
+        force_current_margin=r.number(act, "force_current_margin", "actuators", lo=0.0,
+                                      hi=1.0),
     )
+    if actuators.position_force_share == 0.0:
+        raise r.fail("actuators.position_force_share", "must be a share in (0, 1] of the force "
+                     "limit (0 would leave POSITION no current to move a digit), got 0.0")
     if actuators.release_speed_mm_s > actuators.linear_speed_max_mm_s:
         raise r.fail("actuators.release_speed_mm_s", "must not exceed linear_speed_max_mm_s")
 

@@ -42,6 +42,15 @@ def _write(tmp_path: Path, text: str) -> Path:
     ("mcp = [0.0, 90.0]", "mcp = [90.0, 0.0]", "joint_limits_deg.mcp"),
     ("l_p = 50.0", 'l_p = "fifty"', "digits.index.l_p"),
     ("linear_force_max_n = 13.0", "linear_force_max_n = 0", "actuators.linear_force_max_n"),
+    ("position_force_share = 0.3", "position_force_share = 0.0",
+     "actuators.position_force_share"),
+    ("position_force_share = 0.3", "position_force_share = 1.5",
+     "actuators.position_force_share"),
+    ("position_force_share = 0.3\n", "", "actuators.position_force_share"),
+    ("force_current_margin = 0.1", "force_current_margin = -0.1",
+     "actuators.force_current_margin"),
+    ("force_current_margin = 0.1", 'force_current_margin = "ten"',
+     "actuators.force_current_margin"),
 ])
 def test_bad_file_names_field_and_file(tmp_path, old, new, field):
     assert old in SHIPPED

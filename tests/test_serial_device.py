@@ -212,9 +212,10 @@ def test_on_the_emulator_only_the_digits_a_grasp_closes_in_force_meet_the_object
     assert grasp_type("tip").control[MIDDLE] == Mode.POSITION
     (tip_m, tip_n), (jar_m, jar_n) = reached["tip"], reached["cylinder"]
     assert tip_m == pytest.approx(target_m, abs=3e-4) and tip_n < 1.0, reached  # nothing there
-    # The jar is there: the middle rests on it, pressing no more than POSITION's current
-    # limit (30 % of the 13 N limit; the motor's gain differs from nominal by some %).
-    assert 2.0 < jar_n < 0.45 * 13.0 and jar_m < tip_m, reached
+    # The jar is there: the middle rests on it at about POSITION's current limit (its share
+    # of the force limit; the motor's gain differs from nominal by some %).
+    rest_n = params.actuators.position_force_share * params.actuators.linear_force_max_n
+    assert 0.5 * rest_n < jar_n < 1.5 * rest_n and jar_m < tip_m, reached
 
 
 def test_host_closing_the_port_makes_the_firmware_release_within_300_ms(emulator):

@@ -20,15 +20,8 @@ constexpr float kCurrentAuthorityBase = 0.05f;
 constexpr float kCurrentAuthorityShare = 0.3f;
 constexpr float kForceModeMinDuty = -0.3f;
 constexpr float kSpeedSmoothing = 0.3f;
-// POSITION shapes a digit, it does not squeeze: its drive is current-limited to this share of
-// the force limit, so a digit the object (or a stiff hand) blocks before its setpoint rests
-// there gently instead of pressing at the limit (and, driven hard against it, faulting STALL).
-constexpr float kPositionForceShare = 0.3f;
-// FORCE: the winding current may exceed the setpoint's by this share at most. The 2 Hz
-// filtered current the loop regulates lags a contact by about 0.25 s, long enough for the
-// drive that carried the approach to press the object at up to 1.7 x the setpoint; bounding
-// the current itself (duty less the back-EMF of the measured speed) bounds that overshoot.
-constexpr float kForceCurrentMargin = 0.1f;
+// POSITION's current limit (params::kPositionForceShare) and FORCE's current margin
+// (params::kForceCurrentMargin) come from glove_params.toml [actuators], with their reasons.
 
 // Gains: current loop error in A -> duty; position loop error in m (rad) -> duty.
 constexpr PidGains kCurrentGains{0.5f, 3.0f, 0.0f};
@@ -77,11 +70,11 @@ float Firmware::duty_cap(int i) const {
 }
 
 // The closing duty of POSITION: the winding current I = (V duty - k_v v) / R stays below the
-// current of kPositionForceShare x the limit at the nut's present speed (back-EMF k_v v from
-// the no-load speed), so the approach in free space keeps full speed and a blocked digit's
-// drive falls to the stall duty of that force. FORCE bounds its current the same way.
+// current of params::kPositionForceShare x the limit at the nut's present speed (back-EMF
+// k_v v from the no-load speed), so the approach in free space keeps full speed and a blocked
+// digit's drive falls to the stall duty of that force. FORCE bounds its current the same way.
 float Firmware::position_duty_limit(int i) const {
-  return current_duty_limit(i, tables_[i].inverse(force_limit(i) * kPositionForceShare));
+  return current_duty_limit(i, tables_[i].inverse(force_limit(i) * params::kPositionForceShare));
 }
 
 // The closing duty at which the winding current reaches `amps` at the nut's present speed.
@@ -329,7 +322,7 @@ float Firmware::control(int i, float dt_s) {
       float auth = kCurrentAuthorityBase + kCurrentAuthorityShare * ff;
       float lo = ff - auth, hi = ff + auth;
       if (lo < kForceModeMinDuty) lo = kForceModeMinDuty;
-      float cap = current_duty_limit(i, amps * (1.0f + kForceCurrentMargin));
+      float cap = current_duty_limit(i, amps * (1.0f + params::kForceCurrentMargin));
       if (hi > cap) hi = cap;
       if (lo > hi) lo = hi;
       return current_pid_[i].update(amps, a.current_a, dt_s, ff, lo, hi);

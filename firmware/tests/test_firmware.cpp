@@ -88,8 +88,9 @@ TEST(force_loop_overshoots_a_contact_by_little) {
   for (int k = 0; k < 40; ++k) { rig.run(0.1, &c); peak = std::max(peak, rig.hal.plant.axis(kIndex).load); }
   double gain = rig.hal.plant.axis(kIndex).true_force(0.15) / (kNominalNPerA * 0.15);
   std::printf("  5 N force onto an object: peak %.2f N (true/nominal gain %.3f)\n", peak, gain);
-  // The margin is 10 % on the current; without the cap this contact peaked at 1.23 x.
-  CHECK(peak < 1.15 * 5.0 * gain);
+  // The current may exceed the setpoint's by kForceCurrentMargin (10 %), plus 5 % for the
+  // filter and the plant; without the cap this contact peaked at 1.23 x.
+  CHECK(peak < (1.0 + params::kForceCurrentMargin + 0.05) * 5.0 * gain);
 }
 
 TEST(force_loop_yields_when_the_object_pushes_the_digit_open) {
@@ -114,7 +115,8 @@ TEST(force_loop_yields_when_the_object_pushes_the_digit_open) {
   double gain = ax.true_force(0.15) / (kNominalNPerA * 0.15);
   std::printf("  5 N held while pushed open: %.2f N on the object (true/nominal gain %.3f)\n",
               sum / n, gain);
-  CHECK(sum / n < 1.2 * 5.0 * gain);
+  // Within the current margin, plus 10 % for the rotor's inertia and the filter's lag.
+  CHECK(sum / n < (1.0 + params::kForceCurrentMargin + 0.1) * 5.0 * gain);
   CHECK(rig.fw.faults() == 0);
 }
 
@@ -196,9 +198,11 @@ TEST(a_position_move_blocked_by_an_object_rests_on_it_gently) {
   for (int k = 0; k < 50; ++k) { rig.run(0.1, &c); peak = std::max(peak, rig.hal.plant.axis(kIndex).load); }
   double rest = rig.hal.plant.axis(kIndex).load;
   std::printf("  blocked position move: peak %.2f N, resting %.2f N\n", peak, rest);
-  // It rests at about 0.3 x the limit (the motor's true gain differs from the nominal one),
-  // never near the limit, and holds five seconds without a fault.
-  CHECK(rest > 0.15 * params::kLinearForceMaxN && rest < 0.45 * params::kLinearForceMaxN);
+  // It rests at about kPositionForceShare x the limit (within half of it either way: the
+  // motor's true gain differs from the nominal one), never near the limit, and holds five
+  // seconds without a fault.
+  const double limit_n = params::kPositionForceShare * params::kLinearForceMaxN;
+  CHECK(rest > 0.5 * limit_n && rest < 1.5 * limit_n);
   CHECK(peak < 0.8 * params::kLinearForceMaxN);
   CHECK(rig.fw.faults() == 0);
   CHECK(!has(rig.hal.events, "stall"));

@@ -28,6 +28,10 @@ constexpr float kForceRatio[5][17] = {
 constexpr int kEncoderCpr = 12;
 constexpr float kGearRatio = 1000.0f;
 constexpr float kSupplyV = 12.0f;
+// POSITION's closing winding current is limited to this share of the force limit.
+constexpr float kPositionForceShare = 0.3f;
+// FORCE's winding current may exceed the setpoint's by this share at most.
+constexpr float kForceCurrentMargin = 0.1f;
 constexpr float kFsrForceMaxN = 4.0f;
 constexpr float kFsrSupplyV = 3.3f;
 constexpr float kFsrPulldownOhm = 100000.0f;
