@@ -10,8 +10,9 @@ with the patient's relaxed hand in the glove (no object), then the fit of
 The sweeps, all digits at once (each its own actuator; the thumb CMC stays off):
 
 1. probe: each digit closes slowly until the force it measures, leaned forward over the
-   filter's lag, reaches the force cap (the plan's share of 13 N, or the patient's limit,
-   whichever is lower), or its stroke reaches the plan's share of the range; it holds there.
+   filter's lag, reaches the force cap (by default a quarter below POSITION's current limit,
+   `actuators.position_force_share` of 13 N: 2.9 N; or the patient's limit, whichever is
+   lower), or its stroke reaches the plan's share of the range; it holds there.
    That is its reach: a stiff hand reaches a millimetre or two, a flaccid one most of the
    stroke.
 2. per ramp duration in the plan: close from just off the end stop to the reach, hold,
@@ -81,10 +82,21 @@ class HandPlan:
     linear actuators' force limit (13 N)."""
 
     digits: tuple[str, ...] = DIGITS
-    force_cap_frac: float = 0.4
-    """The probe stops a digit at this share of the force limit (5.2 N). NOTE: at 0.6
-    (7.8 N) the firmware's supervisor faulted STALL while a digit held its reach: holding
-    7.8 N still takes a duty above its 0.25 stall duty, and a held digit does not move."""
+    position_headroom: float = 0.25
+    """The probe's force cap sits this share below POSITION's current limit (the firmware
+    limits POSITION's closing current to `actuators.position_force_share` of the force
+    limit, 0.3 x 13 N = 3.9 N): the sweeps are in POSITION, and a digit that needs more
+    than the limit to reach its command stops following it. The headroom covers what the
+    firmware's filtered force estimate shows above the hand's force at the reach: the lead
+    screw's friction is inside both; the faster ramps' damping force and the 2 Hz filter's
+    ~13 % step overshoot are not in the probe's; and the limit itself is set open loop,
+    from the motor's nominal resistance and back-EMF, which a warm or worn motor misses by
+    some %. NOTE: at 0.4 of the force limit (5.2 N, above the 3.9 N limit) every stiff-hand
+    sweep ended with "stopped following its position command"."""
+    force_cap_frac: float | None = None
+    """The probe stops a digit at this share of the force limit; None: (1 -
+    position_headroom) x position_force_share of the glove's parameters (0.225, 2.9 N). A
+    value above that is refused (`cap_frac`)."""
     abort_frac: float = 0.7
     """A measured force above this share (9.1 N) ends the sweep: a hard stop."""
     stroke_frac_max: float = 0.9
@@ -117,9 +129,16 @@ class HandPlan:
                 set(self.digits)) != len(self.digits):
             raise ValueError(f"digits must be distinct names from {', '.join(DIGITS)}, got "
                              f"{self.digits}")
-        if not 0 < self.force_cap_frac < self.abort_frac < 1:
-            raise ValueError(f"need 0 < force_cap_frac < abort_frac < 1, got "
-                             f"{self.force_cap_frac}, {self.abort_frac}")
+        if not (math.isfinite(self.position_headroom) and 0 < self.position_headroom < 1):
+            raise ValueError(f"position_headroom must be in (0, 1), got "
+                             f"{self.position_headroom}")
+        if self.force_cap_frac is not None and not (
+                math.isfinite(self.force_cap_frac) and self.force_cap_frac > 0):
+            raise ValueError(f"force_cap_frac must be a positive share of the force limit "
+                             f"(or None), got {self.force_cap_frac}")
+        if not (math.isfinite(self.abort_frac) and 0 < self.abort_frac < 1):
+            raise ValueError(f"abort_frac must be in (0, 1), got {self.abort_frac}")
+        self.cap_frac(default_params())   # the shipped glove's limits; the procedure re-checks
         if not 0 < self.stroke_frac_max <= 0.95:
             raise ValueError(f"stroke_frac_max must be in (0, 0.95], got "
                              f"{self.stroke_frac_max}")
@@ -134,6 +153,28 @@ class HandPlan:
                                        for t in self.ramp_s):
             raise ValueError(f"ramp_s needs at least two durations of 1 s or more (two "
                              f"speeds separate damping from friction), got {self.ramp_s}")
+
+
+    def cap_frac(self, params: GloveParams) -> float:
+        """The probe's force cap as a share of the force limit, on a glove of `params`:
+        force_cap_frac, or by default (1 - position_headroom) x POSITION's current share.
+        ValueError naming force_cap_frac where it would not sit that far below POSITION's
+        limit, or abort_frac where the abort level is not above the cap."""
+        share = params.actuators.position_force_share
+        most = (1.0 - self.position_headroom) * share
+        cap = most if self.force_cap_frac is None else self.force_cap_frac
+        fmax = params.actuators.linear_force_max_n
+        if cap > most * (1.0 + 1e-9):
+            raise ValueError(
+                f"force_cap_frac {cap:g} ({cap * fmax:.2f} N) is above (1 - position_headroom "
+                f"{self.position_headroom:g}) x actuators.position_force_share {share:g} = "
+                f"{most:.4g} ({most * fmax:.2f} N): the sweeps run in POSITION, whose closing "
+                f"current the firmware limits to {share:g} of the force limit, so a digit "
+                f"would stop following its command before the probe met the cap")
+        if not cap < self.abort_frac:
+            raise ValueError(f"abort_frac {self.abort_frac:g} must be above the force cap "
+                             f"{cap:.4g} (force_cap_frac)")
+        return cap
 
 
 class HandRig(Protocol):
@@ -230,7 +271,7 @@ class HandProcedure:
         self._params = params or default_params()
         self._limits: DeviceLimits = limits_of(self._params)
         fmax = self._limits.linear_force_max_n
-        self.cap_n = self.plan.force_cap_frac * fmax
+        self.cap_n = self.plan.cap_frac(self._params) * fmax
         self.abort_n = self.plan.abort_frac * fmax
         if patient_force_max is not None:
             if len(patient_force_max) != N_ACTUATORS:

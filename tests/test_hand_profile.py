@@ -119,3 +119,32 @@ def test_an_identification_round_trips_through_json_and_gives_a_profile():
                            ).to_dict()
     with pytest.raises(ValueError, match="status must be one of"):
         HandIdentification("done")
+
+
+def test_the_probes_force_cap_sits_below_positions_current_limit():
+    """The sweeps run in POSITION, whose closing current the firmware limits to
+    actuators.position_force_share of the force limit: the probe's cap is derived from it,
+    with the plan's headroom, and a cap at or above the limit is refused naming the field
+    (NOTE: the 0.4 of the force limit the plan once had is above the 0.3 limit)."""
+    from dataclasses import replace
+
+    from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure
+    from glove.params import default_params
+
+    p = default_params()
+    share, fmax = p.actuators.position_force_share, p.actuators.linear_force_max_n
+    plan = HandPlan()
+    assert plan.cap_frac(p) == pytest.approx((1 - plan.position_headroom) * share)
+    assert plan.cap_frac(p) * fmax < share * fmax
+    for too_high in (share, 0.4):
+        with pytest.raises(ValueError, match="force_cap_frac.*position_force_share"):
+            HandPlan(force_cap_frac=too_high)
+    with pytest.raises(ValueError, match="position_headroom"):
+        HandPlan(position_headroom=0.0)
+    # A glove whose POSITION limit is lower: the procedure re-checks the plan against it.
+    weak = replace(p, actuators=replace(p.actuators, position_force_share=0.1))
+    with pytest.raises(ValueError, match="force_cap_frac"):
+        HandProcedure(None, CallbackHandRig(), HandPlan(force_cap_frac=0.2),  # type: ignore[arg-type]
+                      params=weak)
+    proc = HandProcedure(None, CallbackHandRig(), params=weak)  # type: ignore[arg-type]
+    assert proc.cap_n == pytest.approx((1 - plan.position_headroom) * 0.1 * fmax)

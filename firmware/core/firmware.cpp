@@ -30,6 +30,23 @@ constexpr PidGains kRotaryPositionGains{3.0f, 1.5f, 0.05f};
 
 float clampf(float v, float lo, float hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
+// The drive of a digit POSITION holds blocked (an object, a stiff hand at the hand probe's
+// force cap): the nominal stall duty of its current limit plus the back-EMF of the stall
+// speed. Below the supervisor's stall duty, such a hold never faults STALL however long.
+constexpr float position_hold_duty(float limit, float nominal_per_a, float stall_speed,
+                                   float speed_max) {
+  return params::kPositionForceShare * limit / nominal_per_a * kMotorResistanceOhm /
+             params::kSupplyV + stall_speed / speed_max;
+}
+static_assert(position_hold_duty(params::kLinearForceMaxN, kNominalNPerA,
+                                 SafetyConfig{}.stall_speed_mps, params::kLinearSpeedMaxMps) <
+                  SafetyConfig{}.stall_duty,
+              "a digit POSITION holds blocked would fault STALL: lower position_force_share");
+static_assert(position_hold_duty(params::kRotaryTorqueMaxNm, kNominalNmPerA,
+                                 SafetyConfig{}.stall_speed_radps,
+                                 params::kRotarySpeedMaxRadps) < SafetyConfig{}.stall_duty,
+              "the thumb CMC held blocked in POSITION would fault STALL");
+
 }  // namespace
 
 Firmware::Firmware(Hal& hal, const char* device_id, uint32_t boot_id)
