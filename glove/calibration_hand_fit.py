@@ -27,8 +27,11 @@ proportion `REFERENCE_STIFFNESS` has them), and "separate" (MCP, PIP and DIP sti
 free, pooled over the digits, whose different linkages give the joints different shapes).
 Near full extension every θ_j J_j is close to linear in x, so a stiff hand, swept over a
 millimetre or two, cannot tell the joints apart. The proportion is tested, not assumed: a
-Wald test of the separate model's MCP, PIP and DIP against the reference proportion (with
-the separate model's full covariance); where the data reject it (p < `PROPORTION_ALPHA`) the
+Wald test of the separate model's MCP, PIP and DIP, fitted on the fingers alone, against the
+reference proportion (with that fit's full covariance; the thumb has no PIP, and its
+unmodelled weight, below, biases its joints: NOTE: with the thumb in the test, the flaccid
+hand's sweeps under POSITION's current limit rejected a proportion that was the truth, p 0.03,
+and its separate-model DIP was 48 % low); where the data reject it (p < `PROPORTION_ALPHA`) the
 separate model, with its wider intervals, is the hand's estimate, otherwise the
 proportional one (NOTE: choosing the separate model only when its intervals were narrow,
 an MCP-heavy hand, MCP 0.15, PIP 0.03, DIP 0.015, got the proportional model's MCP 0.073
@@ -532,7 +535,13 @@ def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
     data = [sw.data(params, v_s) for sw in sweeps]
     prop, _, _ = _pooled(params, rec, data, reference, force_scale_rel_sd)
     sep, coef, cov = _pooled(params, rec, data, None, force_scale_rel_sd)
-    p_value = proportion_p_value(coef, cov, reference) if len(coef) == 3 else 1.0
+    # The proportion is tested on the fingers alone: the thumb has no PIP, and its weight,
+    # which the model leaves out, biases its joints' stiffness (see the module docstring).
+    fingers = [d for d in data if d.digit != "thumb"]
+    p_value = 1.0
+    if fingers:
+        _, f_coef, f_cov = _pooled(params, rec, fingers, None, force_scale_rel_sd)
+        p_value = proportion_p_value(f_coef, f_cov, reference)
     warnings = tuple(
         f"{g.digit}'s force departs from a passive hand's (fit residual {g.rms_residual_n:.3f}"
         f" N rms against {g.noise_rms_n:.3f} N of noise): an object or a hard stop in its "
