@@ -10,9 +10,14 @@ minute of real time (the sweeps run at real time).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import threading
 import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -21,6 +26,7 @@ from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure
 from glove.calibration_steps import Phase
 from glove.device import Fault, Mode
+from glove.params import default_params
 from glove.serial_device import SerialConfig, SerialDevice
 from sim.hand_profile import write_hand_profile
 from sim.model import PatientProfile
@@ -34,58 +40,95 @@ HANDS = {
     # MCP 0.5 N·m/rad: Modified Ashworth 2-3 (0.52-0.64, Front. Bioeng. Biotechnol. 2020).
     "stiff": PatientProfile(0.5, 1.0 / 3, 0.5 / 3, 0.002),
 }
+MCP_HEAVY = PatientProfile(0.15, 0.03, 0.015, 0.002)
 GROUPS = {"mcp": "mcp_stiffness_nm_per_rad", "pip": "pip_stiffness_nm_per_rad",
           "dip": "dip_stiffness_nm_per_rad"}
 
 
-@pytest.mark.parametrize("name", list(HANDS))
-def test_calibrate_hand_recovers_each_joint_groups_stiffness(name, tmp_path, capsys):
-    truth = HANDS[name]
-    hand = write_hand_profile(tmp_path / f"{name}.toml", truth, comment=f"{name} hand")
+def _identify(tmp: Path, name: str, truth: PatientProfile) -> dict[str, Any]:
+    """`exoglove calibrate --glove emulator --procedure hand --hand ... --json`: its JSON."""
+    hand = write_hand_profile(tmp / f"{name}.toml", truth, comment=f"{name} hand")
     argv = ["calibrate", "--glove", "emulator", "--procedure", "hand", "--hand", str(hand),
-            "--db", str(tmp_path / "s.db"), "--json"]
-    rc = main(argv)
-    out = capsys.readouterr()
-    assert rc == 0, out.err
-    res = json.loads(out.out)
+            "--db", str(tmp / "s.db"), "--json"]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(argv)
+    assert rc == 0, err.getvalue()
+    res: dict[str, Any] = json.loads(out.getvalue())
+    return res
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], dict[str, Any]]:
+    """One identification per hand (about a minute of real time each), shared by the tests
+    that check it."""
+    done: dict[str, dict[str, Any]] = {}
+
+    def get(name: str) -> dict[str, Any]:
+        if name not in done:
+            truth = MCP_HEAVY if name == "mcp-heavy" else HANDS[name]
+            done[name] = _identify(tmp_path_factory.mktemp(name), name, truth)
+        return done[name]
+
+    return get
+
+
+def _lines(name: str, truth: PatientProfile, est: dict[str, Any]) -> list[str]:
+    return [f"{name} {g}: {est[g]['value']:.4g} [{est[g]['lo']:.4g}, {est[g]['hi']:.4g}] "
+            f"truth {getattr(truth, f):.4g} ({est[g]['value'] / getattr(truth, f) - 1:+.1%})"
+            for g, f in GROUPS.items()]
+
+
+@pytest.mark.parametrize("name", list(HANDS))
+def test_calibrate_hand_recovers_each_joint_groups_stiffness(name, identified):
+    truth = HANDS[name]
+    res = identified(name)
     assert res["status"] == "identified" and res["model"] in ("proportional", "separate")
     est = res["estimates"]
-    lines = []
-    for group, field in GROUPS.items():
-        e, true = est[group], getattr(truth, field)
-        err = e["value"] / true - 1
-        lines.append(f"{name} {group}: {e['value']:.4g} [{e['lo']:.4g}, {e['hi']:.4g}] "
-                     f"truth {true:.4g} ({err:+.1%})")
-        assert e["lo"] < e["value"] < e["hi"]
-        assert abs(err) <= TOLERANCE, "\n".join(lines)
-    print("\n".join(lines))
-    d = est["damping"]
-    print(f"{name} damping: {d['value']:.4g} [{d['lo']:.4g}, {d['hi']:.4g}] truth "
-          f"{truth.joint_damping_nms_per_rad:.4g}")
+    lines = _lines(name, truth, est)
     ident = res["identification"]
-    print(f"{name}: {res['model']} model (proportion p {ident['proportion_p_value']:.3g}); "
-          + ", ".join(f"{g['digit']} {g['stiffness']['mcp']['value']:.4g}" for g in
-                      ident["digits"]) + f"; warnings {ident['warnings']}")
+    d = est["damping"]
+    lines.append(f"{name} damping: {d['value']:.4g} [{d['lo']:.4g}, {d['hi']:.4g}] truth "
+                 f"{truth.joint_damping_nms_per_rad:.4g}")
+    lines.append(f"{name}: {res['model']} model (proportion p "
+                 f"{ident['proportion_p_value']:.3g}); " + ", ".join(
+                     f"{g['digit']} {g['stiffness']['mcp']['value']:.4g} (reach "
+                     f"{g['reach_mm']:.2f} mm, {g['reach_limited_by']})"
+                     for g in ident["digits"]) + f"; warnings {ident['warnings']}")
+    print("\n".join(lines))
+    for group, field in GROUPS.items():
+        assert abs(est[group]["value"] / getattr(truth, field) - 1) <= TOLERANCE, \
+            "\n".join(lines)
+
+
+@pytest.mark.parametrize("name", list(HANDS))
+def test_each_hands_result_is_complete_and_within_the_glove(name, identified):
+    """Every digit swept, each reach ended by the force cap or the sweep range, the intervals
+    around their estimates and widened by the force table's scale, no warning on an empty
+    hand, and no digit's force above the cap POSITION's current limit leaves room for."""
+    res = identified(name)
+    ident = res["identification"]
+    for group in GROUPS:
+        e = res["estimates"][group]
+        assert e["lo"] < e["value"] < e["hi"], (group, e)
     assert len(ident["digits"]) == 5 and ident["force_scale_rel_sd"] > 0
     assert all(g["reach_limited_by"] in ("force cap", "stroke range") for g in ident["digits"])
+    assert ident["warnings"] == [], ident["warnings"]
+    p = default_params()
+    limit_n = p.actuators.position_force_share * p.actuators.linear_force_max_n
+    for g in ident["digits"]:
+        assert max(g["plot_measured_n"]) < limit_n, (g["digit"], max(g["plot_measured_n"]))
 
 
-def test_a_hand_out_of_the_reference_proportion_is_told_apart(tmp_path, capsys):
+def test_a_hand_out_of_the_reference_proportion_is_told_apart(identified):
     """The proportional model must not decide the answer: an MCP-heavy hand (PIP and DIP a
     fifth of MCP, not two and one thirds) rejects the reference proportion and gets the
     separate model, MCP and PIP within the tolerance; its DIP, which the couplings hide
     behind the PIP, only within its (wide) interval."""
-    truth = PatientProfile(0.15, 0.03, 0.015, 0.002)
-    hand = write_hand_profile(tmp_path / "mcp_heavy.toml", truth)
-    argv = ["calibrate", "--glove", "emulator", "--procedure", "hand", "--hand", str(hand),
-            "--db", str(tmp_path / "s.db"), "--json"]
-    rc = main(argv)
-    out = capsys.readouterr()
-    assert rc == 0, out.err
-    res = json.loads(out.out)
+    truth = MCP_HEAVY
+    res = identified("mcp-heavy")
     est = res["estimates"]
-    lines = [f"mcp-heavy {g}: {est[g]['value']:.4g} [{est[g]['lo']:.4g}, {est[g]['hi']:.4g}] "
-             f"truth {getattr(truth, f):.4g}" for g, f in GROUPS.items()]
+    lines = _lines("mcp-heavy", truth, est)
     print("\n".join(lines), "p", res["identification"]["proportion_p_value"])
     assert res["model"] == "separate", lines
     for group in ("mcp", "pip"):
