@@ -21,8 +21,10 @@ The sweeps, all digits at once (each its own actuator; the thumb CMC stays off):
 
 Safety, every telemetry period: a fault that ends a grasp (`FAULTS_THAT_END`: over-force,
 stall, sensor range, the watchdog, a lost link) ends the sweep; so does a measured force
-above the abort level (a hard stop or a spastic catch the probe did not meet), and a digit
-that stops following its position command (a jam or a hard stop). Each ends safely: the
+above the abort level (a hard stop or a spastic catch the probe did not meet), a digit
+that stops following its position command (a jam or a hard stop), and one that has not
+opened after an opening and its hold (a jam: POSITION's current limit keeps a seized nut's
+closing drive below the supervisor's stall duty, so the glove does not fault on it). Each ends safely: the
 glove releases at the safe speed, the procedure is FAILED, and `result()` holds a
 HandIdentification whose `reason` and `faults` say why. `cancel()` from any thread stops at
 once (within one telemetry period) the same way, status "cancelled".
@@ -91,8 +93,9 @@ class HandPlan:
     screw's friction is inside both; the faster ramps' damping force and the 2 Hz filter's
     ~13 % step overshoot are not in the probe's; and the limit itself is set open loop,
     from the motor's nominal resistance and back-EMF, which a warm or worn motor misses by
-    some %. NOTE: at 0.4 of the force limit (5.2 N, above the 3.9 N limit) every stiff-hand
-    sweep ended with "stopped following its position command"."""
+    some %. NOTE: with the cap at 0.4 of the force limit (5.2 N, above the 3.9 N limit) the
+    sweeps ended with "stopped following its position command" (why the hand work was
+    reverted once, fe8044c). At 0.225 the emulator's sweeps peaked at 2.5-3.3 N measured."""
     force_cap_frac: float | None = None
     """The probe stops a digit at this share of the force limit; None: (1 -
     position_headroom) x position_force_share of the glove's parameters (0.225, 2.9 N). A
@@ -120,6 +123,13 @@ class HandPlan:
     follow_mm: float = 1.5
     """A digit this far behind its position command for follow_s is stuck: the sweep ends."""
     follow_s: float = 1.0
+    open_mm: float = 0.3
+    """After each opening and its hold a digit must be back this close to its command: the
+    relaxed hand and the motor both open it, so one still held closed is jammed (or caught).
+    NOTE: POSITION's current limit keeps a seized lead screw's closing drive below the stall
+    duty, so a jam no longer faults STALL while closing, and the probe, its current rising
+    against the seized nut, took it for a stiff digit's reach; the sweeps then ran on. On the
+    emulator's flaccid to stiff hands every digit ended its holds within 0.10 mm."""
     lag_s: float = 0.26
     """The probe leans the measured force forward by this much (the firmware's 2 Hz filter's
     group delay) so it stops where the hand's true force reaches the cap."""
@@ -144,8 +154,8 @@ class HandPlan:
                              f"{self.stroke_frac_max}")
         if not 1 <= self.max_cycles <= 50:
             raise ValueError(f"max_cycles must be in 1..50, got {self.max_cycles}")
-        for name in ("start_mm", "probe_speed_mm_s", "min_speed_mm_s", "min_closing_s", "hold_s", "follow_mm", "follow_s",
-                     "lag_s"):
+        for name in ("start_mm", "probe_speed_mm_s", "min_speed_mm_s", "min_closing_s",
+                     "hold_s", "follow_mm", "follow_s", "open_mm", "lag_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v}")
@@ -489,6 +499,16 @@ class HandProcedure:
         self._move_to({d: plan.start_mm * 1e-3 for d in plan.digits}, plan.probe_speed_mm_s,
                       "open")
         self._hold()
+        self._check_opened()
+
+    def _check_opened(self) -> None:
+        """After an opening and its hold: every digit back at its command (`open_mm`)."""
+        for d in self.plan.digits:
+            short_mm = (self._rec.x[d][-1] - self._rec.cmd[d][-1]) * 1e3
+            if short_mm > self.plan.open_mm:
+                raise StepFailed(f"{d} did not open: {short_mm:.2f} mm short of its command "
+                                 f"after {self.plan.hold_s:g} s: a jam, or something holding "
+                                 "it closed")
 
     def _hold(self) -> None:
         start = len(self._rec.t)
@@ -529,6 +549,7 @@ class HandProcedure:
             self._hold()
             self._move_to({d: lo for d in self.plan.digits}, speeds, "open")
             self._hold()
+            self._check_opened()
 
     def _release(self) -> None:
         self._device.stop()

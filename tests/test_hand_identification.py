@@ -23,7 +23,7 @@ import pytest
 
 from app.cli import main
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
-from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure
+from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure, reach_summary
 from glove.calibration_steps import Phase
 from glove.device import Fault, Mode
 from glove.params import default_params
@@ -218,6 +218,9 @@ def test_a_sweep_that_meets_an_object_left_in_the_hand_ends_safely(tmp_path):
         _run_in_thread(proc).join(timeout=120.0)
         res = proc.result()
         print("object left in the hand:", proc.state.phase, res.reason, res.warnings)
+        if res.status == "identified":
+            print(res.summary(), f"(proportion p {res.proportion_p_value:.3g})")
+            print(reach_summary(res))
         if proc.state.phase is Phase.FAILED:
             assert res.status == "failed" and res.reason
             assert res.faults & Fault.STALL or "hard stop" in res.reason
