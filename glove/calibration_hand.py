@@ -22,8 +22,8 @@ The sweeps, all digits at once (each its own actuator; the thumb CMC stays off):
 Safety, every telemetry period: a fault that ends a grasp (`FAULTS_THAT_END`: over-force,
 stall, sensor range, the watchdog, a lost link) ends the sweep; so does a measured force
 above the abort level (a hard stop or a spastic catch the probe did not meet), a digit
-that stops following its position command (a jam or a hard stop), and one that has not
-opened after an opening and its hold (a jam: POSITION's current limit keeps a seized nut's
+that stops following its position command (a jam or a hard stop), and one left short of its
+command after a ramp and its hold (a jam: POSITION's current limit keeps a seized nut's
 closing drive below the supervisor's stall duty, so the glove does not fault on it). Each ends safely: the
 glove releases at the safe speed, the procedure is FAILED, and `result()` holds a
 HandIdentification whose `reason` and `faults` say why. `cancel()` from any thread stops at
@@ -123,13 +123,15 @@ class HandPlan:
     follow_mm: float = 1.5
     """A digit this far behind its position command for follow_s is stuck: the sweep ends."""
     follow_s: float = 1.0
-    open_mm: float = 0.3
-    """After each opening and its hold a digit must be back this close to its command: the
-    relaxed hand and the motor both open it, so one still held closed is jammed (or caught).
-    NOTE: POSITION's current limit keeps a seized lead screw's closing drive below the stall
-    duty, so a jam no longer faults STALL while closing, and the probe, its current rising
-    against the seized nut, took it for a stiff digit's reach; the sweeps then ran on. On the
-    emulator's flaccid to stiff hands every digit ended its holds within 0.10 mm."""
+    settle_mm: float = 0.3
+    """After each ramp and its hold a digit must be this close to its command (short of it
+    in the ramp's direction): at the reach the hand's force is below POSITION's limit, and
+    when opening the relaxed hand helps, so one left short is jammed (or caught). NOTE:
+    POSITION's current limit keeps a seized lead screw's drive below the stall duty, so a
+    jam no longer faults STALL while closing; the probe, its current rising against the
+    seized nut, took it for a stiff digit's reach, and the sweeps ran on (0.75 mm short of
+    every closing command, at the 3.9 N limit). On the emulator's flaccid to stiff hands
+    every digit ended its holds within 0.06 mm (closing) and 0.10 mm (opening)."""
     lag_s: float = 0.26
     """The probe leans the measured force forward by this much (the firmware's 2 Hz filter's
     group delay) so it stops where the hand's true force reaches the cap."""
@@ -155,7 +157,7 @@ class HandPlan:
         if not 1 <= self.max_cycles <= 50:
             raise ValueError(f"max_cycles must be in 1..50, got {self.max_cycles}")
         for name in ("start_mm", "probe_speed_mm_s", "min_speed_mm_s", "min_closing_s",
-                     "hold_s", "follow_mm", "follow_s", "open_mm", "lag_s"):
+                     "hold_s", "follow_mm", "follow_s", "settle_mm", "lag_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v}")
@@ -499,16 +501,18 @@ class HandProcedure:
         self._move_to({d: plan.start_mm * 1e-3 for d in plan.digits}, plan.probe_speed_mm_s,
                       "open")
         self._hold()
-        self._check_opened()
+        self._check_settled(-1.0)
 
-    def _check_opened(self) -> None:
-        """After an opening and its hold: every digit back at its command (`open_mm`)."""
+    def _check_settled(self, direction: float) -> None:
+        """After a ramp (direction +1 closing, -1 opening) and its hold: every digit within
+        `settle_mm` of its command."""
         for d in self.plan.digits:
-            short_mm = (self._rec.x[d][-1] - self._rec.cmd[d][-1]) * 1e3
-            if short_mm > self.plan.open_mm:
-                raise StepFailed(f"{d} did not open: {short_mm:.2f} mm short of its command "
-                                 f"after {self.plan.hold_s:g} s: a jam, or something holding "
-                                 "it closed")
+            short_mm = direction * (self._rec.cmd[d][-1] - self._rec.x[d][-1]) * 1e3
+            if short_mm > self.plan.settle_mm:
+                how = "close to its reach" if direction > 0 else "open"
+                raise StepFailed(f"{d} did not {how}: {short_mm:.2f} mm short of its command "
+                                 f"after {self.plan.hold_s:g} s: a jam, or something in its "
+                                 "way")
 
     def _hold(self) -> None:
         start = len(self._rec.t)
@@ -547,9 +551,10 @@ class HandProcedure:
         for _ in range(cycles):
             self._move_to(reach, speeds, "close")
             self._hold()
+            self._check_settled(1.0)
             self._move_to({d: lo for d in self.plan.digits}, speeds, "open")
             self._hold()
-            self._check_opened()
+            self._check_settled(-1.0)
 
     def _release(self) -> None:
         self._device.stop()
