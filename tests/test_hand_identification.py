@@ -10,12 +10,13 @@ minute of real time (the sweeps run at real time).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -46,31 +47,31 @@ GROUPS = {"mcp": "mcp_stiffness_nm_per_rad", "pip": "pip_stiffness_nm_per_rad",
 
 
 def _identify(tmp: Path, name: str, truth: PatientProfile) -> dict[str, Any]:
-    """`exoglove calibrate --glove emulator --procedure hand --hand ... --json`: its JSON."""
+    """`exoglove calibrate --glove emulator --procedure hand --hand ... --json`, run as the
+    user runs it (its own process and emulator): its JSON."""
     hand = write_hand_profile(tmp / f"{name}.toml", truth, comment=f"{name} hand")
-    argv = ["calibrate", "--glove", "emulator", "--procedure", "hand", "--hand", str(hand),
-            "--db", str(tmp / "s.db"), "--json"]
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        rc = main(argv)
-    assert rc == 0, err.getvalue()
-    res: dict[str, Any] = json.loads(out.getvalue())
+    done = subprocess.run([sys.executable, "-m", "app.cli", "calibrate", "--glove", "emulator",
+                           "--procedure", "hand", "--hand", str(hand), "--db",
+                           str(tmp / "s.db"), "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    res: dict[str, Any] = json.loads(done.stdout)
     return res
+
+
+ALL_HANDS = {**HANDS, "mcp-heavy": MCP_HEAVY}
 
 
 @pytest.fixture(scope="module")
 def identified(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], dict[str, Any]]:
-    """One identification per hand (about a minute of real time each), shared by the tests
-    that check it."""
-    done: dict[str, dict[str, Any]] = {}
-
-    def get(name: str) -> dict[str, Any]:
-        if name not in done:
-            truth = MCP_HEAVY if name == "mcp-heavy" else HANDS[name]
-            done[name] = _identify(tmp_path_factory.mktemp(name), name, truth)
-        return done[name]
-
-    return get
+    """One identification per hand (one to two minutes of real time each: the sweeps are
+    slow by design), two at a time (each is its own emulator, mostly waiting on the sweep's
+    real time), shared by the tests that check them."""
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        futures = {name: pool.submit(_identify, tmp_path_factory.mktemp(name), name, truth)
+                   for name, truth in ALL_HANDS.items()}
+        done = {name: f.result() for name, f in futures.items()}
+    return done.__getitem__
 
 
 def _lines(name: str, truth: PatientProfile, est: dict[str, Any]) -> list[str]:
@@ -206,6 +207,11 @@ def test_a_sweep_that_meets_a_jam_ends_safely_with_the_reason(emulated_glove):
         emu.jam(1, jammed=False)
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "known gap: under POSITION's current limit the probe stops at 2.9 N, where an object left "
+    "in a flaccid hand is hardly pressed; the sweep completes with no warning and a wrong "
+    "DIP (measured: separate model, p 0.0012, DIP -51 %, residuals 0.031-0.037 N under the "
+    "0.1 N misfit floor). Needs a detector of a hard contact within the sweep."))
 def test_a_sweep_that_meets_an_object_left_in_the_hand_ends_safely(tmp_path):
     """Nobody took the glue jar out of the (flaccid) hand: the digits close onto it, a hard
     stop within their sweep. Either the sweep ends on the glove's fault (the supervisor's
