@@ -9,6 +9,9 @@ import math
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+from scipy import signal
+
 from glove.device import ACTUATORS, STOP_FAULTS, Command, Fault, Mode, Observation
 from glove.limits import force_unit, limits_of
 from glove.params import GloveParams
@@ -21,7 +24,9 @@ class SafetyLimits:
     force_max: tuple[float, ...]
     position_min: tuple[float, ...]
     position_max: tuple[float, ...]
-    measured_force_margin: float = 1.25   # stop if a measured force exceeds limit x this
+    measured_force_margin: float = 1.25
+    """Stop when a measured force exceeds its limit x this; `for_device` derives it from the
+    glove (`measured_force_margin`)."""
 
     @staticmethod
     def for_device(params: GloveParams, patient_force_max: tuple[float, ...] | None = None
@@ -40,7 +45,36 @@ class SafetyLimits:
                                      f"device's {d}")
             dev = tuple(patient_force_max)
         return SafetyLimits(force_max=dev, position_min=lim.position_min,
-                            position_max=lim.position_max)
+                            position_max=lim.position_max,
+                            measured_force_margin=measured_force_margin(params))
+
+
+def estimate_peak_gain(params: GloveParams) -> float:
+    """The most the firmware's force estimate can read above a current that stays within
+    [0, c]: c x the sum of the positive samples of its low-pass's impulse response (the
+    Butterworth of `sensors.current_filter_order` and `current_filter_cutoff_hz` at
+    `current_loop_hz`, as the firmware designs it). For the 5th-order 2 Hz filter at
+    100 Hz it is 1.197, against the 1.128 of a step: the estimate rings above what the
+    motor did."""
+    s = params.sensors
+    rate_hz = s.current_loop_hz
+    sos = signal.butter(s.current_filter_order, s.current_filter_cutoff_hz, fs=rate_hz,
+                        output="sos")
+    impulse = np.zeros(int(30 * rate_hz / s.current_filter_cutoff_hz))
+    impulse[0] = 1.0
+    h = signal.sosfilt(sos, impulse)
+    return float(h[h > 0].sum())
+
+
+def measured_force_margin(params: GloveParams) -> float:
+    """How far above its limit a measured force may read before the runner stops the glove.
+    The firmware holds a digit's current within (1 + actuators.force_current_margin) x what
+    the limit takes, and reports the force through its low-pass (`estimate_peak_gain`); an
+    estimate above both cannot come from the capped motor: the cap failed, or something else
+    drives the digit. (A fixed 1.25 lay inside the filter's ringing over a capped contact:
+    at a new patient's limits a glue-jar grasp read 8.15 N over a 6.5 N limit, 1.254 x, and
+    was stopped for a force the motor never applied.)"""
+    return (1.0 + params.actuators.force_current_margin) * estimate_peak_gain(params)
 
 
 @runtime_checkable

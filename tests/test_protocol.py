@@ -17,6 +17,7 @@ from firmware.build import build_firmware
 from glove import protocol as p
 from glove.device import Fault, Mode
 from glove.params import default_params
+from policy.safety import estimate_peak_gain
 
 VECTORS = Path(__file__).resolve().parents[1] / "firmware" / "test_vectors.txt"
 
@@ -188,3 +189,7 @@ def test_butterworth_matches_scipy(tool):
     b_ref, a_ref = signal.butter(order, fc, btype="low", fs=fs)
     np.testing.assert_allclose(a_cpp, a_ref, atol=1e-12)
     np.testing.assert_allclose(b_cpp, b_ref, atol=1e-12)
+    # The runner's over-force margin rests on this filter's ringing (policy.safety).
+    ring = float(impulse_cpp[impulse_cpp > 0].sum())
+    assert ring == pytest.approx(estimate_peak_gain(default_params()), abs=1e-6)
+    assert ring > 1.1     # the 5th order rings well above a step's 1.128 x
