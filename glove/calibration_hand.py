@@ -33,7 +33,6 @@ once (within one telemetry period) the same way, status "cancelled".
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -54,7 +53,7 @@ from glove.calibration_steps import (
     ProcedureState,
     StepCancelled,
     StepFailed,
-    check_input,
+    SteppedProcedure,
 )
 from glove.device import (
     ACTUATORS,
@@ -261,11 +260,13 @@ class _Recorder:
 Prompt = tuple[Phase, str, str, ExpectedInput]
 
 
-class HandProcedure:
-    """The hand-stiffness identification as a step machine (the interface of
-    `glove.calibration_procedure.CalibrationProcedure`: state, advance, cancel, result;
-    `state.n_fit` counts the telemetry samples recorded so far). Thread-safe: one thread
-    advances, any thread may read `state` or call `cancel()`."""
+class HandProcedure(SteppedProcedure):
+    """The hand-stiffness identification as a step machine (`SteppedProcedure`, as the
+    calibrations: state, advance, cancel, result; `state.n_fit` counts the telemetry samples
+    recorded so far). Thread-safe: one thread advances, any thread may read `state` or call
+    `cancel()`."""
+
+    _device: HandDevice
 
     def __init__(self, device: HandDevice, rig: HandRig, plan: HandPlan | None = None, *,
                  params: GloveParams | None = None,
@@ -303,8 +304,7 @@ class HandProcedure:
             raise ValueError(f"force_scale_rel_sd must be in [0, 1), got {force_scale_rel_sd}")
         self._force_scale_rel_sd = force_scale_rel_sd
         self._reference = reference
-        self._lock = threading.Lock()
-        self._cancel = threading.Event()
+        super().__init__()
         self._rec = _Recorder(self.plan.digits)
         self._result: HandIdentification | None = None
         self._targets = {d: 0.0 for d in self.plan.digits}
@@ -317,33 +317,12 @@ class HandProcedure:
     # --- the step machine -----------------------------------------------------------------
 
     @property
-    def state(self) -> ProcedureState:
-        return self._state
-
-    @property
     def record(self) -> HandSweepRecord:
         """What was measured so far."""
         return self._rec.record()
 
-    def advance(self, value: float | bool | None = None) -> ProcedureState:
-        with self._lock:
-            s = self._state
-            if s.finished:
-                raise ValueError(f"the procedure is {s.phase.value}: nothing to advance")
-            answer = check_input(s.expects, value)
-            self._run(lambda: self._body.send(answer))
-            return self._state
-
-    def cancel(self) -> None:
-        """Stop now: the glove opens at the safe speed; the result says "cancelled"."""
-        self._cancel.set()
-        if self._lock.acquire(blocking=False):   # no sweep running: end it here
-            try:
-                if not self._state.finished:
-                    self._body.close()
-                    self._end(Phase.CANCELLED, "cancelled", "Cancelled by the operator.")
-            finally:
-                self._lock.release()
+    def _end_cancelled(self) -> None:
+        self._end(Phase.CANCELLED, "cancelled", "Cancelled by the operator.")
 
     def result(self) -> HandIdentification:
         """The identification (REVIEW, DONE), or why there is none (FAILED, CANCELLED)."""
@@ -385,11 +364,6 @@ class HandProcedure:
                                      self._n_steps, phase, title, text, expects, n, 0,
                                      message, faults)
 
-    def _safe_stop(self) -> None:
-        try:
-            self._device.stop()
-        except DeviceError:
-            pass
 
     # --- the steps ------------------------------------------------------------------------
 

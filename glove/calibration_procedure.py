@@ -27,7 +27,6 @@ the step machine, and re-exports their public names.
 
 from __future__ import annotations
 
-import threading
 from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
@@ -66,7 +65,7 @@ from glove.calibration_steps import (
     ProcedureState,
     StepCancelled,
     StepFailed,
-    check_input,
+    SteppedProcedure,
     check_target,
 )
 from glove.calibration_sweeps import (
@@ -81,9 +80,12 @@ from glove.limits import DeviceLimits, limits_of
 from glove.params import DIGITS, GloveParams, default_params
 
 
-class CalibrationProcedure:
+class CalibrationProcedure(SteppedProcedure):
     """One guided procedure on one actuator or FSR. Thread-safe: one thread advances, any
-    thread may read `state` or call `cancel()`."""
+    thread may read `state` or call `cancel()` (`SteppedProcedure`); a cancel stores and
+    applies nothing."""
+
+    _device: CalibrationDevice
 
     def __init__(self, procedure: str, target: str, device: CalibrationDevice,
                  rig: CalibrationRig, make_body: Callable[[CalibrationProcedure], Body],
@@ -92,8 +94,7 @@ class CalibrationProcedure:
         self.target = target
         self._device = device
         self._rig = rig
-        self._lock = threading.Lock()
-        self._cancel = threading.Event()
+        super().__init__()
         self._result: CalibrationResult | None = None
         self._points: list[ForcePoint | FsrPoint] = []
         self._state = ProcedureState(procedure, target, 0, n_steps, Phase.SETUP, "", "", NONE,
@@ -179,10 +180,6 @@ class CalibrationProcedure:
     # --- the step machine ------------------------------------------------------------------
 
     @property
-    def state(self) -> ProcedureState:
-        return self._state
-
-    @property
     def points(self) -> tuple[ForcePoint | FsrPoint, ...]:
         """The pairs collected so far (ForcePoint, or FsrPoint for the FSR procedure)."""
         return tuple(self._points)
@@ -190,32 +187,12 @@ class CalibrationProcedure:
     def _prime(self) -> None:
         self._run(lambda: next(self._body))
 
-    def advance(self, value: float | bool | None = None) -> ProcedureState:
-        """Answer the current step and run to the next one. Raises ValueError (state
-        unchanged) for a value the step does not accept."""
-        with self._lock:
-            s = self._state
-            if s.finished:
-                raise ValueError(f"the procedure is {s.phase.value}: nothing to advance")
-            answer = check_input(s.expects, value)
-            self._run(lambda: self._body.send(answer))
-            return self._state
-
-    def cancel(self) -> None:
-        """Stop now: the glove opens at the safe speed, nothing is stored or applied."""
-        self._cancel.set()
-        if self._lock.acquire(blocking=False):  # no step running: end it here
-            try:
-                if not self._state.finished:
-                    self._body.close()
-                    self._safe_stop()
-                    self._result = None
-                    self._state = replace(self._state, phase=Phase.CANCELLED,
-                                          title="Cancelled", expects=NONE,
-                                          instruction="Calibration cancelled. The glove opened;"
-                                                      " nothing was saved.")
-            finally:
-                self._lock.release()
+    def _end_cancelled(self) -> None:
+        self._safe_stop()
+        self._result = None
+        self._state = replace(self._state, phase=Phase.CANCELLED, title="Cancelled",
+                              expects=NONE, instruction="Calibration cancelled. The glove "
+                                                        "opened; nothing was saved.")
 
     def _run(self, step: Callable[[], tuple[Phase, str, str, ExpectedInput]]) -> None:
         try:
@@ -247,12 +224,6 @@ class CalibrationProcedure:
                                      min(self._state.step_index + 1, self._n_steps),
                                      self._n_steps, phase, title, text, expects, fit,
                                      len(self._points) - fit, message, faults)
-
-    def _safe_stop(self) -> None:
-        try:
-            self._device.stop()
-        except DeviceError:
-            pass
 
     # --- results ---------------------------------------------------------------------------
 

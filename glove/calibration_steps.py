@@ -8,12 +8,13 @@ procedure-to-target table `PROCEDURE_TARGETS` is the one list of what can be cal
 from __future__ import annotations
 
 import math
-from collections.abc import Generator
+import threading
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from enum import Enum
 from typing import TYPE_CHECKING, Any, Protocol
 
-from glove.device import ACTUATORS, FINGERTIP_SENSORS, ROTARY, Fault
+from glove.device import ACTUATORS, FINGERTIP_SENSORS, ROTARY, DeviceError, Fault
 from glove.params import DIGITS
 
 if TYPE_CHECKING:
@@ -112,6 +113,64 @@ class StepFailed(Exception):
     def __init__(self, message: str, faults: Fault = Fault.NONE) -> None:
         super().__init__(message)
         self.faults = faults
+
+
+class _Stoppable(Protocol):
+    def stop(self) -> Any: ...
+
+
+class SteppedProcedure:
+    """What the guided procedures' step machines share (`CalibrationProcedure`,
+    `HandProcedure`): one thread advances, any thread may read `state` or call `cancel()`,
+    and a cancel while no step runs ends the procedure at once. A subclass sets `_device`,
+    `_state` and `_body` (its steps, a generator of prompts), and says how a step's outcome
+    (`_run`) and a cancel between steps (`_end_cancelled`) change its state."""
+
+    _device: _Stoppable
+    _state: ProcedureState
+    _body: Generator[Prompt, Any, Any]
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._cancel = threading.Event()
+
+    @property
+    def state(self) -> ProcedureState:
+        return self._state
+
+    def advance(self, value: float | bool | None = None) -> ProcedureState:
+        """Answer the current step and run to the next one. Raises ValueError (state
+        unchanged) for a value the step does not accept."""
+        with self._lock:
+            s = self._state
+            if s.finished:
+                raise ValueError(f"the procedure is {s.phase.value}: nothing to advance")
+            answer = check_input(s.expects, value)
+            self._run(lambda: self._body.send(answer))
+            return self._state
+
+    def cancel(self) -> None:
+        """Stop now: the glove opens at the safe speed."""
+        self._cancel.set()
+        if self._lock.acquire(blocking=False):   # no step running: end it here
+            try:
+                if not self._state.finished:
+                    self._body.close()
+                    self._end_cancelled()
+            finally:
+                self._lock.release()
+
+    def _run(self, step: Callable[[], Prompt]) -> None:
+        raise NotImplementedError
+
+    def _end_cancelled(self) -> None:
+        raise NotImplementedError
+
+    def _safe_stop(self) -> None:
+        try:
+            self._device.stop()
+        except DeviceError:
+            pass
 
 
 class ProcedureContext(Protocol):
