@@ -225,9 +225,8 @@ class ExoGloveApp:
                 continue
             try:
                 self._handle(item)
-            except Exception as exc:  # one failed request must not stop the app
+            except Exception:  # one failed request must not stop the app
                 log.exception("request %r failed", item)
-                del exc
                 self.core.set(message="That could not be done: the station hit an error it "
                                       "did not expect. The station's log has the details.")
 

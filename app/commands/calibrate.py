@@ -26,7 +26,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal
 
 from glove.calibration_hand import HAND_PROCEDURE, CallbackHandRig, HandProcedure
 from glove.calibration_procedure import (
@@ -38,6 +38,7 @@ from glove.calibration_procedure import (
     ProcedureState,
 )
 from glove.calibration_rig import EmulatorRig, HardwareRig
+from glove.calibration_steps import SteppedProcedure
 from glove.params import GloveParams
 from glove.serial_device import SerialConfig, SerialDevice
 from sessions.store import DEFAULT_DB_PATH, SessionStore
@@ -149,17 +150,6 @@ def _auto(state: ProcedureState) -> float | bool | None | str:
                              "--interactive")
         return e.suggested
     return True if e.kind is InputKind.CONFIRM else None
-
-
-class SteppedProcedure(Protocol):
-    """What `drive` needs of a procedure: CalibrationProcedure and HandProcedure both."""
-
-    @property
-    def state(self) -> ProcedureState: ...
-
-    def advance(self, value: float | bool | None = None) -> ProcedureState: ...
-
-    def cancel(self) -> None: ...
 
 
 def drive(proc: SteppedProcedure, answer: Callable[[ProcedureState], Any],

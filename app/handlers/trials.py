@@ -35,7 +35,6 @@ STORE_STATUS = {"completed": "completed", "stopped": "stopped", "safety_stopped"
                 "failed": "stopped"}   # runner status -> the store's trial status
 
 
-
 def _event_words(item: RunnerEvent) -> str:
     """A runner's safety stop or fault, as the alarm and the message say it."""
     if item.violation is not None:
