@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Literal
 from app.animator import ObjectDisplay
 from app.state import GloveStatus
 from glove.device import DeviceInfo, GloveDevice
+from glove.limits import limits_of
 from glove.params import GloveParams
 
 EMULATOR_FIRST_OBJECT = "glue_jar"
@@ -25,6 +26,7 @@ EMULATOR_FIRST_OBJECT = "glue_jar"
 if TYPE_CHECKING:
 
     from firmware.emulator_process import EmulatorProcess
+    from policy.holding_table import HoldingTable, Shortfall
     from policy.learned import LearnedController
 
 log = logging.getLogger(__name__)
@@ -49,6 +51,7 @@ class DeviceHub:
         # Boot id per glove identity at its last connection: a new one on reconnect means the
         # firmware restarted in between, which the new link then reports as Fault.RESET.
         self._boot_ids: dict[str, int] = {}
+        self._holding: HoldingTable | Literal[False] | None = None   # loaded on first use
 
     # --- simulation -------------------------------------------------------------------------
     def sim_device(self) -> GloveDevice:
@@ -68,6 +71,24 @@ class DeviceHub:
 
         return tuple((name, f"{spec.label} ({spec.mass_kg * 1000:.0f} g)")
                      for name, spec in OBJECTS.items() if spec.grasp == grasp)
+
+    def beyond_limits(self, obj: str, patient_force_max: tuple[float, ...]
+                      ) -> list[Shortfall]:
+        """The digits whose patient limit lies below what `obj` needs to stay held (the
+        shipped table of minimum holding forces, `policy.holding_table`); empty when the
+        table cannot be read, which is logged: the warning is advice, never a gate."""
+        from policy.holding_table import HoldingTableError, load, shortfalls
+
+        if self._holding is None:
+            try:
+                self._holding = load()
+            except HoldingTableError:
+                log.exception("no minimum-holding-force table: no beyond-limits warnings")
+                self._holding = False
+        if self._holding is False:
+            return []
+        return shortfalls(self._holding, obj, patient_force_max,
+                          tuple(limits_of(self.params).force_max))
 
     @staticmethod
     def object_display(name: str) -> ObjectDisplay:

@@ -26,7 +26,10 @@ No run was refused or stopped for safety. The small box needs more than half the
 force in its tip grasp (its minimum holding force is about 9.7 N, `bench/bench_policy.py`),
 so for such objects the therapist raises the limit. The peak measured force lies about
 20 % above the limit: 1.1 x from the current cap, the rest the 2 Hz filter's overshoot on a
-step in current (a filter artifact the runner's over-force check, at 1.25 x, allows for).
+step in current (a filter artifact the runner's over-force check allows for: its margin,
+`policy.safety.measured_force_margin`, is derived from the cap and the filter, 1.317 x; the
+table above was measured when it was a fixed 1.25 x). Objects that need more than a
+patient's limits are named before the grasp runs (`policy.holding_table`).
 NOTE: before the limits shaped the controllers' output, any limit below the maximum
 refused the first command (both commanded forces scaled to the glove's maximum).
 """

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from glove.device import ACTUATORS, ROTARY, Fault
+from policy.holding_table import Shortfall
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, Violation
 from sim.objects import OBJECTS
@@ -135,3 +136,21 @@ def result_stop_words(result: TrialResult) -> str:
     if result.status == "failed":
         return "The grasp could not start: the glove did not get ready."
     return ""
+
+
+def beyond_limits_words(shortfalls: list[Shortfall]) -> str:
+    """What a grasp needs that the patient's limits do not allow, said before it runs; ""
+    when it is within them. Names the digit limited furthest below the need."""
+    if not shortfalls:
+        return ""
+    # Furthest below first; on a tie (a patient limited to one fraction everywhere) a finger's
+    # newtons read more plainly than the thumb rotation's newton-metres.
+    s = max(shortfalls, key=lambda x: (round(x.need / max(x.limit, 1e-9), 6),
+                                       ACTUATORS.index(x.actuator) != ROTARY))
+    rotary = ACTUATORS.index(s.actuator) == ROTARY
+    unit, digits = ("N·m", 2) if rotary else ("N", 1)
+    return (f"Beyond this patient's limits: the {object_words(s.object_name)} needs about "
+            f"{s.need:.{digits}f} {unit} from the {ACTUATOR_WORDS[s.actuator]} to stay held "
+            f"(measured in simulation), and this patient's limit there is "
+            f"{s.limit:.{digits}f} {unit}. Expect it to slip; raise the limit only if the "
+            "patient tolerates it.")

@@ -11,11 +11,14 @@ from app.words import (
     RAW_IDENTIFIERS,
     actuator_label,
     actuator_words,
+    beyond_limits_words,
     object_words,
     result_stop_words,
     stop_words,
 )
 from glove.device import ACTUATORS, ROTARY, STOP_FAULTS, Fault, GraspTask, Observation
+from glove.params import default_params
+from policy.holding_table import load, shortfalls
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, SafetyLimits, Violation, check_observation
 from sim.objects import OBJECTS
@@ -81,3 +84,19 @@ def test_result_words_by_status():
     assert "70° against its limit of 60°" in result_stop_words(result("safety_stopped", rotary))
     for status in ("safety_stopped", "failed"):
         assert_plain_words(result_stop_words(result(status)))
+
+
+@given(obj=st.sampled_from(tuple(OBJECTS)),
+       fractions=st.lists(st.floats(0.05, 1.0), min_size=len(ACTUATORS),
+                          max_size=len(ACTUATORS)))
+def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
+    dev = SafetyLimits.for_device(default_params()).force_max
+    limits = tuple(f * m for f, m in zip(fractions, dev, strict=True))
+    short = shortfalls(load(), obj, limits, dev)
+    said = beyond_limits_words(short)
+    assert bool(said) == bool(short)
+    if short:
+        assert said.startswith("Beyond this patient's limits: ") and said.endswith(".")
+        assert object_words(obj) in said
+        assert any(actuator_words(ACTUATORS.index(s.actuator)) in said for s in short)
+        assert_plain_words(said)

@@ -21,7 +21,7 @@ from app.handlers.review import Review
 from app.messages import RunnerMessage
 from app.runners import Runners
 from app.state import Source, TrialStatus
-from app.words import object_words, result_stop_words, stop_words
+from app.words import beyond_limits_words, object_words, result_stop_words, stop_words
 from glove.device import GraspTask
 from glove.grasps import GRASP_TYPES
 from policy.runner import GraspRunner, RunnerEvent, RunnerSample, TrialRequest, TrialResult
@@ -48,6 +48,7 @@ class _Live:
 
     source: Source
     trial_id: int
+    warning: str = ""   # said as it starts and again with its result
     t: list[float] = field(default_factory=list)
     planned: list[list[float]] = field(default_factory=list)
     measured: list[list[float]] = field(default_factory=list)
@@ -120,16 +121,18 @@ class Trials:
         seed = int(time.time() * 1000) % 1_000_000
         trial_id = core.recorder.start_trial(sid, grasp, obj, policy_name=controller.name,
                                              policy_version=controller.version, seed=seed).id
-        self._live = _Live(source, trial_id)
-        core.event_trial_id = trial_id
         self._runners.limits_changed()
+        warning = beyond_limits_words(core.hub.beyond_limits(
+            obj, self._runners.limits().force_max))
+        self._live = _Live(source, trial_id, warning=warning)
+        core.event_trial_id = trial_id
         cfg = core.cfg
         duration = cfg.trial_duration_s if source == "sim" else (
             cfg.glove_trial_duration_s or cfg.trial_duration_s)
         runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed), duration,
                                           trial=trial_id))
         core.set(trial=TrialStatus("running", source, grasp, obj, trial_id, time.time()),
-                 message="")
+                 message=warning)
         core.animator.set_source(source, core.state.glove.kind)
         core.animator.set_object(core.hub.object_display(obj))
 
@@ -175,8 +178,10 @@ class Trials:
                                 success=item.success, slip_m=item.slip_m,
                                 peak_force_n=item.peak_force, duration_s=item.duration_s,
                                 stop_reason=item.stop_reason).result(timeout=10.0)
+        warning = self._live.warning if self._live is not None else ""
         self._live = None
         core.event_trial_id = None
+        said = RESULT_WORDS.get((source, item.status), result_stop_words(item))
         core.set(trial=TrialStatus(), result=item, result_source=source,
-                 message=RESULT_WORDS.get((source, item.status), result_stop_words(item)))
+                 message=f"{said} {warning}".strip())
         self._review.refresh()
