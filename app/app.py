@@ -34,6 +34,7 @@ from app.handlers.calibration import CalibrationControl
 from app.handlers.clients import Clients
 from app.handlers.glove_link import GloveLink
 from app.handlers.patients import Patients, Sessions
+from app.handlers.protocols import Protocols
 from app.handlers.review import Review
 from app.handlers.stop import StopAndAlarms
 from app.handlers.trials import Trials
@@ -67,6 +68,8 @@ class ExoGloveApp:
         self.stop_alarms = StopAndAlarms(core, self.runners, self.calibration)
         self.glove_link = GloveLink(core, self.runners, self.calibration)
         self.trials = Trials(core, self.runners, self.sessions, self.calibration, self.review)
+        self.protocols = Protocols(core, self.trials, self.sessions)
+        self.stop_alarms.halts.append(self.protocols.halt)
         self.clients = Clients(core, self.stop_alarms, self.patients,
                                self.review, self.glove_link, self.calibration)
         self.dispatch: dict[type, Handler] = self._dispatch_table()
@@ -93,7 +96,7 @@ class ExoGloveApp:
             rq.TakeControl: self.clients.on_take_control,
             rq.ForgedInput: self.clients.on_forged,
             # stop and alarms
-            rq.Stop: self.stop_alarms.on_stop,
+            rq.Stop: self._on_stop,
             rq.AcknowledgeAlarm: self.stop_alarms.on_acknowledge,
             # patients
             rq.SelectPatient: self.patients.on_select,
@@ -104,10 +107,11 @@ class ExoGloveApp:
             rq.Preview: self.trials.on_preview,
             rq.RunOnGlove: self.trials.on_run_on_glove,
             msg.RunnerMessage: self.trials.on_runner,
+            rq.StartProtocol: self.protocols.on_start,
             # the glove: link and calibration
             rq.ConnectGlove: self.glove_link.on_connect,
             rq.DisconnectGlove: self.glove_link.on_disconnect,
-            msg.Tick: self.glove_link.on_tick,
+            msg.Tick: self._on_tick,
             rq.CalibrationAction: self.calibration.on_action,
             msg.CalibrationProgress: self.calibration.on_progress,
             # review and the model tab
@@ -209,6 +213,14 @@ class ExoGloveApp:
         done = threading.Event()
         self.submit(msg.Barrier(done))
         return done.wait(timeout_s)
+
+    def _on_stop(self, req: rq.Stop) -> None:
+        self.stop_alarms.on_stop(req)
+        self.protocols.on_stop()
+
+    def _on_tick(self, tick: msg.Tick) -> None:
+        self.glove_link.on_tick(tick)
+        self.protocols.on_tick()
 
     def _on_security_notice(self, notice: msg.SecurityNotice) -> None:
         self.core.log_security(notice.kind, notice.source, notice.detail)

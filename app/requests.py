@@ -84,6 +84,20 @@ class RunOnGlove(Request):
 
 
 @dataclass(frozen=True)
+class StartProtocol(Request):
+    """Run an exercise protocol on the glove (`sessions.store_protocols.ExerciseProtocol`)."""
+
+    grasp: str = ""
+    object_name: str = ""
+    repetitions: int = 0
+    sets: int = 0
+    hold_s: float = 0.0
+    rest_s: float = 0.0
+    rest_between_sets_s: float = 0.0
+    confirmed: bool = False
+
+
+@dataclass(frozen=True)
 class ConnectGlove(Request):
     port: str = ""            # a serial port path, or "emulator" to start one
 

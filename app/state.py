@@ -47,6 +47,28 @@ class TrialStatus:
 
 
 @dataclass(frozen=True)
+class ProtocolStatus:
+    """The exercise protocol on the glove, as every browser shows it."""
+
+    phase: Literal["idle", "grasping", "resting", "ended"] = "idle"
+    run_id: int | None = None
+    grasp: str = ""
+    object_name: str = ""
+    set_number: int = 0          # the set and repetition under way, or next after a rest
+    repetition: int = 0
+    sets: int = 0
+    repetitions: int = 0
+    done: int = 0                # repetitions that ran their course
+    resume_at: float = 0.0       # epoch s: when a rest ends
+    rest_left_s: int = 0         # whole seconds of the rest left, as the browsers show it
+    words: str = ""              # how it ended, plain words (phase "ended")
+
+    @property
+    def active(self) -> bool:
+        return self.phase in ("grasping", "resting")
+
+
+@dataclass(frozen=True)
 class Alarm:
     id: int
     message: str
@@ -62,6 +84,7 @@ class AppState:
     calibration: CalibrationStatus = field(default_factory=CalibrationStatus)
     controller: int | None = None           # client id holding control
     trial: TrialStatus = field(default_factory=TrialStatus)
+    protocol: ProtocolStatus = field(default_factory=ProtocolStatus)
     result: TrialResult | None = None
     result_source: Source | None = None
     alarms: tuple[Alarm, ...] = ()

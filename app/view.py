@@ -120,8 +120,14 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         cal_txt = calibration_words(cal, g)
         trial = "idle"
         if s.trial.phase != "idle":
-            trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of the {object_words(s.trial.object_name)} on "
+            trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of the "
+                     f"{object_words(s.trial.object_name)} on "
                      f"{source_words(s.trial.source, g.kind)}")
+        if s.protocol.active:
+            p = s.protocol
+            trial += (f" (protocol: repetition {p.repetition} of {p.repetitions}"
+                      + (f", set {p.set_number} of {p.sets}" if p.sets > 1 else "")
+                      + (", resting" if p.phase == "resting" else "") + ")")
         self.status_md.content = "\n".join([
             f"**Patient:** {s.patient or '— choose one in the Patient tab'}  ",
             f"**Glove:** {glove}  ",
@@ -142,7 +148,10 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         for b in (self.preview_btn,):
             b.disabled = not (can_act and s.patient is not None)
         self.run_btn.disabled = not (can_act and s.patient is not None and g.connected
-                                     and cal.valid)
+                                     and cal.valid) or s.protocol.active
+        self.protocol_btn.disabled = self.run_btn.disabled
+        self.preview_btn.disabled = self.preview_btn.disabled or s.protocol.active
+        self.show_protocol(s.protocol)
         self.connect_btn.disabled = not (you and s.trial.phase == "idle")
         self.disconnect_btn.disabled = not (you and g.kind != "none" and s.trial.phase == "idle")
         if self.scene is not None and s.trial.source is not None:

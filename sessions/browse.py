@@ -49,6 +49,9 @@ TABLE_DESCRIPTIONS = {
                        "messages (never a code), with the source address.",
     "trial_verdicts": "The therapist's verdict on a glove trial: held, partly or dropped, "
                       "pain and fatigue 0-10 if asked, a note; one per trial.",
+    "protocol_runs": "Exercise protocols as prescribed (repetitions, sets, hold and rest for "
+                     "one grasp and object), who started each and how it ended.",
+    "protocol_repetitions": "Which trial was which repetition of which set of a protocol run.",
 }
 
 

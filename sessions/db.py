@@ -167,6 +167,11 @@ def recover_interrupted(db: sqlite_utils.Database) -> list[int]:
         for trial in running:  # logged now, when the interruption was found
             insert_event(db, trial["session_id"], "interrupted", INTERRUPTED_REASON,
                          trial_id=trial["id"])
+        db.execute("UPDATE protocol_runs SET status = 'interrupted', end_reason = ?,"
+                   " ended_at = COALESCE((SELECT MAX(t.ended_at) FROM trials t"
+                   "   JOIN protocol_repetitions r ON r.trial_id = t.id"
+                   "   WHERE r.protocol_run_id = protocol_runs.id), started_at)"
+                   " WHERE status = 'running'", (INTERRUPTED_REASON,))
     return [t["id"] for t in running]
 
 

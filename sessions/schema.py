@@ -366,9 +366,43 @@ CREATE TABLE trial_verdicts (
 """)
 
 
+PROTOCOL_STATUSES = ("running", "completed", "stopped", "interrupted")
+
+
+def _v7_exercise_protocols(db: sqlite_utils.Database) -> None:
+    """Exercise protocols (`sessions.protocols`): what the therapist set (repetitions,
+    sets, hold and rest for one grasp and object), who started it, how it ended; and which
+    trial was which repetition, so every repetition stays a trial with its samples."""
+    db.executescript(f"""
+CREATE TABLE protocol_runs (
+  id INTEGER PRIMARY KEY,
+  session_id INTEGER NOT NULL REFERENCES sessions(id),
+  grasp_type TEXT NOT NULL CHECK (grasp_type IN {_in(GRASP_TYPES)}),
+  object_name TEXT NOT NULL,
+  repetitions INTEGER NOT NULL CHECK (repetitions >= 1),
+  sets INTEGER NOT NULL CHECK (sets >= 1),
+  hold_s REAL NOT NULL CHECK (hold_s > 0),
+  rest_s REAL NOT NULL CHECK (rest_s >= 0),
+  rest_between_sets_s REAL NOT NULL CHECK (rest_between_sets_s >= 0),
+  started_by TEXT NOT NULL,
+  started_at TEXT NOT NULL,
+  ended_at TEXT,
+  status TEXT NOT NULL DEFAULT 'running' CHECK (status IN {_in(PROTOCOL_STATUSES)}),
+  end_reason TEXT
+);
+CREATE TABLE protocol_repetitions (
+  trial_id INTEGER PRIMARY KEY REFERENCES trials(id),
+  protocol_run_id INTEGER NOT NULL REFERENCES protocol_runs(id),
+  set_number INTEGER NOT NULL CHECK (set_number >= 1),
+  repetition INTEGER NOT NULL CHECK (repetition >= 1),
+  UNIQUE (protocol_run_id, set_number, repetition)
+);
+""")
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
                                      _v4_exact_time_nulls_lookups, _v5_security_events,
-                                     _v6_trial_verdicts)
+                                     _v6_trial_verdicts, _v7_exercise_protocols)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

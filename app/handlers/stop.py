@@ -10,6 +10,7 @@ start until each is acknowledged.
 from __future__ import annotations
 
 import logging
+import threading
 from dataclasses import replace
 
 from app import requests as rq
@@ -30,11 +31,16 @@ class StopAndAlarms:
         self._core = core
         self._runners = runners
         self._calibration = calibration
+        # Set at once by every press (any thread): what runs in steps (an exercise
+        # protocol) must not start its next step after a Stop.
+        self.halts: list[threading.Event] = []
 
     def stop_now(self, address: str, how: str) -> str:
         """The Stop bar's press, on the server's thread: stop everything that moves at once
         (thread-safe, no wait), queue the request that logs it, and say what was stopped."""
         what = self.moving()
+        for halt in self.halts:
+            halt.set()
         self._runners.stop_now()
         cal = self._calibration.session
         if cal is not None and not cal.finished:
@@ -66,6 +72,8 @@ class StopAndAlarms:
 
     def stop_all(self, why: str) -> None:
         """Stop both runners, show that the grasp is stopping, and log why."""
+        for halt in self.halts:
+            halt.set()
         self._runners.stop_now()
         self._stopping(why)
 

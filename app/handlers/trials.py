@@ -9,6 +9,7 @@ or messages (simulation); the TrialResult closes the trial in the store.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,6 +64,8 @@ class Trials:
         self._calibration = calibration
         self._review = review
         self._live: _Live | None = None
+        # Told of every trial's end after it is stored (the exercise protocols).
+        self.ended_listeners: list[Callable[[Source, TrialResult], None]] = []
 
     def on_choose_grasp(self, req: rq.ChooseGrasp) -> None:
         view = self._core.views.get(req.client_id)
@@ -96,11 +99,19 @@ class Trials:
         core = self._core
         if not core.needs_control(req):
             return
-        runner = self._runners.glove
-        problem = self._check_task(req.grasp, req.object_name)
-        if problem is None and not req.confirmed:
+        problem = self.glove_problem(req.grasp, req.object_name, req.confirmed)
+        if problem:
+            core.set(message=problem)
+            return
+        self.start_on_glove(req.grasp, req.object_name)
+
+    def glove_problem(self, grasp: str, obj: str, confirmed: bool) -> str | None:
+        """Why a grasp on the glove cannot start now, in plain words; None if it can."""
+        core = self._core
+        problem = self._check_task(grasp, obj)
+        if problem is None and not confirmed:
             problem = "Confirm before the glove moves."
-        if problem is None and (runner is None or not core.state.glove.connected):
+        if problem is None and (self._runners.glove is None or not core.state.glove.connected):
             problem = "Connect the glove first (Glove tab)."
         if problem is None and self._calibration.running:
             problem = "A calibration is running on the glove."
@@ -108,13 +119,16 @@ class Trials:
             still = ", ".join(core.state.calibration.missing) or "its calibration"
             problem = f"The glove is not calibrated for grasps yet: still needed: {still} " \
                       "(Glove tab)."
-        if problem:
-            core.set(message=problem)
-            return
-        assert runner is not None
-        self._start("glove", runner, req.grasp, req.object_name)
+        return problem
 
-    def _start(self, source: Source, runner: GraspRunner, grasp: str, obj: str) -> None:
+    def start_on_glove(self, grasp: str, obj: str, duration_s: float | None = None) -> int:
+        """Start a grasp on the glove (after `glove_problem` said None); its trial id."""
+        runner = self._runners.glove
+        assert runner is not None, "glove_problem checks the glove is connected"
+        return self._start("glove", runner, grasp, obj, duration_s)
+
+    def _start(self, source: Source, runner: GraspRunner, grasp: str, obj: str,
+               duration_s: float | None = None) -> int:
         core = self._core
         sid = self._sessions.ensure(source)
         controller = core.hub.controller
@@ -127,14 +141,15 @@ class Trials:
         self._live = _Live(source, trial_id, warning=warning)
         core.event_trial_id = trial_id
         cfg = core.cfg
-        duration = cfg.trial_duration_s if source == "sim" else (
-            cfg.glove_trial_duration_s or cfg.trial_duration_s)
+        duration = duration_s or (cfg.trial_duration_s if source == "sim" else (
+            cfg.glove_trial_duration_s or cfg.trial_duration_s))
         runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed), duration,
                                           trial=trial_id))
         core.set(trial=TrialStatus("running", source, grasp, obj, trial_id, time.time()),
                  message=warning)
         core.animator.set_source(source, core.state.glove.kind)
         core.animator.set_object(core.hub.object_display(obj))
+        return trial_id
 
     def on_runner(self, msg: RunnerMessage) -> None:
         item = msg.item
@@ -185,3 +200,5 @@ class Trials:
         core.set(trial=TrialStatus(), result=item, result_source=source,
                  message=f"{said} {warning}".strip())
         self._review.refresh()
+        for listener in self.ended_listeners:
+            listener(source, item)

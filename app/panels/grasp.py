@@ -15,9 +15,11 @@ from viser import uplot
 
 from app import requests as rq
 from app.panels.base import PLOT_COLORS, PanelBase
-from app.words import actuator_label
+from app.state import ProtocolStatus
+from app.words import actuator_label, object_words
 from glove.device import ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, GRASPS
+from sessions.store_protocols import ExerciseProtocol
 
 # The verdict form's choices as the therapist reads them -> what the store keeps.
 VERDICTS = {"Held": "held", "Partly held": "partly", "Dropped": "dropped"}
@@ -45,6 +47,7 @@ class GraspPanel(PanelBase):
         self._on_click(self.run_btn, lambda _e: self._confirm_run())
         self.result_md = gui.add_markdown("")
         self._build_verdict(gui)
+        self._build_protocol(gui)
         x = np.zeros(2)
         series: list[uplot.Series] = [uplot.Series(label="t (s)")]
         data = [x]
@@ -82,6 +85,70 @@ class GraspPanel(PanelBase):
                 rq.RecordVerdict, trial_id=self._verdict_trial,
                 outcome=VERDICTS[self.verdict_dd.value], pain=_score(self.pain_dd.value),
                 fatigue=_score(self.fatigue_dd.value), note=self.verdict_note.value))
+
+    def _build_protocol(self, gui: viser.GuiApi) -> None:
+        """An exercise protocol on the glove: repetitions and sets of the grasp and object
+        chosen above, with a hold and a rest. The boxes have no min or max of their own (a
+        browser clamps silently): the app refuses an out-of-range value by its label."""
+        d = ExerciseProtocol("cylinder", "")
+        self.protocol_folder = gui.add_folder("Exercise protocol (on the glove)",
+                                              expand_by_default=False)
+        with self.protocol_folder:
+            self.protocol_reps = gui.add_number("Repetitions", d.repetitions, step=1)
+            self.protocol_sets = gui.add_number("Sets", d.sets, step=1)
+            self.protocol_hold = gui.add_number(
+                "Hold (s)", d.hold_s, step=0.5,
+                hint="How long each repetition keeps the grasp before the glove opens")
+            self.protocol_rest = gui.add_number("Rest (s)", d.rest_s, step=0.5,
+                                                hint="Between repetitions, the glove open")
+            self.protocol_set_rest = gui.add_number("Rest between sets (s)",
+                                                    d.rest_between_sets_s, step=1)
+            self.protocol_btn = gui.add_button("Run protocol on glove", color="green",
+                                               icon=viser.Icon.REPEAT)
+            self._on_click(self.protocol_btn, lambda _e: self._confirm_protocol())
+            self.protocol_md = gui.add_markdown("")
+
+    def _confirm_protocol(self) -> None:
+        grasp, obj, label = self.grasp_dd.value, self._object_name(), self.object_dd.value
+        form = {"repetitions": self.protocol_reps.value, "sets": self.protocol_sets.value,
+                "hold_s": self.protocol_hold.value, "rest_s": self.protocol_rest.value,
+                "rest_between_sets_s": self.protocol_set_rest.value}
+        with self.client.gui.add_modal("Start the protocol on the glove?") as modal:
+            self.client.gui.add_markdown(
+                f"The glove will close the patient's hand around the **{label}** "
+                f"(**{grasp}** grasp) {form['repetitions']} times in each of {form['sets']} "
+                f"set(s), holding {form['hold_s']} s and resting {form['rest_s']} s between "
+                "repetitions. Put the object back in the hand during each rest. The red "
+                "**STOP** button (bottom left of the page) or the **Esc** key opens the glove "
+                "and ends the protocol at any time.")
+            go = self.client.gui.add_button("Yes, start the protocol", color="green")
+            cancel = self.client.gui.add_button("Cancel")
+
+            def start(_e: object) -> None:
+                modal.close()
+                self._send(rq.StartProtocol, grasp=grasp, object_name=obj, confirmed=True,
+                           **form)
+
+            self._on_click(go, start)
+            self._on_click(cancel, lambda _e: modal.close())
+
+    def show_protocol(self, p: ProtocolStatus) -> None:
+        """The protocol's progress, as every browser shows it."""
+        if p.phase == "idle":
+            self.protocol_md.content = ""
+            return
+        if p.phase == "ended":
+            self.protocol_md.content = p.words
+            return
+        total = p.sets * p.repetitions
+        where = (f"set {p.set_number} of {p.sets}, " if p.sets > 1 else "") + \
+            f"repetition {p.repetition} of {p.repetitions}"
+        if p.phase == "grasping":
+            now = f"**Protocol running:** {where}: the glove holds the grasp."
+        else:
+            now = (f"**Protocol running:** resting {p.rest_left_s} s; next: {where}. Put the "
+                   f"{object_words(p.object_name)} back in the hand.")
+        self.protocol_md.content = f"{now}  \n{p.done} of {total} repetitions done."
 
     def show_verdict_form(self, trial_id: int | None) -> None:
         """Offer the verdict form for `trial_id` (a glove trial that ended), or hide it."""

@@ -1,0 +1,153 @@
+"""Exercise protocols on the glove: repetitions and sets of one grasp, each repetition a
+trial of its own, rests between them, progress in every browser.
+
+A protocol runs on the app's loop: a repetition starts as a glove trial (`Trials`), its end
+(`on_trial_ended`) starts the rest, and the tick starts the next repetition when the rest is
+over. Stop ends the protocol as well as the grasp: the Stop bar's press sets `halt` on the
+server's thread before anything is queued, so a rest that ends while that press waits in the
+queue cannot start another repetition. A repetition that ends early (Stop, a safety stop, a
+fault, a lost glove) ends the protocol; the repetitions done stay recorded.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import replace
+
+from app import requests as rq
+from app.core import AppCore
+from app.handlers.patients import Sessions
+from app.handlers.trials import Trials
+from app.state import ProtocolStatus, Source
+from app.words import object_words, result_stop_words
+from policy.runner import TrialResult
+from sessions.errors import SessionStoreError
+from sessions.store_protocols import ExerciseProtocol
+
+FIELD_WORDS = {"repetitions": "Repetitions", "sets": "Sets", "hold_s": "Hold (s)",
+               "rest_s": "Rest (s)", "rest_between_sets_s": "Rest between sets (s)"}
+"""The protocol form's labels, for a refusal that names the field the therapist typed in."""
+
+
+def refusal_words(exc: SessionStoreError) -> str:
+    """A store's validation error ("hold_s: must be >= 3.0, got 1.0") with the form's label."""
+    text = str(exc)
+    for field, label in FIELD_WORDS.items():
+        if text.startswith(f"{field}:"):
+            return f"{label}{text[len(field):]}"
+    return text
+
+
+class Protocols:
+    def __init__(self, core: AppCore, trials: Trials, sessions: Sessions) -> None:
+        self._core = core
+        self._trials = trials
+        self._sessions = sessions
+        self._spec: ExerciseProtocol | None = None
+        self._trial_id: int | None = None       # the repetition under way
+        self.halt = threading.Event()           # set by Stop from any thread
+        trials.ended_listeners.append(self.on_trial_ended)
+
+    @property
+    def status(self) -> ProtocolStatus:
+        return self._core.state.protocol
+
+    def on_start(self, req: rq.StartProtocol) -> None:
+        core = self._core
+        if not core.needs_control(req):
+            return
+        if self.status.active:
+            core.set(message="A protocol is already running.")
+            return
+        try:
+            spec = ExerciseProtocol(req.grasp, req.object_name, req.repetitions, req.sets,
+                                    req.hold_s, req.rest_s, req.rest_between_sets_s).checked()
+        except SessionStoreError as exc:
+            core.set(message=f"Protocol not started: {refusal_words(exc)}")
+            return
+        problem = self._trials.glove_problem(spec.grasp_type, spec.object_name, req.confirmed)
+        if problem:
+            core.set(message=f"Protocol not started: {problem}")
+            return
+        self.halt.clear()
+        sid = self._sessions.ensure("glove")
+        run = core.store.start_protocol_run(sid, spec, started_by=core.cfg.operator)
+        core.log_event("operator_action", f"protocol {run.id} started: {spec.repetitions} "
+                       f"repetitions x {spec.sets} sets of {spec.grasp_type} / "
+                       f"{spec.object_name}, hold {spec.hold_s:g} s, rest {spec.rest_s:g} s")
+        self._spec = spec
+        core.set(protocol=ProtocolStatus("grasping", run.id, spec.grasp_type, spec.object_name,
+                                         1, 1, spec.sets, spec.repetitions))
+        self._start_repetition()
+
+    def _start_repetition(self) -> None:
+        core, spec, st = self._core, self._spec, self.status
+        assert spec is not None and st.run_id is not None
+        self._trial_id = self._trials.start_on_glove(spec.grasp_type, spec.object_name,
+                                                     spec.hold_s)
+        core.store.add_repetition(st.run_id, self._trial_id, st.set_number, st.repetition)
+        core.set(protocol=replace(st, phase="grasping"))
+
+    def on_trial_ended(self, source: Source, result: TrialResult) -> None:
+        """A repetition's trial ended: rest before the next, or end the protocol."""
+        st, spec = self.status, self._spec
+        if source != "glove" or st.phase != "grasping" or result.trial != self._trial_id \
+                or spec is None:
+            return
+        self._trial_id = None
+        if result.status != "completed" or self.halt.is_set():
+            why = result_stop_words(result) or "Stopped by the operator."
+            self._end("stopped", f"Ended in repetition {st.repetition} of set {st.set_number}: "
+                                 f"{why}", st.done)
+            return
+        done = st.done + 1
+        if st.repetition < spec.repetitions:
+            nxt, set_number, rest = st.repetition + 1, st.set_number, spec.rest_s
+        elif st.set_number < spec.sets:
+            nxt, set_number, rest = 1, st.set_number + 1, spec.rest_between_sets_s
+        else:
+            self._end("completed", "All repetitions done.", done)
+            return
+        self._core.set(protocol=replace(st, phase="resting", done=done, repetition=nxt,
+                                        set_number=set_number, resume_at=time.time() + rest,
+                                        rest_left_s=math.ceil(rest)))
+
+    def on_tick(self) -> None:
+        """Start the next repetition once the rest is over, if the glove is still ready."""
+        st, spec = self.status, self._spec
+        if st.phase != "resting" or spec is None:
+            return
+        if self.halt.is_set():
+            self._end("stopped", f"Stopped by the operator during the rest before repetition "
+                                 f"{st.repetition} of set {st.set_number}.", st.done)
+            return
+        now = time.time()
+        if now < st.resume_at:
+            left = math.ceil(st.resume_at - now)
+            if left != st.rest_left_s:
+                self._core.set(protocol=replace(st, rest_left_s=left))
+            return
+        problem = self._trials.glove_problem(spec.grasp_type, spec.object_name, True)
+        if problem:
+            self._end("stopped", f"Ended before repetition {st.repetition} of set "
+                                 f"{st.set_number}: {problem}", st.done)
+            return
+        self._start_repetition()
+
+    def on_stop(self) -> None:
+        """Stop reached the loop: a protocol at rest ends now (one mid-grasp ends with its
+        trial's result)."""
+        self.halt.set()
+        self.on_tick()
+
+    def _end(self, status: str, why: str, done: int) -> None:
+        core, st, spec = self._core, self.status, self._spec
+        assert st.run_id is not None and spec is not None
+        core.store.end_protocol_run(st.run_id, status, why)
+        words = (f"Protocol ({spec.grasp_type} grasp of the {object_words(spec.object_name)}): "
+                 f"{done} of {spec.total} repetitions done. {why}")
+        core.log_event("operator_action", f"protocol {st.run_id} {status}: {why}")
+        core.set(protocol=replace(st, phase="ended", done=done, words=words))
+        self._spec = None

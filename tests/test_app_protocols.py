@@ -1,0 +1,99 @@
+"""Exercise protocols on the emulated glove (app/handlers/protocols.py): repetitions run one
+after another with their rests, each a stored trial of the run; Stop in the second of three
+ends the protocol there (the first stays completed, the second stopped, no third starts);
+values out of range are refused by the form's label; the store refuses a bad protocol by
+its field."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from app import requests as rq
+from sessions.errors import SessionStoreError
+from sessions.store import SessionStore
+from sessions.store_protocols import ExerciseProtocol
+from tests.browser_util import assert_plain_words, wait_until
+from tests.drill_util import connect_glove, handle, make_app, prepare_patient_and_calibration
+
+HOLD_S, REST_S = 4.0, 1.5
+
+
+@pytest.fixture
+def app(tmp_path):
+    a = make_app(tmp_path, operator="dr-protocol")
+    yield a
+    a.stop()
+
+
+def _protocol(**kw: object) -> rq.StartProtocol:
+    base: dict[str, object] = {"client_id": -1, "grasp": "cylinder", "object_name": "glue_jar",
+                               "repetitions": 3, "sets": 1, "hold_s": HOLD_S,
+                               "rest_s": REST_S, "rest_between_sets_s": 30.0,
+                               "confirmed": True}
+    base.update(kw)
+    return rq.StartProtocol(**base)  # type: ignore[arg-type]
+
+
+def test_bad_protocols_are_refused_by_name(tmp_path):
+    store = SessionStore(tmp_path / "s.db")
+    try:
+        with pytest.raises(SessionStoreError, match="hold_s.*>= 3.0"):
+            ExerciseProtocol("cylinder", "glue_jar", hold_s=1.0).checked()
+        with pytest.raises(SessionStoreError, match="repetitions.*at most 100"):
+            ExerciseProtocol("cylinder", "glue_jar", repetitions=101).checked()
+        with pytest.raises(SessionStoreError, match="repetitions.*integer"):
+            ExerciseProtocol("cylinder", "glue_jar", repetitions=2.5).checked()  # type: ignore[arg-type]
+        with pytest.raises(SessionStoreError, match="rest_s.*finite"):
+            ExerciseProtocol("cylinder", "glue_jar", rest_s=float("nan")).checked()
+        with pytest.raises(SessionStoreError, match="grasp_type"):
+            ExerciseProtocol("fist", "glue_jar").checked()
+    finally:
+        store.close()
+
+
+@pytest.mark.slow
+def test_three_repetitions_with_a_stop_in_the_second(app):
+    prepare_patient_and_calibration(app)
+    msg = handle(app, _protocol(hold_s=1.0))
+    assert msg == "Protocol not started: Hold (s): must be >= 3.0, got 1.0", msg
+    msg = handle(app, _protocol(confirmed=False))
+    assert msg.startswith("Protocol not started: Connect the glove first") or \
+        msg == "Protocol not started: Confirm before the glove moves.", msg
+    connect_glove(app, "emulator")
+
+    handle(app, _protocol())
+    p = app.state.protocol
+    assert p.phase == "grasping" and (p.repetition, p.repetitions) == (1, 3), (p, app.state)
+    wait_until(lambda: app.state.protocol.phase == "resting", timeout_s=HOLD_S + 20,
+               what="first repetition done")
+    assert app.state.protocol.done == 1 and app.state.protocol.repetition == 2
+    wait_until(lambda: app.state.protocol.phase == "grasping"
+               and app.state.trial.phase == "running", timeout_s=REST_S + 10,
+               what="second repetition under way")
+    time.sleep(1.0)
+    assert app.stop_alarms.stop_now("127.0.0.1", "button") == "Stopped: the glove is opening."
+    wait_until(lambda: app.state.protocol.phase == "ended", timeout_s=15,
+               what="protocol ended by the stop")
+    time.sleep(REST_S + 1.0)                 # no third repetition starts after the rest
+    assert app.wait_idle()
+    p = app.state.protocol
+    assert p.phase == "ended" and p.done == 1, p
+    assert "1 of 3 repetitions done" in p.words and "repetition 2" in p.words, p.words
+    assert_plain_words(p.words)
+
+    run = app.store.protocol_run(p.run_id)
+    assert run.status == "stopped" and run.started_by == "dr-protocol"
+    assert [(r.repetition, r.status) for r in run.repetitions] == [(1, "completed"),
+                                                                   (2, "stopped")]
+    assert run.protocol == ExerciseProtocol("cylinder", "glue_jar", 3, 1, HOLD_S, REST_S, 30.0)
+    sid = app.state.session_id
+    assert sid is not None
+    trials = list(app.store.db.query("SELECT id, status FROM trials WHERE session_id = ?"
+                                     " ORDER BY id", (sid,)))
+    assert [(t["id"], t["status"]) for t in trials] == [
+        (r.trial_id, r.status) for r in run.repetitions], trials
+    details = [e.detail for e in app.store.events(session_id=sid)]
+    assert any("protocol" in d and "started" in d for d in details), details
+    assert any("protocol" in d and "stopped" in d for d in details), details
