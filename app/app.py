@@ -9,7 +9,7 @@ thread owns its device, the Recorder thread its database connection, and the ani
 pushes interpolated poses to the scenes at 30 Hz.
 
 The handlers live by concern in app/handlers/ (clients, stop and alarms, patients and
-sessions, trials, glove link, calibration, review); they share `AppCore` (app/core.py) and
+sessions, trials, exercise protocols, glove link, calibration, review); they share `AppCore` (app/core.py) and
 call each other only through the methods passed to their constructors. `app.wiring.build_app`
 builds the store, recorder, devices and server this class is given.
 """

@@ -5,6 +5,7 @@ which method handles which request or message.
 - stop: Stop from any browser, acknowledging alarms
 - patients: create, select, change limits; the open session (`Sessions`)
 - trials: preview in simulation, run on the glove, the live trial and its result
+- protocols: exercise protocols on the glove (repetitions, sets, rests), ended by Stop
 - glove_link: connect, disconnect, watch the link
 - calibration: the guided calibration procedures
 - review: sessions and trends, a trial's plot and replay, export, the Model tab's pose

@@ -48,6 +48,7 @@ class Protocols:
         self._spec: ExerciseProtocol | None = None
         self._trial_id: int | None = None       # the repetition under way
         self.halt = threading.Event()           # set by Stop from any thread
+        self.started = 0                        # repetitions started since the app began
         trials.ended_listeners.append(self.on_trial_ended)
 
     @property
@@ -87,6 +88,7 @@ class Protocols:
         assert spec is not None and st.run_id is not None
         self._trial_id = self._trials.start_on_glove(spec.grasp_type, spec.object_name,
                                                      spec.hold_s)
+        self.started += 1
         core.store.add_repetition(st.run_id, self._trial_id, st.set_number, st.repetition)
         core.set(protocol=replace(st, phase="grasping"))
 
