@@ -1,7 +1,7 @@
 """Benchmark the operator app in real Chromium: scene update rate reaching the browser during
 a grasp, and the time from a Stop click to the actuators commanded to release.
 
-Run: .venv/bin/python -m bench.bench_app [--trials 5]
+Run: .venv/bin/python -m bench.bench_app [--trials 5] [--glove]
 The baseline in the same run is the control period (100 ms): the issue's goals are a scene
 at 30 Hz or more and a Stop that reaches the runner within one control period.
 """
@@ -18,7 +18,7 @@ from playwright.sync_api import sync_playwright
 from app.config import AppConfig
 from app.requests import CreatePatient
 from app.wiring import build_app
-from policy.runner import RunnerEvent
+from policy.runner import RunnerEvent, RunnerSample
 from tests.browser_util import wait_until
 from tests.conftest import CHROMIUM, CHROMIUM_ARGS
 
@@ -38,6 +38,9 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--trials", type=int, default=5)
     ap.add_argument("--policy", default=None, help="checkpoint, or 'scripted'")
+    ap.add_argument("--glove", action="store_true",
+                    help="also stop grasps on the emulated glove: click to release and to the "
+                         "glove measured opening")
     args = ap.parse_args()
     tmp = tempfile.mkdtemp()
     app = build_app(AppConfig(port=8290, db_path=f"{tmp}/s.db", policy_path=args.policy,
@@ -98,6 +101,7 @@ def main() -> None:
                 assert clicked is not None, "the app records when Stop was clicked"
                 server_lat.append(stop_at[-1] - clicked)
                 wait_until(lambda: app.state.trial.phase == "idle", timeout_s=20, what="idle")
+            glove = _glove_stops(page, app, args.trials) if args.glove else None
             browser.close()
     finally:
         app.stop()
@@ -118,7 +122,70 @@ def main() -> None:
           f"{np.percentile(srv, 50):.1f} ms | <= 100 ms | 100 ms |")
     print(f"| Stop received by server -> release commanded, max | {srv.max():.1f} ms | "
           f"<= 100 ms | 100 ms |")
+    if glove is not None:
+        released, opening = (np.array(x) * 1e3 for x in glove)
+        print(f"| emulated glove: Stop click -> release commanded, p50 / max | "
+              f"{np.percentile(released, 50):.1f} / {released.max():.1f} ms | <= 100 ms | "
+              "100 ms |")
+        print(f"| emulated glove: Stop click -> glove measured opening, p50 / max | "
+              f"{np.percentile(opening, 50):.1f} / {opening.max():.1f} ms | - | 100 ms "
+              "(+ the 10 Hz telemetry's own period) |")
 
+
+def _glove_stops(page, app, trials: int) -> tuple[list[float], list[float]]:
+    """Grasps on the emulated glove stopped mid-closing by a click on Stop: the time to the
+    release being commanded and to the glove's index measured opening (0.2 mm back from
+    where it was at the click)."""
+    from tests.browser_util import choose
+    from tests.drill_util import store_nominal_calibration
+
+    store_nominal_calibration(app.store)
+    page.get_by_role("tab", name="Glove").click()
+    choose(page, "Glove port", "emulator")
+    page.get_by_role("button", name="Connect glove", exact=True).click()
+    wait_until(lambda: app.state.glove.connected and app.glove_runner is not None
+               and app.state.calibration.valid, timeout_s=60, what="emulated glove connected")
+    runner = app.glove_runner
+    positions: list[tuple[float, float]] = []
+    stops: list[float] = []
+
+    def listen(item: object) -> None:
+        if isinstance(item, RunnerSample):
+            positions.append((time.monotonic(), float(item.observation.position[1])))
+        elif isinstance(item, RunnerEvent) and item.kind == "operator_stop":
+            stops.append(time.monotonic())
+
+    runner.add_listener(listen)
+    page.get_by_role("tab", name="Grasp").click()
+    released, opening = [], []
+    for _ in range(trials):
+        r, o = _one_glove_stop(page, app, positions, stops)
+        released.append(r)
+        opening.append(o)
+    return released, opening
+
+
+def _one_glove_stop(page, app, positions: list[tuple[float, float]], stops: list[float]
+                    ) -> tuple[float, float]:
+    runner = app.glove_runner
+    page.get_by_role("button", name="Run on glove").click()
+    page.get_by_role("button", name="Yes, start the glove").click()
+    wait_until(lambda: app.state.trial.phase == "running", timeout_s=20, what="glove run")
+    start = runner.counters.periods
+    wait_until(lambda: runner.counters.periods >= start + 12, timeout_s=20,
+               what="the glove closing")
+    stop_btn = page.get_by_role("button", name="Stop").element_handle()
+    n, at_click = len(stops), positions[-1][1]
+    t0 = time.monotonic()
+    stop_btn.evaluate("b => b.click()")
+    wait_until(lambda: len(stops) > n, what="stop reached the glove's runner")
+
+    def opened() -> float | None:
+        return next((t for t, p in positions if t > t0 and p < at_click - 0.0002), None)
+
+    wait_until(lambda: opened() is not None, timeout_s=10, what="the glove opening")
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=20, what="idle")
+    return stops[-1] - t0, (opened() or t0) - t0
 
 if __name__ == "__main__":
     main()

@@ -123,11 +123,21 @@ class ProtocolQueries(StoreBase):
         if trial.session_id != run.session_id:
             raise v.fail("trial", f"trial {trial.id} is not in the run's session "
                                   f"{run.session_id}")
+        set_number = v.integer("set_number", set_number, lo=1)
+        repetition = v.integer("repetition", repetition, lo=1)
+        if set_number > run.protocol.sets or repetition > run.protocol.repetitions:
+            raise v.fail("repetition", f"set {set_number}, repetition {repetition} lies outside "
+                         f"the run's {run.protocol.sets} x {run.protocol.repetitions}")
+        if any(r.trial_id == trial.id or (r.set_number, r.repetition) == (set_number,
+                                                                          repetition)
+               for r in run.repetitions) or list(self.db.query(
+                "SELECT 1 FROM protocol_repetitions WHERE trial_id = ?", (trial.id,))):
+            raise v.fail("repetition", f"trial {trial.id} or set {set_number}, repetition "
+                         f"{repetition} is already a repetition")
         with write_txn(self.db):
             insert_row(self.db, "protocol_repetitions", {
-                "trial_id": trial.id, "protocol_run_id": run.id,
-                "set_number": v.integer("set_number", set_number, lo=1),
-                "repetition": v.integer("repetition", repetition, lo=1)})
+                "trial_id": trial.id, "protocol_run_id": run.id, "set_number": set_number,
+                "repetition": repetition})
         return self._protocol_run(run.id)
 
     @locked

@@ -97,3 +97,36 @@ def test_three_repetitions_with_a_stop_in_the_second(app):
     details = [e.detail for e in app.store.events(session_id=sid)]
     assert any("protocol" in d and "started" in d for d in details), details
     assert any("protocol" in d and "stopped" in d for d in details), details
+
+
+def test_a_run_in_the_store_and_one_a_crash_left_running(tmp_path):
+    path = tmp_path / "s.db"
+    live = SessionStore(path)
+    live.create_patient("P-0001", "right")
+    live.register_glove("G-1", "1")
+    s = live.start_session("P-0001", "G-1", operator="t", device_kind="emulator")
+    spec = ExerciseProtocol("cylinder", "glue_jar", repetitions=2, hold_s=4.0, rest_s=1.0)
+    run = live.start_protocol_run(s.id, spec, started_by="dr-a")
+    assert run.status == "running" and run.protocol == spec and run.repetitions == ()
+    t1 = live.start_trial(s.id, "cylinder", "glue_jar", policy_name="p", policy_version="1")
+    live.add_repetition(run.id, t1.id, 1, 1)
+    with pytest.raises(SessionStoreError):      # one trial is one repetition
+        live.add_repetition(run.id, t1.id, 1, 2)
+    live.end_trial(t1.id, status="completed", success=True)
+    t2 = live.start_trial(s.id, "cylinder", "glue_jar", policy_name="p", policy_version="1")
+    live.add_repetition(run.id, t2.id, 1, 2)
+    assert [(r.repetition, r.status) for r in live.protocol_run(run.id).repetitions] == [
+        (1, "completed"), (2, "running")]
+    live.db.conn.close()                        # the process dies mid-repetition
+    import os
+    os.close(live._lock_file)
+    after = SessionStore(path)
+    try:
+        r = after.protocol_run(run.id)
+        assert r.status == "interrupted" and "crash" in (r.end_reason or "")
+        assert r.completed == 1 and [x.status for x in r.repetitions] == ["completed",
+                                                                         "interrupted"]
+        with pytest.raises(SessionStoreError, match="has ended"):
+            after.end_protocol_run(run.id, "completed")
+    finally:
+        after.close()
