@@ -91,6 +91,12 @@ class AppState:
     policy: str = ""
     message: str = ""                       # last refusal or notice, in plain words
 
+    @property
+    def grasping(self) -> bool:
+        """A grasp runs, or an exercise protocol is under way (a rest included): nothing
+        that changes the patient, the glove or its calibration may start."""
+        return self.trial.phase != "idle" or self.protocol.active
+
     def with_(self, **changes: object) -> AppState:
         return replace(self, **changes)  # type: ignore[arg-type]
 

@@ -118,16 +118,16 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
             else "no glove connected (simulation only)"
         cal = s.calibration
         cal_txt = calibration_words(cal, g)
-        trial = "idle"
+        trial = "resting between repetitions" if s.protocol.phase == "resting" else "idle"
         if s.trial.phase != "idle":
             trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of the "
                      f"{object_words(s.trial.object_name)} on "
                      f"{source_words(s.trial.source, g.kind)}")
         if s.protocol.active:
             p = s.protocol
-            trial += (f" (protocol: repetition {p.repetition} of {p.repetitions}"
-                      + (f", set {p.set_number} of {p.sets}" if p.sets > 1 else "")
-                      + (", resting" if p.phase == "resting" else "") + ")")
+            nxt = "next: " if p.phase == "resting" else ""
+            trial += (f" (exercise protocol, {nxt}repetition {p.repetition} of {p.repetitions}"
+                      + (f", set {p.set_number} of {p.sets}" if p.sets > 1 else "") + ")")
         self.status_md.content = "\n".join([
             f"**Patient:** {s.patient or '— choose one in the Patient tab'}  ",
             f"**Glove:** {glove}  ",

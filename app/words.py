@@ -152,5 +152,5 @@ def beyond_limits_words(shortfalls: list[Shortfall]) -> str:
     return (f"Beyond this patient's limits: the {object_words(s.object_name)} needs about "
             f"{s.need:.{digits}f} {unit} from the {ACTUATOR_WORDS[s.actuator]} to stay held "
             f"(measured in simulation), and this patient's limit there is "
-            f"{s.limit:.{digits}f} {unit}. Expect it to slip; raise the limit only if the "
+            f"{s.limit:.{digits}f} {unit}. It may slip; raise the limit only if the "
             "patient tolerates it.")

@@ -69,6 +69,13 @@ def test_three_repetitions_with_a_stop_in_the_second(app):
     wait_until(lambda: app.state.protocol.phase == "resting", timeout_s=HOLD_S + 20,
                what="first repetition done")
     assert app.state.protocol.done == 1 and app.state.protocol.repetition == 2
+    # While it runs (at rest too), nothing else may start or change the patient.
+    assert handle(app, rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar",
+                                     confirmed=True)).startswith(
+        "An exercise protocol is running"), app.state.message
+    assert handle(app, rq.CreatePatient(client_id=-1, code="P-0999")).startswith(
+        "Wait for the grasp (or the exercise protocol) to end"), app.state.message
+    assert handle(app, _protocol()) == "A protocol is already running."
     wait_until(lambda: app.state.protocol.phase == "grasping"
                and app.state.trial.phase == "running", timeout_s=REST_S + 10,
                what="second repetition under way")

@@ -55,8 +55,8 @@ class CalibrationControl:
         problem = None
         if device is None or not core.state.glove.connected:
             problem = "Connect the glove first."
-        elif core.state.trial.phase != "idle":
-            problem = "Wait for the grasp to end."
+        elif core.state.grasping:
+            problem = "Wait for the grasp (or the exercise protocol) to end."
         elif self.running:
             problem = "A calibration is already running."
         if problem:

@@ -66,7 +66,7 @@ class Clients:
         if core.state.controller == req.client_id:
             # Documented rule: a grasp never runs unattended. If the browser in control goes
             # away mid-trial, the trial is stopped and the glove opens.
-            if core.state.trial.phase == "running":
+            if core.state.trial.phase == "running" or core.state.protocol.active:
                 self._stop.stop_all("the controlling browser disconnected")
                 core.log_event("operator_action", "browser in control disconnected: "
                                                   "trial stopped")

@@ -31,8 +31,8 @@ class GloveLink:
         core = self._core
         if not core.needs_control(req):
             return
-        if core.state.trial.phase != "idle":
-            core.set(message="Wait for the grasp to end.")
+        if core.state.grasping:
+            core.set(message="Wait for the grasp (or the exercise protocol) to end.")
             return
         self.disconnect()
         try:

@@ -71,6 +71,10 @@ class Patients:
         core = self._core
         if not core.needs_control(req):
             return
+        if core.state.grasping:   # creating selects the new patient: not mid-grasp
+            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
+                             "creating a patient.")
+            return
         # A new patient gets the new-patient limits unless the therapist typed others, and a
         # typed limit out of range is refused by name, never changed (app/patient_limits.py).
         typed = req.force_limits or new_patient_limits(core.params)
@@ -92,8 +96,9 @@ class Patients:
         core = self._core
         if not core.needs_control(req):
             return
-        if core.state.trial.phase != "idle":
-            core.set(message="Wait for the grasp to end before changing patient.")
+        if core.state.grasping:
+            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
+                             "changing patient.")
             return
         try:
             core.store.get_patient(req.code)
@@ -113,8 +118,9 @@ class Patients:
         if code is None:
             core.set(message="Choose or create a patient first.")
             return
-        if core.state.trial.phase != "idle":
-            core.set(message="Wait for the grasp to end before changing limits.")
+        if core.state.grasping:
+            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
+                             "changing limits.")
             return
         problems = limit_problems(req.force_limits, core.params) if req.force_limits else []
         if problems:

@@ -88,7 +88,7 @@ class Trials:
         core = self._core
         if not core.needs_control(req):
             return
-        problem = self._check_task(req.grasp, req.object_name)
+        problem = self._check_task(req.grasp, req.object_name) or self._protocol_problem()
         if problem:
             core.set(message=problem)
             return
@@ -99,11 +99,17 @@ class Trials:
         core = self._core
         if not core.needs_control(req):
             return
-        problem = self.glove_problem(req.grasp, req.object_name, req.confirmed)
+        problem = self._protocol_problem() or self.glove_problem(req.grasp, req.object_name,
+                                                                 req.confirmed)
         if problem:
             core.set(message=problem)
             return
         self.start_on_glove(req.grasp, req.object_name)
+
+    def _protocol_problem(self) -> str | None:
+        if self._core.state.protocol.active:
+            return "An exercise protocol is running: wait for it to end, or press Stop."
+        return None
 
     def glove_problem(self, grasp: str, obj: str, confirmed: bool) -> str | None:
         """Why a grasp on the glove cannot start now, in plain words; None if it can."""

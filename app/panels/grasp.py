@@ -94,6 +94,7 @@ class GraspPanel(PanelBase):
         self.protocol_folder = gui.add_folder("Exercise protocol (on the glove)",
                                               expand_by_default=False)
         with self.protocol_folder:
+            self.protocol_md = gui.add_markdown("")
             self.protocol_reps = gui.add_number("Repetitions", d.repetitions, step=1)
             self.protocol_sets = gui.add_number("Sets", d.sets, step=1)
             self.protocol_hold = gui.add_number(
@@ -106,7 +107,6 @@ class GraspPanel(PanelBase):
             self.protocol_btn = gui.add_button("Run protocol on glove", color="green",
                                                icon=viser.Icon.REPEAT)
             self._on_click(self.protocol_btn, lambda _e: self._confirm_protocol())
-            self.protocol_md = gui.add_markdown("")
 
     def _confirm_protocol(self) -> None:
         grasp, obj, label = self.grasp_dd.value, self._object_name(), self.object_dd.value
