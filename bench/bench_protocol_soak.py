@@ -15,8 +15,9 @@ as the safety drills use): the soak measures the cycle and the records, not a fi
 
 Checks (exit 1 if any fails): every repetition the app started is a stored trial linked to the
 run, each ended with its status, none left running; every repetition that ran its course has
-samples for its whole hold (at the app's 10 Hz) and no sample dropped; the protocol ended
-"stopped" by the press. Prints repetitions per minute beside the reference dose: robot-assisted
+samples for its whole hold (at the app's 10 Hz) and no sample dropped; the protocol ran until
+the press and ended "stopped" by it (a repetition that ends early, a lost link for one, ends
+a protocol, and the bench says how). Prints repetitions per minute beside the reference dose: robot-assisted
 therapy about 28 movements a minute (1,023 ± 344 in 36 min, PMC8869251) and conventional
 therapy about 32 repetitions a session.
 """
@@ -42,7 +43,7 @@ CONVENTIONAL_PER_SESSION = 32
 PORT = 8199
 
 
-def _run(app: ExoGloveApp, minutes: float, hold_s: float) -> tuple[int, float]:
+def _run(app: ExoGloveApp, minutes: float, hold_s: float) -> tuple[int, float, bool]:
     prepare_patient_and_calibration(app)
     app.submit(rq.ConnectGlove(client_id=-1, port="emulator"))
     wait_until(lambda: app.state.glove.connected and app.state.calibration.valid,
@@ -59,12 +60,13 @@ def _run(app: ExoGloveApp, minutes: float, hold_s: float) -> tuple[int, float]:
     while time.monotonic() - t0 < minutes * 60 and app.state.protocol.active:
         time.sleep(1.0)
     elapsed = time.monotonic() - t0
+    ran_out = app.state.protocol.active      # still running when the time was up
     app.stop_alarms.stop_now("127.0.0.1", "button")
     wait_until(lambda: app.state.protocol.phase == "ended", timeout_s=30,
                what="protocol ended by the stop")
     assert app.wait_idle(30.0)
     app.recorder.flush()
-    return run_id, elapsed
+    return run_id, elapsed, ran_out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     app = build_app(AppConfig(port=PORT, db_path=str(tmp / "s.db"), policy_path="scripted",
                               export_dir=str(tmp / "exports"), operator="soak")).start()
     try:
-        run_id, elapsed = _run(app, args.minutes, args.hold_s)
+        run_id, elapsed, ran_out = _run(app, args.minutes, args.hold_s)
         run = app.store.protocol_run(run_id)
         period_s = app.hub.glove.control_period_s if app.hub.glove is not None else 0.1
         trials = {t["id"]: t for t in app.store.db.query(
@@ -100,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
         "no trial left running": not running,
         f"every completed repetition has >= {need} samples": not short,
         "no sample dropped": dropped == 0,
-        "the press ended the protocol as stopped": run.status == "stopped",
+        "the protocol ran until the press ended it, as stopped": ran_out
+        and run.status == "stopped",
     }
     print(f"protocol soak: {elapsed / 60:.1f} min of the cylinder grasp of the glue jar on the "
           f"emulated glove, hold {args.hold_s:g} s, rest {MIN_REST_S:g} s")
@@ -114,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
           "- |")
     print(f"| samples stored | {sum(int(t['n']) for t in trials.values())} | - |")
     print(f"| samples dropped | {dropped} | 0 |")
+    print(f"how the protocol ended: {run.end_reason}")
     for name, ok in checks.items():
         print(f"{'ok  ' if ok else 'FAIL'} {name}")
     return 0 if all(checks.values()) else 1
