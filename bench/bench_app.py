@@ -18,7 +18,7 @@ from playwright.sync_api import sync_playwright
 from app.config import AppConfig
 from app.requests import CreatePatient
 from app.wiring import build_app
-from policy.runner import RunnerEvent, RunnerSample
+from policy.runner import RunnerEvent
 from tests.browser_util import wait_until
 from tests.conftest import CHROMIUM, CHROMIUM_ARGS
 
@@ -134,8 +134,8 @@ def main() -> None:
 
 def _glove_stops(page, app, trials: int) -> tuple[list[float], list[float]]:
     """Grasps on the emulated glove stopped mid-closing by a click on Stop: the time to the
-    release being commanded and to the glove's index measured opening (0.2 mm back from
-    where it was at the click)."""
+    release being commanded and to the glove's index measured opening (its telemetry 0.2 mm
+    back from where it was at the click, polled every 5 ms)."""
     from tests.browser_util import choose
     from tests.drill_util import store_nominal_calibration
 
@@ -145,29 +145,21 @@ def _glove_stops(page, app, trials: int) -> tuple[list[float], list[float]]:
     page.get_by_role("button", name="Connect glove", exact=True).click()
     wait_until(lambda: app.state.glove.connected and app.glove_runner is not None
                and app.state.calibration.valid, timeout_s=60, what="emulated glove connected")
-    runner = app.glove_runner
-    positions: list[tuple[float, float]] = []
     stops: list[float] = []
-
-    def listen(item: object) -> None:
-        if isinstance(item, RunnerSample):
-            positions.append((time.monotonic(), float(item.observation.position[1])))
-        elif isinstance(item, RunnerEvent) and item.kind == "operator_stop":
-            stops.append(time.monotonic())
-
-    runner.add_listener(listen)
+    app.glove_runner.add_listener(
+        lambda i: stops.append(time.monotonic())
+        if isinstance(i, RunnerEvent) and i.kind == "operator_stop" else None)
     page.get_by_role("tab", name="Grasp").click()
     released, opening = [], []
     for _ in range(trials):
-        r, o = _one_glove_stop(page, app, positions, stops)
+        r, o = _one_glove_stop(page, app, stops)
         released.append(r)
         opening.append(o)
     return released, opening
 
 
-def _one_glove_stop(page, app, positions: list[tuple[float, float]], stops: list[float]
-                    ) -> tuple[float, float]:
-    runner = app.glove_runner
+def _one_glove_stop(page, app, stops: list[float]) -> tuple[float, float]:
+    runner, glove = app.glove_runner, app.hub.glove
     page.get_by_role("button", name="Run on glove").click()
     page.get_by_role("button", name="Yes, start the glove").click()
     wait_until(lambda: app.state.trial.phase == "running", timeout_s=20, what="glove run")
@@ -175,17 +167,18 @@ def _one_glove_stop(page, app, positions: list[tuple[float, float]], stops: list
     wait_until(lambda: runner.counters.periods >= start + 12, timeout_s=20,
                what="the glove closing")
     stop_btn = page.get_by_role("button", name="Stop").element_handle()
-    n, at_click = len(stops), positions[-1][1]
+    n, at_click = len(stops), glove.observation().position[1]
     t0 = time.monotonic()
     stop_btn.evaluate("b => b.click()")
+    while glove.observation().position[1] >= at_click - 0.0002:
+        if time.monotonic() - t0 > 10:
+            raise RuntimeError("the glove did not open within 10 s of Stop")
+        time.sleep(0.005)
+    opened = time.monotonic() - t0
     wait_until(lambda: len(stops) > n, what="stop reached the glove's runner")
-
-    def opened() -> float | None:
-        return next((t for t, p in positions if t > t0 and p < at_click - 0.0002), None)
-
-    wait_until(lambda: opened() is not None, timeout_s=10, what="the glove opening")
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=20, what="idle")
-    return stops[-1] - t0, (opened() or t0) - t0
+    return stops[-1] - t0, opened
+
 
 if __name__ == "__main__":
     main()
