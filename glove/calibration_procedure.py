@@ -11,7 +11,8 @@ drives, one `advance()` at a time.
 
 Procedures: current-force of one linear actuator (Eq. 18: a current sweep pressing on a load
 cell at three angles the technician enters; 135 fit / 90 validation pairs), current-torque of
-the thumb CMC (Eq. 19: two angles and the lever; 64 / 48), and FSR (25, 50, 100, 200 g, each
+the thumb CMC (Eq. 19: two angles and the lever; 192 / 48, three times the paper's readings per
+fit level, `glove.calibration_sweeps`), and FSR (25, 50, 100, 200 g, each
 placed five times). Steps that expect no input do the device work when advanced (a few
 seconds each: run them off the UI thread) and must be advanced at once: the glove stays
 armed and pressing between them. While armed, the procedure commands the glove about every

@@ -100,10 +100,16 @@ class SweepPlan:
 # Paper Sec. 3.1: 135 fit / 90 validation pairs at three angles; 64 / 48 at two for the thumb.
 # Many levels with few readings each: the current reading's error is shared by the readings
 # of one level, so distinct levels, not repeats, make a fit (and its validation) trustworthy.
+# The thumb's fit takes 12 readings per level, not the paper's 4 (192 fit pairs): its load
+# cell reads 0.6-3.7 N through the 86 mm lever, where the cell's own noise is up to 2 % of a
+# reading, and with 4 readings that noise, not the model, set the fit's error: on 40 emulator
+# plants the fit's held-out error was 1.02-1.04 x its noise floor in the median but up to
+# 1.27 x, and it fell steadily with each reading per level kept (1, 2, 3, 4: a mean of 1.17,
+# 1.07, 1.04, 1.03 x). 8 more readings per level add 6.4 s to the procedure.
 LINEAR_PLAN = SweepPlan(angles_deg=(0.0, 20.0, 40.0), levels=10, fit_levels=(0, 2, 4, 6, 8),
                         fit_samples=9, validate_samples=6, sample_spacing_s=0.05)
 ROTARY_PLAN = SweepPlan(angles_deg=(0.0, 30.0), levels=14,
-                        fit_levels=(0, 1, 3, 5, 7, 9, 11, 13), fit_samples=4,
+                        fit_levels=(0, 1, 3, 5, 7, 9, 11, 13), fit_samples=12,
                         validate_samples=4, sample_spacing_s=0.05)
 
 

@@ -14,6 +14,7 @@ from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove import protocol as p
 from glove.calibration import adc_full_scale, fsr_conductance, mape_pct, weights_to_force_n
 from glove.calibration_procedure import (
+    ROTARY_PLAN,
     CalibrationProcedure,
     InputKind,
     Phase,
@@ -177,7 +178,7 @@ def test_current_torque_recovers_truth_at_noise_floor(emulator, device, store):
         lambda: CalibrationProcedure.current_torque(device, EmulatorRig(device)), emulator)
     res = proc.result()
     cal = res.calibration
-    assert res.quality.n_fit + len(res.quality.outliers) == 64
+    assert res.quality.n_fit + len(res.quality.outliers) == ROTARY_PLAN.n_fit
     assert res.quality.n_validate == 48
     i = np.linspace(*cal.current_range_a, 60)
     rel = np.abs(cal(i) - true_force(truth, CMC, i)) / true_force(truth, CMC, i)

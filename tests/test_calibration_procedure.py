@@ -106,7 +106,9 @@ def test_fsr_curve_turning_over_is_refused(params):
 
 def test_plans_match_the_paper():
     assert (LINEAR_PLAN.n_fit, LINEAR_PLAN.n_validate) == (135, 90)
-    assert (ROTARY_PLAN.n_fit, ROTARY_PLAN.n_validate) == (64, 48)
+    # The thumb's: the paper's levels and validation, 3 x its readings per fit level
+    # (glove.calibration_sweeps: the load cell's noise at the thumb's small forces).
+    assert (ROTARY_PLAN.n_fit, ROTARY_PLAN.n_validate) == (3 * 64, 48)
     assert len(ROTARY_PLAN.angles_deg) == 2 and len(LINEAR_PLAN.angles_deg) == 3
     fsr = FsrPlan()
     assert fsr.masses_g == (25.0, 50.0, 100.0, 200.0) and fsr.placements == 5

@@ -40,6 +40,11 @@ def refusal_words(exc: SessionStoreError) -> str:
     return text
 
 
+def _which(st: ProtocolStatus) -> str:
+    """The repetition, as said: "repetition 2" (one set) or "repetition 2 of set 3"."""
+    return f"repetition {st.repetition}" + (f" of set {st.set_number}" if st.sets > 1 else "")
+
+
 class Protocols:
     def __init__(self, core: AppCore, trials: Trials, sessions: Sessions) -> None:
         self._core = core
@@ -101,8 +106,7 @@ class Protocols:
         self._trial_id = None
         if result.status != "completed" or self.halt.is_set():
             why = result_stop_words(result) or "Stopped by the operator."
-            self._end("stopped", f"Ended in repetition {st.repetition} of set {st.set_number}: "
-                                 f"{why}", st.done)
+            self._end("stopped", f"Ended in {_which(st)}: {why}", st.done)
             return
         done = st.done + 1
         if st.repetition < spec.repetitions:
@@ -122,8 +126,8 @@ class Protocols:
         if st.phase != "resting" or spec is None:
             return
         if self.halt.is_set():
-            self._end("stopped", f"Stopped by the operator during the rest before repetition "
-                                 f"{st.repetition} of set {st.set_number}.", st.done)
+            self._end("stopped", f"Stopped by the operator during the rest before "
+                                 f"{_which(st)}.", st.done)
             return
         now = time.time()
         if now < st.resume_at:
@@ -133,8 +137,7 @@ class Protocols:
             return
         problem = self._trials.glove_problem(spec.grasp_type, spec.object_name, True)
         if problem:
-            self._end("stopped", f"Ended before repetition {st.repetition} of set "
-                                 f"{st.set_number}: {problem}", st.done)
+            self._end("stopped", f"Ended before {_which(st)}: {problem}", st.done)
             return
         self._start_repetition()
 
