@@ -45,6 +45,13 @@ def field(page, label: str):
         f"//*[self::textarea or self::input[not(@type='hidden')]]").first
 
 
+def type_into(page, label: str, text: str) -> None:
+    """Type into a viser text or number box and leave it (Tab), which sends the value."""
+    box = field(page, label)
+    box.fill(text)
+    box.press("Tab")
+
+
 def choose(page, label: str, option: str) -> None:
     """Pick an option of a viser dropdown."""
     page.get_by_role("combobox", name=label).click()

@@ -11,7 +11,7 @@ from app.patient_limits import new_patient_limits
 from app.wiring import build_app
 from glove.device import ACTUATORS
 from sessions.errors import SessionStoreError
-from tests.browser_util import field, open_app, wait_until
+from tests.browser_util import field, open_app, type_into, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -24,12 +24,6 @@ def app(tmp_path):
     a.stop()
 
 
-def _type(page, label: str, text: str) -> None:
-    box = field(page, label)
-    box.fill(text)
-    box.press("Tab")
-
-
 def test_limits_are_refused_by_name_and_never_changed(app, chromium, artifacts_dir, params):
     page = open_app(chromium, app.port, width=1100, height=1000)
     page.get_by_text("New patient").click()
@@ -39,7 +33,7 @@ def test_limits_are_refused_by_name_and_never_changed(app, chromium, artifacts_d
     field(page, "Patient code").fill("P-0401")
 
     # Above the maximum: refused where typed and on Create, the typed value left as typed.
-    _type(page, "Index limit (N)", "20")
+    type_into(page, "Index limit (N)", "20")
     page.get_by_text("Index limit (N): 20 is above the glove's maximum of 13 N").first \
         .wait_for(timeout=10_000)
     assert field(page, "Index limit (N)").input_value() == "20"
@@ -47,7 +41,7 @@ def test_limits_are_refused_by_name_and_never_changed(app, chromium, artifacts_d
     page.get_by_text("Patient not created: Index limit (N): 20 is above").wait_for(
         timeout=10_000)
     # Below zero, on another field: both named.
-    _type(page, "Ring limit (N)", "-3")
+    type_into(page, "Ring limit (N)", "-3")
     page.get_by_text("Ring limit (N): -3 is not above 0").first.wait_for(timeout=10_000)
     assert field(page, "Ring limit (N)").input_value() == "-3"
     page.get_by_role("button", name="Create patient").click()
@@ -59,8 +53,8 @@ def test_limits_are_refused_by_name_and_never_changed(app, chromium, artifacts_d
     page.screenshot(path=str(artifacts_dir / "patient_limits_refused.png"), full_page=True)
 
     # Corrected: taken as typed, the others at their defaults.
-    _type(page, "Index limit (N)", "9")
-    _type(page, "Ring limit (N)", "4")
+    type_into(page, "Index limit (N)", "9")
+    type_into(page, "Ring limit (N)", "4")
     wait_until(lambda: page.get_by_text("Not taken:").count() == 0, what="the hints gone")
     page.get_by_role("button", name="Create patient").click()
     page.get_by_text("Patient: P-0401").first.wait_for(timeout=15_000)

@@ -13,7 +13,7 @@ import pytest
 from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
-from tests.browser_util import assert_page_plain, choose, field, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, open_app, type_into, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -26,12 +26,6 @@ def glove_app(calibrated_db, tmp_path, firmware_built):
                             export_dir=str(tmp_path / "exports"))).start()
     yield a
     a.stop()
-
-
-def _type(page, label: str, text: str) -> None:
-    box = field(page, label)
-    box.fill(text)
-    box.press("Tab")
 
 
 def _press_stop(page) -> None:
@@ -55,9 +49,9 @@ def test_a_three_repetition_protocol_stopped_in_the_second(glove_app, chromium, 
 
     page.get_by_role("tab", name="Grasp").click()
     page.get_by_text("Exercise protocol (on the glove)").click()
-    _type(page, "Repetitions", "3")
-    _type(page, "Hold (s)", str(HOLD_S))
-    _type(page, "Rest (s)", str(REST_S))
+    type_into(page, "Repetitions", "3")
+    type_into(page, "Hold (s)", str(HOLD_S))
+    type_into(page, "Rest (s)", str(REST_S))
     page.get_by_role("button", name="Run protocol on glove").click()
     page.get_by_role("button", name="Yes, start the protocol").click()
     page.get_by_text("repetition 1 of 3: the glove holds the grasp").wait_for(timeout=20_000)

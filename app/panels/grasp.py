@@ -9,6 +9,8 @@ shows what the app's loop thread hands it; its callbacks only submit requests.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import viser
 from viser import uplot
@@ -113,24 +115,16 @@ class GraspPanel(PanelBase):
         form = {"repetitions": self.protocol_reps.value, "sets": self.protocol_sets.value,
                 "hold_s": self.protocol_hold.value, "rest_s": self.protocol_rest.value,
                 "rest_between_sets_s": self.protocol_set_rest.value}
-        with self.client.gui.add_modal("Start the protocol on the glove?") as modal:
-            self.client.gui.add_markdown(
-                f"The glove will close the patient's hand around the **{label}** "
-                f"(**{grasp}** grasp) {form['repetitions']} times in each of {form['sets']} "
-                f"set(s), holding {form['hold_s']} s and resting {form['rest_s']} s between "
-                "repetitions. Put the object back in the hand during each rest. The red "
-                "**STOP** button (bottom left of the page) or the **Esc** key opens the glove "
-                "and ends the protocol at any time.")
-            go = self.client.gui.add_button("Yes, start the protocol", color="green")
-            cancel = self.client.gui.add_button("Cancel")
-
-            def start(_e: object) -> None:
-                modal.close()
-                self._send(rq.StartProtocol, grasp=grasp, object_name=obj, confirmed=True,
-                           **form)
-
-            self._on_click(go, start)
-            self._on_click(cancel, lambda _e: modal.close())
+        self._confirm(
+            "Start the protocol on the glove?",
+            f"The glove will close the patient's hand around the **{label}** (**{grasp}** "
+            f"grasp) {form['repetitions']} times in each of {form['sets']} set(s), holding "
+            f"{form['hold_s']} s and resting {form['rest_s']} s between repetitions. Put the "
+            "object back in the hand during each rest. The red **STOP** button (bottom left "
+            "of the page) or the **Esc** key opens the glove and ends the protocol at any time.",
+            "Yes, start the protocol",
+            lambda: self._send(rq.StartProtocol, grasp=grasp, object_name=obj, confirmed=True,
+                               **form))
 
     def show_protocol(self, p: ProtocolStatus) -> None:
         """The protocol's progress, as every browser shows it."""
@@ -171,20 +165,27 @@ class GraspPanel(PanelBase):
 
     def _confirm_run(self) -> None:
         grasp, obj, label = self.grasp_dd.value, self._object_name(), self.object_dd.value
-        with self.client.gui.add_modal("Start the glove?") as modal:
-            self.client.gui.add_markdown(
-                f"The glove will close the patient's hand around the **{label}** "
-                f"(**{grasp}** grasp). Check the patient is ready and the object is in the "
-                "hand. The red **STOP** button (bottom left of the page) or the **Esc** key "
-                "opens the glove at any time.")
-            go = self.client.gui.add_button("Yes, start the glove", color="green")
+        self._confirm(
+            "Start the glove?",
+            f"The glove will close the patient's hand around the **{label}** (**{grasp}** "
+            "grasp). Check the patient is ready and the object is in the hand. The red "
+            "**STOP** button (bottom left of the page) or the **Esc** key opens the glove at "
+            "any time.",
+            "Yes, start the glove",
+            lambda: self._send(rq.RunOnGlove, grasp=grasp, object_name=obj, confirmed=True))
+
+    def _confirm(self, title: str, body: str, go_label: str, go: Callable[[], None]) -> None:
+        """A modal that asks before the glove moves: `go` on yes, nothing on Cancel."""
+        with self.client.gui.add_modal(title) as modal:
+            self.client.gui.add_markdown(body)
+            yes = self.client.gui.add_button(go_label, color="green")
             cancel = self.client.gui.add_button("Cancel")
 
             def start(_e: object) -> None:
                 modal.close()
-                self._send(rq.RunOnGlove, grasp=grasp, object_name=obj, confirmed=True)
+                go()
 
-            self._on_click(go, start)
+            self._on_click(yes, start)
             self._on_click(cancel, lambda _e: modal.close())
 
     def show_plot(self, t: np.ndarray, planned: np.ndarray, measured: np.ndarray,
