@@ -102,10 +102,13 @@ class SweepPlan:
 # of one level, so distinct levels, not repeats, make a fit (and its validation) trustworthy.
 # The thumb's fit takes 12 readings per level, not the paper's 4 (192 fit pairs): its load
 # cell reads 0.6-3.7 N through the 86 mm lever, where the cell's own noise is up to 2 % of a
-# reading, and with 4 readings that noise, not the model, set the fit's error: on 40 emulator
-# plants the fit's held-out error was 1.02-1.04 x its noise floor in the median but up to
-# 1.27 x, and it fell steadily with each reading per level kept (1, 2, 3, 4: a mean of 1.17,
-# 1.07, 1.04, 1.03 x). 8 more readings per level add 6.4 s to the procedure.
+# reading. With 4, 1 of 40 emulator plants (seeds 1000-1019, 2000-2019) fitted above 1.2 x
+# its noise floor (1.27 x); on the readings of those 40, keeping 1, 2, 3 or 4 per
+# level gave a mean of 1.17, 1.07, 1.04 and 1.03 x. With 12, on 20 fresh plants (seeds
+# 3000-3019, `bench.bench_calibration`): all 20 within 1.2 x, at most 1.14 x; the same
+# readings thinned to 4 per level: 1.27 x at most, one above 1.2 x. The mean hardly moves
+# (1.046 to 1.044 x): the extra readings trim the tail, the level's shared current error
+# stays. They add 6.4 s to the procedure.
 LINEAR_PLAN = SweepPlan(angles_deg=(0.0, 20.0, 40.0), levels=10, fit_levels=(0, 2, 4, 6, 8),
                         fit_samples=9, validate_samples=6, sample_spacing_s=0.05)
 ROTARY_PLAN = SweepPlan(angles_deg=(0.0, 30.0), levels=14,
