@@ -101,7 +101,7 @@ class SweepPlan:
 # Many levels with few readings each: the current reading's error is shared by the readings
 # of one level, so distinct levels, not repeats, make a fit (and its validation) trustworthy.
 # The thumb's fit takes 12 readings per level, not the paper's 4 (192 fit pairs): its load
-# cell reads 0.6-3.7 N through the 86 mm lever, where the cell's own noise is up to 2 % of a
+# cell reads 0.6-4.2 N through the 86 mm lever, where the cell's own noise is up to 2 % of a
 # reading. With 4, 1 of 40 emulator plants (seeds 1000-1019, 2000-2019) fitted above 1.2 x
 # its noise floor (1.27 x); on the readings of those 40, keeping 1, 2, 3 or 4 per
 # level gave a mean of 1.17, 1.07, 1.04 and 1.03 x. With 12, on 20 fresh plants (seeds
