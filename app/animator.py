@@ -66,10 +66,19 @@ class Animator:
         self._dirty.set()
 
     def set_source(self, source: str, glove_kind: str = "none") -> None:
+        """A trial starts on `source`: every scene shows it live (a replay or the Model
+        tab's pose gives way, so no browser watches a recording while the glove moves)."""
         self._source = source
         for v in self._views():
             if v.scene is not None:
                 v.scene.set_source("Showing: " + source_words(source, glove_kind))
+                v.scene.release()
+
+    @property
+    def has_frame(self) -> bool:
+        """Whether any pose was pushed (a scene given back before any has nothing to show)."""
+        with self._lock:
+            return self._last is not None
 
     def set_object(self, obj: ObjectDisplay | None) -> None:
         with self._lock:

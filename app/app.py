@@ -113,6 +113,7 @@ class ExoGloveApp:
             # review and the model tab
             rq.ShowTrial: self.review.on_show_trial,
             rq.ReplayAt: self.review.on_replay_at,
+            rq.ShowLive: self.review.on_show_live,
             rq.ExportPatient: self.review.on_export,
             rq.RecordVerdict: self.review.on_verdict,
             rq.PoseFromSliders: self.review.on_pose,

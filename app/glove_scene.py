@@ -1,8 +1,15 @@
 """The glove in a browser's 3D scene: link meshes posed by the kinematics, the object, and
-fingertip contact force as colour."""
+fingertip contact force as colour.
+
+Two writers pose it: the animator thread (the live glove or preview) and the app's loop
+thread (a stored trial's replay, the Model tab's sliders). While the loop thread holds the
+scene (`hold`), the live writer's calls are dropped, so a replay is not overwritten by the
+idle glove 30 times a second; `release` gives it back. One lock orders the two.
+"""
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 
@@ -37,7 +44,7 @@ def _frame_of(part: PartMesh) -> str:
 
 
 class GloveScene:
-    """Owns one scene's glove nodes; `show(pose)` moves them (call from one thread)."""
+    """Owns one scene's glove nodes; `show(pose)` moves them (any thread: see the module)."""
 
     def __init__(self, scene: viser.SceneApi, params: GloveParams,
                  atomic: Callable[[], AbstractContextManager[None]], root: str = "/glove"):
@@ -50,6 +57,9 @@ class GloveScene:
         self._shown: dict[str, np.ndarray] = {}
         self._tip_rgb: dict[str, tuple[int, ...]] = {}
         self._lift = 0.0
+        self._lock = threading.RLock()
+        self._held = False
+        self._live_label = ""
         self._hand = scene.add_frame(root, show_axes=False, position=(0.0, 0.0, HAND_HEIGHT_M))
         for part in glove_parts(params):
             frame = _frame_of(part)
@@ -65,10 +75,50 @@ class GloveScene:
         self._label = scene.add_label("/source", "", position=(-0.10, -0.04, 0.30))
 
     def set_source(self, text: str) -> None:
-        self._label.text = text
+        """What the live view shows ("Showing: GLOVE"); under a hold, kept for `release`."""
+        with self._lock:
+            self._live_label = text
+            if not self._held:
+                self._label.text = text
 
-    def show(self, pose: GlovePose, hand_lift_m: float = 0.0) -> None:
-        """Move the links; only transforms that changed are sent (the bases never move)."""
+    @property
+    def held(self) -> bool:
+        """True while a replay or the Model tab poses the glove instead of the live view."""
+        return self._held
+
+    @property
+    def label(self) -> str:
+        return self._label.text
+
+    def hold(self, label: str) -> None:
+        """Take the scene from the live view (until `release`) and say what it shows."""
+        with self._lock:
+            self._held = True
+            self._label.text = label
+
+    def release(self) -> None:
+        """Give the scene back to the live view; its label comes back at once, its pose at
+        the live writer's next draw."""
+        with self._lock:
+            self._held = False
+            self._label.text = self._live_label
+
+    def link_transforms(self) -> dict[str, np.ndarray]:
+        """The transform (hand frame, mm) last sent for each moving link: what the browser
+        draws (tests compare it)."""
+        with self._lock:
+            return {name: tf.copy() for name, tf in self._shown.items()}
+
+    def show(self, pose: GlovePose, hand_lift_m: float = 0.0, *, live: bool = True) -> bool:
+        """Move the links; only transforms that changed are sent (the bases never move).
+        A live pose under a hold is dropped (False)."""
+        with self._lock:
+            if live and self._held:
+                return False
+            self._show(pose, hand_lift_m)
+            return True
+
+    def _show(self, pose: GlovePose, hand_lift_m: float) -> None:
         with self._atomic():
             if abs(hand_lift_m - self._lift) > 1e-5:
                 self._lift = hand_lift_m
@@ -85,8 +135,15 @@ class GloveScene:
                 x, y, z = (float(v) for v in tf[:3, 3] * MM)
                 frame.position = (x, y, z)
 
-    def show_contact(self, fingertip_force_n: tuple[float, float], full_scale_n: float) -> None:
+    def show_contact(self, fingertip_force_n: tuple[float, float], full_scale_n: float,
+                     *, live: bool = True) -> None:
         """Colour the thumb and index fingertips from skin colour to red with contact force."""
+        with self._lock:
+            if not (live and self._held):
+                self._show_contact(fingertip_force_n, full_scale_n)
+
+    def _show_contact(self, fingertip_force_n: tuple[float, float], full_scale_n: float
+                      ) -> None:
         for digit, force in zip(("thumb", "index"), fingertip_force_n, strict=True):
             a = float(np.clip(force / full_scale_n, 0.0, 1.0))
             r, g, b = (int(round((1 - a) * c0 + a * c1))
@@ -100,8 +157,16 @@ class GloveScene:
 
     def show_object(self, shape: str | None, size_m: tuple[float, ...] = (),
                     position_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                    wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)) -> None:
+                    wxyz: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+                    *, live: bool = True) -> None:
         """Place the grasped object (hand frame, metres); shape None hides it."""
+        with self._lock:
+            if not (live and self._held):
+                self._show_object(shape, size_m, position_m, wxyz)
+
+    def _show_object(self, shape: str | None, size_m: tuple[float, ...],
+                     position_m: tuple[float, float, float],
+                     wxyz: tuple[float, float, float, float]) -> None:
         key = (shape, tuple(round(s, 5) for s in size_m))
         if key != self._object_key:
             if self._object is not None:

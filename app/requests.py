@@ -110,6 +110,12 @@ class ReplayAt(Request):
 
 
 @dataclass(frozen=True)
+class ShowLive(Request):
+    """Give this browser's 3D view back to the live glove (after a replay or the Model
+    tab's sliders)."""
+
+
+@dataclass(frozen=True)
 class ExportPatient(Request):
     pass
 

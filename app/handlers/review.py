@@ -8,6 +8,7 @@ and the last model pose (what the Model tab shows; the browser test reads it).
 from __future__ import annotations
 
 import io
+import math
 import re
 import tempfile
 import time
@@ -19,11 +20,12 @@ import numpy as np
 
 from app import requests as rq
 from app.core import AppCore
+from app.panels.review import ReplayFrame
 from app.view import ClientView
 from app.words import object_words, status_words
 from glove.device import N_ACTUATORS
 from glove.hand_pose import GlovePose, glove_pose
-from glove.params import DIGITS
+from glove.params import DIGITS, GloveParams
 from sessions.errors import SessionStoreError
 from sessions.review import TrendPoint, TrialSamples
 from sessions.store import SessionStore
@@ -75,6 +77,18 @@ def export_zip(store: SessionStore, patient: str, folder: str) -> bytes:
             for path in files.values():
                 z.write(path, f"{folder}/{path.name}")
     return buffer.getvalue()
+
+
+def replay_frame(params: GloveParams, s: TrialSamples, at_s: float) -> ReplayFrame:
+    """A stored trial at `at_s` s from its start (clipped to it; not finite: its start):
+    the pose and fingertip forces of the last sample at or before then."""
+    t = s.t_rel_s
+    at = float(np.clip(at_s, t[0], t[-1])) if math.isfinite(at_s) else float(t[0])
+    k = int(np.clip(np.searchsorted(t, at, side="right") - 1, 0, len(t) - 1))
+    strokes = {d: float(s.position[k, i]) * 1e3 for i, d in enumerate(DIGITS)}
+    pose = glove_pose(params, strokes, float(s.position[k, N_ACTUATORS - 1]))
+    tips = (float(s.fingertip_force_n[k, 0]), float(s.fingertip_force_n[k, 1]))
+    return ReplayFrame(s.trial_id, t, s.planned, s.measured, at, pose, tips)
 
 
 class Review:
@@ -141,13 +155,14 @@ class Review:
         if len(s.t_s) < 2:
             view.notify("Review", "This trial has no samples.")
             return
-        view.show_plot(s.t_rel_s, s.planned, s.measured, handle=view.review_plot)
         view.show_replay_range(float(s.t_rel_s[-1]))
         self._replay_cache = s
         self.on_replay_at(rq.ReplayAt(req.client_id, req.trial_id, 0.0))
 
     def on_replay_at(self, req: rq.ReplayAt) -> None:
-        """Pose the 3D glove as it was `t_s` into a stored trial."""
+        """Show a stored trial `t_s` into it: the plot's cursor there, and the 3D glove
+        posed from the strokes recorded then (the live view gives way until Show the live
+        glove, or until a trial starts)."""
         from sessions.review import trial_samples
 
         view = self._core.views.get(req.client_id)
@@ -156,12 +171,21 @@ class Review:
         s = self._replay_cache
         if s is None or s.trial_id != req.trial_id:
             s = self._replay_cache = trial_samples(self._core.store, req.trial_id)
-        if len(s.t_s) == 0:
+        if len(s.t_s) < 2:
             return
-        k = int(np.clip(np.searchsorted(s.t_rel_s, req.t_s), 0, len(s.t_s) - 1))
-        strokes = {d: float(s.position[k, i]) * 1e3 for i, d in enumerate(DIGITS)}
-        view.show_pose(glove_pose(self._core.params, strokes,
-                                  float(s.position[k, N_ACTUATORS - 1])))
+        view.show_replay(replay_frame(self._core.params, s, req.t_s))
+
+    def on_show_live(self, req: rq.ShowLive) -> None:
+        """Give a browser's 3D view back to the live glove, drawn as it is now."""
+        core = self._core
+        view = core.views.get(req.client_id)
+        if view is None:
+            return
+        view.show_live()
+        if core.animator.has_frame:
+            core.animator.refresh()
+        else:
+            view.show_pose(glove_pose(core.params, {}))
 
     def on_export(self, req: rq.ExportPatient) -> None:
         """Send the patient's records to the browser that asked, as one zip of CSV tables
@@ -190,6 +214,6 @@ class Review:
             return
         pose = glove_pose(self._core.params, dict(zip(DIGITS, req.strokes_mm, strict=True)),
                           req.cmc_rad)
-        view.show_pose(pose)
+        view.show_model_pose(pose)
         view.show_angles(pose)
         self.last_model_pose = pose

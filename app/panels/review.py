@@ -10,18 +10,38 @@ shows what the app's loop thread hands it; its callbacks only submit requests.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import viser
-from viser import uplot
 
 from app import requests as rq
-from app.panels.base import PLOT_COLORS, PanelBase
-from app.words import actuator_label
+from app.panels.base import PanelBase
+from app.trial_plot import (
+    trial_plot_axes,
+    trial_plot_data,
+    trial_plot_scales,
+    trial_plot_series,
+)
 from glove.device import ACTUATORS, ROTARY
 from glove.hand_pose import GlovePose
 from glove.limits import limits_of
 from glove.params import DIGITS
+
+
+@dataclass(frozen=True)
+class ReplayFrame:
+    """One moment of a stored trial to show: its whole plot (t_s from the trial's start,
+    planned and measured (n, 6) in N and N·m), the time `at_s`, and the glove's pose and
+    fingertip forces (N) recorded then."""
+
+    trial_id: int
+    t_s: np.ndarray
+    planned: np.ndarray
+    measured: np.ndarray
+    at_s: float
+    pose: GlovePose
+    fingertip_force_n: tuple[float, float]
 
 
 class ReviewPanel(PanelBase):
@@ -35,18 +55,15 @@ class ReviewPanel(PanelBase):
                                      initial_value=0.0)
         self._on_update(self.replay, lambda _e: self._send(
             rq.ReplayAt, trial_id=self._trial_id(), t_s=float(self.replay.value)))
+        live = gui.add_button("Show the live glove", icon=viser.Icon.PLAYER_PLAY)
+        self._on_click(live, lambda _e: self._send(rq.ShowLive))
+        lim = limits_of(self.params)
         self.review_plot = gui.add_uplot(
-            data=tuple(np.zeros(2) for _ in range(1 + 2 * len(ACTUATORS))),
-            series=(uplot.Series(label="t (s)"), *(
-                uplot.Series(label=f"{actuator_label(a)} {k}", stroke=PLOT_COLORS[i],
-                             dash=(6, 4) if k == "planned" else (),
-                             scale="tq" if i == ROTARY else "n")
-                for i, a in enumerate(ACTUATORS) for k in ("planned", "measured"))),
-            title="Trial: planned (dashed) against measured force",
-            scales={"x": {"time": False, "auto": True}, "n": {"auto": True},
-                    "tq": {"auto": True}},
-            axes=({"label": "time (s)"}, {"label": "force (N)", "scale": "n"},
-                  {"label": "torque (N·m)", "scale": "tq", "side": 1}), aspect=1.4)
+            data=trial_plot_data(np.zeros(2), np.zeros((2, len(ACTUATORS))),
+                                 np.zeros((2, len(ACTUATORS))), lim, 0.0),
+            series=trial_plot_series(lim), title="Trial: planned (dashed) against measured force",
+            scales=trial_plot_scales(lim), axes=trial_plot_axes(lim), legend={"live": False},
+            aspect=1.2)
         self.trends_md = gui.add_markdown("")
         export = gui.add_button("Export this patient (CSV)", icon=viser.Icon.DOWNLOAD)
         self._on_click(export, lambda _e: self._send(rq.ExportPatient))
@@ -70,6 +87,29 @@ class ReviewPanel(PanelBase):
         self.replay.max = max(0.1, round(duration_s, 1))
         self.replay.value = 0.0  # type: ignore[misc]
 
+    def show_replay(self, frame: ReplayFrame) -> None:
+        """A stored trial as it was at one time: the plot's cursor there, and the 3D glove
+        posed from its recorded strokes (held from the live view until `show_live`)."""
+        if not self.unlocked:
+            return
+        lim = limits_of(self.params)
+        self.review_plot.data = trial_plot_data(frame.t_s, frame.planned, frame.measured,
+                                                lim, frame.at_s)
+        if self.scene is not None:
+            # The label names the trial, not the time (the slider shows that), so it
+            # stays still while the replay moves.
+            self.scene.hold(f"Showing: REPLAY of stored trial #{frame.trial_id} "
+                            "(the object is not shown)")
+            self.scene.show_object(None, live=False)
+            self.scene.show(frame.pose, live=False)
+            self.scene.show_contact(frame.fingertip_force_n, lim.fsr_force_max_n, live=False)
+
+    def show_live(self) -> None:
+        """Give the 3D view back to the live glove (its label at once, its pose at the
+        live view's next draw)."""
+        if self.scene is not None:
+            self.scene.release()
+
     # --- model (display-only sliders) -------------------------------------------------------
     def _build_model(self, gui: viser.GuiApi) -> None:
         gui.add_markdown("Moves the 3D model only. It never moves the glove.")
@@ -91,8 +131,16 @@ class ReviewPanel(PanelBase):
                    cmc_rad=math.radians(float(self._cmc.value)))
 
     def show_pose(self, pose: GlovePose, hand_lift_m: float = 0.0) -> None:
+        """A pose as the live view would draw it (a new browser's first)."""
         if self.scene is not None:
             self.scene.show(pose, hand_lift_m)
+
+    def show_model_pose(self, pose: GlovePose) -> None:
+        """The Model tab's pose: held from the live view, which would otherwise put the
+        connected glove's pose back at its next draw."""
+        if self.scene is not None:
+            self.scene.hold("Showing: the Model tab's sliders (the glove does not move)")
+            self.scene.show(pose, live=False)
 
     def show_angles(self, pose: GlovePose) -> None:
         if self.unlocked:
