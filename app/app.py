@@ -114,7 +114,9 @@ class ExoGloveApp:
             rq.ShowTrial: self.review.on_show_trial,
             rq.ReplayAt: self.review.on_replay_at,
             rq.ShowLive: self.review.on_show_live,
+            rq.ShowSessionEvents: self.review.on_session_events,
             rq.ExportPatient: self.review.on_export,
+            rq.ProgressReport: self.review.on_progress_report,
             rq.RecordVerdict: self.review.on_verdict,
             rq.PoseFromSliders: self.review.on_pose,
             # the security log

@@ -110,6 +110,13 @@ class ReplayAt(Request):
 
 
 @dataclass(frozen=True)
+class ShowSessionEvents(Request):
+    """List a session's events and alarms in the Review tab."""
+
+    session_id: int = 0
+
+
+@dataclass(frozen=True)
 class ShowLive(Request):
     """Give this browser's 3D view back to the live glove (after a replay or the Model
     tab's sliders)."""
@@ -118,6 +125,11 @@ class ShowLive(Request):
 @dataclass(frozen=True)
 class ExportPatient(Request):
     pass
+
+
+@dataclass(frozen=True)
+class ProgressReport(Request):
+    """Send this browser the current patient's progress report (an HTML page)."""
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ names that must never reach the screen; the browser tests check each page agains
 from __future__ import annotations
 
 import math
+from datetime import UTC, datetime
 
 from glove.device import ACTUATORS, ROTARY, Fault
 from policy.runner import TrialResult
@@ -22,6 +23,9 @@ ACTUATOR_WORDS: dict[str, str] = {
 assert tuple(ACTUATOR_WORDS) == ACTUATORS
 
 SOURCE_WORDS = {"sim": "SIMULATION preview", "glove": "GLOVE"}
+DEVICE_KIND_WORDS = {"sim": "simulation preview", "emulator": "emulated glove",
+                     "hardware": "glove"}
+"""A session's device kind (sessions.schema.DEVICE_KINDS) as the Review tab says it."""
 STATUS_WORDS = {"completed": "completed", "stopped": "stopped", "running": "running",
                 "safety_stopped": "stopped for safety", "failed": "did not start"}
 """A trial's status (the runner's or the store's) as the result line and review say it."""
@@ -46,6 +50,27 @@ RAW_IDENTIFIERS: tuple[str, ...] = (
 )
 """What a clinician must never read: the code's and the store's names, and the machine's
 own words for an error."""
+
+
+def _local(iso_utc: str) -> datetime:
+    try:
+        t = datetime.fromisoformat(iso_utc.replace("Z", "+00:00"))
+    except ValueError:
+        raise ValueError(f"iso_utc: expected an ISO 8601 time, got {iso_utc!r}") from None
+    return (t if t.tzinfo is not None else t.replace(tzinfo=UTC)).astimezone()
+
+
+def local_time_words(iso_utc: str, *, with_time: bool = True) -> str:
+    """A stored UTC time (ISO 8601, as sessions.db.utc_now writes it) in the station's local
+    time, as a clinic reads it: "17 Dec 2026, 09:15" ("17 Dec 2026" without the time)."""
+    local = _local(iso_utc)
+    day = f"{local.day} {local:%b %Y}"
+    return f"{day}, {local:%H:%M}" if with_time else day
+
+
+def local_clock_words(iso_utc: str) -> str:
+    """A stored UTC time as the station's local clock time, to the second: "09:15:04"."""
+    return f"{_local(iso_utc):%H:%M:%S}"
 
 
 def object_words(name: str) -> str:
@@ -75,6 +100,10 @@ def source_words(source: str | None, glove_kind: str) -> str:
     if glove_kind == "emulator":
         return "EMULATED glove: simulated hand and object"
     return "REAL glove"
+
+
+def device_kind_words(kind: str) -> str:
+    return DEVICE_KIND_WORDS.get(kind, kind.replace("_", " "))
 
 
 def status_words(status: str) -> str:

@@ -12,7 +12,7 @@ from glove.limits import POSITION_UNITS as POSITION_UNITS
 from glove.limits import SPEED_UNITS as SPEED_UNITS
 from sessions import validate as v
 from sessions.errors import NotFoundError
-from sessions.records import Session, Trial
+from sessions.records import Event, Session, Trial
 from sessions.schema import (
     US_PER_S,
     measured_col,
@@ -180,3 +180,27 @@ def patient_trends(store: SessionStore, patient_code: str) -> list[TrendPoint]:
             " GROUP BY s.id, t.grasp_type ORDER BY s.started_at, s.id, t.grasp_type",
             (patient.id,)))
     return [TrendPoint(**r) for r in rows]
+
+
+@dataclass(frozen=True)
+class SessionEvent:
+    """One of a session's events (safety stop, fault, alarm, lost link, operator action...)
+    with the trial it happened in, if any: its grasp type and object."""
+
+    event: Event
+    grasp_type: str | None
+    object_name: str | None
+
+
+def session_events(store: SessionStore, session_id: int) -> list[SessionEvent]:
+    """A session's events in the order they happened, each with its trial's grasp and
+    object; who acknowledged an alarm, and when, is on the event."""
+    session_id = v.record_id("session id", session_id)
+    with store.reading() as db:
+        if next(db.query("SELECT 1 FROM sessions WHERE id = ?", (session_id,)), None) is None:
+            raise NotFoundError(f"session {session_id} not found")
+        rows = list(db.query(
+            "SELECT e.*, t.grasp_type AS trial_grasp, t.object_name AS trial_object"
+            " FROM events e LEFT JOIN trials t ON t.id = e.trial_id"
+            " WHERE e.session_id = ? ORDER BY e.created_at, e.id", (session_id,)))
+    return [SessionEvent(Event.from_row(r), r["trial_grasp"], r["trial_object"]) for r in rows]

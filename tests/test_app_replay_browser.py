@@ -28,8 +28,9 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 @pytest.fixture()
 def app(tmp_path):
+    # Previews of 8 s: long enough to replay while the second one runs.
     a = build_app(AppConfig(port=8380, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            export_dir=str(tmp_path / "exports"))).start()
+                            trial_duration_s=8.0, export_dir=str(tmp_path / "exports"))).start()
     yield a
     a.stop()
 
@@ -121,4 +122,24 @@ def test_replay_poses_the_3d_glove_and_moves_the_plot_cursor(app, chromium, arti
     page.get_by_role("button", name="Show the live glove").click()
     wait_until(lambda: not view.scene.held, timeout_s=15, what="the live view back")
     assert view.scene.label.startswith("Showing: SIMULATION preview")
+
+    # While a grasp runs, every 3D view shows it live: the replay moves only the plot.
+    page.get_by_role("tab", name="Grasp").click()
+    page.get_by_role("button", name="Preview in simulation").click()
+    wait_until(lambda: app.state.trial.phase == "running", timeout_s=30,
+               what="a second preview running")
+    page.get_by_role("tab", name="Review").click()
+    box.fill("1")
+    box.press("Tab")
+    wait_until(lambda: cursor_time_s(view.review_plot.data) == pytest.approx(1.0),
+               timeout_s=15, what="the cursor at 1 s")
+    assert app.state.trial.phase == "running"        # the replay came while it ran
+    assert not view.scene.held
+    assert view.scene.label.startswith("Showing: SIMULATION preview")
+    page.get_by_text("The 3D view keeps showing the grasp while it runs").first.wait_for(
+        timeout=10_000)
+    page.screenshot(path=str(artifacts_dir / "replay_3_during_a_grasp.png"))
+    assert_page_plain(page)
+    page.get_by_role("button", name="Stop (Esc key)").click()
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="the preview ended")
     page.close()

@@ -102,8 +102,8 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
     options = page.get_by_role("option").all_inner_texts()
     assert any("sim" in o and "glue jar" in o and "completed" in o for o in options), options
     assert_plain_words(" ".join(options))
-    assert any("emulator" in o and "stopped" in o for o in options), options
-    page.get_by_role("option").filter(has_text="emulator").first.click()
+    assert any("emulated glove" in o and "stopped" in o for o in options), options
+    page.get_by_role("option").filter(has_text="emulated glove").first.click()
     _click(page, "Show trial")
     page.screenshot(path=str(artifacts_dir / "therapist_5_review.png"))
     assert_page_plain(page)

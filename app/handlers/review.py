@@ -20,13 +20,16 @@ import numpy as np
 
 from app import requests as rq
 from app.core import AppCore
+from app.event_words import events_table
 from app.panels.review import ReplayFrame
+from app.report import progress_report_html, report_name
 from app.view import ClientView
-from app.words import object_words, status_words
+from app.words import device_kind_words, local_time_words, object_words, status_words
 from glove.device import N_ACTUATORS
 from glove.hand_pose import GlovePose, glove_pose
 from glove.params import DIGITS, GloveParams
 from sessions.errors import SessionStoreError
+from sessions.records import Session
 from sessions.review import TrendPoint, TrialSamples
 from sessions.store import SessionStore
 
@@ -79,6 +82,12 @@ def export_zip(store: SessionStore, patient: str, folder: str) -> bytes:
     return buffer.getvalue()
 
 
+def session_label(session: Session) -> str:
+    """A session as the Review tab names it: "session 3, emulated glove, 17 Dec 2026, 09:15"."""
+    return (f"session {session.id}, {device_kind_words(session.device_kind)}, "
+            f"{local_time_words(session.started_at)}")
+
+
 def replay_frame(params: GloveParams, s: TrialSamples, at_s: float) -> ReplayFrame:
     """A stored trial at `at_s` s from its start (clipped to it; not finite: its start):
     the pose and fingertip forces of the last sample at or before then."""
@@ -109,17 +118,35 @@ class Review:
         trials: dict[str, int] = {}
         lines = [f"**{patient}**: {len(sessions)} session(s)"]
         for s in sessions:
-            lines.append(f"- session {s.session.id} ({s.session.device_kind}), "
-                         f"{s.session.started_at[:16]}: {len(s.trials)} trial(s), "
+            lines.append(f"- {session_label(s.session)}: {len(s.trials)} trial(s), "
                          f"{s.n_success} successful")
             for t in s.trials:
                 tr = t.trial
                 mark = {True: "success", False: "no success", None: "—"}[tr.success]
                 trials[f"#{tr.id} {tr.grasp_type} grasp, {object_words(tr.object_name)} · "
-                       f"{s.session.device_kind} · {status_words(tr.status)} · {mark}"] = tr.id
+                       f"{device_kind_words(s.session.device_kind)} · "
+                       f"{status_words(tr.status)} · {mark}"] = tr.id
+        by_label = {session_label(s.session): s.session.id for s in reversed(sessions)}
         trends = trend_rows(patient_trends(core.store, patient))
         for v in views or core.views_snapshot():
-            v.show_review("\n".join(lines), trials, trends)
+            v.show_review("\n".join(lines), trials, trends, by_label)
+            self._show_events(v, v.session_id())
+
+    def on_session_events(self, req: rq.ShowSessionEvents) -> None:
+        """List one of the patient's sessions' events and alarms for the browser that asked."""
+        view = self._core.views.get(req.client_id)
+        if view is not None:
+            self._show_events(view, req.session_id)
+
+    def _show_events(self, view: ClientView, session_id: int) -> None:
+        from sessions.review import session_events
+
+        if session_id <= 0:
+            view.show_events("Events and alarms", "No session yet.", "")
+            return
+        session = self._core.store.get_session(session_id)
+        plain, technical = events_table(session_events(self._core.store, session_id))
+        view.show_events(f"Events and alarms: {session_label(session)}", plain, technical)
 
     def on_verdict(self, req: rq.RecordVerdict) -> None:
         """Store the therapist's verdict on a glove trial and count it in the trends."""
@@ -162,7 +189,7 @@ class Review:
     def on_replay_at(self, req: rq.ReplayAt) -> None:
         """Show a stored trial `t_s` into it: the plot's cursor there, and the 3D glove
         posed from the strokes recorded then (the live view gives way until Show the live
-        glove, or until a trial starts)."""
+        glove, or until a trial starts; while one runs, the 3D view stays live)."""
         from sessions.review import trial_samples
 
         view = self._core.views.get(req.client_id)
@@ -173,7 +200,17 @@ class Review:
             s = self._replay_cache = trial_samples(self._core.store, req.trial_id)
         if len(s.t_s) < 2:
             return
-        view.show_replay(replay_frame(self._core.params, s, req.t_s))
+        view.show_replay(replay_frame(self._core.params, s, req.t_s),
+                         pose_scene=self._scene_is_free(view))
+
+    def _scene_is_free(self, view: ClientView) -> bool:
+        """While a grasp runs, every 3D view shows it live: a replay or the Model tab moves
+        only its own plot and numbers, and says why."""
+        if self._core.state.trial.phase == "idle":
+            return True
+        view.notify("Review", "The 3D view keeps showing the grasp while it runs; the "
+                              "replay poses the glove once the grasp has ended.")
+        return False
 
     def on_show_live(self, req: rq.ShowLive) -> None:
         """Give a browser's 3D view back to the live glove, drawn as it is now."""
@@ -207,6 +244,28 @@ class Review:
         core.log_event("operator_action", f"patient {patient} exported to a browser as "
                                           f"{name} ({len(payload)} bytes)")
 
+    def on_progress_report(self, req: rq.ProgressReport) -> None:
+        """Send the patient's progress report (app/report.py) to the browser that asked, as
+        an HTML page it opens and prints; like the export, no copy stays on the server."""
+        from sessions.db import utc_now
+        from sessions.progress import patient_progress
+
+        core = self._core
+        view = core.views.get(req.client_id)
+        patient = core.state.patient
+        if view is None or not patient:
+            return
+        core.recorder.flush()
+        page = progress_report_html(core.store.get_patient(patient),
+                                    patient_progress(core.store, patient),
+                                    made_by=core.cfg.operator, made_at_utc=utc_now())
+        name = report_name(patient, time.time())
+        view.client.send_file_download(name, page.encode("utf-8"), save_immediately=True)
+        view.notify("Progress report", f"{name} is downloading to this computer: open it "
+                                       "in the browser to read or print it.", color="green")
+        core.log_event("operator_action", f"patient {patient} progress report sent to a "
+                                          f"browser as {name}")
+
     def on_pose(self, req: rq.PoseFromSliders) -> None:
         """Model tab: pose the glove from the stroke sliders (display only, nothing moves)."""
         view = self._core.views.get(req.client_id)
@@ -214,6 +273,6 @@ class Review:
             return
         pose = glove_pose(self._core.params, dict(zip(DIGITS, req.strokes_mm, strict=True)),
                           req.cmc_rad)
-        view.show_model_pose(pose)
+        view.show_model_pose(pose, pose_scene=self._scene_is_free(view))
         view.show_angles(pose)
         self.last_model_pose = pose

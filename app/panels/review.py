@@ -64,15 +64,36 @@ class ReviewPanel(PanelBase):
             series=trial_plot_series(lim), title="Trial: planned (dashed) against measured force",
             scales=trial_plot_scales(lim), axes=trial_plot_axes(lim), legend={"live": False},
             aspect=1.2)
+        self.session_dd = gui.add_dropdown("Session", options=("—",),
+                                           hint="Its events and alarms are listed below")
+        self._on_update(self.session_dd, lambda _e: self._send(
+            rq.ShowSessionEvents, session_id=self.session_id()))
+        events = gui.add_button("Show its events and alarms", icon=viser.Icon.LIST)
+        self._on_click(events, lambda _e: self._send(
+            rq.ShowSessionEvents, session_id=self.session_id()))
+        self.events_md = gui.add_markdown("")
+        self.events_folder = gui.add_folder("Technical detail of these events",
+                                            expand_by_default=False, visible=False)
+        with self.events_folder:
+            self.events_tech_md = gui.add_markdown("")
+        self._session_ids: dict[str, int] = {}
         self.trends_md = gui.add_markdown("")
         export = gui.add_button("Export this patient (CSV)", icon=viser.Icon.DOWNLOAD)
         self._on_click(export, lambda _e: self._send(rq.ExportPatient))
+        report = gui.add_button("Progress report (printable page)", icon=viser.Icon.FILE_REPORT)
+        self._on_click(report, lambda _e: self._send(rq.ProgressReport))
         self._trial_ids: dict[str, int] = {}
 
     def _trial_id(self) -> int:
         return self._trial_ids.get(self.trial_dd.value, 0)
 
-    def show_review(self, summary: str, trials: dict[str, int], trends: str) -> None:
+    def session_id(self) -> int:
+        return self._session_ids.get(self.session_dd.value, 0)
+
+    def show_review(self, summary: str, trials: dict[str, int], trends: str,
+                    sessions: dict[str, int] | None = None) -> None:
+        """The patient's sessions, trials (labels -> ids), trends; `sessions` (labels ->
+        ids, newest first) for the events' dropdown, whose choice stays if still offered."""
         if not self.unlocked:
             return
         self.review_md.content = summary
@@ -81,21 +102,35 @@ class ReviewPanel(PanelBase):
         keep = self.trial_dd.value if self.trial_dd.value in opts else opts[0]
         self.trial_dd.options = opts
         self.trial_dd.value = keep  # type: ignore[misc]
+        self._session_ids = dict(sessions or {})
+        s_opts = tuple(self._session_ids) or ("—",)
+        s_keep = self.session_dd.value if self.session_dd.value in s_opts else s_opts[0]
+        self.session_dd.options = s_opts
+        self.session_dd.value = s_keep  # type: ignore[misc]
         self.trends_md.content = trends
+
+    def show_events(self, title: str, plain: str, technical: str) -> None:
+        """A session's events and alarms in plain words; the stored lines in a folder."""
+        if not self.unlocked:
+            return
+        self.events_md.content = f"**{title}**\n\n{plain}"
+        self.events_tech_md.content = technical
+        self.events_folder.visible = bool(technical)
 
     def show_replay_range(self, duration_s: float) -> None:
         self.replay.max = max(0.1, round(duration_s, 1))
         self.replay.value = 0.0  # type: ignore[misc]
 
-    def show_replay(self, frame: ReplayFrame) -> None:
-        """A stored trial as it was at one time: the plot's cursor there, and the 3D glove
-        posed from its recorded strokes (held from the live view until `show_live`)."""
+    def show_replay(self, frame: ReplayFrame, *, pose_scene: bool = True) -> None:
+        """A stored trial as it was at one time: the plot's cursor there, and (`pose_scene`)
+        the 3D glove posed from its recorded strokes, held from the live view until
+        `show_live`."""
         if not self.unlocked:
             return
         lim = limits_of(self.params)
         self.review_plot.data = trial_plot_data(frame.t_s, frame.planned, frame.measured,
                                                 lim, frame.at_s)
-        if self.scene is not None:
+        if self.scene is not None and pose_scene:
             # The label names the trial, not the time (the slider shows that), so it
             # stays still while the replay moves.
             self.scene.hold(f"Showing: REPLAY of stored trial #{frame.trial_id} "
@@ -135,10 +170,10 @@ class ReviewPanel(PanelBase):
         if self.scene is not None:
             self.scene.show(pose, hand_lift_m)
 
-    def show_model_pose(self, pose: GlovePose) -> None:
+    def show_model_pose(self, pose: GlovePose, *, pose_scene: bool = True) -> None:
         """The Model tab's pose: held from the live view, which would otherwise put the
-        connected glove's pose back at its next draw."""
-        if self.scene is not None:
+        connected glove's pose back at its next draw (not while `pose_scene` is False)."""
+        if self.scene is not None and pose_scene:
             self.scene.hold("Showing: the Model tab's sliders (the glove does not move)")
             self.scene.show(pose, live=False)
 

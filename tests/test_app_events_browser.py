@@ -1,0 +1,84 @@
+"""A session's events and alarms in the Review tab, in real Chromium: a preview stopped with
+the Stop bar, the emulated glove connected, its cable pulled (an alarm the therapist
+acknowledges in the browser); the Review tab lists them in plain words with who acknowledged
+the alarm and when, and the stored technical lines one click away. Screenshots in
+test-artifacts/."""
+
+from __future__ import annotations
+
+import pytest
+
+from app import requests as rq
+from app.config import AppConfig
+from app.event_words import event_words
+from app.wiring import build_app
+from sessions.review import session_events
+from tests.browser_util import assert_page_plain, choose, open_app, wait_until
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+@pytest.fixture()
+def app(tmp_path, firmware_built):
+    a = build_app(AppConfig(port=8390, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                            operator="dr-events", export_dir=str(tmp_path / "exports"))).start()
+    yield a
+    a.stop()
+
+
+def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifacts_dir):
+    page = open_app(chromium, app.port, width=1200, height=1000)
+    wait_until(lambda: len(app.views) == 1, what="the browser's view")
+    app.submit(rq.CreatePatient(next(iter(app.views)), code="P-0901", hand_side="left"))
+    page.get_by_text("Patient: P-0901").first.wait_for(timeout=15_000)
+
+    # A preview, stopped with the Stop bar as soon as it runs.
+    page.get_by_role("tab", name="Grasp").click()
+    page.get_by_role("button", name="Preview in simulation").click()
+    wait_until(lambda: app.state.trial.phase == "running", timeout_s=30, what="preview runs")
+    page.get_by_role("button", name="Stop (Esc key)").click()
+    wait_until(lambda: app.state.result is not None and app.state.trial.phase == "idle",
+               timeout_s=60, what="the stopped preview's result")
+    session_id = app.state.session_id
+    assert session_id is not None
+
+    # The emulated glove connected, then its cable pulled: an alarm, acknowledged here.
+    page.get_by_role("tab", name="Glove").click()
+    choose(page, "Glove port", "emulator")
+    page.get_by_role("button", name="Connect glove", exact=True).click()
+    wait_until(lambda: app.state.glove.connected, timeout_s=60,
+               what=f"glove connected ({app.state.message})")
+    assert app.hub.emulator is not None
+    app.hub.emulator.unplug()
+    page.get_by_role("button", name="Acknowledge alarm").click(timeout=30_000)
+    wait_until(lambda: not app.state.alarms, timeout_s=15, what="the alarm acknowledged")
+    assert app.wait_idle()
+
+    items = session_events(app.store, session_id)
+    kinds = [i.event.kind for i in items]
+    assert "link_lost" in kinds and "operator_action" in kinds, kinds
+    lost = next(i for i in items if i.event.kind == "link_lost")
+    assert lost.event.acknowledged and lost.event.acknowledged_by == "dr-events"
+    lost_words = event_words(lost)
+
+    page.get_by_role("tab", name="Review").click()
+    page.get_by_role("button", name="Show its events and alarms").click()
+    page.get_by_text("Events and alarms: session").first.wait_for(timeout=15_000)
+    table = page.get_by_role("table").filter(has_text="what happened")
+    table.wait_for(timeout=15_000)
+    text = table.inner_text()
+    assert "Stop was pressed" in text
+    assert "Connection lost" in text and lost_words.sentence in text
+    assert lost_words.acknowledged in text and "acknowledged by dr-events" in text
+    assert table.get_by_role("row").count() == len(items) + 1
+    # The stored lines are one click away, not on the page until asked for.
+    detail = page.get_by_text("Technical detail of these events")
+    technical = page.get_by_text(f"#{lost.event.id} link_lost")
+    assert not technical.first.is_visible()
+    table.scroll_into_view_if_needed()
+    page.screenshot(path=str(artifacts_dir / "events_1_plain.png"))
+    assert_page_plain(page)
+    detail.click()
+    technical.first.wait_for(timeout=15_000)
+    page.screenshot(path=str(artifacts_dir / "events_2_technical.png"))
+    page.close()
