@@ -14,7 +14,7 @@ from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
 from sessions.review import patient_sessions, trial_samples
-from tests.browser_util import open_app, wait_until
+from tests.browser_util import assert_page_plain, open_app, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -53,6 +53,7 @@ def test_export_downloads_the_patients_tables_to_the_browser(app, chromium, arti
     download.save_as(saved)
     page.get_by_text("is downloading to this computer").first.wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "export_downloaded.png"))
+    assert_page_plain(page)
 
     with zipfile.ZipFile(saved) as z:
         names = {n.split("/", 1)[1]: n for n in z.namelist()}
