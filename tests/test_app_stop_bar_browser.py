@@ -20,7 +20,7 @@ import pytest
 from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
-from tests.browser_util import choose, field, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, field, open_app, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -130,11 +130,13 @@ def test_stop_in_reach_scrolled_collapsed_and_by_the_esc_key(sim_app, chromium,
         page.get_by_text("Now:").first.bounding_box()["y"] < 0
     _assert_stop_in_reach(page)
     page.screenshot(path=str(artifacts_dir / "stop_1_panel_scrolled.png"))
+    assert_page_plain(page)
     pressed = app.runners.stop_clicked_at or 0.0
     _press_stop(page)
     _assert_stopped_within_a_period(app, runner, pressed, "button")
     page.get_by_text("Stopped: the simulation preview ends").wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "stop_1_panel_scrolled_stopped.png"))
+    assert_page_plain(page)
     panel.evaluate("e => { e.scrollTop = 0; }")
 
     # 2. The panel minimized: none of its controls is on the page, Stop is.
@@ -143,10 +145,12 @@ def test_stop_in_reach_scrolled_collapsed_and_by_the_esc_key(sim_app, chromium,
     page.get_by_role("tab", name="Grasp").wait_for(state="hidden", timeout=10_000)
     _assert_stop_in_reach(page)
     page.screenshot(path=str(artifacts_dir / "stop_2_panel_minimized.png"))
+    assert_page_plain(page)
     pressed = app.stop_clicked_at or 0.0
     _press_stop(page)
     _assert_stopped_within_a_period(app, runner, pressed, "button")
     page.screenshot(path=str(artifacts_dir / "stop_2_panel_minimized_stopped.png"))
+    assert_page_plain(page)
     page.get_by_role("button", name="Expand").click()      # the panel back
     page.get_by_role("tab", name="Grasp").wait_for(timeout=10_000)
 
@@ -160,6 +164,7 @@ def test_stop_in_reach_scrolled_collapsed_and_by_the_esc_key(sim_app, chromium,
     _assert_stopped_within_a_period(app, runner, pressed, "key")
     page.get_by_text("Stopped: the simulation preview ends").wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "stop_3_esc_key.png"))
+    assert_page_plain(page)
 
     # Nothing moving: Stop says so and is still ready.
     _press_stop(page)
@@ -224,6 +229,7 @@ def test_a_watching_browser_stops_the_glove_and_stop_works_over_the_modal(
     _assert_stopped_within_a_period(app, runner, pressed, "button", began)
     watcher.get_by_text("Stopped: the glove is opening.").wait_for(timeout=10_000)
     watcher.screenshot(path=str(artifacts_dir / "stop_4_watcher_stops_glove.png"))
+    assert_page_plain(watcher)
     wait_until(lambda: app.hub.glove.observation().position[1] < closing - 0.0002,
                timeout_s=10, what="the glove opening after Stop")
 
@@ -238,8 +244,10 @@ def test_a_watching_browser_stops_the_glove_and_stop_works_over_the_modal(
     assert holder.get_by_role("button", name="Yes, start the glove").is_visible()
     _assert_stop_in_reach(holder)
     holder.screenshot(path=str(artifacts_dir / "stop_5_over_the_modal.png"))
+    assert_page_plain(holder)
     pressed = app.stop_clicked_at or 0.0
     _press_stop(holder)
     _assert_stopped_within_a_period(app, app.sim_runner, pressed, "button")
     holder.get_by_text("Stopped: the simulation preview ends").wait_for(timeout=10_000)
     holder.screenshot(path=str(artifacts_dir / "stop_5_over_the_modal_stopped.png"))
+    assert_page_plain(holder)

@@ -12,7 +12,7 @@ from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
 from sessions.review import patient_trends
-from tests.browser_util import choose, field, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, field, open_app, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -58,6 +58,7 @@ def test_a_verdict_on_a_glove_trial_is_stored_and_counted(app, chromium, artifac
     choose(page, "Pain (0-10)", "2")
     field(page, "Note").fill("slipped at the lift, no complaint")
     page.screenshot(path=str(artifacts_dir / "verdict_1_form.png"))
+    assert_page_plain(page)
     page.get_by_role("button", name="Save verdict").click()
     page.get_by_text("Verdict saved for this glove trial: partly held.").wait_for(
         timeout=10_000)
@@ -79,6 +80,7 @@ def test_a_verdict_on_a_glove_trial_is_stored_and_counted(app, chromium, artifac
     assert glove_row.count() == 1
     page.get_by_text("Previews in simulation").scroll_into_view_if_needed()
     page.screenshot(path=str(artifacts_dir / "verdict_2_trends.png"))
+    assert_page_plain(page)
 
     # A second verdict on the same trial replaces the first.
     page.get_by_role("tab", name="Grasp").click()
