@@ -58,9 +58,11 @@ class ReviewPanel(PanelBase):
         live = gui.add_button("Show the live glove", icon=viser.Icon.PLAYER_PLAY)
         self._on_click(live, lambda _e: self._send(rq.ShowLive))
         lim = limits_of(self.params)
+        # Until a trial is shown: its axes over 0-1 s (not uPlot's 0-100 for an empty x)
+        # and the limit line, no digit's line.
+        empty = np.full((2, len(ACTUATORS)), np.nan)
         self.review_plot = gui.add_uplot(
-            data=trial_plot_data(np.zeros(2), np.zeros((2, len(ACTUATORS))),
-                                 np.zeros((2, len(ACTUATORS))), lim, 0.0),
+            data=trial_plot_data(np.array([0.0, 1.0]), empty, empty, lim, 0.0),
             series=trial_plot_series(lim), title="Trial: planned (dashed) against measured force",
             scales=trial_plot_scales(lim), axes=trial_plot_axes(lim), legend={"live": False},
             aspect=1.2)
