@@ -10,18 +10,38 @@ shows what the app's loop thread hands it; its callbacks only submit requests.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import viser
-from viser import uplot
 
 from app import requests as rq
-from app.panels.base import PLOT_COLORS, PanelBase
-from app.words import actuator_label
+from app.panels.base import PanelBase
+from app.trial_plot import (
+    trial_plot_axes,
+    trial_plot_data,
+    trial_plot_scales,
+    trial_plot_series,
+)
 from glove.device import ACTUATORS, ROTARY
 from glove.hand_pose import GlovePose
 from glove.limits import limits_of
 from glove.params import DIGITS
+
+
+@dataclass(frozen=True)
+class ReplayFrame:
+    """One moment of a stored trial to show: its whole plot (t_s from the trial's start,
+    planned and measured (n, 6) in N and N·m), the time `at_s`, and the glove's pose and
+    fingertip forces (N) recorded then."""
+
+    trial_id: int
+    t_s: np.ndarray
+    planned: np.ndarray
+    measured: np.ndarray
+    at_s: float
+    pose: GlovePose
+    fingertip_force_n: tuple[float, float]
 
 
 class ReviewPanel(PanelBase):
@@ -35,27 +55,47 @@ class ReviewPanel(PanelBase):
                                      initial_value=0.0)
         self._on_update(self.replay, lambda _e: self._send(
             rq.ReplayAt, trial_id=self._trial_id(), t_s=float(self.replay.value)))
+        live = gui.add_button("Show the live glove", icon=viser.Icon.PLAYER_PLAY)
+        self._on_click(live, lambda _e: self._send(rq.ShowLive))
+        lim = limits_of(self.params)
+        # Until a trial is shown: its axes over 0-1 s (not uPlot's 0-100 for an empty x)
+        # and the limit line, no digit's line.
+        empty = np.full((2, len(ACTUATORS)), np.nan)
         self.review_plot = gui.add_uplot(
-            data=tuple(np.zeros(2) for _ in range(1 + 2 * len(ACTUATORS))),
-            series=(uplot.Series(label="t (s)"), *(
-                uplot.Series(label=f"{actuator_label(a)} {k}", stroke=PLOT_COLORS[i],
-                             dash=(6, 4) if k == "planned" else (),
-                             scale="tq" if i == ROTARY else "n")
-                for i, a in enumerate(ACTUATORS) for k in ("planned", "measured"))),
-            title="Trial: planned (dashed) against measured force",
-            scales={"x": {"time": False, "auto": True}, "n": {"auto": True},
-                    "tq": {"auto": True}},
-            axes=({"label": "time (s)"}, {"label": "force (N)", "scale": "n"},
-                  {"label": "torque (N·m)", "scale": "tq", "side": 1}), aspect=1.4)
+            data=trial_plot_data(np.array([0.0, 1.0]), empty, empty, lim, 0.0),
+            series=trial_plot_series(lim), title="Trial: planned (dashed) against measured force",
+            scales=trial_plot_scales(lim), axes=trial_plot_axes(lim), legend={"live": False},
+            aspect=1.2)
+        self.session_dd = gui.add_dropdown("Session", options=("—",),
+                                           hint="Its events and alarms are listed below")
+        self._on_update(self.session_dd, lambda _e: self._send(
+            rq.ShowSessionEvents, session_id=self.session_id()))
+        events = gui.add_button("Show its events and alarms", icon=viser.Icon.LIST)
+        self._on_click(events, lambda _e: self._send(
+            rq.ShowSessionEvents, session_id=self.session_id()))
+        self.events_md = gui.add_markdown("")
+        self.events_folder = gui.add_folder("Technical detail of these events",
+                                            expand_by_default=False, visible=False)
+        with self.events_folder:
+            self.events_tech_md = gui.add_markdown("")
+        self._session_ids: dict[str, int] = {}
         self.trends_md = gui.add_markdown("")
         export = gui.add_button("Export this patient (CSV)", icon=viser.Icon.DOWNLOAD)
         self._on_click(export, lambda _e: self._send(rq.ExportPatient))
+        report = gui.add_button("Progress report (printable page)", icon=viser.Icon.FILE_REPORT)
+        self._on_click(report, lambda _e: self._send(rq.ProgressReport))
         self._trial_ids: dict[str, int] = {}
 
     def _trial_id(self) -> int:
         return self._trial_ids.get(self.trial_dd.value, 0)
 
-    def show_review(self, summary: str, trials: dict[str, int], trends: str) -> None:
+    def session_id(self) -> int:
+        return self._session_ids.get(self.session_dd.value, 0)
+
+    def show_review(self, summary: str, trials: dict[str, int], trends: str,
+                    sessions: dict[str, int] | None = None) -> None:
+        """The patient's sessions, trials (labels -> ids), trends; `sessions` (labels ->
+        ids, newest first) for the events' dropdown, whose choice stays if still offered."""
         if not self.unlocked:
             return
         self.review_md.content = summary
@@ -64,11 +104,48 @@ class ReviewPanel(PanelBase):
         keep = self.trial_dd.value if self.trial_dd.value in opts else opts[0]
         self.trial_dd.options = opts
         self.trial_dd.value = keep  # type: ignore[misc]
+        self._session_ids = dict(sessions or {})
+        s_opts = tuple(self._session_ids) or ("—",)
+        s_keep = self.session_dd.value if self.session_dd.value in s_opts else s_opts[0]
+        self.session_dd.options = s_opts
+        self.session_dd.value = s_keep  # type: ignore[misc]
         self.trends_md.content = trends
+
+    def show_events(self, title: str, plain: str, technical: str) -> None:
+        """A session's events and alarms in plain words; the stored lines in a folder."""
+        if not self.unlocked:
+            return
+        self.events_md.content = f"**{title}**\n\n{plain}"
+        self.events_tech_md.content = technical
+        self.events_folder.visible = bool(technical)
 
     def show_replay_range(self, duration_s: float) -> None:
         self.replay.max = max(0.1, round(duration_s, 1))
         self.replay.value = 0.0  # type: ignore[misc]
+
+    def show_replay(self, frame: ReplayFrame, *, pose_scene: bool = True) -> None:
+        """A stored trial as it was at one time: the plot's cursor there, and (`pose_scene`)
+        the 3D glove posed from its recorded strokes, held from the live view until
+        `show_live`."""
+        if not self.unlocked:
+            return
+        lim = limits_of(self.params)
+        self.review_plot.data = trial_plot_data(frame.t_s, frame.planned, frame.measured,
+                                                lim, frame.at_s)
+        if self.scene is not None and pose_scene:
+            # The label names the trial, not the time (the slider shows that), so it
+            # stays still while the replay moves.
+            self.scene.hold(f"Showing: REPLAY of stored trial #{frame.trial_id} "
+                            "(the object is not shown)")
+            self.scene.show_object(None, live=False)
+            self.scene.show(frame.pose, live=False)
+            self.scene.show_contact(frame.fingertip_force_n, lim.fsr_force_max_n, live=False)
+
+    def show_live(self) -> None:
+        """Give the 3D view back to the live glove (its label at once, its pose at the
+        live view's next draw)."""
+        if self.scene is not None:
+            self.scene.release()
 
     # --- model (display-only sliders) -------------------------------------------------------
     def _build_model(self, gui: viser.GuiApi) -> None:
@@ -91,8 +168,16 @@ class ReviewPanel(PanelBase):
                    cmc_rad=math.radians(float(self._cmc.value)))
 
     def show_pose(self, pose: GlovePose, hand_lift_m: float = 0.0) -> None:
+        """A pose as the live view would draw it (a new browser's first)."""
         if self.scene is not None:
             self.scene.show(pose, hand_lift_m)
+
+    def show_model_pose(self, pose: GlovePose, *, pose_scene: bool = True) -> None:
+        """The Model tab's pose: held from the live view, which would otherwise put the
+        connected glove's pose back at its next draw (not while `pose_scene` is False)."""
+        if self.scene is not None and pose_scene:
+            self.scene.hold("Showing: the Model tab's sliders (the glove does not move)")
+            self.scene.show(pose, live=False)
 
     def show_angles(self, pose: GlovePose) -> None:
         if self.unlocked:
