@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from datetime import UTC, datetime
 
+from glove.calibration_results import CalibrationResult
 from glove.device import ACTUATORS, ROTARY, Fault
 from policy.holding_table import Shortfall
 from policy.runner import TrialResult
@@ -183,3 +184,23 @@ def beyond_limits_words(shortfalls: list[Shortfall]) -> str:
             f"(measured in simulation), and this patient's limit there is "
             f"{s.limit:.{digits}f} {unit}. It may slip; raise the limit only if the "
             "patient tolerates it.")
+
+
+CALIBRATION_WORDS = {"current-force": "force calibration", "current-torque": "torque calibration",
+                     "fsr": "fingertip sensor calibration"}
+
+
+def calibration_result_words(result: CalibrationResult) -> str:
+    """A calibration's review in a technician's plain words (the engineer's line, with the
+    statistic's name and the fit model, is `CalibrationResult.summary`, a click away)."""
+    q = result.quality
+    digit = ACTUATOR_WORDS.get(result.target, f"{result.target} fingertip")
+    what = CALIBRATION_WORDS.get(result.procedure, "calibration")
+    unit = q.units.split()[0] if q.units else ""
+    scatter = ("" if result.noise_floor_pct is None else
+               f" (the readings' own scatter is {result.noise_floor_pct:.2f} %)")
+    text = (f"{what.capitalize()} of the {digit}: on readings kept back to check it, the fit "
+            f"is off by {q.mape_pct:.2f} % on average{scatter} and by {q.max_error:.3f} {unit} "
+            f"at worst; {q.n_fit} readings fitted, {q.n_validate} kept back, "
+            f"{len(q.outliers)} left out as outliers.")
+    return text + "".join(f" Look at this: {w}." for w in result.warnings)
