@@ -10,7 +10,7 @@ import pytest
 from app.config import AppConfig
 from app.wiring import build_app
 from glove import protocol as p
-from tests.browser_util import choose, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, open_app, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -64,6 +64,7 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
     assert app.calibration.session.proc.state.phase == Phase.DONE
     page.get_by_text("held-out MAPE").first.wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "calibration_fsr_review.png"))
+    assert_page_plain(page)
     page.get_by_role("button", name="Save and apply").click()
     # "Saved and applied" appears once the app has stored the version and the firmware
     # read its table back.
@@ -99,6 +100,7 @@ def test_current_force_calibration_from_the_panel(app, page, artifacts_dir):
             if not saw_progress and page.get_by_text("Working…").count():
                 assert not page.get_by_role("button", name="Next").first.is_visible()
                 page.screenshot(path=str(artifacts_dir / "calibration_force_sweep.png"))
+                assert_page_plain(page)
                 saw_progress = True
             page.wait_for_timeout(300)
             continue

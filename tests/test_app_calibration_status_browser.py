@@ -17,7 +17,7 @@ import pytest
 from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
-from tests.browser_util import choose, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, open_app, wait_until
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -76,6 +76,7 @@ def test_calibration_status_is_true_right_after_the_first_save(app, chromium, ar
     assert page.get_by_role("cell", name="thumb torque").count() == 1
     assert page.get_by_role("cell", name="actuator force").count() == 0
     page.screenshot(path=str(artifacts_dir / "calibration_status_1_partly.png"))
+    assert_page_plain(page)
     page.get_by_role("tab", name="Grasp").click()
     assert page.get_by_role("button", name="Run on glove").is_disabled()
     page.get_by_role("tab", name="Glove").click()
@@ -96,6 +97,7 @@ def test_calibration_status_is_true_right_after_the_first_save(app, chromium, ar
     assert page.get_by_role("cell", name="thumb torque").count() == 1
     page.screenshot(path=str(artifacts_dir / "calibration_status_2_after_first_save.png"),
                     full_page=True)
+    assert_page_plain(page)
     page.get_by_role("tab", name="Grasp").click()
     assert page.get_by_role("button", name="Run on glove").is_enabled()
 
@@ -107,5 +109,6 @@ def test_calibration_status_is_true_right_after_the_first_save(app, chromium, ar
     second.get_by_text("This glove is calibrated and ready for grasps.").wait_for(
         timeout=10_000)
     second.screenshot(path=str(artifacts_dir / "calibration_status_3_second_browser.png"))
+    assert_page_plain(second)
     second.close()
     page.close()

@@ -16,6 +16,7 @@ import viser
 
 from app import requests as rq
 from app.panels.base import PanelBase
+from app.words import calibration_result_words
 
 
 class GlovePanel(PanelBase):
@@ -55,6 +56,10 @@ class GlovePanel(PanelBase):
         self._on_click(self.cal_cancel_btn, lambda _e: self._send(rq.CalibrationAction,
                                                                   action="cancel"))
         self.cal_result_md = gui.add_markdown("")
+        self.cal_detail_folder = gui.add_folder("Technical detail", expand_by_default=False,
+                                                visible=False)
+        with self.cal_detail_folder:
+            self.cal_detail_md = gui.add_markdown("")
         self.cal_plot = gui.add_uplot(
             data=(np.zeros(2), np.zeros(2), np.zeros(2)),
             series=({"label": "x"}, {"label": "measured", "stroke": "#3182bd", "width": 0,
@@ -83,6 +88,7 @@ class GlovePanel(PanelBase):
                 h.visible = False
             self.cal_step_md.content = error
             self.cal_result_md.content = ""
+            self.cal_detail_folder.visible = False
             return
         busy = not state.finished and state.expects.kind == InputKind.NONE  # the glove works
         progress = f"step {min(state.step_index, state.n_steps)} of {state.n_steps}"
@@ -103,16 +109,21 @@ class GlovePanel(PanelBase):
         self.cal_cancel_btn.visible = not state.finished
         self.cal_save_btn.visible = state.phase == Phase.DONE and not saved
         if result is not None:
-            self.cal_result_md.content = result.summary() + ("  \n**Saved and applied.**"
-                                                             if saved else "")
+            self.cal_result_md.content = calibration_result_words(result) + (
+                "  \n**Saved and applied.**" if saved else "")
+            self.cal_detail_md.content = result.summary()
+            self.cal_detail_folder.visible = True
             pts = sorted(result.plot.points, key=lambda p: p.x)
             if len(pts) >= 2:
                 x = np.array([p.x for p in pts])
                 self.cal_plot.data = (x, np.array([p.measured for p in pts]),
                                       np.interp(x, result.plot.curve_x, result.plot.curve_y))
+                self.cal_plot.axes = ({"label": result.plot.x_label},
+                                      {"label": result.plot.y_label})
                 self.cal_plot.visible = True
         else:
             self.cal_result_md.content = ""
+            self.cal_detail_folder.visible = False
             self.cal_plot.visible = False
 
     def show_ports(self, ports: Sequence[str]) -> None:
