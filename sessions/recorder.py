@@ -168,11 +168,12 @@ class Recorder:
     # --- caller side (any thread) ------------------------------------------------------
 
     def start_trial(self, session_id: int, grasp_type: str, object_name: str, *,
-                    policy_name: str, policy_version: str, seed: int | None = None) -> Trial:
+                    policy_name: str, policy_version: str, seed: int | None = None,
+                    hand_id: int | None = None) -> Trial:
         """Open a trial (see `SessionStore.start_trial`) that `record` accepts samples for."""
         trial = self.store.start_trial(session_id, grasp_type, object_name,
                                        policy_name=policy_name, policy_version=policy_version,
-                                       seed=seed)
+                                       seed=seed, hand_id=hand_id)
         self._open_trials.add(trial.id)
         self._known_sessions.add(trial.session_id)
         return trial

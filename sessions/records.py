@@ -10,8 +10,9 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
+from glove.calibration_hand_fit import HandIdentification
 from glove.device import ACTUATORS
-from sessions.schema import limit_col, range_col
+from sessions.schema import HAND_PROFILE_FIELDS, interval_cols, limit_col, range_col
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,9 @@ class Trial:
     started_at: str
     ended_at: str | None
     device_t0_us: int | None = None
+    hand_id: int | None = None
+    """The patient's identified hand its simulation ran on (None: the default hand, or a
+    trial on the glove)."""
 
     @staticmethod
     def from_row(row: dict[str, Any]) -> Trial:
@@ -219,3 +223,47 @@ class TrialVerdict:
     @staticmethod
     def from_row(row: dict[str, Any]) -> TrialVerdict:
         return TrialVerdict(**{k: row[k] for k in TrialVerdict.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class HandRecord:
+    """One run of the hand-stiffness identification on a patient (issue 19); versions count
+    up per patient. `profile` is the estimate as `sim.model.PatientProfile`'s fields (empty
+    unless identified), `intervals` their 95 % intervals (lo, hi); `identification` the whole
+    result (each digit's fit and plot). `glove_identity` and `firmware_version`: the glove
+    it was measured on; `active`: the hand the patient's previews use."""
+
+    id: int
+    patient_id: int
+    patient_code: str
+    glove_id: int
+    glove_identity: str
+    firmware_version: str | None
+    version: int
+    status: str
+    model: str | None
+    profile: dict[str, float]
+    intervals: dict[str, tuple[float, float]]
+    confidence: float
+    reason: str | None
+    faults: int
+    identification: HandIdentification
+    operator: str
+    active: bool
+    created_at: str
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> HandRecord:
+        identified = row["status"] == "identified"
+        fields = HAND_PROFILE_FIELDS if identified else ()
+        return HandRecord(
+            id=row["id"], patient_id=row["patient_id"], patient_code=row["patient_code"],
+            glove_id=row["glove_id"], glove_identity=row["glove_identity"],
+            firmware_version=row["firmware_version"], version=row["version"],
+            status=row["status"], model=row["model"],
+            profile={f: float(row[f]) for f in fields},
+            intervals={f: (float(row[interval_cols(f)[0]]), float(row[interval_cols(f)[1]]))
+                       for f in fields},
+            confidence=row["confidence"], reason=row["reason"], faults=row["faults"],
+            identification=HandIdentification.from_dict(json.loads(row["identification_json"])),
+            operator=row["operator"], active=bool(row["active"]), created_at=row["created_at"])

@@ -366,9 +366,69 @@ CREATE TABLE trial_verdicts (
 """)
 
 
+HAND_STATUSES = ("identified", "failed", "cancelled")
+"""A stored hand identification's status (`glove.calibration_hand_fit.STATUSES`)."""
+HAND_MODELS = ("proportional", "separate")
+HAND_PROFILE_FIELDS: tuple[str, ...] = ("mcp_stiffness_nm_per_rad", "pip_stiffness_nm_per_rad",
+                                        "dip_stiffness_nm_per_rad", "joint_damping_nms_per_rad")
+"""The estimate's columns: `sim.model.PatientProfile`'s fields, by name (a test keeps them
+equal; `sessions` cannot import `sim`)."""
+
+
+def interval_cols(field: str) -> tuple[str, str]:
+    """The 95 % interval's columns of a profile field, its unit kept last:
+    mcp_stiffness_nm_per_rad -> mcp_stiffness_lo_nm_per_rad, mcp_stiffness_hi_nm_per_rad."""
+    quantity, unit = field.split("_n", 1)
+    return f"{quantity}_lo_n{unit}", f"{quantity}_hi_n{unit}"
+
+
+def _v7_hand_identifications(db: sqlite_utils.Database) -> None:
+    """A patient's identified hand (issue 19): each run of the hand-stiffness procedure as a
+    version per patient, with the glove (and its firmware) it was measured on, who ran it and
+    when. An identified one holds the estimate (PatientProfile's fields, >= 0) and its
+    interval; a failed or cancelled one holds why (`reason`, the glove's `faults`) and no
+    estimate. `identification_json` is the whole result (`HandIdentification.to_dict`: each
+    digit's fit, its plot, the diagnostics). At most one per patient is active: the hand the
+    preview uses. A trial names the hand its simulation ran on (`trials.hand_id`; NULL: the
+    default hand, or a trial on the glove, whose hand is the patient's own)."""
+    cols, checks = [], []
+    for f in HAND_PROFILE_FIELDS:
+        lo, hi = interval_cols(f)
+        cols.append(f"  {f} REAL CHECK ({f} >= 0),\n  {lo} REAL,\n  {hi} REAL,")
+        checks.append(f"  CHECK ({lo} <= {f} AND {f} <= {hi}),")
+    estimate, intervals = "\n".join(cols), "\n".join(checks)
+    db.executescript(f"""
+CREATE TABLE hand_identifications (
+  id INTEGER PRIMARY KEY,
+  patient_id INTEGER NOT NULL REFERENCES patients(id),
+  glove_id INTEGER NOT NULL REFERENCES gloves(id),
+  firmware_version TEXT CHECK (firmware_version <> ''),
+  version INTEGER NOT NULL CHECK (version >= 1),
+  status TEXT NOT NULL CHECK (status IN {_in(HAND_STATUSES)}),
+  model TEXT CHECK (model IN {_in(HAND_MODELS)}),
+{estimate}
+  confidence REAL NOT NULL CHECK (confidence > 0 AND confidence < 1),
+  reason TEXT CHECK (reason <> ''),
+  faults INTEGER NOT NULL DEFAULT 0 CHECK (faults >= 0),
+  identification_json TEXT NOT NULL,
+  operator TEXT NOT NULL,
+  active INTEGER NOT NULL DEFAULT 0 CHECK (active IN (0, 1)),
+  created_at TEXT NOT NULL,
+  CHECK ((status = 'identified') = (model IS NOT NULL AND {HAND_PROFILE_FIELDS[0]} IS NOT NULL)),
+  CHECK (status = 'identified' OR (active = 0 AND reason IS NOT NULL)),
+{intervals}
+  UNIQUE (patient_id, version)
+);
+CREATE UNIQUE INDEX hand_identifications_one_active ON hand_identifications(patient_id)
+  WHERE active = 1;
+CREATE INDEX hand_identifications_patient ON hand_identifications(patient_id, version);
+ALTER TABLE trials ADD COLUMN hand_id INTEGER REFERENCES hand_identifications(id);
+""")
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
                                      _v4_exact_time_nulls_lookups, _v5_security_events,
-                                     _v6_trial_verdicts)
+                                     _v6_trial_verdicts, _v7_hand_identifications)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

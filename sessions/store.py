@@ -1,9 +1,9 @@
-"""The session store: patients, gloves, calibrations, sessions, trials, events and security
-events in SQLite.
+"""The session store: patients, gloves, calibrations, patients' identified hands, sessions,
+trials, events and security events in SQLite.
 
 The queries live by concern in `sessions.store_patients`, `sessions.store_gloves`,
-`sessions.store_sessions` and `sessions.store_security`; the connection and the writes the
-recorder shares in `sessions.db`.
+`sessions.store_hands`, `sessions.store_sessions` and `sessions.store_security`; the
+connection and the writes the recorder shares in `sessions.db`.
 
 One SQLite file (WAL mode, foreign keys on) holds everything. A `SessionStore` is safe to
 share between threads (one lock around its connection); samples go through the `Recorder`,
@@ -44,6 +44,7 @@ from sessions.db import (
 from sessions.errors import SchemaError
 from sessions.schema import SCHEMA_VERSION, migrate, schema_version
 from sessions.store_gloves import ERROR_UNITS, GloveQueries
+from sessions.store_hands import HandQueries
 from sessions.store_patients import PatientQueries
 from sessions.store_security import SecurityQueries
 from sessions.store_sessions import SessionQueries
@@ -54,7 +55,8 @@ except ImportError:  # pragma: no cover
     fcntl = None  # type: ignore[assignment]
 
 
-class SessionStore(PatientQueries, GloveQueries, SessionQueries, SecurityQueries):
+class SessionStore(PatientQueries, GloveQueries, HandQueries, SessionQueries,
+                   SecurityQueries):
     """Open (creating and migrating if needed) the session database at `path`.
 
     readonly: no migration, no recovery, no writes (for export and review tools).

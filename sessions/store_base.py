@@ -6,7 +6,7 @@ from __future__ import annotations
 import functools
 import threading
 from collections.abc import Callable
-from typing import Concatenate, ParamSpec, TypeVar
+from typing import Any, Concatenate, ParamSpec, TypeVar
 
 import sqlite_utils
 
@@ -37,6 +37,10 @@ class StoreBase:
         calibration_id = v.record_id("calibration id", calibration_id)
         return Calibration.from_row(one_row(self.db, "SELECT * FROM calibrations WHERE id = ?",
                                             (calibration_id,), f"calibration {calibration_id}"))
+
+    def _get_hand_row(self, hand_id: int) -> dict[str, Any]:
+        return one_row(self.db, "SELECT * FROM hand_identifications WHERE id = ?", (hand_id,),
+                       f"hand identification {hand_id}")
 
     def _get_session(self, session_id: int) -> Session:
         session_id = v.record_id("session id", session_id)

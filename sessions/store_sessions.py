@@ -86,19 +86,27 @@ class SessionQueries(StoreBase):
 
     @locked
     def start_trial(self, session_id: int, grasp_type: str, object_name: str, *,
-                    policy_name: str, policy_version: str, seed: int | None = None) -> Trial:
+                    policy_name: str, policy_version: str, seed: int | None = None,
+                    hand_id: int | None = None) -> Trial:
         """Open a trial (status running) in an open session; samples then go to
-        `Recorder.record(trial.id, obs)` and the trial ends with `Recorder.end_trial`."""
+        `Recorder.record(trial.id, obs)` and the trial ends with `Recorder.end_trial`.
+        hand_id: the session patient's identified hand the simulation runs on (None: the
+        default hand, or the glove, on the patient's own hand)."""
         session = self._get_session(session_id)
         if session.ended_at is not None:
             raise SessionStoreError(f"session {session.id}: already ended")
+        if hand_id is not None:
+            hand = self._get_hand_row(v.record_id("hand_id", hand_id))
+            if hand["patient_id"] != session.patient_id or hand["status"] != "identified":
+                raise v.fail("hand_id", f"{hand_id} is no identified hand of this session's "
+                                        "patient")
         row = {"session_id": session.id,
                "grasp_type": v.choice("grasp_type", grasp_type, GRASP_TYPES),
                "object_name": v.text("object_name", object_name),
                "policy_name": v.text("policy_name", policy_name),
                "policy_version": v.text("policy_version", policy_version),
                "seed": None if seed is None else v.integer("seed", seed),
-               "status": "running", "started_at": utc_now()}
+               "status": "running", "started_at": utc_now(), "hand_id": hand_id}
         with write_txn(self.db):
             trial_id = insert_row(self.db, "trials", row)
         return self._get_trial(trial_id)

@@ -12,7 +12,7 @@ import pytest
 from sessions import SessionStore, SessionStoreError
 from sessions.export import export
 from sessions.review import patient_trends
-from sessions.schema import migrate, schema_version
+from sessions.schema import SCHEMA_VERSION, migrate, schema_version
 
 
 @pytest.fixture
@@ -91,4 +91,4 @@ def test_an_older_database_gains_the_verdicts_table(tmp_path) -> None:
     db.conn.close()
     with SessionStore(path) as s:
         assert "trial_verdicts" in s.db.table_names()
-        assert schema_version(s.db) == 6
+        assert schema_version(s.db) == SCHEMA_VERSION

@@ -9,8 +9,13 @@ store it as a new version in the session database and send it to the glove.
 the glove it sweeps every digit slowly and fits each joint group's passive stiffness and the
 joint damping with 95 % intervals (glove.calibration_hand). On the emulator, --hand FILE.toml
 is the simulated hand's hidden truth (PatientProfile fields; default: the simulation's
-default hand), and the object is taken out of the hand first. It prints the estimate; it
-stores nothing yet (the app will keep it per patient) and sends nothing to the glove.
+default hand), and the object is taken out of the hand first. It prints the estimate and
+sends nothing to the glove. With --patient CODE it sweeps within that patient's force limits
+and stores the result in --db as the patient's next hand version (sessions/store_hands.py):
+identified, it becomes the hand the patient's previews use; failed or cancelled, it is kept
+with why and the hand in use stays.
+
+  exoglove calibrate --glove emulator --procedure hand --hand truth.toml --patient P-0042
 
 On the emulator the simulated bench mounts the load cell and places the weights, and every
 prompt takes its suggested value. On a real glove each prompt waits for the technician
@@ -29,6 +34,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from glove.calibration_hand import HAND_PROCEDURE, CallbackHandRig, HandProcedure
+from glove.calibration_hand_fit import HandIdentification
 from glove.calibration_procedure import (
     PROCEDURE_TARGETS,
     PROCEDURES,
@@ -39,6 +45,7 @@ from glove.calibration_procedure import (
 )
 from glove.calibration_rig import EmulatorRig, HardwareRig
 from glove.calibration_steps import SteppedProcedure
+from glove.device import ACTUATORS, DeviceInfo
 from glove.params import GloveParams
 from glove.serial_device import SerialConfig, SerialDevice
 from sessions.store import DEFAULT_DB_PATH, SessionStore
@@ -63,6 +70,7 @@ class CalibrateConfig:
     auto: bool | None = None   # None: auto on the emulator, interactive on hardware
     apply: bool = True
     hand: Path | None = None   # procedure "hand" on the emulator: the true hand's file
+    patient: str | None = None  # procedure "hand": store the result for this patient
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -89,6 +97,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ps.add_argument("--hand", default=None, metavar="FILE.toml",
                     help="procedure hand on the emulator: the simulated patient's hand, the "
                          "hidden truth (PatientProfile fields; default: the default hand)")
+    ps.add_argument("--patient", default=None, metavar="CODE",
+                    help="procedure hand: sweep within this patient's force limits and store "
+                         "the result as the patient's hand in --db")
     ps.add_argument("--json", action="store_true", help="print the result as one JSON object")
     ps.set_defaults(func=_main)
 
@@ -97,7 +108,8 @@ def _main(args: argparse.Namespace) -> int:
     cfg = CalibrateConfig(glove=args.glove, procedure=args.procedure, digit=args.digit,
                           db=args.db, operator=args.operator or _login(), json=args.json,
                           seed=args.seed, auto=args.auto, apply=args.apply,
-                          hand=Path(args.hand) if args.hand else None)
+                          hand=Path(args.hand) if args.hand else None,
+                          patient=args.patient)
     if cfg.procedure == HAND_PROCEDURE:
         return run_hand_identification(cfg)
     return run_calibrate(cfg)
@@ -177,8 +189,8 @@ def drive(proc: SteppedProcedure, answer: Callable[[ProcedureState], Any],
 
 
 def run_calibrate(cfg: CalibrateConfig) -> int:
-    if cfg.hand is not None:
-        raise ValueError("--hand is for --procedure hand")
+    if cfg.hand is not None or cfg.patient is not None:
+        raise ValueError("--hand and --patient are for --procedure hand")
     target = resolve_target(cfg.procedure, cfg.digit)
     emu = None
     kind: Literal["emulator", "hardware"]
@@ -240,6 +252,11 @@ def run_hand_identification(cfg: CalibrateConfig) -> int:
     emulator boots with the nominal one), which the result names."""
     if cfg.digit is not None:
         raise ValueError("--digit is not for --procedure hand (every digit is swept)")
+    patient_limits = None
+    if cfg.patient is not None:   # refused here, before any sweep, if there is no such patient
+        with SessionStore(cfg.db) as store:
+            p = store.get_patient(cfg.patient)
+        patient_limits = tuple(p.force_limit(a) for a in ACTUATORS)
     emu = None
     kind: Literal["emulator", "hardware"]
     if cfg.glove == "emulator":
@@ -262,19 +279,28 @@ def run_hand_identification(cfg: CalibrateConfig) -> int:
             table = ("the emulator's boot-time (nominal) current-force table" if emu
                      is not None else "the glove's active current-force table")
             proc = HandProcedure(device, rig, force_table=table,
-                                 force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD)
+                                 force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD,
+                                 patient_force_max=patient_limits)
             auto = (emu is not None) if cfg.auto is None else cfg.auto
             state = drive(proc, _auto if auto else _ask, say)
-            ident = proc.result() if state.phase in (Phase.DONE, Phase.FAILED) else None
+            ident = proc.result() if state.phase in (Phase.DONE, Phase.FAILED,
+                                                     Phase.CANCELLED) else None
+            stored = None
+            if ident is not None and cfg.patient is not None:
+                stored = _store_hand(cfg, ident, device.info)
+                say(f"stored as hand version {stored['version']} of {cfg.patient} "
+                    f"(id {stored['hand_id']})" + (": previews now use it"
+                                                   if stored["active"] else ""))
+            out = None if ident is None else _hand_json(ident, device.info.identity, stored)
             if state.phase is not Phase.DONE:
                 print(f"exoglove calibrate: {state.phase.value}: {state.message or state.instruction}",
                       file=sys.stderr)
-                if cfg.json and ident is not None:
-                    print(json.dumps(_hand_json(ident, device.info.identity), allow_nan=False))
+                if cfg.json and out is not None:
+                    print(json.dumps(out, allow_nan=False))
                 return 1
             assert ident is not None
             if cfg.json:
-                print(json.dumps(_hand_json(ident, device.info.identity), allow_nan=False))
+                print(json.dumps(out, allow_nan=False))
             else:
                 from glove.calibration_hand import reach_summary
 
@@ -286,10 +312,24 @@ def run_hand_identification(cfg: CalibrateConfig) -> int:
     return 0
 
 
-def _hand_json(ident: Any, identity: str) -> dict[str, Any]:
+def _store_hand(cfg: CalibrateConfig, ident: HandIdentification, info: DeviceInfo
+                ) -> dict[str, Any]:
+    """Store the result as the patient's next hand version, on the glove it was measured
+    with; what the JSON reports of the stored record."""
+    assert cfg.patient is not None
+    with SessionStore(cfg.db) as store:
+        store.register_glove(info.identity, info.firmware_version)
+        rec = store.add_hand_identification(cfg.patient, info.identity, ident,
+                                            operator=cfg.operator)
+    return {"patient": rec.patient_code, "hand_id": rec.id, "version": rec.version,
+            "active": rec.active, "created_at": rec.created_at}
+
+
+def _hand_json(ident: HandIdentification, identity: str,
+               stored: dict[str, Any] | None = None) -> dict[str, Any]:
     """The identification as printed: the estimate with its intervals first, then the whole
-    stored form (HandIdentification.to_dict)."""
+    stored form (HandIdentification.to_dict), and the stored record's version if stored."""
     return {"procedure": HAND_PROCEDURE, "glove": identity, "status": ident.status,
             "reason": ident.reason, "model": ident.model,
             "estimates": {k: asdict(e) for k, e in ident.hand.items()},
-            "identification": ident.to_dict()}
+            "stored": stored, "identification": ident.to_dict()}
