@@ -44,6 +44,7 @@ class TrialStatus:
     object_name: str = ""
     trial_id: int | None = None
     started_at: float = 0.0
+    hand: str = ""          # a preview: which hand it runs on, plain words (app/words.py)
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,7 @@ class AppState:
     trial: TrialStatus = field(default_factory=TrialStatus)
     result: TrialResult | None = None
     result_source: Source | None = None
+    result_hand: str = ""                   # the result's preview: which hand it ran on
     alarms: tuple[Alarm, ...] = ()
     policy: str = ""
     message: str = ""                       # last refusal or notice, in plain words

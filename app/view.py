@@ -121,7 +121,8 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         trial = "idle"
         if s.trial.phase != "idle":
             trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of the {object_words(s.trial.object_name)} on "
-                     f"{source_words(s.trial.source, g.kind)}")
+                     f"{source_words(s.trial.source, g.kind)}"
+                     + (f", on {s.trial.hand}" if s.trial.hand else ""))
         self.status_md.content = "\n".join([
             f"**Patient:** {s.patient or '— choose one in the Patient tab'}  ",
             f"**Glove:** {glove}  ",
@@ -160,6 +161,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
                                       f"{r.peak_force:.2f} N; slip {slip}; time "
                                       f"{r.duration_s:.1f} s"
                                       + (f". {why}" if (why := result_stop_words(r)) else ""))
+            if s.result_source == "sim" and s.result_hand:
+                self.result_md.content = (self.result_md.content.rstrip(".")
+                                          + f". Preview on {s.result_hand}.")
 
     def notify(self, title: str, body: str,
                color: Literal["blue", "red", "orange", "green"] = "blue") -> None:

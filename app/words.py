@@ -9,10 +9,13 @@ names that must never reach the screen; the browser tests check each page agains
 from __future__ import annotations
 
 import math
+from datetime import datetime
 
 from glove.device import ACTUATORS, ROTARY, Fault
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, Violation
+from sessions.records import HandRecord
+from sim.model import PatientProfile
 from sim.objects import OBJECTS
 
 ACTUATOR_WORDS: dict[str, str] = {
@@ -135,3 +138,56 @@ def result_stop_words(result: TrialResult) -> str:
     if result.status == "failed":
         return "The grasp could not start: the glove did not get ready."
     return ""
+
+
+SUPPLE_MCP_NM_PER_RAD = 0.08
+STIFF_MCP_NM_PER_RAD = 0.3
+"""How a hand's MCP stiffness reads: below SUPPLE "supple", from STIFF on "stiff", between
+"somewhat stiff". Healthy and flaccid hands measure about 0.03-0.05 N·m/rad, Modified
+Ashworth 2 about 0.52 and 3 about 0.64 (Front. Bioeng. Biotechnol. 2020, doi
+10.3389/fbioe.2020.592637); the words only sort, the number is always shown beside them."""
+
+
+def stiffness_words(mcp_nm_per_rad: float) -> str:
+    if mcp_nm_per_rad < SUPPLE_MCP_NM_PER_RAD:
+        return "supple"
+    return "stiff" if mcp_nm_per_rad >= STIFF_MCP_NM_PER_RAD else "somewhat stiff"
+
+
+def day_words(iso_utc: str, now: datetime | None = None) -> str:
+    """A stored UTC time as the clinic's calendar day: "17 Dec" this year, else with the
+    year ("17 Dec 2025")."""
+    when = datetime.fromisoformat(iso_utc.replace("Z", "+00:00")).astimezone()
+    now = now or datetime.now().astimezone()
+    day = f"{when.day} {when.strftime('%b')}"
+    return day if when.year == now.year else f"{day} {when.year}"
+
+
+def preview_hand_words(patient_code: str, hand: HandRecord | None) -> str:
+    """Which hand a simulation preview runs on, as the status line and the result say it."""
+    if hand is None:
+        return f"the default hand (no hand identified for {patient_code})"
+    mcp = hand.profile["mcp_stiffness_nm_per_rad"]
+    return (f"{patient_code}'s identified hand ({stiffness_words(mcp)}: MCP {mcp:.2f} N·m/rad, "
+            f"{day_words(hand.created_at)})")
+
+
+_JOINT_WORDS = (("MCP", "mcp_stiffness_nm_per_rad"), ("PIP", "pip_stiffness_nm_per_rad"),
+                ("DIP", "dip_stiffness_nm_per_rad"))
+
+
+def hand_summary_words(hand: HandRecord | None) -> str:
+    """The Patient view's line on the patient's hand: the identified one the previews use,
+    with its 95 % intervals, or that previews use the default hand."""
+    if hand is None:
+        mcp = PatientProfile().mcp_stiffness_nm_per_rad
+        return (f"Hand: not identified yet; previews use the default hand (supple: MCP "
+                f"{mcp:.2f} N·m/rad).")
+    parts = []
+    for joint, field in _JOINT_WORDS:
+        lo, hi = hand.intervals[field]
+        parts.append(f"{joint} {hand.profile[field]:.2f} ({max(lo, 0.0):.2f} to {hi:.2f})")
+    mcp = hand.profile["mcp_stiffness_nm_per_rad"]
+    return (f"Hand: {stiffness_words(mcp)}, identified {day_words(hand.created_at)} on glove "
+            f"{hand.glove_identity} by {hand.operator} (version {hand.version}). Stiffness in "
+            f"N·m/rad (95 % range): {', '.join(parts)}. Previews use this hand.")

@@ -129,7 +129,9 @@ class Observation:
 
 @dataclass(frozen=True)
 class GraspTask:
-    """What to grasp: a grasp type, an object name and (simulation only) a seed."""
+    """What to grasp: a grasp type, an object name and (simulation only) a seed. options:
+    what a device may take for this task besides; the simulation takes the hand to simulate
+    (`sim.hand_profile.hand_options`: a patient's identified hand), a glove nothing."""
 
     grasp: str
     object_name: str

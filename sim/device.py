@@ -1,6 +1,7 @@
 """`SimDevice`: the MuJoCo glove behind the `GloveDevice` interface, in SI units.
 
-reset(task) starts a grasp of a Table 3 object (randomized from task.seed), step(command)
+reset(task) starts a grasp of a Table 3 object (randomized from task.seed) on the hand the
+task's options name (a patient's identified hand) or the device's own, step(command)
 applies one command for one 0.1 s control period, stop() releases every actuator at the
 constant safe release speed (paper Sec. 5.3). The sim-only 25 N lift starts by itself when
 thumb and index touch the object, as in the environment.
@@ -34,6 +35,7 @@ from glove.device import (
 from glove.grasps import grasp_type
 from glove.params import GloveParams, default_params
 from sim.env import GraspEnvCfg
+from sim.hand_profile import HandProfileError, hand_from_options
 from sim.model import HAND_ROT, PatientProfile, SimCfg
 from sim.objects import check_grasp, object_spec
 from sim.outcome import OutcomeTracker
@@ -69,6 +71,8 @@ class SimDevice:
         self.params = params or default_params()
         self.cfg = cfg or SimCfg()
         self.patient = patient or PatientProfile()
+        self.hand = self.patient
+        """The hand the scenes simulate: the last task's (its options), else `patient`."""
         self.randomize_fraction = randomize_fraction
         suite.validate()
         self.suite = suite
@@ -89,14 +93,23 @@ class SimDevice:
         return 1.0 / self.params.sensors.telemetry_hz
 
     def reset(self, task: GraspTask) -> Observation:
+        """Start the task's grasp on the hand its options name (`sim.hand_profile.
+        hand_options`: a patient's identified hand), else on the device's own hand."""
         self._check_open()
         spec = object_spec(task.object_name)
         check_grasp(spec.name, task.grasp)
+        try:
+            hand = hand_from_options(task.options) or self.patient
+        except HandProfileError as exc:
+            raise DeviceError(f"the task's hand: {exc}") from exc
+        if hand != self.hand:   # scenes are compiled for one hand: build them afresh
+            self._scenes.clear()
+            self.hand = hand
         if spec.name not in self._scenes:
-            self._scenes[spec.name] = GraspScene(self.params, spec, self.patient, self.cfg)
+            self._scenes[spec.name] = GraspScene(self.params, spec, self.hand, self.cfg)
         self.scene = self._scenes[spec.name]
         draw = draw_episode(self.suite, np.random.default_rng(task.seed), spec.name,
-                            task.grasp, self.patient.mcp_stiffness_nm_per_rad,
+                            task.grasp, self.hand.mcp_stiffness_nm_per_rad,
                             self.randomize_fraction)
         self.scene.reset(grasp_type(task.grasp), draw.size_scale, draw.mass_scale,
                          noise_seed=draw.noise_seed, variation=draw.variation())

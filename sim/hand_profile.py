@@ -13,6 +13,10 @@ unknown, non-numeric, negative or non-finite field is refused with a `HandProfil
 naming the field, the file and the value expected. The physics emulator takes one as its
 true hand (`exoglove emulator --hand FILE.toml`), and hand identification reports its
 estimate in the same fields.
+
+A grasp task carries the hand to simulate in its options (`hand_options`, the same fields):
+the app's preview of a patient with an identified hand asks for it that way, so the hand
+travels with the request to the runner's thread, which owns the simulated glove.
 """
 
 from __future__ import annotations
@@ -90,3 +94,18 @@ def write_hand_profile(path: str | Path, profile: PatientProfile, comment: str =
     p = Path(path)
     p.write_text(hand_profile_toml(profile, comment), encoding="utf-8")
     return p
+
+
+def hand_options(profile: PatientProfile) -> dict[str, float]:
+    """A profile as grasp-task options (`glove.device.GraspTask.options`)."""
+    profile.validate()
+    return {name: float(getattr(profile, name)) for name in FIELDS}
+
+
+def hand_from_options(options: dict[str, float], source: str = "task options"
+                      ) -> PatientProfile | None:
+    """The hand a task's options ask for; None where they name none (the device's own hand).
+    HandProfileError naming the field where they name some fields but not all, or a value
+    that is negative, non-finite or not a number."""
+    given = {k: v for k, v in options.items() if k in FIELDS}
+    return parse_hand_profile(given, source) if given else None

@@ -16,8 +16,10 @@ from app.patient_limits import limit_problems, new_patient_limits
 from app.runners import Runners
 from app.state import Source
 from app.view import ClientView
+from app.words import hand_summary_words
 from glove.device import ACTUATORS, ROTARY
 from sessions.errors import SessionStoreError
+from sessions.store import SessionStore
 
 log = logging.getLogger(__name__)
 
@@ -141,13 +143,22 @@ class Patients:
         """Show the patient list and the current patient's summary."""
         core = self._core
         codes = [p.code for p in core.store.list_patients()]
-        summary = ""
-        if core.state.patient:
-            p = core.store.get_patient(core.state.patient)
-            lim = ", ".join(
-                f"{'thumb base' if a == 'thumb_cmc' else a} {p.force_limit(a):g} "
-                f"{'N·m' if i == ROTARY else 'N'}" for i, a in enumerate(ACTUATORS))
-            summary = (f"**{p.code}** ({p.hand_side} hand). Force limits: {lim}.  \n"
-                       f"Notes: {p.notes or '—'}")
+        summary = patient_summary(core.store, core.state.patient) if core.state.patient else ""
         for v in views or core.views_snapshot():
             v.show_patients(codes, core.state.patient, summary)
+
+
+def patient_summary(store: SessionStore, code: str) -> str:
+    """The Patient view's summary of a patient: hand side, force limits, the identified hand
+    the previews use (or that they use the default one), notes."""
+    p = store.get_patient(code)
+    lim = ", ".join(
+        f"{'thumb base' if a == 'thumb_cmc' else a} {p.force_limit(a):g} "
+        f"{'N·m' if i == ROTARY else 'N'}" for i, a in enumerate(ACTUATORS))
+    try:
+        hand = hand_summary_words(store.active_hand(p.code))
+    except SessionStoreError:
+        log.exception("could not read the hand of %s", p.code)
+        hand = "Hand: could not be read; previews use the default hand."
+    return (f"**{p.code}** ({p.hand_side} hand). Force limits: {lim}.  \n"
+            f"{hand}  \nNotes: {p.notes or '—'}")

@@ -1,6 +1,10 @@
 """Grasp tab: choose a grasp and object, preview it in simulation or run it on the glove,
 and follow the trial live (plot, 3D scene, recorder) until its result arrives.
 
+A preview runs on the patient's identified hand where there is one (the store's active hand
+identification, given to the simulated glove in the task), else on the default hand; the
+status line, the result and the stored trial (`hand_id`) say which.
+
 Owns the live trial's buffers. Each runner's output arrives as a `RunnerMessage`: samples
 go to the recorder, the plot and the animator; safety stops and faults become alarms (glove)
 or messages (simulation); the TrialResult closes the trial in the store.
@@ -8,6 +12,7 @@ or messages (simulation); the TrialResult closes the trial in the store.
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -21,10 +26,16 @@ from app.handlers.review import Review
 from app.messages import RunnerMessage
 from app.runners import Runners
 from app.state import Source, TrialStatus
-from app.words import object_words, result_stop_words, stop_words
+from app.words import object_words, preview_hand_words, result_stop_words, stop_words
 from glove.device import GraspTask
 from glove.grasps import GRASP_TYPES
 from policy.runner import GraspRunner, RunnerEvent, RunnerSample, TrialRequest, TrialResult
+from sessions.errors import SessionStoreError
+from sessions.records import HandRecord
+from sim.hand_profile import hand_options
+from sim.model import PatientProfile
+
+log = logging.getLogger(__name__)
 
 # What the therapist reads as a trial ends, by where it ran: a preview moves no glove.
 RESULT_WORDS = {("glove", "completed"): "The grasp ended and the glove opened.",
@@ -113,23 +124,43 @@ class Trials:
         assert runner is not None
         self._start("glove", runner, req.grasp, req.object_name)
 
+    def _preview_hand(self) -> HandRecord | None:
+        """The current patient's identified hand, which a preview runs on (None: the
+        default hand)."""
+        core = self._core
+        if core.state.patient is None:
+            return None
+        try:
+            return core.store.active_hand(core.state.patient)
+        except SessionStoreError:
+            log.exception("could not read the hand of %s", core.state.patient)
+            return None
+
     def _start(self, source: Source, runner: GraspRunner, grasp: str, obj: str) -> None:
         core = self._core
         sid = self._sessions.ensure(source)
         controller = core.hub.controller
         seed = int(time.time() * 1000) % 1_000_000
+        # A preview runs on the patient's identified hand; the glove on the patient's own.
+        hand = self._preview_hand() if source == "sim" else None
+        options = hand_options(PatientProfile(**hand.profile)) if hand is not None else {}
         trial_id = core.recorder.start_trial(sid, grasp, obj, policy_name=controller.name,
-                                             policy_version=controller.version, seed=seed).id
+                                             policy_version=controller.version, seed=seed,
+                                             hand_id=None if hand is None else hand.id).id
         self._live = _Live(source, trial_id)
         core.event_trial_id = trial_id
         self._runners.limits_changed()
         cfg = core.cfg
         duration = cfg.trial_duration_s if source == "sim" else (
             cfg.glove_trial_duration_s or cfg.trial_duration_s)
-        runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed), duration,
-                                          trial=trial_id))
-        core.set(trial=TrialStatus("running", source, grasp, obj, trial_id, time.time()),
-                 message="")
+        runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed, options=options),
+                                          duration, trial=trial_id))
+        words = ""
+        if source == "sim" and core.state.patient is not None:
+            words = preview_hand_words(core.state.patient, hand)
+        core.set(trial=TrialStatus("running", source, grasp, obj, trial_id, time.time(),
+                                   hand=words),
+                 message=f"Preview on {words}." if words else "")
         core.animator.set_source(source, core.state.glove.kind)
         core.animator.set_object(core.hub.object_display(obj))
 
@@ -177,6 +208,8 @@ class Trials:
                                 stop_reason=item.stop_reason).result(timeout=10.0)
         self._live = None
         core.event_trial_id = None
-        core.set(trial=TrialStatus(), result=item, result_source=source,
-                 message=RESULT_WORDS.get((source, item.status), result_stop_words(item)))
+        hand = core.state.trial.hand
+        ended = RESULT_WORDS.get((source, item.status), result_stop_words(item))
+        core.set(trial=TrialStatus(), result=item, result_source=source, result_hand=hand,
+                 message=ended + (f" It ran on {hand}." if hand else ""))
         self._review.refresh()
