@@ -64,6 +64,7 @@ class ExoGloveApp:
         self.sessions = Sessions(core)
         self.patients = Patients(core, self.runners, self.sessions, self.review)
         self.calibration = CalibrationControl(core)
+        self.calibration.on_hand_stored = self.patients.refresh
         self.stop_alarms = StopAndAlarms(core, self.runners, self.calibration)
         self.glove_link = GloveLink(core, self.runners, self.calibration)
         self.trials = Trials(core, self.runners, self.sessions, self.calibration, self.review)

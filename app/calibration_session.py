@@ -5,6 +5,10 @@ runs it; the app loop only enqueues answers and renders the snapshots the worker
 Steps that expect no input are the device work itself: the worker advances them at once (the
 glove is armed and pressing between them), so only input steps wait for the operator.
 While a procedure runs, the glove is the calibration's: no grasp can start.
+
+The patient's hand identification (`glove.calibration_hand.HandProcedure`, issue 19) runs the
+same way: a step machine of the same shape, within the patient's force limits, its set-up on
+the emulator the emulator's own (the object taken out of the simulated hand).
 """
 
 from __future__ import annotations
@@ -15,7 +19,8 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from glove.calibration_procedure import PROCEDURE_TARGETS, InputKind
+from glove.calibration_hand import HAND_PROCEDURE, HandProcedure
+from glove.calibration_procedure import PROCEDURE_TARGETS, CalibrationProcedure, InputKind
 
 log = logging.getLogger(__name__)
 
@@ -23,8 +28,10 @@ PROCEDURE_LABELS: dict[str, str] = {
     "Actuator force (current → force)": "current-force",
     "Thumb CMC torque (current → torque)": "current-torque",
     "Fingertip sensor (FSR)": "fsr",
+    "Patient's hand stiffness (relaxed hand)": HAND_PROCEDURE,
 }
-TARGETS: dict[str, tuple[str, ...]] = PROCEDURE_TARGETS
+HAND_TARGET = "all fingers and thumb"
+TARGETS: dict[str, tuple[str, ...]] = {**PROCEDURE_TARGETS, HAND_PROCEDURE: (HAND_TARGET,)}
 
 
 @dataclass(frozen=True)
@@ -36,16 +43,39 @@ class CalibrationUpdate:
     error: str = ""
 
 
+@dataclass(frozen=True)
+class HandSetup:
+    """What the hand identification needs besides the glove: the patient's force limits
+    (ACTUATORS order) and, on the emulator, how to empty its simulated hand."""
+
+    patient_force_max: tuple[float, ...]
+    clear: Callable[[], object] | None = None
+
+
 class CalibrationSession:
     def __init__(self, procedure: str, target: str, device, emulated: bool,
-                 post: Callable[[CalibrationUpdate], None], params=None) -> None:
-        from glove.calibration_procedure import CalibrationProcedure
+                 post: Callable[[CalibrationUpdate], None], params=None,
+                 hand: HandSetup | None = None) -> None:
         from glove.calibration_rig import EmulatorRig, HardwareRig
 
         if procedure not in TARGETS or target not in TARGETS[procedure]:
             raise ValueError(f"no {procedure!r} calibration for {target!r}")
-        rig = EmulatorRig(device) if emulated else HardwareRig(device)
-        self.proc = CalibrationProcedure.create(procedure, target, device, rig, params=params)
+        self.procedure = procedure
+        self.proc: CalibrationProcedure | HandProcedure
+        if procedure == HAND_PROCEDURE:
+            from glove.calibration_hand import NOMINAL_TABLE_SCALE_SD, CallbackHandRig
+
+            if hand is None:
+                raise ValueError("the hand identification needs the patient's limits")
+            self.proc = HandProcedure(
+                device, CallbackHandRig(hand.clear if emulated else None), params=params,
+                patient_force_max=hand.patient_force_max,
+                force_table="the glove's active current-force table",
+                force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD)
+        else:
+            rig = EmulatorRig(device) if emulated else HardwareRig(device)
+            self.proc = CalibrationProcedure.create(procedure, target, device, rig,
+                                                    params=params)
         self._post = post
         self._answers: queue.Queue[tuple[object, object]] = queue.Queue()
         self._thread = threading.Thread(target=self._work, name="calibration", daemon=True)

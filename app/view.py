@@ -122,7 +122,7 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         if s.trial.phase != "idle":
             trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of the {object_words(s.trial.object_name)} on "
                      f"{source_words(s.trial.source, g.kind)}"
-                     + (f", on {s.trial.hand}" if s.trial.hand else ""))
+                     + (f", with {s.trial.hand}" if s.trial.hand else ""))
         self.status_md.content = "\n".join([
             f"**Patient:** {s.patient or '— choose one in the Patient tab'}  ",
             f"**Glove:** {glove}  ",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from datetime import datetime
 
+from glove.calibration_hand_fit import HandIdentification
 from glove.device import ACTUATORS, ROTARY, Fault
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, Violation
@@ -191,3 +192,20 @@ def hand_summary_words(hand: HandRecord | None) -> str:
     return (f"Hand: {stiffness_words(mcp)}, identified {day_words(hand.created_at)} on glove "
             f"{hand.glove_identity} by {hand.operator} (version {hand.version}). Stiffness in "
             f"N·m/rad (95 % range): {', '.join(parts)}. Previews use this hand.")
+
+
+def hand_result_words(ident: HandIdentification) -> str:
+    """A hand identification's result as the Glove tab shows it, before it is saved."""
+    if ident.status != "identified":
+        return f"Nothing identified: {ident.reason}"
+    parts = []
+    for joint, key in (("MCP", "mcp"), ("PIP", "pip"), ("DIP", "dip")):
+        e = ident.hand[key]
+        parts.append(f"{joint} {e.value:.2f} ({max(e.lo, 0.0):.2f} to {e.hi:.2f})")
+    mcp = ident.hand["mcp"].value
+    d = ident.hand["damping"]
+    reach = ", ".join(f"{ACTUATOR_WORDS[g.digit]} {g.reach_mm:.1f} mm" for g in ident.digits)
+    notes = "".join(f"  \n**Check:** {w}" for w in ident.warnings)
+    return (f"**The hand is {stiffness_words(mcp)}.** Stiffness in N·m/rad (95 % range): "
+            f"{', '.join(parts)}; damping {d.value:.4f} N·m·s/rad. How far each closed "
+            f"under the probe: {reach}.{notes}")

@@ -22,6 +22,7 @@ from dataclasses import replace
 from typing import TYPE_CHECKING, Any, Protocol
 
 from glove import protocol as p
+from glove.calibration_steps import BENCH_TASK_OBJECT
 from glove.device import (
     Command,
     DeviceError,
@@ -40,9 +41,9 @@ if TYPE_CHECKING:
 
 # A protocol enum member, by name: the enums are built from protocol.json at import.
 _DIGIT_FREE = p.SimKind["DIGIT_FREE"]
-BENCH_OBJECT = "calibration"
-"""The object of the task a calibration sweep arms with (glove.calibration_sweeps): the glove
-is on the bench, not holding anything."""
+BENCH_OBJECT = BENCH_TASK_OBJECT
+"""The object of the task a calibration or the hand identification arms with
+(glove.calibration_steps): the glove is on the bench, or the relaxed hand emptied."""
 SETTLE_TELEMETRY = 3
 """Telemetry periods `reset` waits after a placement: the firmware's encoders saw the nuts
 jump to where the placement put them (the thumb's preshape), and its smoothed speed estimate

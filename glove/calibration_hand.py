@@ -45,6 +45,7 @@ from glove.calibration_hand_fit import (
     fit_hand,
 )
 from glove.calibration_steps import (
+    BENCH_TASK_OBJECT,
     CONFIRM,
     FAULTS_THAT_END,
     NONE,
@@ -75,6 +76,10 @@ PATIENT_ABORT_FACTOR = 1.25
 """With a patient's force limit below the plan's cap, a measured force above this times the
 limit ends the sweep (the grasp runner's measured-force margin, `SafetyLimits`)."""
 STORE_KIND_HAND = "hand_stiffness"
+NOMINAL_TABLE_SCALE_SD = 0.05
+"""How far (1 sd) a glove's force estimate may be off in scale on the boot-time current-force
+table: the spread of the motor gain between glove units (the emulated glove's, 5 %,
+firmware/emulator/plant.hpp). The hand identification's intervals include it."""
 
 
 @dataclass(frozen=True)
@@ -379,7 +384,7 @@ class HandProcedure(SteppedProcedure):
         self._rig.relaxed_hand()
         if not isinstance(self._device, Resettable):
             raise StepFailed("this device cannot be armed for a hand identification")
-        self._device.reset(GraspTask("cylinder", "hand identification"))
+        self._device.reset(GraspTask("cylinder", BENCH_TASK_OBJECT))
         yield (Phase.MEASURING, "Finding each digit's reach",
                f"Closing every digit at {plan.probe_speed_mm_s:g} mm/s until it meets "
                f"{self.cap_n:.1f} N or the end of its sweep range.", NONE)

@@ -34,6 +34,10 @@ PROCEDURE_TARGETS: dict[str, tuple[str, ...]] = {
 """What each procedure calibrates. "thumb" under current-torque would name the thumb's
 linear actuator, which current-force calibrates; the CMC torque is "thumb_cmc"."""
 
+BENCH_TASK_OBJECT = "calibration"
+"""The object of the task a procedure arms the glove with: nothing is placed in the hand (the
+physics emulator leaves its plant as the procedure's set-up left it: on the bench, or the
+relaxed hand emptied)."""
 FAULTS_THAT_END = (Fault.OVER_FORCE | Fault.OVER_POSITION | Fault.STALL | Fault.SENSOR_RANGE
                    | Fault.HEARTBEAT_TIMEOUT | Fault.LINK_LOST)
 

@@ -35,6 +35,7 @@ from glove.calibration_rig import (
     read_table,
 )
 from glove.calibration_steps import (
+    BENCH_TASK_OBJECT,
     CONFIRM,
     FAULTS_THAT_END,
     NONE,
@@ -190,7 +191,7 @@ def sweep_body(ctx: ProcedureContext, axis: int, plan: SweepPlan) -> Body:
 def _arm(device: CalibrationDevice) -> None:
     if not isinstance(device, Resettable):
         raise StepFailed("this device cannot be armed for calibration")
-    device.reset(GraspTask("cylinder", "calibration"))
+    device.reset(GraspTask("cylinder", BENCH_TASK_OBJECT))
 
 
 def _telemetry_checked(ctx: ProcedureContext, axis: int) -> Any:

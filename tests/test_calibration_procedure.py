@@ -146,7 +146,9 @@ def test_one_procedure_to_target_table():
 
     assert PROCEDURE_TARGETS["current-torque"] == ("thumb_cmc",)
     assert "thumb" in PROCEDURE_TARGETS["current-force"]
-    assert TARGETS is PROCEDURE_TARGETS
+    # The app's table is the calibrations' own, plus the patient's hand identification.
+    assert all(TARGETS[k] is v for k, v in PROCEDURE_TARGETS.items())
+    assert set(TARGETS) == {*PROCEDURE_TARGETS, "hand"}
     assert resolve_target("current-torque", None) == "thumb_cmc"
     with pytest.raises(ValueError, match="--digit for current-torque"):
         resolve_target("current-torque", "thumb")

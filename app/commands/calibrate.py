@@ -33,7 +33,12 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from glove.calibration_hand import HAND_PROCEDURE, CallbackHandRig, HandProcedure
+from glove.calibration_hand import (
+    HAND_PROCEDURE,
+    NOMINAL_TABLE_SCALE_SD,
+    CallbackHandRig,
+    HandProcedure,
+)
 from glove.calibration_hand_fit import HandIdentification
 from glove.calibration_procedure import (
     PROCEDURE_TARGETS,
@@ -49,11 +54,6 @@ from glove.device import ACTUATORS, DeviceInfo
 from glove.params import GloveParams
 from glove.serial_device import SerialConfig, SerialDevice
 from sessions.store import DEFAULT_DB_PATH, SessionStore
-
-NOMINAL_TABLE_SCALE_SD = 0.05
-"""How far (1 sd) a glove's force estimate may be off in scale on the boot-time current-force
-table: the spread of the motor gain between glove units (the emulated glove's, 5 %,
-firmware/emulator/plant.hpp). The hand identification's intervals include it."""
 
 DEFAULT_TARGET = {"current-force": "middle", "fsr": "index", "current-torque": "thumb_cmc"}
 

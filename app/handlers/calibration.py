@@ -3,17 +3,32 @@
 Owns the running `CalibrationSession` (app/calibration_session.py; its worker thread drives
 the glove and posts `CalibrationProgress`) and whether its result was saved. While one runs
 the glove is the calibration's: no grasp starts (Trials asks `running`).
+
+The patient's hand identification runs here too: on the patient chosen when it starts,
+within that patient's force limits; "save" stores it on the patient's record (the hand the
+patient's previews then use), and a run that failed or was cancelled is stored at once with
+its reason (it never becomes the hand in use).
 """
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
+
 from app import requests as rq
 from app import stored_calibrations
-from app.calibration_session import CalibrationSession, CalibrationUpdate
+from app.calibration_session import CalibrationSession, CalibrationUpdate, HandSetup
 from app.core import AppCore
 from app.messages import CalibrationProgress
 from app.view import ClientView
+from app.words import day_words, stiffness_words
+from glove.calibration_hand import HAND_PROCEDURE, HandProcedure
+from glove.calibration_procedure import CalibrationProcedure, Phase
+from glove.device import ACTUATORS
 from glove.serial_device import SerialDevice
+from sessions.errors import SessionStoreError
+
+log = logging.getLogger(__name__)
 
 
 class CalibrationControl:
@@ -21,6 +36,9 @@ class CalibrationControl:
         self._core = core
         self.session: CalibrationSession | None = None
         self._saved = False
+        self._hand_patient: str | None = None   # the patient a hand identification is for
+        self.on_hand_stored: Callable[[], None] = lambda: None
+        """Called once a hand identification is stored (the Patient view shows it)."""
 
     @property
     def running(self) -> bool:
@@ -59,18 +77,34 @@ class CalibrationControl:
             problem = "Wait for the grasp to end."
         elif self.running:
             problem = "A calibration is already running."
+        elif req.procedure == HAND_PROCEDURE and core.state.patient is None:
+            problem = "Choose the patient first (Patient tab): the hand is theirs."
         if problem:
             core.set(message=problem)
             return
         self._saved = False
+        hand = None
+        self._hand_patient = None
+        if req.procedure == HAND_PROCEDURE:
+            assert core.state.patient is not None
+            p = core.store.get_patient(core.state.patient)
+            emulator = core.hub.emulator
+            hand = HandSetup(tuple(p.force_limit(a) for a in ACTUATORS),
+                             emulator.clear if emulator is not None else None)
+            self._hand_patient = p.code
         self.session = CalibrationSession(
             req.procedure, req.target, device, core.state.glove.kind == "emulator",
-            lambda u: core.submit(CalibrationProgress(u)), params=core.params)
+            lambda u: core.submit(CalibrationProgress(u)), params=core.params, hand=hand)
         core.log_event("operator_action", f"calibration started: {req.procedure} {req.target}")
 
     def _save(self, cal: CalibrationSession) -> None:
+        if isinstance(cal.proc, HandProcedure):
+            if cal.proc.state.phase is Phase.DONE and not self._saved:
+                self._store_hand(cal.proc)
+            return
         core = self._core
         g = core.state.glove
+        assert isinstance(cal.proc, CalibrationProcedure)
         rec = cal.proc.save(core.store, g.identity, core.cfg.operator, g.firmware)
         device = core.hub.glove
         if not isinstance(device, SerialDevice):
@@ -85,8 +119,50 @@ class CalibrationControl:
                          f"{stored_calibrations.kind_words(rec.kind)}, version {rec.version}.")
         self.show()
 
+    def _store_hand(self, proc: HandProcedure) -> None:
+        """Store the identification on the patient it was started for: identified, as the
+        hand the patient's previews use; failed or cancelled, with its reason."""
+        core = self._core
+        code = self._hand_patient
+        assert code is not None
+        g = core.state.glove
+        ident = proc.result()
+        try:
+            core.store.register_glove(g.identity, g.firmware or None)
+            rec = core.store.add_hand_identification(code, g.identity, ident,
+                                                     operator=core.cfg.operator)
+        except SessionStoreError as exc:
+            log.exception("could not store the hand identification of %s", code)
+            core.set(message=f"The hand identification was not stored: {exc}")
+            return
+        self._saved = True
+        core.log_event("operator_action", f"hand identification stored: {rec.status} "
+                                          f"v{rec.version} ({code})")
+        if rec.status == "identified":
+            mcp = rec.profile["mcp_stiffness_nm_per_rad"]
+            words = (f"{code}'s hand saved ({stiffness_words(mcp)}: MCP {mcp:.2f} N·m/rad, "
+                     f"{day_words(rec.created_at)}): previews now use it.")
+        else:
+            how = "was cancelled" if rec.status == "cancelled" else "failed"
+            words = (f"The hand identification {how}; kept on {code}'s record with why. "
+                     "Previews keep the hand they used.")
+        core.set(message=words)
+        self.on_hand_stored()
+        self.show()
+
     def on_progress(self, msg: CalibrationProgress) -> None:
-        """Show the step the worker posted (and the result, once there is one)."""
+        """Show the step the worker posted (and the result, once there is one). A hand
+        identification that failed or was cancelled is stored at once, with why."""
+        cal = self.session
+        state = msg.update.state
+        if (cal is not None and isinstance(cal.proc, HandProcedure) and not self._saved
+                and getattr(state, "phase", None) in (Phase.FAILED, Phase.CANCELLED)):
+            try:
+                cal.proc.result()
+            except ValueError:
+                pass
+            else:
+                self._store_hand(cal.proc)
         self.show(msg.update)
 
     def show_current(self, view: ClientView) -> None:

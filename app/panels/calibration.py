@@ -16,6 +16,11 @@ import viser
 
 from app import requests as rq
 from app.panels.base import PanelBase
+from app.words import ACTUATOR_WORDS, hand_result_words
+from glove.calibration_hand_fit import HandIdentification
+from glove.params import DIGITS
+
+HAND_DIGIT_LABELS: tuple[str, ...] = tuple(ACTUATOR_WORDS[d].capitalize() for d in DIGITS)
 
 
 class GlovePanel(PanelBase):
@@ -62,9 +67,33 @@ class GlovePanel(PanelBase):
                     {"label": "fitted", "stroke": "#e6550d", "width": 2}),
             title="Calibration: measured (dots) and fitted", scales={"x": {"time": False}},
             aspect=1.4, visible=False)
+        # The hand identification's fit: one digit's closing sweeps at a time. The folder is
+        # what hides (a hidden dropdown would make every callback refuse, `_checked`).
+        self.hand_fit_folder = gui.add_folder("Hand fit", expand_by_default=True,
+                                              visible=False)
+        with self.hand_fit_folder:
+            self.hand_digit_dd = gui.add_dropdown("Fit shown for", options=HAND_DIGIT_LABELS,
+                                                  initial_value=HAND_DIGIT_LABELS[1])
+            self._on_update(self.hand_digit_dd, lambda _e: self._show_hand_plot())
+            self.hand_plot = self._hand_plot(gui)
+        self._hand_result: HandIdentification | None = None
         self.cal_save_btn = gui.add_button("Save and apply", color="green", visible=False)
         self._on_click(self.cal_save_btn,
                        lambda _e: self._send(rq.CalibrationAction, action="save"))
+
+    @staticmethod
+    def _hand_plot(gui: viser.GuiApi) -> viser.GuiUplotHandle:
+        return gui.add_uplot(
+            data=(np.zeros(2), np.zeros(2), np.zeros(2)),
+            series=({"label": "stroke"},
+                    {"label": "measured (N)", "stroke": "#3182bd", "width": 0, "scale": "n",
+                     "points": {"show": True, "size": 4}},
+                    {"label": "fitted (N)", "stroke": "#e6550d", "width": 0, "scale": "n",
+                     "points": {"show": True, "size": 3}}),
+            title="Hand: force while closing, measured and fitted",
+            scales={"x": {"time": False, "auto": True}, "n": {"auto": True}},
+            axes=({"label": "stroke (mm)"}, {"label": "force (N)", "scale": "n"}),
+            aspect=1.4)
 
     def _cal_targets(self) -> None:
         from app.calibration_session import PROCEDURE_LABELS, TARGETS
@@ -79,15 +108,20 @@ class GlovePanel(PanelBase):
 
         if state is None:
             for h in (self.cal_value, self.cal_next_btn, self.cal_cancel_btn,
-                      self.cal_save_btn, self.cal_plot):
+                      self.cal_save_btn, self.cal_plot, self.hand_fit_folder):
                 h.visible = False
             self.cal_step_md.content = error
             self.cal_result_md.content = ""
             return
         busy = not state.finished and state.expects.kind == InputKind.NONE  # the glove works
         progress = f"step {min(state.step_index, state.n_steps)} of {state.n_steps}"
-        lines = [f"**{state.title}** ({progress}, {state.n_fit} fit / {state.n_validate} "
-                 f"check pairs)", "", state.instruction]
+        hand = state.procedure == "hand"
+        counts = (f"{state.n_fit} readings" if hand else
+                  f"{state.n_fit} fit / {state.n_validate} check pairs")
+        # The hand's result is shown below in the therapist's words, not the fit's own.
+        text = ("Check the result below: confirm to accept it, or cancel to discard it."
+                if hand and state.phase == Phase.REVIEW else state.instruction)
+        lines = [f"**{state.title}** ({progress}, {counts})", "", text]
         if busy:
             lines.append("\n_Working… the glove moves on its own; Cancel stops it._")
         if state.message or error:
@@ -102,7 +136,15 @@ class GlovePanel(PanelBase):
                                    "Next" if exp.kind == InputKind.NUMBER else "Done, next")
         self.cal_cancel_btn.visible = not state.finished
         self.cal_save_btn.visible = state.phase == Phase.DONE and not saved
-        if result is not None:
+        self.cal_save_btn.label = "Save on the patient's record" if hand else "Save and apply"
+        if isinstance(result, HandIdentification):
+            self._hand_result = result if result.digits else None
+            self.cal_result_md.content = hand_result_words(result) + (
+                "  \n**Saved on the patient's record.**" if saved else "")
+            self.cal_plot.visible = False
+            self._show_hand_plot()
+        elif result is not None:
+            self.hand_fit_folder.visible = False
             self.cal_result_md.content = result.summary() + ("  \n**Saved and applied.**"
                                                              if saved else "")
             pts = sorted(result.plot.points, key=lambda p: p.x)
@@ -113,7 +155,25 @@ class GlovePanel(PanelBase):
                 self.cal_plot.visible = True
         else:
             self.cal_result_md.content = ""
-            self.cal_plot.visible = False
+            self.cal_plot.visible = self.hand_fit_folder.visible = False
+
+    def _show_hand_plot(self) -> None:
+        """The chosen digit's closing sweeps: measured and fitted force against stroke
+        (display only: the result is the one the app last showed)."""
+        ident = self._hand_result
+        label = self.hand_digit_dd.value
+        fits = {HAND_DIGIT_LABELS[DIGITS.index(g.digit)]: g for g in ident.digits} \
+            if ident is not None else {}
+        g = fits.get(label)
+        if g is None or len(g.plot_stroke_mm) < 2:
+            self.hand_fit_folder.visible = False
+            return
+        order = np.argsort(g.plot_stroke_mm)
+        self.hand_plot.data = (np.asarray(g.plot_stroke_mm)[order],
+                               np.asarray(g.plot_measured_n)[order],
+                               np.asarray(g.plot_fitted_n)[order])
+        self.hand_plot.title = f"{label}: force while closing, measured and fitted"
+        self.hand_fit_folder.visible = True
 
     def show_ports(self, ports: Sequence[str]) -> None:
         if self.unlocked:
