@@ -122,7 +122,8 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         if s.trial.phase != "idle":
             trial = (f"{s.trial.phase}: {s.trial.grasp} grasp of the "
                      f"{object_words(s.trial.object_name)} on "
-                     f"{source_words(s.trial.source, g.kind)}")
+                     f"{source_words(s.trial.source, g.kind)}"
+                     + (f", with {s.trial.hand}" if s.trial.hand else ""))
         if s.protocol.active:
             p = s.protocol
             nxt = "next: " if p.phase == "resting" else ""
@@ -169,6 +170,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
                                       f"{r.peak_force:.2f} N; slip {slip}; time "
                                       f"{r.duration_s:.1f} s"
                                       + (f". {why}" if (why := result_stop_words(r)) else ""))
+            if s.result_source == "sim" and s.result_hand:
+                self.result_md.content = (self.result_md.content.rstrip(".")
+                                          + f". Preview on {s.result_hand}.")
 
     def notify(self, title: str, body: str,
                color: Literal["blue", "red", "orange", "green"] = "blue") -> None:

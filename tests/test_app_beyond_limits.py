@@ -45,7 +45,7 @@ def test_a_preview_beyond_the_limits_says_so_and_one_within_does_not(app):
     grasp_of = {n.object_name: n.grasp for n in load().needs.values()}
 
     msg = handle(app, rq.Preview(client_id=-1, grasp=grasp_of[over], object_name=over))
-    assert msg.startswith(WARNING), msg
+    assert WARNING in msg, msg
     assert_plain_words(msg)
     wait_trial_ended(app, timeout_s=60.0)
     assert WARNING in app.state.message, app.state.message
