@@ -52,6 +52,9 @@ TABLE_DESCRIPTIONS = {
     "protocol_runs": "Exercise protocols as prescribed (repetitions, sets, hold and rest for "
                      "one grasp and object), who started each and how it ended.",
     "protocol_repetitions": "Which trial was which repetition of which set of a protocol run.",
+    "hand_identifications": "A patient's identified hand, a version per run: joint stiffness "
+                            "and damping with their 95 % intervals, or why the run failed; "
+                            "one active per patient (the hand previews use).",
 }
 
 

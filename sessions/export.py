@@ -31,7 +31,8 @@ from sessions.store import SessionStore
 ExportFormat = Literal["csv", "parquet"]
 TABLES: tuple[str, ...] = ("patients", "patient_changes", "gloves", "calibrations", "sessions",
                            "session_calibrations", "trials", "trial_verdicts", "samples",
-                           "events", "protocol_runs", "protocol_repetitions")
+                           "events", "protocol_runs", "protocol_repetitions",
+                           "hand_identifications")
 BATCH_ROWS = 50_000
 REDACTED = "(redacted)"
 
@@ -92,6 +93,7 @@ def _where(table: str, scope: Scope) -> str:
     return {
         "patients": f"id IN ({p})",
         "patient_changes": f"patient_id IN ({p})",
+        "hand_identifications": f"patient_id IN ({p})",
         "gloves": f"id IN (SELECT glove_id FROM sessions WHERE id IN ({s}))",
         "calibrations": "id IN (SELECT calibration_id FROM session_calibrations"
                         f" WHERE session_id IN ({s}))",

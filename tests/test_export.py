@@ -63,6 +63,7 @@ def test_session_csv_round_trip(db_path, tmp_path) -> None:
                      "samples": "trial_id IN (SELECT id FROM trials WHERE session_id = 1)",
                      "trial_verdicts": "trial_id IN (SELECT id FROM trials WHERE session_id = 1)",
                      "protocol_runs": "session_id = 1",
+                     "hand_identifications": "patient_id = 1",
                      "protocol_repetitions": "protocol_run_id IN"
                                              " (SELECT id FROM protocol_runs WHERE session_id = 1)",
                      }[table]
