@@ -83,8 +83,15 @@ def test_a_stiff_identified_hand_closes_less_in_the_preview(previews):
         assert b < a, f"{d}: {b * 1e3:.2f} mm on the stiff hand, {a * 1e3:.2f} on the default"
 
 
+def _hand_words(text: str) -> str:
+    """The message without the beyond-limits warning a lowered limit may add after it
+    (tests/test_app_beyond_limits.py checks that one)."""
+    return text.split(" Beyond this patient's limits")[0]
+
+
 def test_the_app_says_which_hand_each_preview_used(previews):
     app, rec, out = previews
+    out = {k: (v[0], _hand_words(v[1]), _hand_words(v[2])) for k, v in out.items()}
     _, started, ended = out[PLAIN]
     assert started == f"Preview on the default hand (no hand identified for {PLAIN})."
     assert ended.endswith(f"It ran on the default hand (no hand identified for {PLAIN}).")
