@@ -320,7 +320,7 @@ def fit_sweep(ctx: ProcedureContext, axis: int, points: list[ForcePoint],
                 np.cos([q.angle_rad for q in sel])
 
         proc, kind, details = "current-force", "current_force", {}
-        y_label = "actuator force F_m (N), load cell / (R(p) cos θ)"
+        y_label = "actuator force (N)"      # the load cell / (R(p) cos θ), Eq. 18
     else:
         lever = lever_m
 
@@ -335,7 +335,7 @@ def fit_sweep(ctx: ProcedureContext, axis: int, points: list[ForcePoint],
             return 1.0 / (lever * np.cos([q.angle_rad for q in sel]))
 
         proc, kind, details = "current-torque", "current_torque", {"lever_m": lever_m}
-        y_label = "torque τ (N·m), load cell · r · cos θ"
+        y_label = "thumb torque (N·m)"      # the load cell · r · cos θ, Eq. 19
     details["angles_deg"] = sorted({round(math.degrees(q.angle_rad), 2) for q in points})
     out = set(cal.quality.outliers)
     plot_pts = []
