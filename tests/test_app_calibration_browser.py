@@ -62,7 +62,9 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
         else:
             page.wait_for_timeout(200)
     assert app.calibration.session.proc.state.phase == Phase.DONE
-    page.get_by_text("held-out MAPE").first.wait_for(timeout=10_000)
+    # The review in plain words; the engineer's line waits in the closed "Technical detail".
+    page.get_by_text("Fingertip sensor calibration of the index finger").first.wait_for(
+        timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "calibration_fsr_review.png"))
     assert_page_plain(page)
     page.get_by_role("button", name="Save and apply").click()
@@ -115,7 +117,7 @@ def test_current_force_calibration_from_the_panel(app, page, artifacts_dir):
             page.wait_for_timeout(200)
     assert st.phase == Phase.DONE, st.message
     assert saw_progress, "the panel never showed a sweep step in progress"
-    page.get_by_text("held-out MAPE").first.wait_for(timeout=10_000)
+    page.get_by_text("Force calibration of the index finger").first.wait_for(timeout=10_000)
     page.get_by_role("button", name="Save and apply").click()
     page.get_by_text("Saved and applied.", exact=True).wait_for(timeout=30_000)
     rec = app.store.active_calibrations(app.state.glove.identity)["current_force"]
