@@ -204,15 +204,21 @@ class GraspRunner:
 
     def _safe_stop(self, trial: int, t: float, kind: str, detail: str,
                    violation: Violation | None = None) -> Observation | None:
+        # The glove first, the telling after: whoever hears the event (the app's log, its
+        # store, every browser) may take a while on a loaded machine, and the glove's watchdog
+        # would meanwhile see a silent host.
         self.last_stop_command_at = time.monotonic()
         self.last_stop_period = self.counters.periods
-        self._emit(RunnerEvent(trial, t, kind, detail, violation))
         try:
-            return self.device.stop()
+            obs: Observation | None = self.device.stop()
+            failed: DeviceError | None = None
         except DeviceError as exc:
-            self._emit(RunnerEvent(trial, t, "fault", f"stop failed: {exc}",
-                                   Violation("device", f"stop failed: {exc}")))
-            return None
+            obs, failed = None, exc
+        self._emit(RunnerEvent(trial, t, kind, detail, violation))
+        if failed is not None:
+            self._emit(RunnerEvent(trial, t, "fault", f"stop failed: {failed}",
+                                   Violation("device", f"stop failed: {failed}")))
+        return obs
 
     def _watch_release(self, trial: int, t: float, before: Fault) -> Violation | None:
         """After a stop, watch a glove whose actuators open in real time until every one is
@@ -233,8 +239,11 @@ class GraspRunner:
                 return None   # the link is gone: its loss is reported on its own
             new = latest.faults & STOP_FAULTS & ~before & ~Fault.LINK_LOST
             if new:
-                v = Violation("device_fault", f"while opening, the glove reports {new.name}: "
-                                              "an actuator could not open", faults=int(new))
+                # STALL: an actuator that cannot open; HEARTBEAT_TIMEOUT: this host fell
+                # silent for the watchdog's time and the firmware released by itself.
+                cause = ": an actuator could not open" if new & Fault.STALL else ""
+                v = Violation("device_fault", f"while opening, the glove reports {new.name}"
+                              f"{cause}", faults=int(new))
                 self._emit(RunnerEvent(trial, t, "safety_stop", f"{v.kind}: {v.detail}", v))
                 return v
             if all(x <= lo + m for x, lo, m in zip(latest.position, low, margin,

@@ -68,6 +68,44 @@ def test_stop_takes_effect_within_one_control_period(sim, params):
     assert "operator_stop" in kinds
 
 
+class _StopLog(SimDevice):
+    """The simulated glove, noting when its stop arrives."""
+
+    def __init__(self, log: list[str]) -> None:
+        super().__init__()
+        self.log = log
+
+    def stop(self):
+        self.log.append("glove stopped")
+        return super().stop()
+
+
+def test_the_glove_stops_before_anyone_hears_of_it(params):
+    # A listener (the app's log, its store, every browser) can be slow on a loaded machine;
+    # the stop must not wait for it, or the glove's watchdog sees a silent host meanwhile.
+    log: list[str] = []
+    dev = _StopLog(log)
+    try:
+        def listener(item):
+            if isinstance(item, RunnerEvent) and item.kind == "operator_stop":
+                log.append("listener told")
+        col = Collector()
+        runner = GraspRunner(dev, HoldController(_force_all(4.0)),
+                             SafetyLimits.for_device(params), RunnerCfg(), [col, listener])
+        def stopper(item):
+            if isinstance(item, RunnerSample) and len(col.of(RunnerSample)) == 3:
+                log.clear()     # the reset's own stop is not the one watched
+                runner.request_stop()
+        runner.add_listener(stopper)
+        runner.request_trial(TrialRequest(TASK, 3.0, trial=1))
+        assert runner.wait_idle(60.0)
+        runner.close()
+    finally:
+        dev.close()
+    assert col.of(TrialResult)[-1].status == "stopped"
+    assert log[:2] == ["glove stopped", "listener told"]
+
+
 class _NanPolicy:
     name, version = "nan", "1"
 
