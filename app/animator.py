@@ -128,15 +128,20 @@ class Animator:
                    float(p0[2] + a * (p1[2] - p0[2])))
         return _Frame(time.monotonic(), pos, last.fingertip_n, lift, obj, last.object_wxyz)
 
+    def _moving(self) -> bool:
+        """Whether a sample came within the last second: the interpolation may still be under
+        way. An idle scene is not redrawn (each redraw costs every browser a frame)."""
+        with self._lock:
+            last = self._last
+        return last is not None and time.monotonic() - last.t_wall < 1.0
+
     def _run(self) -> None:
         dt = 1.0 / SCENE_RATE_HZ
         next_t = time.monotonic()
         while not self._stop.is_set():
             next_t += dt
             frame = self._interpolated()
-            moving = frame is not None and (time.monotonic() - frame.t_wall < 1.0
-                                            or self._dirty.is_set())
-            if frame is not None and (moving or self._dirty.is_set()):
+            if frame is not None and (self._moving() or self._dirty.is_set()):
                 self._dirty.clear()
                 self._draw(frame)
             time.sleep(max(0.0, next_t - time.monotonic()))
