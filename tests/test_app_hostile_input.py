@@ -9,12 +9,15 @@ import asyncio
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from types import SimpleNamespace
 from typing import TypeVar
 
 import msgspec
 import pytest
+import viser
 
 from app.config import AppConfig
+from app.panels.base import PanelBase
 from app.wiring import build_app
 from bench.fuzz_ws import ControlBook, camera_message, click, legit_browser, run
 
@@ -146,3 +149,29 @@ def test_short_fuzz_campaign_crashes_nothing_and_changes_nothing(app):
     assert result.dropped_frames > 1000 and result.forged_logged > 0
     assert result.errors == []          # mistyped values are counted, not printed
     assert result.viser_refused > 0
+
+
+
+class _Panel(PanelBase):
+    """A panel with one dropdown it hides, on a real viser server's GUI."""
+
+    def __init__(self, server: viser.ViserServer, sent: list) -> None:
+        self.client = SimpleNamespace(client_id=7)  # type: ignore[assignment]
+        self._submit = sent.append
+        self.hidden_dd = server.gui.add_dropdown("Hidden", options=("a", "b"), visible=False)
+
+
+def test_a_hidden_dropdown_does_not_refuse_another_controls_click():
+    """A panel hides a dropdown it does not need now; a real click elsewhere still runs,
+    and input on the hidden dropdown itself is still refused."""
+    server = viser.ViserServer(host="127.0.0.1", port=8395, verbose=False)
+    try:
+        sent: list = []
+        panel = _Panel(server, sent)
+        ran: list[str] = []
+        panel._checked(server.gui.add_button("Go"), lambda _e: ran.append("go"))(None)
+        assert ran == ["go"] and sent == []
+        panel._checked(panel.hidden_dd, lambda _e: ran.append("hidden"))(None)
+        assert ran == ["go"] and len(sent) == 1 and "hidden control" in sent[0].what
+    finally:
+        server.stop()

@@ -44,10 +44,12 @@ class PanelBase:
 
     def _checked(self, handle: Any, fn: Callable[[Any], None]) -> Callable[[Any], None]:
         def run(event: Any) -> None:
-            # The control itself, and every dropdown the callback may read.
-            for h in (handle, *(v for v in vars(self).values()
-                                if isinstance(v, viser.GuiDropdownHandle))):
-                why = refused_input(h)
+            # The control itself; of every dropdown the callback may read, its value (one
+            # the panel hides or disables keeps its value and may be read).
+            checks = [(handle, refused_input(handle))]
+            checks += [(v, refused_value(v)) for v in vars(self).values()
+                       if isinstance(v, viser.GuiDropdownHandle)]
+            for h, why in checks:
                 if why is not None:
                     self._send(rq.ForgedInput, what=f"{h.label!r}: {why}")
                     return
@@ -61,6 +63,11 @@ def refused_input(handle: Any) -> str | None:
         return "input on a disabled control"
     if not getattr(handle, "visible", True):
         return "input on a hidden control"
+    return refused_value(handle)
+
+
+def refused_value(handle: Any) -> str | None:
+    """Why this control's value could not have come from the page, or None."""
     if isinstance(handle, viser.GuiDropdownHandle) and handle.value not in handle.options:
         return f"value {str(handle.value)[:40]!r} is none of the options"
     if isinstance(handle, viser.GuiSliderHandle):

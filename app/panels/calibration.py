@@ -71,8 +71,8 @@ class GlovePanel(PanelBase):
                     {"label": "fitted", "stroke": "#e6550d", "width": 2}),
             title="Calibration: measured (dots) and fitted", scales={"x": {"time": False}},
             aspect=1.4, visible=False)
-        # The hand identification's fit: one digit's closing sweeps at a time. The folder is
-        # what hides (a hidden dropdown would make every callback refuse, `_checked`).
+        # The hand identification's fit: one digit's closing sweeps at a time, in a folder
+        # that hides with it.
         self.hand_fit_folder = gui.add_folder("Hand fit", expand_by_default=True,
                                               visible=False)
         with self.hand_fit_folder:
