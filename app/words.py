@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from datetime import UTC, datetime
 
+import numpy as np
+
 from glove.calibration_hand_fit import HandIdentification
 from glove.calibration_results import CalibrationResult
 from glove.device import ACTUATORS, ROTARY, Fault
@@ -232,17 +234,33 @@ def day_words(iso_utc: str, now: datetime | None = None) -> str:
     return day if when.year == now.year else f"{day} {when.year}"
 
 
+def stiffness_value_words(value: float) -> str:
+    """A stiffness (N·m/rad) in two significant figures, never in exponent form: the
+    clinical range spans 0.03 to 0.6, and two fixed decimals printed a supple hand's 95 %
+    range as "0.03 to 0.03"."""
+    if not math.isfinite(value):
+        raise ValueError(f"stiffness: expected a finite number, got {value!r}")
+    return str(np.format_float_positional(value, precision=2, unique=False, fractional=False,
+                                          trim="-"))
+
+
 def preview_hand_words(patient_code: str, hand: HandRecord | None) -> str:
     """Which hand a simulation preview runs on, as the status line and the result say it."""
     if hand is None:
         return f"the default hand (no hand identified for {patient_code})"
     mcp = hand.profile["mcp_stiffness_nm_per_rad"]
-    return (f"{patient_code}'s identified hand ({stiffness_words(mcp)}: MCP {mcp:.2f} N·m/rad, "
+    return (f"{patient_code}'s identified hand ({stiffness_words(mcp)}: MCP "
+            f"{stiffness_value_words(mcp)} N·m/rad, "
             f"{day_words(hand.created_at)})")
 
 
 _JOINT_WORDS = (("MCP", "mcp_stiffness_nm_per_rad"), ("PIP", "pip_stiffness_nm_per_rad"),
                 ("DIP", "dip_stiffness_nm_per_rad"))
+
+
+def _interval_words(value: float, lo: float, hi: float) -> str:
+    v = stiffness_value_words
+    return f"{v(value)} ({v(max(lo, 0.0))} to {v(hi)})"
 
 
 def hand_summary_words(hand: HandRecord | None) -> str:
@@ -251,11 +269,11 @@ def hand_summary_words(hand: HandRecord | None) -> str:
     if hand is None:
         mcp = PatientProfile().mcp_stiffness_nm_per_rad
         return (f"Hand: not identified yet; previews use the default hand (supple: MCP "
-                f"{mcp:.2f} N·m/rad).")
+                f"{stiffness_value_words(mcp)} N·m/rad).")
     parts = []
     for joint, field in _JOINT_WORDS:
         lo, hi = hand.intervals[field]
-        parts.append(f"{joint} {hand.profile[field]:.2f} ({max(lo, 0.0):.2f} to {hi:.2f})")
+        parts.append(f"{joint} {_interval_words(hand.profile[field], lo, hi)}")
     mcp = hand.profile["mcp_stiffness_nm_per_rad"]
     return (f"Hand: {stiffness_words(mcp)}, identified {day_words(hand.created_at)} on glove "
             f"{hand.glove_identity} by {hand.operator} (version {hand.version}). Stiffness in "
@@ -269,7 +287,7 @@ def hand_result_words(ident: HandIdentification) -> str:
     parts = []
     for joint, key in (("MCP", "mcp"), ("PIP", "pip"), ("DIP", "dip")):
         e = ident.hand[key]
-        parts.append(f"{joint} {e.value:.2f} ({max(e.lo, 0.0):.2f} to {e.hi:.2f})")
+        parts.append(f"{joint} {_interval_words(e.value, e.lo, e.hi)}")
     mcp = ident.hand["mcp"].value
     d = ident.hand["damping"]
     reach = ", ".join(f"{ACTUATOR_WORDS[g.digit]} {g.reach_mm:.1f} mm" for g in ident.digits)

@@ -14,6 +14,7 @@ from app.words import (
     beyond_limits_words,
     object_words,
     result_stop_words,
+    stiffness_value_words,
     stop_words,
 )
 from glove.device import ACTUATORS, ROTARY, STOP_FAULTS, Fault, GraspTask, Observation
@@ -100,3 +101,24 @@ def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
         assert object_words(obj) in said
         assert any(actuator_words(ACTUATORS.index(s.actuator)) in said for s in short)
         assert_plain_words(said)
+
+
+@given(st.floats(min_value=1e-6, max_value=10.0))
+def test_a_stiffness_reads_in_two_significant_figures(value):
+    words = stiffness_value_words(value)
+    assert "e" not in words
+    assert abs(float(words) - value) <= 0.05 * value
+    assert len(words.lstrip("0.").replace(".", "").rstrip("0") or "0") <= 2
+
+
+def test_a_supple_hand_is_not_rounded_away():
+    # Fixed decimals once printed the default hand's MCP and its range as "0.03 (0.03 to 0.03)".
+    lo, x, hi = (stiffness_value_words(v) for v in (0.0278, 0.0293, 0.0308))
+    assert (lo, x, hi) == ("0.028", "0.029", "0.031")
+    for bad in (math.nan, math.inf):
+        try:
+            stiffness_value_words(bad)
+        except ValueError as exc:
+            assert "stiffness" in str(exc)
+        else:
+            raise AssertionError(f"{bad} was accepted")
