@@ -54,6 +54,10 @@ def test_a_verdict_on_a_glove_trial_is_stored_and_counted(app, chromium, artifac
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=60, what="glove trial ended")
     assert app.state.result is not None and app.state.result.trial == trial_id
     page.get_by_text("Your verdict on this glove trial").wait_for(timeout=10_000)
+    # Nothing is chosen for the therapist: Save before a choice is refused, nothing stored.
+    page.get_by_role("button", name="Save verdict").click()
+    page.get_by_text("Verdict not saved: choose what the object did").wait_for(timeout=10_000)
+    assert app.store.verdict(trial_id) is None
     choose(page, "The object was", "Partly held")
     choose(page, "Pain (0-10)", "2")
     field(page, "Note").fill("slipped at the lift, no complaint")

@@ -153,6 +153,10 @@ class Review:
         core = self._core
         if not core.needs_control(req):
             return
+        if req.outcome == "":
+            core.set(message="Verdict not saved: choose what the object did (held, partly "
+                             "held or dropped).")
+            return
         try:
             trial = core.store.get_trial(req.trial_id)
             session = core.store.get_session(trial.session_id)
@@ -224,17 +228,26 @@ class Review:
         else:
             view.show_pose(glove_pose(core.params, {}))
 
+    def _patient_asker(self, client_id: int) -> tuple[ClientView, str] | None:
+        """The browser that asked for the chosen patient's records, and that patient, with
+        every sample recorded so far in the store; None if either is gone."""
+        view = self._core.views.get(client_id)
+        patient = self._core.state.patient
+        if view is None or not patient:
+            return None
+        self._core.recorder.flush()
+        return view, patient
+
     def on_export(self, req: rq.ExportPatient) -> None:
         """Send the patient's records to the browser that asked, as one zip of CSV tables
         (sessions.export: one file per table, their columns' units, a manifest). The files
         are written to a private temporary folder, zipped in memory and deleted: the
         download is the export, no copy of the patient's data stays on the server."""
         core = self._core
-        view = core.views.get(req.client_id)
-        patient = core.state.patient
-        if view is None or not patient:
+        asker = self._patient_asker(req.client_id)
+        if asker is None:
             return
-        core.recorder.flush()
+        view, patient = asker
         name = export_name(patient, time.time())
         payload = export_zip(core.store, patient, name.removesuffix(".zip"))
         view.client.send_file_download(name, payload, save_immediately=True)
@@ -251,11 +264,10 @@ class Review:
         from sessions.progress import patient_progress
 
         core = self._core
-        view = core.views.get(req.client_id)
-        patient = core.state.patient
-        if view is None or not patient:
+        asker = self._patient_asker(req.client_id)
+        if asker is None:
             return
-        core.recorder.flush()
+        view, patient = asker
         page = progress_report_html(core.store.get_patient(patient),
                                     patient_progress(core.store, patient),
                                     made_by=core.cfg.operator, made_at_utc=utc_now())

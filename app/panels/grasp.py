@@ -25,6 +25,8 @@ from sessions.store_protocols import ExerciseProtocol
 
 # The verdict form's choices as the therapist reads them -> what the store keeps.
 VERDICTS = {"Held": "held", "Partly held": "partly", "Dropped": "dropped"}
+# No verdict is chosen for the therapist: a default would be stored by a hurried Save.
+VERDICT_UNSET = "Choose…"
 NOT_ASKED = "not asked"
 SCORES = (NOT_ASKED, *(str(i) for i in range(11)))
 
@@ -76,7 +78,9 @@ class GraspPanel(PanelBase):
                                              expand_by_default=True, visible=False)
         self._verdict_trial = 0
         with self.verdict_folder:
-            self.verdict_dd = gui.add_dropdown("The object was", options=tuple(VERDICTS))
+            self.verdict_dd = gui.add_dropdown("The object was",
+                                             options=(VERDICT_UNSET, *VERDICTS),
+                                             initial_value=VERDICT_UNSET)
             self.pain_dd = gui.add_dropdown("Pain (0-10)", options=SCORES,
                                             hint="As the patient reports it; 0 is none")
             self.fatigue_dd = gui.add_dropdown("Fatigue (0-10)", options=SCORES,
@@ -85,7 +89,7 @@ class GraspPanel(PanelBase):
             save = gui.add_button("Save verdict", color="green", icon=viser.Icon.CHECK)
             self._on_click(save, lambda _e: self._send(
                 rq.RecordVerdict, trial_id=self._verdict_trial,
-                outcome=VERDICTS[self.verdict_dd.value], pain=_score(self.pain_dd.value),
+                outcome=VERDICTS.get(self.verdict_dd.value, ""), pain=_score(self.pain_dd.value),
                 fatigue=_score(self.fatigue_dd.value), note=self.verdict_note.value))
 
     def _build_protocol(self, gui: viser.GuiApi) -> None:
@@ -148,6 +152,7 @@ class GraspPanel(PanelBase):
         """Offer the verdict form for `trial_id` (a glove trial that ended), or hide it."""
         if trial_id != self._verdict_trial:
             self.verdict_note.value = ""  # type: ignore[misc]
+            self.verdict_dd.value = VERDICT_UNSET  # type: ignore[misc]
         self._verdict_trial = trial_id or 0
         self.verdict_folder.visible = trial_id is not None
 
