@@ -103,6 +103,8 @@ class ExoGloveApp:
             rq.SelectPatient: self.patients.on_select,
             rq.CreatePatient: self.patients.on_create,
             rq.UpdatePatientLimits: self.patients.on_update_limits,
+            rq.ArchivePatient: self.patients.on_archive,
+            rq.ListPatients: self.patients.on_list,
             # grasps
             rq.ChooseGrasp: self.trials.on_choose_grasp,
             rq.Preview: self.trials.on_preview,

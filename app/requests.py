@@ -66,6 +66,18 @@ class UpdatePatientLimits(Request):
 
 
 @dataclass(frozen=True)
+class ArchivePatient(Request):
+    """Archive the current patient (`archived` True) or restore them (False)."""
+
+    archived: bool = True
+
+
+@dataclass(frozen=True)
+class ListPatients(Request):
+    """A browser asks for its patient list again (its "Show archived" box changed)."""
+
+
+@dataclass(frozen=True)
 class ChooseGrasp(Request):
     grasp: str = ""
 

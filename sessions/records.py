@@ -31,6 +31,11 @@ class Patient:
     range_limits_frac: tuple[float, ...]
     created_at: str
     updated_at: str
+    archived_at: str | None = None   # UTC; None: active
+
+    @property
+    def archived(self) -> bool:
+        return self.archived_at is not None
 
     def force_limit(self, actuator: str) -> float:
         return self.force_limits[ACTUATORS.index(actuator)]
@@ -41,7 +46,8 @@ class Patient:
             id=row["id"], code=row["code"], hand_side=row["hand_side"], notes=row["notes"] or "",
             force_limits=tuple(row[limit_col(a)] for a in ACTUATORS),
             range_limits_frac=tuple(row[range_col(a)] for a in ACTUATORS),
-            created_at=row["created_at"], updated_at=row["updated_at"])
+            created_at=row["created_at"], updated_at=row["updated_at"],
+            archived_at=row.get("archived_at"))
 
 
 @dataclass(frozen=True)

@@ -460,10 +460,17 @@ ALTER TABLE trials ADD COLUMN hand_id INTEGER REFERENCES hand_identifications(id
 """)
 
 
+def _v9_patient_archive(db: sqlite_utils.Database) -> None:
+    """A patient can be archived (discharged, say): every record is kept, the patient leaves
+    the app's list and no grasp runs until restored. NULL: active. Who archived or restored,
+    and when, is a `patient_changes` row like any other change."""
+    db.execute("ALTER TABLE patients ADD COLUMN archived_at TEXT")
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
                                      _v4_exact_time_nulls_lookups, _v5_security_events,
                                      _v6_trial_verdicts, _v7_exercise_protocols,
-                                     _v8_hand_identifications)
+                                     _v8_hand_identifications, _v9_patient_archive)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -16,7 +16,7 @@ from sessions.store_base import StoreBase, locked
 
 
 class PatientQueries(StoreBase):
-    """Patients: create, read, list, update (audited)."""
+    """Patients: create, read, list, update and archive (audited)."""
 
     def _limits(self, force_limits: Any, range_limits_frac: Any
                 ) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -54,8 +54,28 @@ class PatientQueries(StoreBase):
         return self._get_patient(code)
 
     @locked
-    def list_patients(self) -> list[Patient]:
-        return [Patient.from_row(r) for r in self.db.query("SELECT * FROM patients ORDER BY code")]
+    def list_patients(self, *, include_archived: bool = True) -> list[Patient]:
+        where = "" if include_archived else " WHERE archived_at IS NULL"
+        return [Patient.from_row(r)
+                for r in self.db.query(f"SELECT * FROM patients{where} ORDER BY code")]
+
+    @locked
+    def set_archived(self, code: str, archived: bool, *, changed_by: str) -> Patient:
+        """Archive a patient (every record kept; the app runs no grasp for them) or restore
+        one; kept in `patient_changes` with who did it. Archiving an archived patient, or
+        restoring an active one, changes nothing."""
+        changed_by = v.text("changed_by", changed_by)
+        old = self._get_patient(code)
+        if old.archived == archived:
+            return old
+        now = utc_now()
+        new = now if archived else None
+        with write_txn(self.db):
+            self.db.table("patients").update(old.id, {"archived_at": new, "updated_at": now})
+            self.db.table("patient_changes").insert(
+                {"patient_id": old.id, "field": "archived_at", "old_value": old.archived_at,
+                 "new_value": new, "changed_by": changed_by, "changed_at": now})
+        return self._get_patient(old.code)
 
     @locked
     def update_patient(self, code: str, *, changed_by: str, hand_side: str | None = None,

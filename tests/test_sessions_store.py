@@ -200,3 +200,24 @@ def test_recovery_marks_dead_trials_but_spares_live_ones(tmp_path) -> None:
     assert t.status == "interrupted" and "crash" in t.stop_reason
     assert after.get_session(s.id).end_reason == "interrupted"
     assert [e.kind for e in after.events(trial_id=trial.id)] == ["interrupted"]
+
+
+def test_archive_keeps_the_records_and_is_audited(store) -> None:
+    store.create_patient("P-0001", "right")
+    store.create_patient("P-0002", "left")
+    a = store.set_archived("P-0001", True, changed_by="dr-a")
+    assert a.archived and a.archived_at is not None
+    assert [p.code for p in store.list_patients(include_archived=False)] == ["P-0002"]
+    assert [p.code for p in store.list_patients()] == ["P-0001", "P-0002"]
+    assert store.set_archived("P-0001", True, changed_by="dr-b") == a   # no second row
+    r = store.set_archived("P-0001", False, changed_by="dr-b")
+    assert not r.archived and r.force_limits == a.force_limits
+    assert [(c.field, c.old_value, c.new_value, c.changed_by)
+            for c in store.patient_changes("P-0001")] == [
+        ("archived_at", None, a.archived_at, "dr-a"),
+        ("archived_at", a.archived_at, None, "dr-b")]
+    with pytest.raises(SessionStoreError, match="changed_by"):
+        store.set_archived("P-0002", True, changed_by="")
+    with pytest.raises(SessionStoreError):
+        store.set_archived("P-9999", True, changed_by="dr-a")
+    assert not store.get_patient("P-0002").archived

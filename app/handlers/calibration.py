@@ -79,6 +79,9 @@ class CalibrationControl:
             problem = "A calibration is already running."
         elif req.procedure == HAND_PROCEDURE and core.state.patient is None:
             problem = "Choose the patient first (Patient tab): the hand is theirs."
+        elif (req.procedure == HAND_PROCEDURE and core.state.patient is not None
+              and core.store.get_patient(core.state.patient).archived):
+            problem = f"{core.state.patient} is archived: restore the patient first."
         if problem:
             core.set(message=problem)
             return

@@ -1,4 +1,4 @@
-"""Patient tab and sessions: create, select and change a patient's limits; open a session
+"""Patient tab and sessions: create, select, change and archive a patient; open a session
 for the patient on the device a grasp runs on, and close it when either changes.
 
 `Sessions` owns which session is open (and for which patient and device kind); `Patients`
@@ -16,7 +16,7 @@ from app.patient_limits import limit_problems, new_patient_limits
 from app.runners import Runners
 from app.state import Source
 from app.view import ClientView
-from app.words import hand_summary_words
+from app.words import day_words, hand_summary_words
 from glove.device import ACTUATORS, ROTARY
 from sessions.errors import SessionStoreError
 from sessions.store import SessionStore
@@ -138,6 +138,35 @@ class Patients:
         self.refresh()
         core.set(message=f"Limits of {code} updated.")
 
+    def on_archive(self, req: rq.ArchivePatient) -> None:
+        """Archive the current patient or restore them; kept with the operator's name."""
+        core = self._core
+        if not core.needs_control(req):
+            return
+        code = core.state.patient
+        if code is None:
+            core.set(message="Choose a patient first.")
+            return
+        if core.state.grasping:
+            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
+                             "archiving or restoring a patient.")
+            return
+        try:
+            core.store.set_archived(code, req.archived, changed_by=core.cfg.operator)
+        except SessionStoreError as exc:
+            core.set(message=f"Patient not changed: {exc}")
+            return
+        self._sessions.end()
+        self.refresh()
+        core.set(message=(f"{code} archived: every record is kept, the patient no longer "
+                          "shows in the list, and no grasp runs until restored."
+                          if req.archived else f"{code} restored."))
+
+    def on_list(self, req: rq.ListPatients) -> None:
+        view = self._core.views.get(req.client_id)
+        if view is not None:
+            self.refresh([view])
+
     def _select(self, code: str) -> None:
         self._sessions.end()
         self._core.set(patient=code, session_id=None)
@@ -148,10 +177,11 @@ class Patients:
     def refresh(self, views: list[ClientView] | None = None) -> None:
         """Show the patient list and the current patient's summary."""
         core = self._core
-        codes = [p.code for p in core.store.list_patients()]
-        summary = patient_summary(core.store, core.state.patient) if core.state.patient else ""
+        patients = core.store.list_patients()
+        current = next((p for p in patients if p.code == core.state.patient), None)
+        summary = patient_summary(core.store, current.code) if current else ""
         for v in views or core.views_snapshot():
-            v.show_patients(codes, core.state.patient, summary)
+            v.show_patients(patients, current, summary)
 
 
 def patient_summary(store: SessionStore, code: str) -> str:
@@ -166,5 +196,7 @@ def patient_summary(store: SessionStore, code: str) -> str:
     except SessionStoreError:
         log.exception("could not read the hand of %s", p.code)
         hand = "Hand: could not be read; previews use the default hand."
-    return (f"**{p.code}** ({p.hand_side} hand). Force limits: {lim}.  \n"
+    archived = (f"**Archived** {day_words(p.archived_at)}: every record is kept; restore the "
+                "patient (Change this patient) to run a grasp.  \n" if p.archived_at else "")
+    return (f"**{p.code}** ({p.hand_side} hand). {archived}Force limits: {lim}.  \n"
             f"{hand}  \nNotes: {p.notes or '—'}")

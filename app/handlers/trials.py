@@ -93,6 +93,9 @@ class Trials:
         core = self._core
         if core.state.patient is None:
             return "Choose or create a patient first."
+        if core.store.get_patient(core.state.patient).archived:
+            return (f"{core.state.patient} is archived: restore the patient (Patient tab, "
+                    "Change this patient) to run a grasp.")
         if core.state.trial.phase != "idle":
             return "A grasp is already running."
         if core.state.alarms:
