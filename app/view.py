@@ -24,7 +24,13 @@ from app.panels.grasp import GraspPanel
 from app.panels.patient import PatientPanel
 from app.panels.review import ReviewPanel
 from app.state import AppState, calibration_panel_words, calibration_words
-from app.words import object_words, result_stop_words, source_words, status_words
+from app.words import (
+    object_words,
+    peak_force_words,
+    result_stop_words,
+    source_words,
+    status_words,
+)
 from glove.params import GloveParams
 
 
@@ -163,12 +169,12 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         if s.result is not None:
             r = s.result
             ok = {True: "**Success**", False: "**Not successful**",
-                  None: "**Ended** (success is judged by you on the glove)"}[r.success]
+                  None: "**Ended** (on the glove, you judge the grasp: your verdict below)"}[r.success]
             slip = "—" if r.slip_m is None else f"{r.slip_m * 1000:.1f} mm"
             where = source_words(s.result_source, g.kind)
-            self.result_md.content = (f"{ok} ({where}) — {status_words(r.status)}; peak force "
-                                      f"{r.peak_force:.2f} N; slip {slip}; time "
-                                      f"{r.duration_s:.1f} s"
+            peak = peak_force_words(r.peak_force, s.result_limit_n)
+            self.result_md.content = (f"{ok} ({where}) — {status_words(r.status)}; {peak}; "
+                                      f"slip {slip}; time {r.duration_s:.1f} s"
                                       + (f". {why}" if (why := result_stop_words(r)) else ""))
             if s.result_source == "sim" and s.result_hand:
                 self.result_md.content = (self.result_md.content.rstrip(".")

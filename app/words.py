@@ -161,6 +161,16 @@ def stop_words(v: Violation) -> str:
             "cable and the glove's power.")
 
 
+def peak_force_words(peak_force_n: float, limit_n: float | None) -> str:
+    """A trial's peak finger force for the result line, flagged when it went above the
+    patient's limit (`limit_n`: the highest of the patient's finger limits, so a flag is
+    never false; None: no patient's limit to compare with)."""
+    words = f"peak force {peak_force_n:.2f} N"
+    if limit_n is not None and peak_force_n > limit_n:
+        words += f" (**above this patient's limit of {limit_n:.2f} N**)"
+    return words
+
+
 def result_stop_words(result: TrialResult) -> str:
     """Why a trial ended early, for the result line; "" for a trial that ran its course."""
     if result.status == "stopped":

@@ -59,7 +59,7 @@ def test_update_patient_limits_changes_store_and_runners(app):
     before = app.store.get_patient("P-0321")
     new = (10.0, 11.0, 12.0, 9.0, 8.0, 0.25)
     msg = handle(app, rq.UpdatePatientLimits(client_id=-1, force_limits=new, notes="eased"))
-    assert msg == "Limits of P-0321 updated.", msg
+    assert msg == "Changes to P-0321 saved.", msg
     after = app.store.get_patient("P-0321")
     assert after.force_limits == new and after.notes == "eased"
     assert after.range_limits_frac == before.range_limits_frac
@@ -68,7 +68,7 @@ def test_update_patient_limits_changes_store_and_runners(app):
     assert {c.changed_by for c in changes} == {"dr-test"} and len(changes) == 7
 
     # Notes only: the limits stay as they are.
-    assert handle(app, rq.UpdatePatientLimits(client_id=-1, notes="n")).endswith("updated.")
+    assert handle(app, rq.UpdatePatientLimits(client_id=-1, notes="n")).endswith("saved.")
     assert app.store.get_patient("P-0321").force_limits == new
 
 

@@ -53,7 +53,7 @@ def test_change_archive_and_restore_a_patient(app, chromium, artifacts_dir):
                == "C6 injury, right hand", what="the form filled with the patient's notes")
     type_into(page, "Notes on this patient", "C6 injury; tolerates 6 N at the index")
     page.get_by_role("button", name="Save changes").click()
-    page.get_by_text("Limits of P-0601 updated.").first.wait_for(timeout=10_000)
+    page.get_by_text("Changes to P-0601 saved.").first.wait_for(timeout=10_000)
     stored = app.store.get_patient("P-0601")
     assert stored.notes == "C6 injury; tolerates 6 N at the index"
     assert stored.force_limit("index") == 6.0

@@ -13,6 +13,7 @@ from app.words import (
     actuator_words,
     beyond_limits_words,
     object_words,
+    peak_force_words,
     result_stop_words,
     stiffness_value_words,
     stop_words,
@@ -122,3 +123,12 @@ def test_a_supple_hand_is_not_rounded_away():
             assert "stiffness" in str(exc)
         else:
             raise AssertionError(f"{bad} was accepted")
+
+
+def test_a_peak_above_the_patients_limit_is_flagged():
+    # A glove run that peaked at 13.02 N against a 13 N limit once read as any other.
+    assert peak_force_words(13.02, 13.0) == (
+        "peak force 13.02 N (**above this patient's limit of 13.00 N**)")
+    assert peak_force_words(12.99, 13.0) == "peak force 12.99 N"
+    assert peak_force_words(13.02, None) == "peak force 13.02 N"
+    assert_plain_words(peak_force_words(8.0, 6.5))

@@ -136,7 +136,7 @@ class Patients:
             return
         self._runners.limits_changed()
         self.refresh()
-        core.set(message=f"Limits of {code} updated.")
+        core.set(message=f"Changes to {code} saved.")
 
     def on_archive(self, req: rq.ArchivePatient) -> None:
         """Archive the current patient or restore them; kept with the operator's name."""
