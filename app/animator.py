@@ -6,6 +6,7 @@ so the scene moves smoothly one control period behind the measurements.
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -21,6 +22,8 @@ from glove.params import DIGITS, GloveParams
 from policy.runner import RunnerSample
 
 SCENE_RATE_HZ = 30.0
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -143,7 +146,13 @@ class Animator:
             frame = self._interpolated()
             if frame is not None and (self._moving() or self._dirty.is_set()):
                 self._dirty.clear()
-                self._draw(frame)
+                try:
+                    self._draw(frame)
+                except RuntimeError:
+                    # viser's message buffer can race with its own event loop ("deque
+                    # mutated during iteration", seen once in a full test run); one lost
+                    # frame, where an uncaught one ended this thread and froze every scene.
+                    log.exception("scene frame not sent")
             time.sleep(max(0.0, next_t - time.monotonic()))
             if time.monotonic() - next_t > dt:
                 next_t = time.monotonic()
