@@ -109,20 +109,29 @@ class Patients:
             return
         self._select(req.code)
 
+    def _patient_to_change(self, req: rq.Request, no_patient: str, doing: str) -> str | None:
+        """The current patient, if `req` may change them now: from the browser in control,
+        with a patient chosen, never while a grasp or a protocol runs (else says why)."""
+        core = self._core
+        if not core.needs_control(req):
+            return None
+        if core.state.patient is None:
+            core.set(message=no_patient)
+            return None
+        if core.state.grasping:
+            core.set(message=f"Wait for the grasp (or the exercise protocol) to end before "
+                             f"{doing}.")
+            return None
+        return core.state.patient
+
     def on_update_limits(self, req: rq.UpdatePatientLimits) -> None:
         """Change the current patient's force limits (all six, or none: () keeps them) and
         notes; the store keeps each change with the operator's name, the runners get the
         new limits at once. Refused while a grasp runs, like a change of patient."""
         core = self._core
-        if not core.needs_control(req):
-            return
-        code = core.state.patient
+        code = self._patient_to_change(req, "Choose or create a patient first.",
+                                       "changing limits")
         if code is None:
-            core.set(message="Choose or create a patient first.")
-            return
-        if core.state.grasping:
-            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
-                             "changing limits.")
             return
         problems = limit_problems(req.force_limits, core.params) if req.force_limits else []
         if problems:
@@ -141,15 +150,9 @@ class Patients:
     def on_archive(self, req: rq.ArchivePatient) -> None:
         """Archive the current patient or restore them; kept with the operator's name."""
         core = self._core
-        if not core.needs_control(req):
-            return
-        code = core.state.patient
+        code = self._patient_to_change(req, "Choose a patient first.",
+                                       "archiving or restoring a patient")
         if code is None:
-            core.set(message="Choose a patient first.")
-            return
-        if core.state.grasping:
-            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
-                             "archiving or restoring a patient.")
             return
         try:
             core.store.set_archived(code, req.archived, changed_by=core.cfg.operator)
