@@ -273,7 +273,9 @@ class SerialDevice:
                 return
             now = time.monotonic()
             if not data:
-                if now - self._last_rx_s > self._silence_s:
+                # Bytes that came in while this read timed out mean this process was late
+                # (a collection, a busy core), not that the glove fell silent: read them.
+                if now - self._last_rx_s > self._silence_s and not self._unread_bytes():
                     self._link_lost(f"no telemetry for {now - self._last_rx_s:.2f} s")
                     return
                 continue
@@ -294,6 +296,14 @@ class SerialDevice:
                         self._replies.append((now, msg))
                         del self._replies[:-64]
                 self._cond.notify_all()
+
+    def _unread_bytes(self) -> int:
+        """Bytes the port holds that the reader has not read yet (0 if it cannot tell)."""
+        ser = self._ser
+        try:
+            return 0 if ser is None else int(ser.in_waiting)
+        except (serial.SerialException, OSError, TypeError):
+            return 0
 
     def _keepalive_loop(self) -> None:
         raise_priority()  # a heartbeat late by a CPU hog's time slice can trip the watchdog
@@ -362,6 +372,7 @@ class SerialDevice:
     def _wait_telemetry(self, after_count: int, cmd_seq: int | None) -> Any:
         timeout = self.config.silence_timeout_s
         deadline = time.monotonic() + timeout
+        extended = False
         with self._cond:
             while True:
                 t = self._telemetry
@@ -371,6 +382,10 @@ class SerialDevice:
                     return t
                 self._check_link()
                 left = deadline - time.monotonic()
+                if left <= 0 and not extended and self._unread_bytes():
+                    # The reader was held up, not the glove: give it one more period.
+                    extended, deadline = True, deadline + timeout
+                    continue
                 if left <= 0:
                     self._link_lost(f"no telemetry for {timeout} s")
                     self._check_link()

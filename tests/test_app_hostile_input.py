@@ -145,7 +145,10 @@ def test_short_fuzz_campaign_crashes_nothing_and_changes_nothing(app):
     result = _in_thread(lambda: run(app, messages=3000, clients=2, seed=3))
     assert result.crashes == 0
     assert result.changed == {}
-    assert result.tally.sent >= 3000 and result.screened_frames > 2000
+    # The campaign runs until the app has read 3000 frames; each connection's camera message
+    # is one of them but not a hostile frame, so `sent` may fall short by a reconnection.
+    assert result.screened_frames >= 3000
+    assert result.tally.sent >= 3000 - result.tally.connections
     assert result.dropped_frames > 1000 and result.forged_logged > 0
     assert result.errors == []          # mistyped values are counted, not printed
     assert result.viser_refused > 0

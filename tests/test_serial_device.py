@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import time
 
 import pytest
@@ -269,6 +270,31 @@ def test_a_silent_device_is_reported(emulator):
     finally:
         os.kill(pid, signal.SIGCONT)
     dev.close()
+
+
+def test_a_stall_of_this_process_is_not_taken_for_a_silent_device(emulator):
+    """This process holding the GIL past the silence limit (a full garbage collection does)
+    leaves the glove's telemetry unread in the port: the link is alive, not lost. Seen in CI:
+    "no telemetry for 0.51 s" while the emulator was streaming."""
+    dev = SerialDevice(SerialConfig(emulator.port, kind="emulator"))
+    try:
+        count = dev.telemetry_count
+        while dev.telemetry_count == count:    # just after a frame: the next read times out
+            time.sleep(0.001)
+        interval = sys.getswitchinterval()
+        sys.setswitchinterval(10.0)            # no other thread of ours runs until we block
+        try:
+            end = time.monotonic() + 2.5 * dev.config.silence_timeout_s
+            while time.monotonic() < end:
+                pass
+        finally:
+            sys.setswitchinterval(interval)
+        time.sleep(0.3)
+        assert not dev.observation().faults & Fault.LINK_LOST
+        assert dev.telemetry_count > count + 1
+        dev.step(Command.all(Mode.OFF))
+    finally:
+        dev.close()
 
 
 def test_writes_time_out_when_nobody_reads(emulator):
