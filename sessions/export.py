@@ -32,7 +32,7 @@ ExportFormat = Literal["csv", "parquet"]
 TABLES: tuple[str, ...] = ("patients", "patient_changes", "gloves", "calibrations", "sessions",
                            "session_calibrations", "trials", "trial_verdicts", "samples",
                            "events", "protocol_runs", "protocol_repetitions",
-                           "hand_identifications")
+                           "hand_identifications", "trial_divergences")
 BATCH_ROWS = 50_000
 REDACTED = "(redacted)"
 
@@ -102,6 +102,7 @@ def _where(table: str, scope: Scope) -> str:
         "trials": f"session_id IN ({s})",
         "samples": f"trial_id IN (SELECT id FROM trials WHERE session_id IN ({s}))",
         "trial_verdicts": f"trial_id IN (SELECT id FROM trials WHERE session_id IN ({s}))",
+        "trial_divergences": f"trial_id IN (SELECT id FROM trials WHERE session_id IN ({s}))",
         "events": f"session_id IN ({s})",
         "protocol_runs": f"session_id IN ({s})",
         "protocol_repetitions": "protocol_run_id IN (SELECT id FROM protocol_runs"
@@ -132,6 +133,7 @@ def _redact(table: str, columns: list[str], row: list[Any]) -> None:
 def _rows(db: sqlite_utils.Database, table: str, scope: Scope, *, include_notes: bool = True
           ) -> Iterator[list[Any]]:
     order = {"samples": "trial_id, t_us, id", "trial_verdicts": "trial_id",
+             "trial_divergences": "trial_id",
              "protocol_repetitions": "trial_id",
              "session_calibrations": "session_id, calibration_id"}.get(table, "id")
     cur = db.conn.execute(f"SELECT * FROM {table} WHERE {_where(table, scope)} ORDER BY {order}",

@@ -58,19 +58,21 @@ _ROW_PLACEHOLDERS = f"({', '.join('?' * (len(SAMPLE_COLUMNS) + 1))})"
 INSERT_SAMPLE_SQL = (f"INSERT INTO samples (trial_id, {', '.join(SAMPLE_COLUMNS)}) "
                      f"VALUES {_ROW_PLACEHOLDERS}")
 # Rows per INSERT statement in batches: fewer statement steps (about 20 % faster here);
-# 16 x 36 parameters stays far below SQLite's limit of 32,766.
+# 16 x 42 parameters stays far below SQLite's limit of 32,766.
 ROWS_PER_STATEMENT = 16
 INSERT_SAMPLES_SQL = (f"INSERT INTO samples (trial_id, {', '.join(SAMPLE_COLUMNS)}) "
                       f"VALUES {', '.join([_ROW_PLACEHOLDERS] * ROWS_PER_STATEMENT)}")
 _NONE6: tuple[None, ...] = (None,) * 6
 _FORCE = Mode.FORCE
+_POSITION = Mode.POSITION
 
 
 def sample_row(trial_id: int, obs: Observation, command: Command | None = None,
                t0_us: int = 0) -> tuple[Any, ...]:
     """One samples row in SAMPLE_COLUMNS order. t_us is the device time in whole
     microseconds less `t0_us` (the trial's first sample). Planned force and mode come from
-    `command`, else `obs.commanded`; planned force is NULL for actuators not in FORCE mode.
+    `command`, else `obs.commanded`; planned force is NULL for actuators not in FORCE mode,
+    planned position NULL for those not in POSITION mode.
 
     Modes and faults stay IntEnum/IntFlag: sqlite3 binds them as integers.
     """
@@ -78,11 +80,12 @@ def sample_row(trial_id: int, obs: Observation, command: Command | None = None,
     t_us = to_us(obs.time_s) - t0_us
     if cmd is None:
         return (trial_id, t_us, *obs.position, *_NONE6, *obs.force, *obs.speed,
-                *_NONE6, *obs.fingertip_force_n, obs.faults)
+                *_NONE6, *obs.fingertip_force_n, obs.faults, *_NONE6)
     sps = cmd.setpoints
     return (trial_id, t_us, *obs.position,
             *[sp.value if sp.mode is _FORCE else None for sp in sps], *obs.force, *obs.speed,
-            *[sp.mode for sp in sps], *obs.fingertip_force_n, obs.faults)
+            *[sp.mode for sp in sps], *obs.fingertip_force_n, obs.faults,
+            *[sp.value if sp.mode is _POSITION else None for sp in sps])
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,14 @@ from typing import Any
 
 from glove.calibration_hand_fit import HandIdentification
 from glove.device import ACTUATORS
-from sessions.schema import HAND_PROFILE_FIELDS, interval_cols, limit_col, range_col
+from sessions.schema import (
+    HAND_PROFILE_FIELDS,
+    force_rms_col,
+    interval_cols,
+    limit_col,
+    position_rms_col,
+    range_col,
+)
 
 
 @dataclass(frozen=True)
@@ -273,3 +280,42 @@ class HandRecord:
             confidence=row["confidence"], reason=row["reason"], faults=row["faults"],
             identification=HandIdentification.from_dict(json.loads(row["identification_json"])),
             operator=row["operator"], active=bool(row["active"]), created_at=row["created_at"])
+
+
+@dataclass(frozen=True)
+class TrialDivergence:
+    """How far a glove trial departed from the simulation's replay of its commands: RMS per
+    actuator (ACTUATORS order) of measured position, m (rad for thumb_cmc), and force, N
+    (N·m), over n_samples periods, on the identified hand `hand_id` (None: default hand)."""
+
+    trial_id: int
+    hand_id: int | None
+    n_samples: int
+    position_rms: tuple[float, ...]
+    force_rms: tuple[float, ...]
+    created_at: str
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> TrialDivergence:
+        return TrialDivergence(row["trial_id"], row["hand_id"], row["n_samples"],
+                               tuple(row[position_rms_col(a)] for a in ACTUATORS),
+                               tuple(row[force_rms_col(a)] for a in ACTUATORS),
+                               row["created_at"])
+
+
+@dataclass(frozen=True)
+class DivergenceTrendPoint:
+    """A session's mean divergence over its glove trials that have one (units as in
+    `TrialDivergence`)."""
+
+    session_id: int
+    started_at: str
+    n_trials: int
+    position_rms: tuple[float, ...]
+    force_rms: tuple[float, ...]
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> DivergenceTrendPoint:
+        return DivergenceTrendPoint(row["session_id"], row["started_at"], row["n_trials"],
+                                    tuple(row[position_rms_col(a)] for a in ACTUATORS),
+                                    tuple(row[force_rms_col(a)] for a in ACTUATORS))

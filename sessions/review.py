@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from glove.device import ACTUATORS, FINGERTIP_SENSORS
+from glove.device import ACTUATORS, FINGERTIP_SENSORS, ActuatorSetpoint, Command, Mode
 from glove.limits import FORCE_UNITS as FORCE_UNITS  # units of the per-actuator arrays
 from glove.limits import POSITION_UNITS as POSITION_UNITS
 from glove.limits import SPEED_UNITS as SPEED_UNITS
@@ -18,6 +18,7 @@ from sessions.schema import (
     measured_col,
     mode_col,
     planned_col,
+    planned_position_col,
     position_col,
     speed_col,
     tip_col,
@@ -48,8 +49,10 @@ class TrialSamples:
     """A trial's samples as arrays, ready to plot planned against measured force (Fig. 10).
 
     Per-actuator arrays have shape (n, 6) in ACTUATORS order; units in FORCE_UNITS etc.
-    planned is NaN where the actuator was not in FORCE mode (or no command was sent);
-    mode holds `glove.device.Mode` values, -1 where no command was sent.
+    planned is NaN where the actuator was not in FORCE mode (or no command was sent),
+    planned_position NaN where it was not in POSITION mode (and in trials recorded before
+    schema version 10, which kept no position setpoints); mode holds `glove.device.Mode`
+    values, -1 where no command was sent.
     """
 
     trial_id: int
@@ -61,6 +64,7 @@ class TrialSamples:
     mode: np.ndarray
     fingertip_force_n: np.ndarray
     faults: np.ndarray
+    planned_position: np.ndarray
     actuators: tuple[str, ...] = ACTUATORS
     fingertip_sensors: tuple[str, ...] = FINGERTIP_SENSORS
 
@@ -76,6 +80,27 @@ class TrialSamples:
 
     def __len__(self) -> int:
         return len(self.t_s)
+
+    def commands(self) -> list[Command | None]:
+        """The command sent at each sample (None where none was), rebuilt from the stored
+        modes and setpoints, to send again. A POSITION setpoint that was not stored (a trial
+        from before schema version 10) is refused: without it the replay would be a guess."""
+        out: list[Command | None] = []
+        for i in range(len(self)):
+            if (self.mode[i] < 0).any():
+                out.append(None)
+                continue
+            sps = []
+            for j, m in enumerate(self.mode[i]):
+                mode = Mode(int(m))
+                value = (self.planned[i, j] if mode is Mode.FORCE
+                         else self.planned_position[i, j] if mode is Mode.POSITION else 0.0)
+                if not np.isfinite(value):
+                    raise ValueError(f"trial {self.trial_id}, sample {i}: no stored "
+                                     f"{mode.name} setpoint for {self.actuators[j]}")
+                sps.append(ActuatorSetpoint(mode, float(value)))
+            out.append(Command(tuple(sps)))
+        return out
 
 
 @dataclass(frozen=True)
@@ -135,7 +160,7 @@ _SAMPLE_SELECT = ", ".join([
     "t_s", *map(position_col, ACTUATORS), *map(planned_col, ACTUATORS),
     *map(measured_col, ACTUATORS), *map(speed_col, ACTUATORS),
     *(f"COALESCE({mode_col(a)}, -1)" for a in ACTUATORS), *map(tip_col, FINGERTIP_SENSORS),
-    "faults"])
+    "faults", *map(planned_position_col, ACTUATORS)])
 
 
 def trial_samples(store: SessionStore, trial_id: int, *, after_t_s: float | None = None
@@ -152,13 +177,14 @@ def trial_samples(store: SessionStore, trial_id: int, *, after_t_s: float | None
             params.append(v.number("after_t_s", after_t_s))
         rows = db.conn.execute(sql + " ORDER BY t_us, id", params).fetchall()
     n_act = len(ACTUATORS)
-    a = np.array(rows, dtype=np.float64).reshape(len(rows), 1 + 5 * n_act + 3)
+    a = np.array(rows, dtype=np.float64).reshape(len(rows), 1 + 6 * n_act + 3)
     block = [a[:, 1 + i * n_act: 1 + (i + 1) * n_act] for i in range(5)]
+    tail = 1 + 5 * n_act
     return TrialSamples(
         trial_id=trial_id, t_s=a[:, 0].copy(), position=block[0].copy(),
         planned=block[1].copy(), measured=block[2].copy(), speed=block[3].copy(),
-        mode=block[4].astype(np.int8), fingertip_force_n=a[:, -3:-1].copy(),
-        faults=a[:, -1].astype(np.int64))
+        mode=block[4].astype(np.int8), fingertip_force_n=a[:, tail:tail + 2].copy(),
+        faults=a[:, tail + 2].astype(np.int64), planned_position=a[:, tail + 3:].copy())
 
 
 def patient_trends(store: SessionStore, patient_code: str) -> list[TrendPoint]:

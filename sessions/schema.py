@@ -49,6 +49,18 @@ def speed_col(a: str) -> str:
     return f"{a}_speed_{_unit(a, 'm_s', 'rad_s')}"
 
 
+def planned_position_col(a: str) -> str:
+    return f"{a}_planned_position_{_unit(a, 'm', 'rad')}"
+
+
+def position_rms_col(a: str) -> str:
+    return f"{a}_position_rms_{_unit(a, 'm', 'rad')}"
+
+
+def force_rms_col(a: str) -> str:
+    return f"{a}_force_rms_{_unit(a, 'n', 'nm')}"
+
+
 def mode_col(a: str) -> str:
     return f"{a}_mode"
 
@@ -75,8 +87,10 @@ SAMPLE_DATA_COLUMNS: tuple[str, ...] = (
     *(tip_col(s) for s in FINGERTIP_SENSORS),
     "faults",
 )
+# Added by version 10: the POSITION setpoints, so a trial's commands can be replayed.
+PLANNED_POSITION_COLUMNS: tuple[str, ...] = tuple(planned_position_col(a) for a in ACTUATORS)
 # Sample columns after trial_id, in the order the recorder writes them (`t_s` is computed).
-SAMPLE_COLUMNS: tuple[str, ...] = ("t_us", *SAMPLE_DATA_COLUMNS)
+SAMPLE_COLUMNS: tuple[str, ...] = ("t_us", *SAMPLE_DATA_COLUMNS, *PLANNED_POSITION_COLUMNS)
 US_PER_S = 1_000_000
 
 
@@ -467,10 +481,35 @@ def _v9_patient_archive(db: sqlite_utils.Database) -> None:
     db.execute("ALTER TABLE patients ADD COLUMN archived_at TEXT")
 
 
+def _v10_replay_divergence(db: sqlite_utils.Database) -> None:
+    """What replaying a glove trial in the simulation needs, and what it found (issue 19).
+    A sample keeps its POSITION setpoints (`*_planned_position_*`, NULL unless the actuator
+    was in POSITION mode; FORCE setpoints are `*_planned_*` since version 1), so the trial's
+    commands can be sent again. `trial_divergences` holds, per glove trial, the RMS
+    difference per actuator between the glove's measured position and force and the
+    simulation's replay of the same commands on the patient's identified hand (`hand_id`;
+    NULL: the default hand), over `n_samples` periods: a change in the hand or a worn glove
+    shows as a growing figure."""
+    for c in PLANNED_POSITION_COLUMNS:
+        db.execute(f"ALTER TABLE samples ADD COLUMN {c} REAL")
+    figures = "\n".join(f"  {c} REAL NOT NULL CHECK ({c} >= 0),"
+                        for a in ACTUATORS for c in (position_rms_col(a), force_rms_col(a)))
+    db.executescript(f"""
+CREATE TABLE trial_divergences (
+  trial_id INTEGER PRIMARY KEY REFERENCES trials(id),
+  hand_id INTEGER REFERENCES hand_identifications(id),
+  n_samples INTEGER NOT NULL CHECK (n_samples > 0),
+{figures}
+  created_at TEXT NOT NULL
+);
+""")
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
                                      _v4_exact_time_nulls_lookups, _v5_security_events,
                                      _v6_trial_verdicts, _v7_exercise_protocols,
-                                     _v8_hand_identifications, _v9_patient_archive)
+                                     _v8_hand_identifications, _v9_patient_archive,
+                                     _v10_replay_divergence)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

@@ -34,7 +34,8 @@ def demo_history_other(store: SessionStore) -> None:
 
 def _db_rows(store: SessionStore, table: str, where: str, params=()) -> list[dict]:
     order = {"session_calibrations": "session_id, calibration_id",
-             "trial_verdicts": "trial_id", "protocol_repetitions": "trial_id"}.get(table, "id")
+             "trial_verdicts": "trial_id", "trial_divergences": "trial_id",
+             "protocol_repetitions": "trial_id"}.get(table, "id")
     return list(store.db.query(f"SELECT * FROM {table} WHERE {where} ORDER BY {order}", params))
 
 
@@ -62,6 +63,8 @@ def test_session_csv_round_trip(db_path, tmp_path) -> None:
                      "trials": "session_id = 1", "events": "session_id = 1",
                      "samples": "trial_id IN (SELECT id FROM trials WHERE session_id = 1)",
                      "trial_verdicts": "trial_id IN (SELECT id FROM trials WHERE session_id = 1)",
+                     "trial_divergences": "trial_id IN"
+                                          " (SELECT id FROM trials WHERE session_id = 1)",
                      "protocol_runs": "session_id = 1",
                      "hand_identifications": "patient_id = 1",
                      "protocol_repetitions": "protocol_run_id IN"
@@ -186,7 +189,7 @@ def test_pandas_reads_nan_only_where_the_database_has_null(tmp_path) -> None:
             df = pd.read_csv(files[table])  # every default, as an outside client would
             order = {"session_calibrations": "session_id, calibration_id",
                      "samples": "trial_id, t_us, id",
-                     "trial_verdicts": "trial_id",
+                     "trial_verdicts": "trial_id", "trial_divergences": "trial_id",
                      "protocol_repetitions": "trial_id"}.get(table, "id")
             where = {"patients": "code = 'P-0003'", "gloves": "identity = 'sim'",
                      "patient_changes": "0", "calibrations": "0"}.get(table, "1")
