@@ -70,6 +70,8 @@ class ExoGloveApp:
         self.glove_link = GloveLink(core, self.runners, self.calibration)
         self.trials = Trials(core, self.runners, self.sessions, self.calibration, self.review)
         self.protocols = Protocols(core, self.trials, self.sessions)
+        # After the protocol's listener: a repetition's end is compared once it has ended.
+        self.trials.ended_listeners.append(self.review.on_trial_ended)
         self.stop_alarms.halts.append(self.protocols.halt)
         self.clients = Clients(core, self.stop_alarms, self.patients,
                                self.review, self.glove_link, self.calibration)

@@ -68,6 +68,9 @@ class AppConfig:
         "--policy", "policy checkpoint (default: the shipped one; 'scripted' for the "
                     "scripted controller)"))
     realtime: bool = True                 # pace the runners to wall time (tests: False)
+    emulator_hand: str | None = field(default=None, metadata=cli(
+        "--emulator-hand", "the emulated glove's hand, its hidden truth: a hand file (TOML, "
+                           "the fields of sim.hand_profile); the default hand if not given"))
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad field."""
@@ -84,3 +87,7 @@ class AppConfig:
             normalize_origin(origin)
         if not self.operator.strip() or len(self.operator) > 64:
             raise ValueError("operator must be 1-64 characters")
+        if self.emulator_hand is not None:
+            from sim.hand_profile import load_hand_profile
+
+            load_hand_profile(self.emulator_hand)    # names the file and the field at fault

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from app.animator import ObjectDisplay
@@ -40,10 +41,12 @@ class _Glove:
 
 
 class DeviceHub:
-    def __init__(self, params: GloveParams, policy_path: str | None = None) -> None:
+    def __init__(self, params: GloveParams, policy_path: str | None = None,
+                 emulator_hand: str | None = None) -> None:
         from policy.learned import load_controller
 
         self.params = params
+        self.emulator_hand = emulator_hand   # the emulated glove's hand file (None: default)
         self.controller = scripted_controller(params) if policy_path == "scripted" \
             else load_controller(policy_path, params)
         self._sim: GloveDevice | None = None
@@ -113,7 +116,8 @@ class DeviceHub:
         if port == "emulator":
             from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 
-            emulator = EmulatorProcess(EmulatorConfig(object=EMULATOR_FIRST_OBJECT))
+            hand = None if self.emulator_hand is None else Path(self.emulator_hand)
+            emulator = EmulatorProcess(EmulatorConfig(object=EMULATOR_FIRST_OBJECT, hand=hand))
             try:
                 port = emulator.start()
             except Exception:

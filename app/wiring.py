@@ -41,7 +41,7 @@ def build_parts(cfg: AppConfig) -> Parts:
         undo.callback(store.close)
         recorder = Recorder(store)
         undo.callback(recorder.close)
-        hub = DeviceHub(params, cfg.policy_path)
+        hub = DeviceHub(params, cfg.policy_path, cfg.emulator_hand)
         undo.callback(hub.close)
         server = start_server(cfg.host, cfg.port, guard, door)
         undo.pop_all()

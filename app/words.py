@@ -19,7 +19,7 @@ from glove.device import ACTUATORS, ROTARY, Fault
 from policy.holding_table import Shortfall
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, Violation
-from sessions.records import HandRecord
+from sessions.records import DivergenceTrendPoint, HandRecord, TrialDivergence
 from sim.model import PatientProfile
 from sim.objects import OBJECTS
 
@@ -305,3 +305,39 @@ def hand_result_words(ident: HandIdentification) -> str:
     return (f"**The hand is {stiffness_words(mcp)}.** Stiffness in N·m/rad (95 % range): "
             f"{', '.join(parts)}; damping {d.value:.4f} N·m·s/rad. How far each closed "
             f"under the probe: {reach}.{notes}")
+
+
+def divergence_words(d: TrialDivergence, hand_words: str) -> str:
+    """A glove trial against its replay in the simulation, per digit, as the Review tab
+    shows it: how far the glove's measured stroke and force were from the simulation's."""
+    rows = [f"**The glove against its simulation**: the same commands, sent to the "
+            f"simulation of {hand_words}, over {d.n_samples} control periods. The typical "
+            "difference (root mean square) of what each digit measured:", "",
+            "| digit | stroke | force |", "|---|---|---|"]
+    for a, p, f in zip(ACTUATORS, d.position_rms, d.force_rms, strict=True):
+        if a == "thumb_cmc":
+            rows.append(f"| {ACTUATOR_WORDS[a]} | {math.degrees(p):.1f}° | {f:.3f} N·m |")
+        else:
+            rows.append(f"| {ACTUATOR_WORDS[a]} | {p * 1e3:.2f} mm | {f:.2f} N |")
+    k = int(np.argmax(d.position_rms[:ROTARY]))
+    rows += ["", f"Largest stroke difference: the {ACTUATOR_WORDS[ACTUATORS[k]]}, "
+                 f"{d.position_rms[k] * 1e3:.1f} mm. If it grows from session to session, "
+                 "the hand may have changed since it was identified, or the glove may need a "
+                 "check."]
+    return "\n".join(rows)
+
+
+def divergence_trend_words(points: list[DivergenceTrendPoint]) -> str:
+    """Per session, the glove trials' mean difference from their simulation: the largest
+    finger's stroke and force, so a change in the hand or a worn glove shows as a trend."""
+    if not points:
+        return ""
+    rows = ["**Glove against its simulation** (mean per session; the finger that differed "
+            "most)", "", "| session | trials compared | stroke | force |", "|---|---|---|---|"]
+    for p in points:
+        i = int(np.argmax(p.position_rms[:ROTARY]))
+        j = int(np.argmax(p.force_rms[:ROTARY]))
+        rows.append(f"| {p.session_id} | {p.n_trials} | {p.position_rms[i] * 1e3:.2f} mm "
+                    f"({ACTUATOR_WORDS[ACTUATORS[i]]}) | {p.force_rms[j]:.2f} N "
+                    f"({ACTUATOR_WORDS[ACTUATORS[j]]}) |")
+    return "\n".join(rows)

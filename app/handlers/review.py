@@ -8,6 +8,7 @@ and the last model pose (what the Model tab shows; the browser test reads it).
 from __future__ import annotations
 
 import io
+import logging
 import math
 import re
 import tempfile
@@ -23,15 +24,27 @@ from app.core import AppCore
 from app.event_words import events_table
 from app.panels.review import ReplayFrame
 from app.report import progress_report_html, report_name
+from app.trial_replay import TrialReplay, replay_trial
 from app.view import ClientView
-from app.words import device_kind_words, local_time_words, object_words, status_words
-from glove.device import N_ACTUATORS
+from app.words import (
+    device_kind_words,
+    divergence_trend_words,
+    divergence_words,
+    local_time_words,
+    object_words,
+    preview_hand_words,
+    status_words,
+)
+from glove.device import N_ACTUATORS, DeviceError
 from glove.hand_pose import GlovePose, glove_pose
 from glove.params import DIGITS, GloveParams
+from policy.runner import TrialResult
 from sessions.errors import SessionStoreError
-from sessions.records import Session
+from sessions.records import HandRecord, Session
 from sessions.review import TrendPoint, TrialSamples
 from sessions.store import SessionStore
+
+log = logging.getLogger(__name__)
 
 OUTCOME_WORDS = {"held": "held", "partly": "partly held", "dropped": "dropped"}
 
@@ -104,6 +117,8 @@ class Review:
     def __init__(self, core: AppCore) -> None:
         self._core = core
         self._replay_cache: TrialSamples | None = None
+        self._comparison: TrialReplay | None = None   # the glove trial last compared
+        self._to_compare: list[int] = []               # glove trials ended while busy
         self.last_model_pose: GlovePose | None = None
 
     def refresh(self, views: list[ClientView] | None = None) -> None:
@@ -127,7 +142,9 @@ class Review:
                        f"{device_kind_words(s.session.device_kind)} · "
                        f"{status_words(tr.status)} · {mark}"] = tr.id
         by_label = {session_label(s.session): s.session.id for s in reversed(sessions)}
-        trends = trend_rows(patient_trends(core.store, patient))
+        trends = "\n\n".join(x for x in (
+            trend_rows(patient_trends(core.store, patient)),
+            divergence_trend_words(core.store.divergence_trend(patient))) if x)
         for v in views or core.views_snapshot():
             v.show_review("\n".join(lines), trials, trends, by_label)
             self._show_events(v, v.session_id())
@@ -189,6 +206,65 @@ class Review:
         view.show_replay_range(float(s.t_rel_s[-1]))
         self._replay_cache = s
         self.on_replay_at(rq.ReplayAt(req.client_id, req.trial_id, 0.0))
+        self._show_comparison(view, req.trial_id)
+
+    # --- the glove against its simulation (issue 19) -------------------------------------
+    def on_trial_ended(self, source: str, result: TrialResult) -> None:
+        """After a grasp on the glove, replay it in the simulation and store how far the two
+        departed; while a protocol is under way, once it has ended."""
+        if source == "glove":
+            self._to_compare.append(result.trial)
+        if self._core.state.grasping or not self._to_compare:
+            return
+        pending, self._to_compare = self._to_compare, []
+        for trial_id in pending:
+            try:
+                self._compare(trial_id, self._active_hand())
+            except (SessionStoreError, DeviceError, ValueError) as exc:
+                log.info("trial %d not compared with its simulation: %s", trial_id, exc)
+        self.refresh()
+
+    def _active_hand(self) -> HandRecord | None:
+        patient = self._core.state.patient
+        return None if patient is None else self._core.store.active_hand(patient)
+
+    def _compare(self, trial_id: int, hand: HandRecord | None) -> TrialReplay:
+        self._core.recorder.flush()
+        self._comparison = replay_trial(self._core.store, trial_id, self._core.params, hand)
+        return self._comparison
+
+    def _show_comparison(self, view: ClientView, trial_id: int) -> None:
+        """A glove trial beside its replay in the simulation, on the hand its stored
+        figures used (the patient's active hand if none are stored yet)."""
+        core = self._core
+        trial = core.store.get_trial(trial_id)
+        if core.store.get_session(trial.session_id).device_kind == "sim":
+            view.show_comparison("", np.empty(0))
+            return
+        c = self._comparison
+        if c is None or c.trial_id != trial_id:
+            if core.state.grasping:
+                view.show_comparison("The comparison with the simulation is shown once the "
+                                     "grasp (or the protocol) has ended.", np.empty(0))
+                return
+            stored = core.store.trial_divergence(trial_id)
+            try:
+                if stored is None:
+                    hand = self._active_hand()
+                elif stored.hand_id is None:
+                    hand = None
+                else:
+                    hand = core.store.get_hand_identification(stored.hand_id)
+                c = self._compare(trial_id, hand)
+            except (SessionStoreError, DeviceError, ValueError) as exc:
+                view.show_comparison(f"No comparison with the simulation: {exc}.",
+                                     np.empty(0))
+                return
+        patient = core.state.patient or "this patient"
+        view.show_comparison(
+            divergence_words(c.divergence, preview_hand_words(patient, c.hand)), c.t_s,
+            {"stroke": c.glove_position, "force": c.glove_force},
+            {"stroke": c.replay.position, "force": c.replay.force})
 
     def on_replay_at(self, req: rq.ReplayAt) -> None:
         """Show a stored trial `t_s` into it: the plot's cursor there, and the 3D glove

@@ -17,6 +17,13 @@ import viser
 
 from app import requests as rq
 from app.panels.base import PanelBase
+from app.replay_plot import (
+    QUANTITIES,
+    replay_plot_axes,
+    replay_plot_data,
+    replay_plot_scales,
+    replay_plot_series,
+)
 from app.trial_plot import (
     trial_plot_axes,
     trial_plot_data,
@@ -25,7 +32,7 @@ from app.trial_plot import (
 )
 from glove.device import ACTUATORS, ROTARY
 from glove.hand_pose import GlovePose
-from glove.limits import limits_of
+from glove.limits import DeviceLimits, limits_of
 from glove.params import DIGITS
 
 
@@ -66,6 +73,7 @@ class ReviewPanel(PanelBase):
             series=trial_plot_series(lim), title="Trial: planned (dashed) against measured force",
             scales=trial_plot_scales(lim), axes=trial_plot_axes(lim), legend={"live": False},
             aspect=1.2)
+        self._build_comparison(gui, lim)
         self.session_dd = gui.add_dropdown("Session", options=("—",),
                                            hint="Its events and alarms are listed below")
         self._on_update(self.session_dd, lambda _e: self._send(
@@ -85,6 +93,38 @@ class ReviewPanel(PanelBase):
         report = gui.add_button("Progress report (printable page)", icon=viser.Icon.FILE_REPORT)
         self._on_click(report, lambda _e: self._send(rq.ProgressReport))
         self._trial_ids: dict[str, int] = {}
+
+    def _build_comparison(self, gui: viser.GuiApi, lim: DeviceLimits) -> None:
+        """A glove trial beside its replay in the simulation (shown with a glove trial)."""
+        self.comparison_folder = gui.add_folder("The glove against its simulation",
+                                                visible=False)
+        titles = {"stroke": "Stroke: glove (solid) against simulation (dashed)",
+                  "force": "Force: glove (solid) against simulation (dashed)"}
+        self.comparison_plots = {}
+        with self.comparison_folder:
+            self.comparison_md = gui.add_markdown("")
+            empty = np.full((2, len(ACTUATORS)), np.nan)
+            for q in QUANTITIES:
+                self.comparison_plots[q] = gui.add_uplot(
+                    data=replay_plot_data(np.array([0.0, 1.0]), empty, empty, q),
+                    series=replay_plot_series(q), title=titles[q],
+                    scales=replay_plot_scales(lim, q), axes=replay_plot_axes(q),
+                    legend={"live": False}, aspect=1.4)
+
+    def show_comparison(self, words: str, t_s: np.ndarray,
+                        glove: dict[str, np.ndarray] | None = None,
+                        simulation: dict[str, np.ndarray] | None = None) -> None:
+        """A glove trial against its replay: the words, and per quantity ("stroke" in m,
+        "force" in N; (n, 6)) the glove's and the simulation's, or only words (why there is
+        no comparison) when they are None; empty words hide it (a preview)."""
+        if not self.unlocked:
+            return
+        self.comparison_md.content = words
+        for q, plot in self.comparison_plots.items():
+            plot.visible = glove is not None
+            if glove is not None and simulation is not None:
+                plot.data = replay_plot_data(t_s, glove[q], simulation[q], q)
+        self.comparison_folder.visible = bool(words)
 
     def _trial_id(self) -> int:
         return self._trial_ids.get(self.trial_dd.value, 0)
