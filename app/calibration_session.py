@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from glove.calibration_hand import HAND_PROCEDURE, HandProcedure
 from glove.calibration_procedure import PROCEDURE_TARGETS, CalibrationProcedure, InputKind
+from glove.realtime import collector_paused
 
 log = logging.getLogger(__name__)
 
@@ -124,7 +125,9 @@ class CalibrationSession:
     def _advance(self, value: object) -> bool:
         """Run one step and post the new state. False when the procedure had to stop."""
         try:
-            self.proc.advance(value)       # type: ignore[arg-type]
+            # A step moves the glove (it may be armed already): no collection pauses it.
+            with collector_paused(collect=False):
+                self.proc.advance(value)   # type: ignore[arg-type]
             self._publish()
         except ValueError as exc:         # a value the step does not accept (or cancelled)
             self._publish("" if self.proc.state.finished else str(exc))

@@ -9,11 +9,13 @@ and say so once in the log.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import logging
 import os
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 log = logging.getLogger(__name__)
@@ -54,3 +56,41 @@ def tune_interpreter_for_latency() -> None:
     # priority while a browser takes the core would keep a raised control thread waiting.
     for task in Path("/proc/self/task").iterdir():
         raise_priority(pid=int(task.name))
+
+
+_pause_lock = threading.Lock()
+_pauses = 0
+_was_enabled = True
+
+
+@contextlib.contextmanager
+def collector_paused(collect: bool = True) -> Iterator[None]:
+    """Hold the cyclic garbage collector off while a deadline-bound section runs (a grasp
+    on the glove). A full collection holds every thread of the process, the glove's
+    keep-alive included. Measured in the test process beside Chromium (2 cores): full
+    collections of 0.1-0.30 s every few seconds, each a silence of the host as long, and
+    the firmware's watchdog releases the glove after 0.3 s. Freezing the heap at the start
+    alone left them at up to 0.3 s, from what the app made since.
+
+    The section starts with a full collection and freezes what survives, so collections
+    resume on a clean heap; `collect` False skips it, for a section that may begin with the
+    glove already armed (a calibration's next step), which that collection would silence.
+    Collections resume when the last paused section ends. Reference counting still frees what is not in a cycle at once; only
+    cycles wait the section's length (a grasp: at most a minute)."""
+    global _pauses, _was_enabled
+    with _pause_lock:
+        if _pauses == 0:
+            _was_enabled = gc.isenabled()
+            if collect:
+                gc.unfreeze()   # lets this collection free cycles among what was frozen
+                gc.collect()
+                gc.freeze()
+            gc.disable()
+        _pauses += 1
+    try:
+        yield
+    finally:
+        with _pause_lock:
+            _pauses -= 1
+            if _pauses == 0 and _was_enabled:
+                gc.enable()

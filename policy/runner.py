@@ -8,7 +8,6 @@ the recorder); listeners must be quick and must not block.
 
 from __future__ import annotations
 
-import gc
 import logging
 import math
 import queue
@@ -33,7 +32,7 @@ from glove.device import (
     SnapshotsScene,
 )
 from glove.limits import TRIAL_S, default_limits
-from glove.realtime import CONTROL_NICE, raise_priority
+from glove.realtime import CONTROL_NICE, collector_paused, raise_priority
 from policy.safety import (
     AcceptsForceLimits,
     SafetyLimits,
@@ -118,19 +117,6 @@ Listener = Callable[[object], None]
 
 _OPEN_MARGIN_M = 0.0005     # an actuator this near its open end counts as open
 _OPEN_MARGIN_RAD = 0.03
-
-
-def _quiet_heap() -> None:
-    """Collect the whole heap now, before the glove is armed, and freeze what survives:
-    a full collection holds every thread of this process, and one over the app's heap was
-    measured at 0.24-0.33 s (2 of 6 runs of `tests/test_drills_process.py`, 2 cores), longer
-    than the firmware's 0.3 s watchdog when it fell in a grasp's first periods, which the
-    glove then released for HEARTBEAT_TIMEOUT. Frozen objects are never scanned again, so
-    a collection during the grasp only walks what the grasp made; unfreezing first lets this
-    collection free the cycles among what an earlier one froze."""
-    gc.unfreeze()
-    gc.collect()
-    gc.freeze()
 
 
 class GraspRunner:
@@ -267,12 +253,18 @@ class GraspRunner:
         return None
 
     def _run_trial(self, req: TrialRequest) -> TrialResult:
+        """One trial; in real time with the garbage collector held off until the glove
+        has opened (`glove.realtime.collector_paused`)."""
+        if not self.cfg.realtime:
+            return self._trial(req)
+        with collector_paused():
+            return self._trial(req)
+
+    def _trial(self, req: TrialRequest) -> TrialResult:
         trial, task = req.trial, req.task
         period = self.cfg.period_s
         peak = 0.0
         t = 0.0
-        if self.cfg.realtime:
-            _quiet_heap()
         self._emit(RunnerEvent(trial, 0.0, "trial_started", f"{task.grasp} / {task.object_name}"))
         try:
             obs = self.device.reset(task)

@@ -3,13 +3,14 @@ reads its deadline misses against."""
 
 from __future__ import annotations
 
+import gc
 import os
 import threading
 
 import pytest
 
 from bench.stall_probe import StallProbe
-from glove.realtime import raise_priority
+from glove.realtime import collector_paused, raise_priority
 
 
 def test_raise_priority_sets_this_threads_niceness_or_says_it_could_not():
@@ -37,3 +38,52 @@ def test_stall_probe_reports_its_wakeups():
     assert r["wakeups"] > 10
     assert 0 <= r["stalls"] <= r["wakeups"]
     assert r["max_late_ms"] >= 0.0
+
+
+def test_collector_paused_holds_collections_off_and_gives_them_back():
+    runs: list[int] = []
+
+    def note(phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            runs.append(info["generation"])
+
+    assert gc.isenabled()
+    gc.callbacks.append(note)
+    try:
+        with collector_paused():
+            runs.clear()                    # the section's own opening collection
+            with collector_paused():        # nested: still off
+                cycles = [[] for _ in range(50_000)]
+                for c in cycles:
+                    c.append(c)             # containers in cycles: what triggers a collection
+                del cycles
+            assert not gc.isenabled()
+            assert runs == []
+        assert gc.isenabled()
+        leftovers = [[] for _ in range(50_000)]
+        for c in leftovers:
+            c.append(c)
+        assert runs, "no collection ran after the section"
+    finally:
+        gc.callbacks.remove(note)
+
+
+def test_collector_paused_leaves_a_disabled_collector_disabled():
+    gc.disable()
+    try:
+        with collector_paused():
+            pass
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
+def test_collector_paused_without_its_opening_collection_collects_nothing():
+    runs: list[int] = []
+    gc.callbacks.append(lambda phase, info: runs.append(1) if phase == "start" else None)
+    try:
+        with collector_paused(collect=False):
+            assert not gc.isenabled()
+        assert runs == [] and gc.isenabled()
+    finally:
+        gc.callbacks.pop()

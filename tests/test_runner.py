@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import time
 from pathlib import Path
@@ -66,6 +67,23 @@ def test_stop_takes_effect_within_one_control_period(sim, params):
     assert result.status == "stopped"
     kinds = [e.kind for e in col.of(RunnerEvent)]
     assert "operator_stop" in kinds
+
+
+def test_no_garbage_collection_pauses_a_realtime_grasp(sim, params):
+    """A full collection holds every thread, the keep-alive too: none runs from before the
+    glove is armed until it has opened; the collector is back once the trial has ended."""
+    enabled: list[bool] = []
+    col = Collector()
+    runner = GraspRunner(sim, HoldController(_force_all(4.0)), SafetyLimits.for_device(params),
+                         RunnerCfg(), [col, lambda item: enabled.append(gc.isenabled())
+                                         if isinstance(item, RunnerSample) else None])
+    assert gc.isenabled()
+    runner.request_trial(TrialRequest(TASK, 1.0, trial=1))
+    assert runner.wait_idle(60.0)
+    runner.close()
+    assert col.of(TrialResult)[-1].status == "completed"
+    assert enabled and not any(enabled)
+    assert gc.isenabled()
 
 
 class _StopLog(SimDevice):
