@@ -11,7 +11,8 @@ and force departed. Two clinic days on one database:
   supple hand) and nobody identified it again: the difference is large.
 
 The Review tab shows a day-2 trial beside its replay (stroke and force plots, the table per
-digit) and both days in the trend. Screenshots in test-artifacts/."""
+digit) and both days in the trend, and takes the therapist's verdict on day 1's trial, a
+session later. Screenshots in test-artifacts/."""
 
 from __future__ import annotations
 
@@ -108,6 +109,24 @@ def test_a_changed_hand_shows_as_a_large_difference_from_the_simulation(
             p.visible for p in view.comparison_plots.values())
         page.get_by_text("mean per session").scroll_into_view_if_needed()
         page.screenshot(path=str(artifacts_dir / "divergence_2_trend.png"))
+
+        # Any glove trial can be judged later from the Review tab, here day 1's.
+        older = next(k for k, v in view._trial_ids.items() if v == same)
+        choose(page, "Trial", older)
+        page.get_by_role("button", name="Show trial").click()
+        page.get_by_text("No verdict on this trial yet.").wait_for(timeout=30_000)
+        choose(page, "Verdict: the object was", "Partly held")
+        choose(page, "Verdict: fatigue (0-10)", "3")
+        page.get_by_role("button", name="Verdict: save verdict").click()
+        page.get_by_text("Your verdict: partly held, fatigue 3/10 (dr-day2").wait_for(
+            timeout=10_000)
+        verdict = day2.store.verdict(same)
+        assert verdict is not None and (verdict.outcome, verdict.fatigue, verdict.judged_by) \
+            == ("partly", 3, "dr-day2")
+        assert day2.store.verdict(changed) is None
+        page.get_by_text("Your verdict: partly held").scroll_into_view_if_needed()
+        page.screenshot(path=str(artifacts_dir / "divergence_3_older_trial_judged.png"))
+        assert_page_plain(page)
         page.close()
     finally:
         day2.stop()

@@ -190,6 +190,9 @@ class Review:
         core.log_event("operator_action", f"verdict on trial {trial.id}: {verdict.outcome}"
                                           f" (pain {verdict.pain}, fatigue {verdict.fatigue})")
         core.set(message=f"Verdict saved for this glove trial: {words}.")
+        for v in core.views_snapshot():
+            if v.review_verdict.trial_id == trial.id:
+                v.offer_review_verdict(trial.id, self._stored_verdict_words(trial.id))
         self.refresh()
 
     def on_show_trial(self, req: rq.ShowTrial) -> None:
@@ -206,7 +209,24 @@ class Review:
         view.show_replay_range(float(s.t_rel_s[-1]))
         self._replay_cache = s
         self.on_replay_at(rq.ReplayAt(req.client_id, req.trial_id, 0.0))
+        glove = self._is_glove_trial(req.trial_id)
+        view.offer_review_verdict(req.trial_id if glove else None,
+                                  self._stored_verdict_words(req.trial_id) if glove else "")
         self._show_comparison(view, req.trial_id)
+
+    def _is_glove_trial(self, trial_id: int) -> bool:
+        store = self._core.store
+        return store.get_session(store.get_trial(trial_id).session_id).device_kind != "sim"
+
+    def _stored_verdict_words(self, trial_id: int) -> str:
+        v = self._core.store.verdict(trial_id)
+        if v is None:
+            return "No verdict on this trial yet."
+        scores = "".join(f", {name} {x}/10" for name, x in (("pain", v.pain),
+                                                            ("fatigue", v.fatigue))
+                         if x is not None)
+        return (f"Your verdict: {OUTCOME_WORDS[v.outcome]}{scores} ({v.judged_by}, "
+                f"{local_time_words(v.judged_at)}). Saving again replaces it.")
 
     # --- the glove against its simulation (issue 19) -------------------------------------
     def on_trial_ended(self, source: str, result: TrialResult) -> None:

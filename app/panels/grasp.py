@@ -17,22 +17,12 @@ from viser import uplot
 
 from app import requests as rq
 from app.panels.base import PLOT_COLORS, PanelBase
+from app.panels.verdict import build_verdict_form
 from app.state import ProtocolStatus
 from app.words import actuator_label, object_words
 from glove.device import ACTUATORS, ROTARY
 from glove.grasps import GRASP_TYPES, GRASPS
 from sessions.store_protocols import ExerciseProtocol
-
-# The verdict form's choices as the therapist reads them -> what the store keeps.
-VERDICTS = {"Held": "held", "Partly held": "partly", "Dropped": "dropped"}
-# No verdict is chosen for the therapist: a default would be stored by a hurried Save.
-VERDICT_UNSET = "Choose…"
-NOT_ASKED = "not asked"
-SCORES = (NOT_ASKED, *(str(i) for i in range(11)))
-
-
-def _score(choice: str) -> int | None:
-    return None if choice == NOT_ASKED else int(choice)
 
 
 class GraspPanel(PanelBase):
@@ -71,26 +61,10 @@ class GraspPanel(PanelBase):
             aspect=1.4)
 
     def _build_verdict(self, gui: viser.GuiApi) -> None:
-        """Your verdict on the glove trial that just ended: only you can judge a real glove
-        (and the patient's pain and fatigue); it is stored with the trial and counted in the
-        Review tab's trends. Shown after a trial on the glove, never after a preview."""
-        self.verdict_folder = gui.add_folder("Your verdict on this glove trial",
-                                             expand_by_default=True, visible=False)
-        self._verdict_trial = 0
-        with self.verdict_folder:
-            self.verdict_dd = gui.add_dropdown("The object was",
-                                             options=(VERDICT_UNSET, *VERDICTS),
-                                             initial_value=VERDICT_UNSET)
-            self.pain_dd = gui.add_dropdown("Pain (0-10)", options=SCORES,
-                                            hint="As the patient reports it; 0 is none")
-            self.fatigue_dd = gui.add_dropdown("Fatigue (0-10)", options=SCORES,
-                                               hint="As the patient reports it; 0 is none")
-            self.verdict_note = gui.add_text("Note", initial_value="", multiline=True)
-            save = gui.add_button("Save verdict", color="green", icon=viser.Icon.CHECK)
-            self._on_click(save, lambda _e: self._send(
-                rq.RecordVerdict, trial_id=self._verdict_trial,
-                outcome=VERDICTS.get(self.verdict_dd.value, ""), pain=_score(self.pain_dd.value),
-                fatigue=_score(self.fatigue_dd.value), note=self.verdict_note.value))
+        """Your verdict on the glove trial that just ended, stored with the trial and
+        counted in the Review tab's trends. Shown after a trial on the glove, never after
+        a preview."""
+        self.verdict = build_verdict_form(self, gui, "Your verdict on this glove trial")
 
     def _build_protocol(self, gui: viser.GuiApi) -> None:
         """An exercise protocol on the glove: repetitions and sets of the grasp and object
@@ -150,11 +124,7 @@ class GraspPanel(PanelBase):
 
     def show_verdict_form(self, trial_id: int | None) -> None:
         """Offer the verdict form for `trial_id` (a glove trial that ended), or hide it."""
-        if trial_id != self._verdict_trial:
-            self.verdict_note.value = ""  # type: ignore[misc]
-            self.verdict_dd.value = VERDICT_UNSET  # type: ignore[misc]
-        self._verdict_trial = trial_id or 0
-        self.verdict_folder.visible = trial_id is not None
+        self.verdict.offer(trial_id)
 
     def _object_options(self, grasp: str) -> tuple[str, ...]:
         pairs = self._objects_for(grasp)

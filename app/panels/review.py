@@ -17,6 +17,7 @@ import viser
 
 from app import requests as rq
 from app.panels.base import PanelBase
+from app.panels.verdict import build_verdict_form
 from app.replay_plot import (
     QUANTITIES,
     replay_plot_axes,
@@ -74,6 +75,8 @@ class ReviewPanel(PanelBase):
             scales=trial_plot_scales(lim), axes=trial_plot_axes(lim), legend={"live": False},
             aspect=1.2)
         self._build_comparison(gui, lim)
+        self.review_verdict = build_verdict_form(self, gui, "Your verdict on this glove trial",
+                                                 prefix="Verdict: ")
         self.session_dd = gui.add_dropdown("Session", options=("—",),
                                            hint="Its events and alarms are listed below")
         self._on_update(self.session_dd, lambda _e: self._send(
@@ -125,6 +128,12 @@ class ReviewPanel(PanelBase):
             if glove is not None and simulation is not None:
                 plot.data = replay_plot_data(t_s, glove[q], simulation[q], q)
         self.comparison_folder.visible = bool(words)
+
+    def offer_review_verdict(self, trial_id: int | None, said: str = "") -> None:
+        """The verdict form for the glove trial shown (any glove trial, however old), with
+        what was stored for it; hidden for a preview."""
+        if self.unlocked:
+            self.review_verdict.offer(trial_id, said)
 
     def _trial_id(self) -> int:
         return self._trial_ids.get(self.trial_dd.value, 0)
