@@ -212,7 +212,7 @@ class Review:
         glove = self._is_glove_trial(req.trial_id)
         view.offer_review_verdict(req.trial_id if glove else None,
                                   self._stored_verdict_words(req.trial_id) if glove else "")
-        self._show_comparison(view, req.trial_id)
+        self._show_comparison(view, req.trial_id, glove)
 
     def _is_glove_trial(self, trial_id: int) -> bool:
         store = self._core.store
@@ -253,12 +253,12 @@ class Review:
         self._comparison = replay_trial(self._core.store, trial_id, self._core.params, hand)
         return self._comparison
 
-    def _show_comparison(self, view: ClientView, trial_id: int) -> None:
+    def _show_comparison(self, view: ClientView, trial_id: int, glove: bool) -> None:
         """A glove trial beside its replay in the simulation, on the hand its stored
-        figures used (the patient's active hand if none are stored yet)."""
+        figures used (the patient's active hand if none are stored yet); nothing for a
+        preview."""
         core = self._core
-        trial = core.store.get_trial(trial_id)
-        if core.store.get_session(trial.session_id).device_kind == "sim":
+        if not glove:
             view.show_comparison("", np.empty(0))
             return
         c = self._comparison
