@@ -17,6 +17,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "app.commands.train",
     "app.commands.export",
     "app.commands.calibrate",
+    "app.commands.operator",
 )
 
 

@@ -37,7 +37,8 @@ def cli(flag: str, help: str) -> dict[str, Any]:
     return {CLI_FLAG: flag, CLI_HELP: help}
 
 
-def _login_name() -> str:
+def login_name() -> str:
+    """Who runs this process, for records made outside the app (CLI calibration, export)."""
     return os.environ.get("USER") or "therapist"
 
 
@@ -58,8 +59,14 @@ class AppConfig:
         "--allow-origin", "another origin browsers may open the app from, e.g. a reverse "
                           "proxy's https://glove.clinic.example (repeatable; the app's own "
                           "http://127.0.0.1:PORT is always allowed)"))
-    operator: str = field(default_factory=_login_name, metadata=cli(
-        "--operator", "operator name recorded with sessions (the login name by default)"))
+    operator: str = field(default_factory=login_name, metadata=cli(
+        "--operator", "who is named on what the station does while nobody signed in is in "
+                      "control (the glove it connects at start, --demo); a signed-in "
+                      "operator is named by their account (the login name by default)"))
+    demo: bool = False          # serve --demo: simulation only, a throw-away database, no sign-in
+    idle_sign_out_s: float = field(default=15 * 60.0, metadata=cli(
+        "--idle-sign-out-seconds", "a browser nobody has used this long is signed out "
+                                   "(never while its grasp or calibration moves the glove)"))
     trial_duration_s: float = field(default=TRIAL_S, metadata=cli(
         "--trial-seconds", "length of one grasp (the environment's episode, 4 s)"))
     glove_trial_duration_s: float | None = None   # on the glove; None: trial_duration_s
@@ -87,6 +94,11 @@ class AppConfig:
             normalize_origin(origin)
         if not self.operator.strip() or len(self.operator) > 64:
             raise ValueError("operator must be 1-64 characters")
+        if not (math.isfinite(self.idle_sign_out_s) and 1.0 <= self.idle_sign_out_s <= 86400.0):
+            raise ValueError(f"idle_sign_out_s must be in [1, 86400] seconds, got "
+                             f"{self.idle_sign_out_s}")
+        if self.demo and self.glove:
+            raise ValueError("demo runs the simulation only: leave out glove (--glove)")
         if self.emulator_hand is not None:
             from sim.hand_profile import load_hand_profile
 

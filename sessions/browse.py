@@ -55,6 +55,8 @@ TABLE_DESCRIPTIONS = {
     "hand_identifications": "A patient's identified hand, a version per run: joint stiffness "
                             "and damping with their 95 % intervals, or why the run failed; "
                             "one active per patient (the hand previews use).",
+    "operators": "Therapists' and engineers' accounts: name, role, when made or disabled; "
+                 "secret_hash is a scrypt hash, never the secret.",
     "trial_divergences": "Per glove trial, how far the glove's measured position and force "
                          "departed from the simulation's replay of the same commands on the "
                          "patient's identified hand (RMS per actuator).",

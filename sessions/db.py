@@ -102,12 +102,12 @@ def insert_row(db: sqlite_utils.Database, table: str, row: dict[str, Any]) -> in
 
 def insert_event(db: sqlite_utils.Database, session_id: int, kind: str, detail: str = "", *,
                  trial_id: int | None = None, t_s: float | None = None,
-                 faults: int | None = None) -> int:
+                 faults: int | None = None, operator: str | None = None) -> int:
     """Insert an event (an empty detail is stored as NULL); its id."""
     cur = db.execute(
-        "INSERT INTO events (session_id, trial_id, t_s, kind, detail, faults, created_at)"
-        " VALUES (?, ?, ?, ?, ?, ?, ?)",
-        (session_id, trial_id, t_s, kind, detail or None, faults, utc_now()))
+        "INSERT INTO events (session_id, trial_id, t_s, kind, detail, faults, operator,"
+        " created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+        (session_id, trial_id, t_s, kind, detail or None, faults, operator, utc_now()))
     return int(cur.lastrowid or 0)
 
 
@@ -200,11 +200,12 @@ def check_trial_result(*, status: str, success: bool | None, peak_force_n: float
 
 
 def check_event(session_id: int, kind: str, detail: str, *, trial_id: int | None,
-                t_s: float | None, faults: int | None
+                t_s: float | None, faults: int | None, operator: str | None = None
                 ) -> tuple[int, str, str, dict[str, Any]]:
     """Validate an event; returns the arguments for `insert_event`."""
     return (v.record_id("session id", session_id), v.choice("event kind", kind, EVENT_KINDS),
             v.text("detail", detail, max_len=v.MAX_NOTES_LEN, required=False),
             {"trial_id": None if trial_id is None else v.record_id("trial id", trial_id),
              "t_s": v.optional_number("t_s", t_s),
-             "faults": None if faults is None else v.integer("faults", int(faults), lo=0)})
+             "faults": None if faults is None else v.integer("faults", int(faults), lo=0),
+             "operator": None if operator is None else v.text("operator", operator)})

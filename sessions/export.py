@@ -187,14 +187,16 @@ def _write_parquet(path: Path, columns: Sequence[tuple[str, str]],
 
 def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None = None,
            patient_code: str | None = None, fmt: ExportFormat = "csv",
-           include_notes: bool = True) -> dict[str, Path]:
+           include_notes: bool = True, exported_by: str) -> dict[str, Path]:
     """Write one file per table for a session or a patient into out_dir; returns the files
-    by table (plus "columns" and "manifest"). Exactly one of session_id, patient_code.
+    by table (plus "columns" and "manifest", which names who exported them: `exported_by`).
+    Exactly one of session_id, patient_code.
     include_notes=False blanks the free-text notes of patients and sessions (and their
     change history), for data that leaves the clinic."""
     if (session_id is None) == (patient_code is None):
         raise v.fail("export scope", "give exactly one of a session id or a patient code")
     fmt = v.choice("format", fmt, ("csv", "parquet"))  # type: ignore[assignment]
+    exported_by = v.text("exported_by", exported_by)
     if fmt == "parquet" and not have_parquet():
         raise v.fail("format", "parquet export needs pyarrow: pip install 'exoglove[parquet]'")
     scope = (session_scope(store, session_id) if session_id is not None
@@ -217,6 +219,7 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
     files["manifest"] = out / "export.json"
     private_file(files["manifest"]).write_text(json.dumps({
         "scope": scope.label, "format": fmt, "exported_at": utc_now(),
+        "exported_by": exported_by,
         "notes_included": include_notes,
         "schema_version": SCHEMA_VERSION, "rows": counts}, indent=2) + "\n", encoding="utf-8")
     return files

@@ -172,11 +172,11 @@ class Recorder:
 
     def start_trial(self, session_id: int, grasp_type: str, object_name: str, *,
                     policy_name: str, policy_version: str, seed: int | None = None,
-                    hand_id: int | None = None) -> Trial:
+                    hand_id: int | None = None, operator: str | None = None) -> Trial:
         """Open a trial (see `SessionStore.start_trial`) that `record` accepts samples for."""
         trial = self.store.start_trial(session_id, grasp_type, object_name,
                                        policy_name=policy_name, policy_version=policy_version,
-                                       seed=seed, hand_id=hand_id)
+                                       seed=seed, hand_id=hand_id, operator=operator)
         self._open_trials.add(trial.id)
         self._known_sessions.add(trial.session_id)
         return trial
@@ -212,11 +212,12 @@ class Recorder:
 
     def log_event(self, session_id: int, kind: str, detail: str = "", *,
                   trial_id: int | None = None, t_s: float | None = None,
-                  faults: int | None = None) -> None:
+                  faults: int | None = None, operator: str | None = None) -> None:
         """Queue an event (safety stop, fault, ...); written with the next commit. Never
         dropped; blocks only the first time a session is named that no trial of this
         recorder belongs to (one read, to refuse unknown sessions here, not in the writer)."""
-        args = check_event(session_id, kind, detail, trial_id=trial_id, t_s=t_s, faults=faults)
+        args = check_event(session_id, kind, detail, trial_id=trial_id, t_s=t_s, faults=faults,
+                           operator=operator)
         if args[0] not in self._known_sessions:
             self.store.get_session(args[0])
             self._known_sessions.add(args[0])

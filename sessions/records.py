@@ -169,6 +169,8 @@ class Trial:
     hand_id: int | None = None
     """The patient's identified hand its simulation ran on (None: the default hand, or a
     trial on the glove)."""
+    operator: str | None = None
+    """Who ran it: the operator signed in and in control (None: recorded before accounts)."""
 
     @staticmethod
     def from_row(row: dict[str, Any]) -> Trial:
@@ -194,6 +196,9 @@ class Event:
     acknowledged: bool
     acknowledged_by: str | None
     acknowledged_at: str | None
+    operator: str | None = None
+    """Who was signed in and in control when it happened (None: before accounts, or the
+    machine alone)."""
 
     @staticmethod
     def from_row(row: dict[str, Any]) -> Event:
@@ -201,6 +206,26 @@ class Event:
         values["acknowledged"] = bool(row["acknowledged"])
         values["detail"] = row["detail"] or ""
         return Event(**values)
+
+
+@dataclass(frozen=True)
+class Operator:
+    """A therapist's or engineer's account (`sessions.store_operators`); never its secret."""
+
+    id: int
+    name: str
+    role: str
+    created_at: str
+    disabled_at: str | None
+
+    @property
+    def engineer(self) -> bool:
+        return self.role == "engineer"
+
+    @staticmethod
+    def from_row(row: dict[str, Any]) -> Operator:
+        return Operator(id=row["id"], name=row["name"], role=row["role"],
+                        created_at=row["created_at"], disabled_at=row["disabled_at"])
 
 
 @dataclass(frozen=True)

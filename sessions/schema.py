@@ -110,7 +110,11 @@ EVENT_KINDS: tuple[str, ...] = ("safety_stop", "fault", "operator_action", "link
 # What the web front door refused (app/web_guard.py, app/access.py, app/view.py): stored
 # apart from `events`, which belong to a session, because an attack comes before any session.
 SECURITY_EVENT_KINDS: tuple[str, ...] = ("origin_refused", "host_refused", "code_failed",
-                                         "code_locked_out", "forged_message")
+                                         "code_locked_out", "forged_message", "sign_in_failed",
+                                         "sign_in_locked_out", "signed_in", "signed_out",
+                                         "role_refused")
+SECURITY_EVENT_KINDS_V5 = SECURITY_EVENT_KINDS[:5]
+OPERATOR_ROLES: tuple[str, ...] = ("therapist", "engineer")
 
 
 def _in(values: tuple[str, ...]) -> str:
@@ -351,7 +355,7 @@ def _v5_security_events(db: sqlite_utils.Database) -> None:
     db.executescript(f"""
 CREATE TABLE security_events (
   id INTEGER PRIMARY KEY,
-  kind TEXT NOT NULL CHECK (kind IN {_in(SECURITY_EVENT_KINDS)}),
+  kind TEXT NOT NULL CHECK (kind IN {_in(SECURITY_EVENT_KINDS_V5)}),
   source TEXT,
   detail TEXT,
   created_at TEXT NOT NULL
@@ -505,11 +509,35 @@ CREATE TABLE trial_divergences (
 """)
 
 
+def _v11_named_operators(db: sqlite_utils.Database) -> None:
+    """Named operators (issue 21): each therapist and engineer has an account, its secret
+    kept only as a scrypt hash (`sessions.store_operators`); a disabled account keeps its
+    name on what it did. Every trial and event names who was signed in and in control
+    (NULL: recorded before this version, or by the machine alone, like dropped samples);
+    sessions, calibrations, hands, verdicts, protocols and patient changes named them
+    already. Sign-ins, sign-outs and refused roles join the security log."""
+    _rebuild(db, "security_events",
+             {f"CHECK (kind IN {_in(SECURITY_EVENT_KINDS_V5)})":
+              f"CHECK (kind IN {_in(SECURITY_EVENT_KINDS)})"})
+    db.executescript(f"""
+CREATE TABLE operators (
+  id INTEGER PRIMARY KEY,
+  name TEXT NOT NULL UNIQUE COLLATE NOCASE CHECK (length(name) BETWEEN 1 AND 64),
+  role TEXT NOT NULL CHECK (role IN {_in(OPERATOR_ROLES)}),
+  secret_hash TEXT NOT NULL CHECK (secret_hash LIKE 'scrypt$%'),
+  created_at TEXT NOT NULL,
+  disabled_at TEXT
+);
+ALTER TABLE trials ADD COLUMN operator TEXT CHECK (operator <> '');
+ALTER TABLE events ADD COLUMN operator TEXT CHECK (operator <> '');
+""")
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
                                      _v4_exact_time_nulls_lookups, _v5_security_events,
                                      _v6_trial_verdicts, _v7_exercise_protocols,
                                      _v8_hand_identifications, _v9_patient_archive,
-                                     _v10_replay_divergence)
+                                     _v10_replay_divergence, _v11_named_operators)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

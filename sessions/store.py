@@ -1,10 +1,11 @@
 """The session store: patients, gloves, calibrations, patients' identified hands, sessions,
-trials (with their divergence from a replay), exercise protocols, events and security events
-in SQLite.
+trials (with their divergence from a replay), exercise protocols, events, security events and
+operator accounts in SQLite.
 
 The queries live by concern in `sessions.store_patients`, `sessions.store_gloves`,
 `sessions.store_hands`, `sessions.store_sessions`, `sessions.store_security`,
-`sessions.store_protocols` and `sessions.store_divergence`; the connection and the writes the recorder shares in
+`sessions.store_protocols`, `sessions.store_divergence` and `sessions.store_operators`
+(accounts); the connection and the writes the recorder shares in
 `sessions.db`.
 
 One SQLite file (WAL mode, foreign keys on) holds everything. A `SessionStore` is safe to
@@ -48,6 +49,7 @@ from sessions.schema import SCHEMA_VERSION, migrate, schema_version
 from sessions.store_divergence import DivergenceQueries
 from sessions.store_gloves import ERROR_UNITS, GloveQueries
 from sessions.store_hands import HandQueries
+from sessions.store_operators import OperatorQueries
 from sessions.store_patients import PatientQueries
 from sessions.store_protocols import ProtocolQueries
 from sessions.store_security import SecurityQueries
@@ -60,7 +62,7 @@ except ImportError:  # pragma: no cover
 
 
 class SessionStore(PatientQueries, GloveQueries, HandQueries, SessionQueries,
-                   SecurityQueries, ProtocolQueries, DivergenceQueries):
+                   SecurityQueries, ProtocolQueries, DivergenceQueries, OperatorQueries):
     """Open (creating and migrating if needed) the session database at `path`.
 
     readonly: no migration, no recovery, no writes (for export and review tools).

@@ -87,11 +87,12 @@ class SessionQueries(StoreBase):
     @locked
     def start_trial(self, session_id: int, grasp_type: str, object_name: str, *,
                     policy_name: str, policy_version: str, seed: int | None = None,
-                    hand_id: int | None = None) -> Trial:
+                    hand_id: int | None = None, operator: str | None = None) -> Trial:
         """Open a trial (status running) in an open session; samples then go to
         `Recorder.record(trial.id, obs)` and the trial ends with `Recorder.end_trial`.
         hand_id: the session patient's identified hand the simulation runs on (None: the
-        default hand, or the glove, on the patient's own hand)."""
+        default hand, or the glove, on the patient's own hand). operator: who runs it
+        (None: the session's operator)."""
         session = self._get_session(session_id)
         if session.ended_at is not None:
             raise SessionStoreError(f"session {session.id}: already ended")
@@ -106,7 +107,9 @@ class SessionQueries(StoreBase):
                "policy_name": v.text("policy_name", policy_name),
                "policy_version": v.text("policy_version", policy_version),
                "seed": None if seed is None else v.integer("seed", seed),
-               "status": "running", "started_at": utc_now(), "hand_id": hand_id}
+               "status": "running", "started_at": utc_now(), "hand_id": hand_id,
+               "operator": session.operator if operator is None
+               else v.text("operator", operator)}
         with write_txn(self.db):
             trial_id = insert_row(self.db, "trials", row)
         return self._get_trial(trial_id)
@@ -157,10 +160,12 @@ class SessionQueries(StoreBase):
     @locked
     def log_event(self, session_id: int, kind: str, detail: str = "", *,
                   trial_id: int | None = None, t_s: float | None = None,
-                  faults: int | None = None) -> Event:
-        """Record a safety stop, fault, operator action, lost link or note. From the control
-        thread, use `Recorder.log_event`, which never blocks."""
-        args = check_event(session_id, kind, detail, trial_id=trial_id, t_s=t_s, faults=faults)
+                  faults: int | None = None, operator: str | None = None) -> Event:
+        """Record a safety stop, fault, operator action, lost link or note; `operator`: who
+        was signed in and in control. From the control thread, use `Recorder.log_event`,
+        which never blocks."""
+        args = check_event(session_id, kind, detail, trial_id=trial_id, t_s=t_s, faults=faults,
+                           operator=operator)
         self._get_session(args[0])
         if args[3]["trial_id"] is not None:
             if self._get_trial(args[3]["trial_id"]).session_id != args[0]:

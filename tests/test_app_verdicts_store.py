@@ -74,7 +74,7 @@ def test_verdicts_are_exported_and_the_note_stays_when_asked(store, tmp_path) ->
     store.record_verdict(tid, "held", judged_by="ther", fatigue=4, note="named someone")
     for include, note in ((True, "named someone"), (False, "")):
         files = export(store, tmp_path / f"out-{include}", patient_code="P-0001",
-                       include_notes=include)
+                       include_notes=include, exported_by="ther")
         with files["trial_verdicts"].open(newline="") as f:
             rows = list(csv.DictReader(f))
         assert [(r["trial_id"], r["outcome"], r["fatigue"], r["note"]) for r in rows] == \

@@ -114,7 +114,7 @@ def test_divergence_goes_with_the_patients_export_with_units(store, tmp_path) ->
     tid = _trial(store)
     store.save_divergence(tid, hand_id=None, n_samples=12, position_rms=[0.003] * N,
                           force_rms=[2.0] * N)
-    files = export(store, tmp_path / "out", patient_code="P-0001")
+    files = export(store, tmp_path / "out", patient_code="P-0001", exported_by="t1")
     with open(files["trial_divergences"], newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 1 and float(rows[0]["index_force_rms_n"]) == 2.0

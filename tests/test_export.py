@@ -55,7 +55,7 @@ def _read_csv(path, store: SessionStore, table: str) -> list[dict]:
 
 def test_session_csv_round_trip(db_path, tmp_path) -> None:
     with SessionStore(db_path, readonly=True) as store:
-        files = export(store, tmp_path, session_id=1)
+        files = export(store, tmp_path, session_id=1, exported_by="t1")
         assert set(TABLES) <= set(files)
         for table in TABLES:
             where = {"patients": "id = 1", "patient_changes": "patient_id = 1", "gloves": "id = 1", "sessions": "id = 1",
@@ -81,7 +81,7 @@ def test_session_csv_round_trip(db_path, tmp_path) -> None:
 
 def test_header_names_units(db_path, tmp_path) -> None:
     with SessionStore(db_path, readonly=True) as store:
-        files = export(store, tmp_path, session_id=1)
+        files = export(store, tmp_path, session_id=1, exported_by="t1")
     header = files["samples"].read_text().splitlines()[0].split(",")
     for col in ("t_s", "index_force_n", "index_planned_force_n", "thumb_cmc_torque_nm",
                 "index_position_m", "thumb_cmc_speed_rad_s", "index_tip_force_n", "faults",
@@ -101,7 +101,7 @@ def test_header_names_units(db_path, tmp_path) -> None:
 
 def test_patient_scope_holds_only_that_patient(db_path, tmp_path) -> None:
     with SessionStore(db_path, readonly=True) as store:
-        files = export(store, tmp_path, patient_code="P-0002")
+        files = export(store, tmp_path, patient_code="P-0002", exported_by="t1")
         patients = _read_csv(files["patients"], store, "patients")
         trials = _read_csv(files["trials"], store, "trials")
         sessions = _read_csv(files["sessions"], store, "sessions")
@@ -125,7 +125,7 @@ def test_no_notes_blanks_free_text(db_path, tmp_path) -> None:
 def test_parquet_round_trip(db_path, tmp_path) -> None:
     pq = pytest.importorskip("pyarrow.parquet")
     with SessionStore(db_path, readonly=True) as store:
-        files = export(store, tmp_path, patient_code="P-0001", fmt="parquet")
+        files = export(store, tmp_path, patient_code="P-0001", fmt="parquet", exported_by="t1")
         for table in ("trials", "samples", "patients"):
             got = pq.read_table(files[table]).to_pylist()
             for row in got:
@@ -184,7 +184,7 @@ def test_pandas_reads_nan_only_where_the_database_has_null(tmp_path) -> None:
     import pandas as pd  # a dev dependency: missing, this fails rather than skips
     session_id = _recorded_sim_session(tmp_path / "s.db")
     with SessionStore(tmp_path / "s.db", readonly=True) as store:
-        files = export(store, tmp_path / "out", session_id=session_id)
+        files = export(store, tmp_path / "out", session_id=session_id, exported_by="t1")
         for table in TABLES:
             df = pd.read_csv(files[table])  # every default, as an outside client would
             order = {"session_calibrations": "session_id, calibration_id",

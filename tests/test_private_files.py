@@ -56,10 +56,10 @@ def test_exports_are_private(tmp_path, open_umask, fmt):
         os.chmod(out, 0o700)
         (out / f"sessions.{fmt}").write_text("an older export\n")
         os.chmod(out / f"sessions.{fmt}", 0o644)   # rewritten: narrowed too
-        files = export(store, out, patient_code="P-0001", fmt=fmt)  # type: ignore[arg-type]
+        files = export(store, out, patient_code="P-0001", fmt=fmt, exported_by="t1")  # type: ignore[arg-type]
     assert len(files) > 3
     assert {p.name: mode(p) for p in files.values()} == {p.name: 0o600 for p in files.values()}
     fresh = tmp_path / "new" / "dir"
     with SessionStore(tmp_path / "s.db") as store:
-        export(store, fresh, patient_code="P-0001")
+        export(store, fresh, patient_code="P-0001", exported_by="t1")
     assert mode(tmp_path / "new") == mode(fresh) == 0o700

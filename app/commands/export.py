@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
+from app.config import login_name
 from sessions.export import export, have_parquet
 from sessions.store import DEFAULT_DB_PATH, SessionStore
 
@@ -25,13 +26,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         f"{'' if have_parquet() else ', not installed'})")
     p.add_argument("--no-notes", action="store_true",
                    help="blank free-text patient and session notes (for data leaving the clinic)")
+    p.add_argument("--operator", default=None, metavar="NAME",
+                   help="who exports, named in the export's manifest (the login name by "
+                        "default)")
     p.set_defaults(func=run_export)
 
 
 def run_export(args: argparse.Namespace) -> int:
     with SessionStore(args.db, readonly=True) as store:
         files = export(store, args.out, session_id=args.session, patient_code=args.patient,
-                       fmt=args.format, include_notes=not args.no_notes)
+                       fmt=args.format, include_notes=not args.no_notes,
+                       exported_by=args.operator or login_name())
     rows = json.loads(files["manifest"].read_text(encoding="utf-8"))["rows"]
     for table, path in files.items():
         print(f"{path}" + (f"  ({rows[table]} rows)" if table in rows else ""))
