@@ -18,7 +18,8 @@ serve: $(STAMP) build-deps
 	@# emulator"; seconds when up to date.
 	$(BIN)/python -m firmware.build exo_rig
 	$(BIN)/python -m firmware.build exo_emulator
-	$(BIN)/exoglove serve $(ARGS)
+	@# No ARGS: the demo (simulation only, a throw-away database, no sign-in).
+	$(BIN)/exoglove serve $(or $(ARGS),--demo)
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

@@ -1,4 +1,5 @@
-"""Access code for a server that listens beyond this machine, and its rate limit.
+"""Access code for a server that listens beyond this machine, and the rate limit it shares
+with the operators' sign-in.
 
 On 127.0.0.1 no code is needed. Anywhere else the operator must set one; until a browser
 enters it, that browser sees only the code prompt and can change nothing. The code is
@@ -90,6 +91,14 @@ class AccessGate:
         """Whether `attempt` is the code, tried from address `source` (see module doc)."""
         if self.code is None:
             return Verdict(True)
+        code = self.code
+        return self.limited(source, lambda: hmac.compare_digest(attempt.encode(),
+                                                                code.encode()))
+
+    def limited(self, source: str, right: Callable[[], bool]) -> Verdict:
+        """Run the check `right` under this gate's limits for address `source`: refused
+        unread while the address (or everyone) must wait; a wrong answer counts against it.
+        The sign-in (app/handlers/clients.py) uses its own gate this way."""
         now = self.clock()
         self._global = [t for t in self._global if now - t < 60.0]
         s = self._source(source, now)
@@ -98,7 +107,7 @@ class AccessGate:
                    if len(self._global) >= GLOBAL_FAILURES_PER_MINUTE else 0.0)
         if wait > 0.0:
             return Verdict(False, wait_s=wait, failures=s.failures)
-        if hmac.compare_digest(attempt.encode(), self.code.encode()):
+        if right():
             self._sources.pop(source, None)
             return Verdict(True)
         s.failures += 1

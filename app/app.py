@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -51,6 +52,7 @@ log = logging.getLogger(__name__)
 Handler = Callable[[Any], None]
 # Requests a locked browser (one that has not entered the access code) may still send.
 WHILE_LOCKED: tuple[type[rq.Request], ...] = (rq.Unlock, rq.ClientJoined, rq.ClientLeft)
+
 
 
 class ExoGloveApp:
@@ -96,6 +98,7 @@ class ExoGloveApp:
             rq.ClientJoined: self.clients.on_joined,
             rq.ClientLeft: self.clients.on_left,
             rq.Unlock: self.clients.on_unlock,
+            rq.SignOut: self.clients.on_sign_out,
             rq.TakeControl: self.clients.on_take_control,
             rq.ForgedInput: self.clients.on_forged,
             # stop and alarms
@@ -228,6 +231,7 @@ class ExoGloveApp:
 
     def _on_tick(self, tick: msg.Tick) -> None:
         self.glove_link.on_tick(tick)
+        self.clients.sign_out_idle()
         self.protocols.on_tick()
 
     def _on_security_notice(self, notice: msg.SecurityNotice) -> None:
@@ -259,6 +263,10 @@ class ExoGloveApp:
             view = self.core.views.get(item.client_id)
             if view is None or not view.unlocked:
                 return   # a locked browser can change nothing
+            view.last_active_s = time.monotonic()
+            if isinstance(item, rq.CalibrationAction) and not self.calibration.permitted(
+                    item, view):
+                return
         handler(item)
 
 

@@ -67,6 +67,9 @@ class AppCore:
         controller = parts.hub.controller
         self.state = AppState(policy=f"{controller.name} {controller.version}")
         self.views: dict[int, ClientView] = {}
+        # Sign-in tries are limited like the access code's, with counters of their own.
+        self.sign_in_gate = AccessGate(code=None)
+        self.sign_in_required = not parts.cfg.demo
         self.animator = Animator(parts.params, self.views_snapshot)
         # The trial that events are logged against; written by Trials as one starts and ends.
         self.event_trial_id: int | None = None
@@ -74,6 +77,11 @@ class AppCore:
 
     def set(self, **changes: object) -> None:
         """Replace the state snapshot and show it in every unlocked browser."""
+        if "controller" in changes:
+            cid = changes["controller"]
+            view = self.views.get(cid) if isinstance(cid, int) else None
+            changes["controller_name"] = (view.operator.name if view is not None
+                                          and view.operator is not None else None)
         with self.lock:
             self.state = self.state.with_(**changes)
             views = [v for v in self.views.values() if v.unlocked]
@@ -84,6 +92,16 @@ class AppCore:
         """The unlocked browsers' views (any thread)."""
         with self.lock:
             return [v for v in self.views.values() if v.unlocked]
+
+    def actor(self, client_id: int | None = None) -> str:
+        """Who is named on what a request does: the operator signed in at browser
+        `client_id`, else (internal requests, None) the one at the browser in control, else
+        the configured name (nobody signed in is in control, or --demo)."""
+        for cid in (client_id, self.state.controller):
+            view = self.views.get(cid) if cid is not None and cid >= 0 else None
+            if view is not None and view.operator is not None:
+                return view.operator.name
+        return self.cfg.operator
 
     def needs_control(self, req: rq.Request) -> bool:
         """True if `req` may change things: internal (client_id < 0) or from the controller."""
@@ -98,7 +116,7 @@ class AppCore:
             log.info("event (no session yet) %s: %s", kind, detail)
             return None
         ev = self.store.log_event(self.state.session_id, kind, detail,
-                                  trial_id=self.event_trial_id)
+                                  trial_id=self.event_trial_id, operator=self.actor())
         return ev.id
 
     def log_security(self, kind: str, source: str, detail: str) -> None:

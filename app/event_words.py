@@ -56,13 +56,15 @@ ACTION_WORDS: tuple[tuple[str, str, str], ...] = (
 class EventWords:
     """One event as the Review tab lists it: when (local clock time: the session's date is
     its title's), its heading, the sentence,
-    the alarm's acknowledgement ("" if none) and the stored technical line."""
+    the alarm's acknowledgement ("" if none) and the stored technical line; `who`: the
+    operator signed in and in control then ("" if none was stored)."""
 
     when: str
     heading: str
     sentence: str
     acknowledged: str
     technical: str
+    who: str = ""
 
 
 def is_plain(text: str) -> bool:
@@ -119,7 +121,7 @@ def event_words(item: SessionEvent) -> EventWords:
     if e.t_s is not None:
         technical += f", glove time {e.t_s:.3f} s"
     return EventWords(local_clock_words(e.created_at), heading,
-                      _sentence(e.kind, e.detail, e.faults), ack, technical)
+                      _sentence(e.kind, e.detail, e.faults), ack, technical, e.operator or "")
 
 
 def events_table(items: list[SessionEvent]) -> tuple[str, str]:
@@ -128,8 +130,8 @@ def events_table(items: list[SessionEvent]) -> tuple[str, str]:
     if not items:
         return "Nothing was recorded in this session: no stops, faults or alarms.", ""
     words = [event_words(i) for i in items]
-    plain = ["| when | what happened | alarm |", "|---|---|---|"]
-    plain += [f"| {w.when} | **{w.heading}**: {_cell(w.sentence)} | "
+    plain = ["| when | what happened | in control | alarm |", "|---|---|---|---|"]
+    plain += [f"| {w.when} | **{w.heading}**: {_cell(w.sentence)} | {_cell(w.who) or '—'} | "
               f"{_cell(w.acknowledged) or '—'} |" for w in words]
     tech = [f"- {w.when}: `{_code(w.technical)}`" for w in words]
     return "\n".join(plain), "\n".join(tech)

@@ -22,7 +22,17 @@ class ClientLeft(Request):
 
 @dataclass(frozen=True)
 class Unlock(Request):
-    code: str = field(repr=False)   # never printed or logged
+    """The prompt's answer: the access code (where the station needs one) and the sign-in
+    (where accounts are required: everywhere but --demo)."""
+
+    code: str = field(default="", repr=False)     # never printed or logged
+    name: str = ""
+    secret: str = field(default="", repr=False)   # never printed or logged
+
+
+@dataclass(frozen=True)
+class SignOut(Request):
+    pass
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,7 @@ class AppState:
     glove: GloveStatus = field(default_factory=GloveStatus)
     calibration: CalibrationStatus = field(default_factory=CalibrationStatus)
     controller: int | None = None           # client id holding control
+    controller_name: str | None = None      # who signed in there (None: --demo, or nobody)
     trial: TrialStatus = field(default_factory=TrialStatus)
     protocol: ProtocolStatus = field(default_factory=ProtocolStatus)
     result: TrialResult | None = None

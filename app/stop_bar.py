@@ -34,6 +34,8 @@ import viser
 from websockets.datastructures import Headers
 from websockets.http11 import Response
 
+from app.sign_in import MASK_SECRET_HTML
+
 log = logging.getLogger(__name__)
 
 STOP_PATH = "/stop"
@@ -140,7 +142,7 @@ def page_with_stop_bar(index_html: str) -> str:
     if at < 0:
         raise RuntimeError(f"{INDEX_PAGE} has no </head>: the Stop bar cannot be added "
                            "(check app/stop_bar.py against this viser version)")
-    return index_html[:at] + STOP_BAR_HTML + index_html[at:]
+    return index_html[:at] + STOP_BAR_HTML + MASK_SECRET_HTML + index_html[at:]
 
 
 # What `on_stop` gets: the browser's address and what was pressed; returns the words the

@@ -1,9 +1,10 @@
-"""One browser's view: the code prompt, or the top bar, the tabs and the 3D scene.
+"""One browser's view: the sign-in prompt, or the top bar, the tabs and the 3D scene.
 
 Every widget callback only builds a Request and submits it; the app's loop thread calls the
 `show_*` methods. Each browser has its own view (viser per-client GUI and scene), so a
-locked browser receives nothing but the prompt, and a reconnecting one is built from the
-current state.
+locked browser (not signed in, or without the station's access code) receives nothing but
+the prompt and the Stop bar, and a reconnecting one is built from the current state.
+Signing out (or being signed out when idle) takes the whole UI and scene away again.
 """
 
 # `# type: ignore[misc]` on `handle.value = ...`: viser's input handles declare a setter that
@@ -11,6 +12,7 @@ current state.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Literal
 
@@ -23,6 +25,7 @@ from app.panels.calibration import GlovePanel
 from app.panels.grasp import GraspPanel
 from app.panels.patient import PatientPanel
 from app.panels.review import ReviewPanel
+from app.sign_in import SECRET_LABEL
 from app.state import AppState, calibration_panel_words, calibration_words
 from app.words import (
     object_words,
@@ -32,43 +35,55 @@ from app.words import (
     status_words,
 )
 from glove.params import GloveParams
+from sessions.records import Operator
 
 
 class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
-    """One browser: the access prompt, or the top bar, the tabs (one panel module each) and
-    the 3D scene."""
+    """One browser: the sign-in prompt, or the top bar, the tabs (one panel module each) and
+    the 3D scene. `operator`: who signed in here (None in --demo, which has no accounts)."""
 
     def __init__(self, client: viser.ClientHandle, params: GloveParams, submit: Submit,
-                 objects_for: Callable[[str], Sequence[tuple[str, str]]], locked: bool
-                 ) -> None:
+                 objects_for: Callable[[str], Sequence[tuple[str, str]]], *,
+                 ask_code: bool, ask_sign_in: bool) -> None:
         self.client = client
         self.params = params
         self._submit = submit
         self._objects_for = objects_for
         self._object_names: dict[str, str] = {}
         self.unlocked = False
+        self.operator: Operator | None = None
+        self.last_active_s = time.monotonic()   # the loop thread's clock of its last request
         self.scene: GloveScene | None = None
         self._prompt: list = []
-        if locked:
+        self._ask_code = ask_code
+        self._ask_sign_in = ask_sign_in
+        if ask_code or ask_sign_in:
             self._build_prompt()
         else:
-            self.build()
+            self.build(None)
 
-    # --- access prompt -----------------------------------------------------------------
-    def _build_prompt(self) -> None:
+    # --- sign-in prompt ------------------------------------------------------------------
+    def _build_prompt(self, why: str = "") -> None:
         gui = self.client.gui
-        md = gui.add_markdown("### ExoGlove\nThis glove station needs its access code.")
-        code = gui.add_text("Access code", initial_value="")
-        btn = gui.add_button("Unlock")
-        self._prompt_msg = gui.add_markdown("")
+        asks = " and ".join(w for w, on in (("its access code", self._ask_code),
+                                             ("your name and password", self._ask_sign_in))
+                            if on)
+        md = gui.add_markdown(f"### ExoGlove\nThis glove station needs {asks}. Stop, at the "
+                              "bottom left, works without signing in.")
+        code = gui.add_text("Access code", initial_value="", visible=self._ask_code)
+        name = gui.add_text("Name", initial_value="", visible=self._ask_sign_in)
+        secret = gui.add_text(SECRET_LABEL, initial_value="", visible=self._ask_sign_in)
+        btn = gui.add_button("Sign in" if self._ask_sign_in else "Unlock",
+                             icon=viser.Icon.LOGIN)
+        self._prompt_msg = gui.add_markdown(why)
 
         def unlock(_e: object) -> None:
-            value = code.value
-            code.value = ""  # type: ignore[misc]
-            self._send(rq.Unlock, code=value)
+            answer = {"code": code.value, "name": name.value, "secret": secret.value}
+            code.value = secret.value = ""  # type: ignore[misc]
+            self._send(rq.Unlock, **answer)
 
         self._on_click(btn, unlock)
-        self._prompt = [md, code, btn, self._prompt_msg]
+        self._prompt = [md, code, name, secret, btn, self._prompt_msg]
 
     def refuse_code(self, wait: str | None = None) -> None:
         """Say the code was refused; `wait`: how long before the next try is taken."""
@@ -76,11 +91,29 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
                                     f"Too many wrong codes from this address: try again "
                                     f"in {wait}.")
 
-    def build(self) -> None:
-        """The full UI (after the code, or at once on a loopback server)."""
+    def refuse_sign_in(self, wait: str | None = None, no_accounts: bool = False) -> None:
+        """Say the sign-in was refused (never which of name and password was wrong)."""
+        self._prompt_msg.content = (
+            "This station has no accounts yet: an engineer adds one with "
+            "`exoglove operator add`." if no_accounts else
+            "That name and password do not match an account." if wait is None else
+            f"Too many failed sign-ins from this address: try again in {wait}.")
+
+    def sign_out(self, why: str) -> None:
+        """Take the UI and the scene away and show the sign-in prompt again, saying `why`."""
+        self.unlocked = False
+        self.operator = None
+        self.client.gui.reset()
+        self.client.scene.reset()
+        self.scene = None
+        self._build_prompt(why)
+
+    def build(self, operator: Operator | None) -> None:
+        """The full UI for `operator` (after sign-in, or at once in --demo)."""
         for h in self._prompt:
             h.remove()
         self._prompt = []
+        self.operator = operator
         self.unlocked = True
         gui = self.client.gui
         self.scene = GloveScene(self.client.scene, self.params, self.client.atomic)
@@ -103,6 +136,12 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
     def _build_top_bar(self, gui: viser.GuiApi) -> None:
         # Stop is not here: it is the Stop bar fixed on the page (app/stop_bar.py), which no
         # scrolling, collapsing or modal of this panel can hide.
+        who = ("Demo: simulation only, nothing is kept" if self.operator is None
+               else f"Signed in: **{self.operator.name}** ({self.operator.role})")
+        self.who_md = gui.add_markdown(who)
+        self.sign_out_btn = gui.add_button("Sign out", color="gray", icon=viser.Icon.LOGOUT,
+                                           visible=self.operator is not None)
+        self._on_click(self.sign_out_btn, lambda _e: self._send(rq.SignOut))
         self.status_md = gui.add_markdown("")
         self.control_btn = gui.add_button("Take control", icon=viser.Icon.STEERING_WHEEL)
         self._on_click(self.control_btn, lambda _e: self._send(rq.TakeControl))
@@ -117,7 +156,9 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         if not self.unlocked:
             return
         you = s.controller == self.id
-        control = "you" if you else ("nobody" if s.controller is None else "another browser")
+        control = "you" if you else ("nobody" if s.controller is None else
+                                     f"{s.controller_name} at another browser"
+                                     if s.controller_name else "another browser")
         g = s.glove
         glove = (f"{'Emulator' if g.kind == 'emulator' else 'Glove'} on {g.port} — "
                  f"{'connected' if g.connected else 'NOT connected'}") if g.kind != "none" \

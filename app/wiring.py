@@ -8,8 +8,10 @@ ones built before it are closed again and the error names what was wrong.
 
 from __future__ import annotations
 
+import tempfile
 import threading
 from contextlib import ExitStack
+from dataclasses import replace
 from pathlib import Path
 
 from app.access import AccessGate
@@ -53,9 +55,30 @@ def build_app(cfg: AppConfig) -> ExoGloveApp:
     return ExoGloveApp(build_parts(cfg))
 
 
+class NoOperators(RuntimeError):
+    """Nobody could sign in: the database holds no operator account."""
+
+
 def run_app(cfg: AppConfig) -> None:
-    """Serve until interrupted (Ctrl+C), then stop everything in order."""
+    """Serve until interrupted (Ctrl+C), then stop everything in order. --demo serves on a
+    throw-away database (deleted at exit); otherwise someone must be able to sign in."""
+    cfg.validate()
+    if cfg.demo:
+        with tempfile.TemporaryDirectory(prefix="exoglove-demo-") as tmp:
+            _serve(replace(cfg, db_path=str(Path(tmp) / "demo.db"),
+                           export_dir=str(Path(tmp) / "exports")))
+        return
+    _serve(cfg)
+
+
+def _serve(cfg: AppConfig) -> None:
     app = build_app(cfg)
+    if not cfg.demo and not app.store.operators():
+        app.stop()
+        raise NoOperators(
+            f"{cfg.db_path} has no operator account, so nobody could sign in. Add one "
+            f"first: exoglove operator add NAME --role engineer --db {cfg.db_path} (or "
+            "serve --demo to show the app on the simulation)")
     tune_interpreter_for_latency()
     app.start()
     print(f"ExoGlove running at http://{cfg.host}:{app.port}  (Ctrl+C to stop)", flush=True)

@@ -3,9 +3,10 @@
     .venv/bin/python -m bench.fuzz_ws                       # 100,000 read by the app, ~2-4 min
     .venv/bin/python -m bench.fuzz_ws --messages 20000 --clients 2 --seed 7
 
-A legitimate browser connects first and holds control (a Python client speaking viser's
-protocol, as the page does). Then CLIENTS hostile clients connect again and again, each
-with the app's own Origin (the worst case: the web door lets them in), and send frames of
+A legitimate browser connects first, signs in and holds control (a Python client speaking
+viser's protocol, as the page does). Then CLIENTS hostile clients connect again and again,
+each with the app's own Origin and signed in as a therapist (the worst case: an insider whom
+the web door and the sign-in let in), and send frames of
 these kinds, drawn at random: random bytes, msgpack junk, text frames, truncated and deeply
 nested frames, message types a browser of this app never sends, GUI updates that set a
 control's other properties (disabled, visible, callbacks), clicks on the controlling
@@ -63,6 +64,17 @@ def camera_message(**override: Any) -> bytes:
            "up_direction": [0.0, 0.0, 1.0]}
     msg.update(override)
     return msgspec.msgpack.encode(msg)
+
+
+FUZZ_OPERATOR = ("Fuzz Therapist", "fuzz campaign secret")
+LEGIT_FRAMES_PER_CONNECTION = 4   # the camera message, the name, the password, Sign in
+
+
+def add_fuzz_operator(store: Any) -> None:
+    """The therapist's account every client of the campaign signs in with."""
+    name, secret = FUZZ_OPERATOR
+    if name not in {o.name for o in store.operators(include_disabled=True)}:
+        store.add_operator(name, "therapist", secret)
 
 
 def click(uuid: str, value: Any = True) -> bytes:
@@ -212,13 +224,27 @@ def _open(port: int, origin: str) -> Any:
                    ping_interval=None)
 
 
-async def legit_browser(port: int) -> tuple[ClientConnection, ControlBook, asyncio.Task[None]]:
-    """A browser that opens the page: its camera message, then its GUI arrives."""
+async def sign_in(ws: ClientConnection, book: ControlBook, timeout_s: float,
+                  operator: tuple[str, str] = FUZZ_OPERATOR) -> bool:
+    """Answer the sign-in prompt as the page does: type the name and password, press Sign
+    in; True once the app's GUI has arrived."""
+    if not await _wait_for(book, "Sign in", timeout_s):
+        return False
+    by_label = {c.label: u for u, c in book.controls.items()}
+    for label, value in zip(("Name", "Password"), operator, strict=True):
+        await ws.send(click(by_label[label], value))
+    await ws.send(click(by_label["Sign in"]))
+    return await _wait_for(book, "Take control", timeout_s)
+
+
+async def legit_browser(port: int, operator: tuple[str, str] = FUZZ_OPERATOR
+                        ) -> tuple[ClientConnection, ControlBook, asyncio.Task[None]]:
+    """A browser that opens the page: its camera message, the sign-in, then its GUI."""
     ws = await _open(port, f"http://127.0.0.1:{port}")
     book = ControlBook()
     reader = asyncio.create_task(_drain(ws, book))
     await ws.send(camera_message())
-    if not await _wait_for(book, "Take control", 60.0):
+    if not await sign_in(ws, book, 60.0, operator):
         raise RuntimeError("the legitimate browser got no page within 60 s")
     return ws, book, reader
 
@@ -242,7 +268,7 @@ async def _hostile_client(port: int, rng: random.Random, foreign: list[str], tal
                 tally.sent += 1
                 tally.kinds["before_camera"] += 1
             await ws.send(camera_message())
-            await _wait_for(book, "Take control", 30.0)
+            await sign_in(ws, book, 30.0)
             for i in range(BURST):
                 if done():
                     break
@@ -334,6 +360,7 @@ class Result:
 def run(app: Any, messages: int, clients: int, seed: int) -> Result:
     """The campaign against a started app until it has read `messages` hostile frames, and
     what it changed (nothing, if all is well)."""
+    add_fuzz_operator(app.store)
     errors = _Errors()
     root = logging.getLogger()
     root.addHandler(errors)

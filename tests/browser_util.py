@@ -5,16 +5,45 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+# The accounts `with_operators` adds to a test app's database (app/sign_in.py).
+OPERATORS: dict[str, tuple[str, str]] = {"engineer": ("Test Engineer", "engineer secret 1"),
+                                         "therapist": ("Test Therapist", "therapist secret 1")}
 
-def open_app(browser, port: int, width: int = 1200, height: int = 820):
-    """Open the app. Headless WebGL renders in software, so a busy 2-core machine can take
-    seconds per frame: generous timeouts, and a viewport no larger than needed."""
+
+def with_operators(app):
+    """`app` (an ExoGloveApp) with an engineer's and a therapist's account in its store."""
+    known = {o.name for o in app.store.operators(include_disabled=True)}
+    for role, (name, secret) in OPERATORS.items():
+        if name not in known:
+            app.store.add_operator(name, role, secret)
+    return app
+
+
+def open_app(browser, port: int, width: int = 1200, height: int = 820,
+             sign_in_as: str | None = "engineer"):
+    """Open the app and sign in as one of OPERATORS (None: stay at the prompt). Headless
+    WebGL renders in software, so a busy 2-core machine can take seconds per frame:
+    generous timeouts, and a viewport no larger than needed."""
     page = browser.new_page(viewport={"width": width, "height": height})
     page.set_default_timeout(90_000)
     page.goto(f"http://127.0.0.1:{port}/", wait_until="domcontentloaded")
+    if sign_in_as is None:
+        page.get_by_role("button", name="Sign in").wait_for(timeout=90_000)
+        return page
+    sign_in(page, *OPERATORS[sign_in_as])
     page.wait_for_selector("text=Patient", timeout=90_000)
     dismiss_webgl_toast(page)
     return page
+
+
+def sign_in(page, name: str, secret: str) -> None:
+    """Answer the sign-in prompt."""
+    button = page.get_by_role("button", name="Sign in")
+    button.wait_for(timeout=90_000)
+    field(page, "Name").fill(name)
+    field(page, "Password").fill(secret)
+    field(page, "Password").press("Tab")
+    button.click()
 
 
 def dismiss_webgl_toast(page) -> None:

@@ -17,7 +17,7 @@ from app.wiring import build_app
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from policy.runner import RunnerSample
 from sessions.records import Event
-from tests.browser_util import wait_until
+from tests.browser_util import wait_until, with_operators
 
 EMULATOR_ID = EmulatorConfig().device_id
 PATIENT = "P-0901"
@@ -52,7 +52,7 @@ def make_app(tmp_path: Path, **cfg: object) -> ExoGloveApp:
                              "export_dir": str(tmp_path / "exports"), "policy_path": "scripted",
                              "trial_duration_s": 12.0}
     kw.update(cfg)
-    return build_app(AppConfig(**kw)).start()  # type: ignore[arg-type]
+    return with_operators(build_app(AppConfig(**kw))).start()  # type: ignore[arg-type]
 
 
 def handle(app: ExoGloveApp, req: object) -> str:

@@ -21,7 +21,14 @@ from app.access import (
 from app.app import ExoGloveApp
 from app.config import AppConfig
 from app.wiring import build_app, build_parts
-from tests.browser_util import dismiss_webgl_toast, field, wait_until
+from tests.browser_util import (
+    OPERATORS,
+    dismiss_webgl_toast,
+    field,
+    sign_in,
+    wait_until,
+    with_operators,
+)
 
 pytestmark = pytest.mark.browser
 CODE = "tulip-harbor-42"
@@ -78,8 +85,8 @@ def test_gate_limits_attempts_globally():
 @pytest.fixture()
 def gated_app(tmp_path):
     # 127.0.0.2 is loopback on this machine but not the default host, so the gate applies.
-    a = build_app(AppConfig(host="127.0.0.2", port=8230, db_path=str(tmp_path / "s.db"),
-                            access_code=CODE, policy_path="scripted")).start()
+    a = with_operators(build_app(AppConfig(host="127.0.0.2", port=8230, db_path=str(tmp_path / "s.db"),
+                                           access_code=CODE, policy_path="scripted"))).start()
     yield a
     a.stop()
 
@@ -104,11 +111,11 @@ def test_locked_browser_sees_only_the_prompt(gated_app, chromium, artifacts_dir,
     page.screenshot(path=str(artifacts_dir / "access_prompt.png"))
     # Wrong code: refused.
     field(page, "Access code").fill("not-the-code")
-    page.get_by_role("button", name="Unlock").click()
+    page.get_by_role("button", name="Sign in").click()
     page.get_by_text("not right").wait_for(timeout=10_000)
     # Right code: the app appears.
     field(page, "Access code").fill(CODE)
-    page.get_by_role("button", name="Unlock").click()
+    sign_in(page, *OPERATORS["therapist"])
     page.get_by_role("tab", name="Patient").wait_for(timeout=60_000)
     assert view.unlocked
     assert CODE not in caplog.text and "not-the-code" not in caplog.text
@@ -122,14 +129,14 @@ def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog):
     clock = Clock()
     parts = build_parts(AppConfig(host="127.0.0.2", port=8232, db_path=str(tmp_path / "s.db"),
                                   access_code=CODE, policy_path="scripted"))
-    app = ExoGloveApp(replace(parts, gate=AccessGate(CODE, clock=clock))).start()
+    app = with_operators(ExoGloveApp(replace(parts, gate=AccessGate(CODE, clock=clock)))).start()
     try:
         def try_code(code: str, answer: str) -> None:
             page = chromium.new_page(viewport={"width": 900, "height": 700})
             page.goto(f"http://127.0.0.2:{app.port}/")
             page.get_by_text("needs its access code").wait_for(timeout=60_000)
             field(page, "Access code").fill(code)
-            page.get_by_role("button", name="Unlock").click()
+            sign_in(page, *OPERATORS["therapist"])
             page.get_by_text(answer).wait_for(timeout=30_000)
             page.close()
 

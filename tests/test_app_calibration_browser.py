@@ -10,15 +10,15 @@ import pytest
 from app.config import AppConfig
 from app.wiring import build_app
 from glove import protocol as p
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, open_app, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
 def app(tmp_path, firmware_built):
-    a = build_app(AppConfig(port=8210, db_path=str(tmp_path / "s.db"),
-                            policy_path="scripted")).start()
+    a = with_operators(build_app(AppConfig(port=8210, db_path=str(tmp_path / "s.db"),
+                                           policy_path="scripted"))).start()
     yield a
     a.stop()
 

@@ -17,16 +17,16 @@ import pytest
 from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, open_app, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
 def app(torque_calibrated_db, tmp_path):
-    a = build_app(AppConfig(port=8340, db_path=str(torque_calibrated_db),
-                            policy_path="scripted", export_dir=str(tmp_path / "exports"))
-                  ).start()
+    a = with_operators(build_app(AppConfig(port=8340, db_path=str(torque_calibrated_db),
+                                           policy_path="scripted", export_dir=str(tmp_path / "exports"))
+                                 )).start()
     yield a
     a.stop()
 

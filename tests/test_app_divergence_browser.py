@@ -20,7 +20,7 @@ import pytest
 
 from app import requests as rq
 from glove.params import DIGITS
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until
+from tests.browser_util import OPERATORS, assert_page_plain, choose, open_app, wait_until
 from tests.drill_util import (
     EMULATOR_ID,
     PATIENT,
@@ -118,11 +118,11 @@ def test_a_changed_hand_shows_as_a_large_difference_from_the_simulation(
         choose(page, "Verdict: the object was", "Partly held")
         choose(page, "Verdict: fatigue (0-10)", "3")
         page.get_by_role("button", name="Verdict: save verdict").click()
-        page.get_by_text("Your verdict: partly held, fatigue 3/10 (dr-day2").wait_for(
+        page.get_by_text(f"Your verdict: partly held, fatigue 3/10 ({OPERATORS['engineer'][0]}").wait_for(
             timeout=10_000)
         verdict = day2.store.verdict(same)
         assert verdict is not None and (verdict.outcome, verdict.fatigue, verdict.judged_by) \
-            == ("partly", 3, "dr-day2")
+            == ("partly", 3, OPERATORS["engineer"][0])
         assert day2.store.verdict(changed) is None
         page.get_by_text("Your verdict: partly held").scroll_into_view_if_needed()
         page.screenshot(path=str(artifacts_dir / "divergence_3_older_trial_judged.png"))

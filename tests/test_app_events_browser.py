@@ -13,15 +13,22 @@ from app.config import AppConfig
 from app.event_words import event_words
 from app.wiring import build_app
 from sessions.review import session_events
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until
+from tests.browser_util import (
+    OPERATORS,
+    assert_page_plain,
+    choose,
+    open_app,
+    wait_until,
+    with_operators,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
 def app(tmp_path, firmware_built):
-    a = build_app(AppConfig(port=8390, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            operator="dr-events", export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8390, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           operator="dr-events", export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 
@@ -58,7 +65,7 @@ def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifa
     kinds = [i.event.kind for i in items]
     assert "link_lost" in kinds and "operator_action" in kinds, kinds
     lost = next(i for i in items if i.event.kind == "link_lost")
-    assert lost.event.acknowledged and lost.event.acknowledged_by == "dr-events"
+    assert lost.event.acknowledged and lost.event.acknowledged_by == OPERATORS["engineer"][0]
     lost_words = event_words(lost)
 
     page.get_by_role("tab", name="Review").click()
@@ -69,7 +76,7 @@ def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifa
     text = table.inner_text()
     assert "Stop was pressed" in text
     assert "Connection lost" in text and lost_words.sentence in text
-    assert lost_words.acknowledged in text and "acknowledged by dr-events" in text
+    assert lost_words.acknowledged in text and f"acknowledged by {OPERATORS['engineer'][0]}" in text
     assert table.get_by_role("row").count() == len(items) + 1
     # The stored lines are one click away, not on the page until asked for.
     detail = page.get_by_text("Technical detail of these events")

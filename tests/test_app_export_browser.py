@@ -14,15 +14,15 @@ from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
 from sessions.review import patient_sessions, trial_samples
-from tests.browser_util import assert_page_plain, open_app, wait_until
+from tests.browser_util import assert_page_plain, open_app, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
 def app(tmp_path):
-    a = build_app(AppConfig(port=8350, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8350, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

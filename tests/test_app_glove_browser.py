@@ -11,15 +11,15 @@ from viser._messages import ShareUrlDisconnect, ShareUrlRequest
 
 from app.config import AppConfig
 from app.wiring import build_app
-from tests.browser_util import open_app, wait_until
+from tests.browser_util import open_app, wait_until, with_operators
 
 pytestmark = pytest.mark.browser
 
 
 @pytest.fixture()
 def app(tmp_path):
-    a = build_app(AppConfig(port=8180, db_path=str(tmp_path / "s.db"),
-                            policy_path="scripted")).start()
+    a = with_operators(build_app(AppConfig(port=8180, db_path=str(tmp_path / "s.db"),
+                                           policy_path="scripted"))).start()
     yield a
     a.stop()
 

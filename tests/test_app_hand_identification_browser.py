@@ -12,7 +12,7 @@ from app.config import AppConfig
 from app.wiring import build_app
 from glove.calibration_procedure import Phase
 from sessions import SessionStore
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, open_app, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -25,8 +25,8 @@ def app(tmp_path, firmware_built):
     db = tmp_path / "s.db"
     with SessionStore(db) as store:
         store.create_patient(PATIENT, "right")
-    a = build_app(AppConfig(port=8198, db_path=str(db), policy_path="scripted",
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8198, db_path=str(db), policy_path="scripted",
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

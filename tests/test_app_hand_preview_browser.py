@@ -9,7 +9,7 @@ import pytest
 from app.config import AppConfig
 from app.wiring import build_app
 from sessions import SessionStore
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until
+from tests.browser_util import assert_page_plain, choose, open_app, wait_until, with_operators
 from tests.drill_util import EMULATOR_ID
 from tests.test_app_hand_preview import STIFF, stiff_identification
 
@@ -24,8 +24,8 @@ def app(tmp_path, firmware_built):
         store.register_glove(EMULATOR_ID, "1.0.0")
         store.add_hand_identification(STIFF, EMULATOR_ID, stiff_identification(),
                                       operator="dr-test")
-    a = build_app(AppConfig(port=8197, db_path=str(db), policy_path="scripted",
-                            trial_duration_s=6.0, export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8197, db_path=str(db), policy_path="scripted",
+                                           trial_duration_s=6.0, export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

@@ -19,7 +19,16 @@ import viser
 from app.config import AppConfig
 from app.panels.base import PanelBase
 from app.wiring import build_app
-from bench.fuzz_ws import ControlBook, camera_message, click, legit_browser, run
+from bench.fuzz_ws import (
+    LEGIT_FRAMES_PER_CONNECTION,
+    ControlBook,
+    add_fuzz_operator,
+    camera_message,
+    click,
+    legit_browser,
+    run,
+)
+from tests.browser_util import with_operators
 
 T = TypeVar("T")
 
@@ -33,9 +42,10 @@ def _in_thread(fn: Callable[[], T]) -> T:
 
 @pytest.fixture()
 def app(tmp_path):
-    a = build_app(AppConfig(port=8250, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            realtime=False)).start()
+    a = with_operators(build_app(AppConfig(port=8250, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           realtime=False))).start()
     a.store.create_patient("P-0001", "right")
+    add_fuzz_operator(a.store)
     yield a
     a.stop()
 
@@ -146,9 +156,9 @@ def test_short_fuzz_campaign_crashes_nothing_and_changes_nothing(app):
     assert result.crashes == 0
     assert result.changed == {}
     # The campaign runs until the app has read 3000 frames; each connection's camera message
-    # is one of them but not a hostile frame, so `sent` may fall short by a reconnection.
+    # and sign-in are among them but are not hostile frames, so `sent` falls short by those.
     assert result.screened_frames >= 3000
-    assert result.tally.sent >= 3000 - result.tally.connections
+    assert result.tally.sent >= 3000 - LEGIT_FRAMES_PER_CONNECTION * result.tally.connections
     assert result.dropped_frames > 1000 and result.forged_logged > 0
     assert result.errors == []          # mistyped values are counted, not printed
     assert result.viser_refused > 0

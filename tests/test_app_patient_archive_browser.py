@@ -11,12 +11,14 @@ from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
 from tests.browser_util import (
+    OPERATORS,
     assert_page_plain,
     choose,
     field,
     open_app,
     type_into,
     wait_until,
+    with_operators,
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -24,8 +26,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 @pytest.fixture()
 def app(tmp_path):
-    a = build_app(AppConfig(port=8375, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            operator="dr-archive", export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8375, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           operator="dr-archive", export_dir=str(tmp_path / "exports")))).start()
     a.store.create_patient("P-0602", "left")
     a.store.create_patient("P-0601", "right", notes="C6 injury, right hand",
                            force_limits={"index": 6.0})
@@ -57,7 +59,7 @@ def test_change_archive_and_restore_a_patient(app, chromium, artifacts_dir):
     stored = app.store.get_patient("P-0601")
     assert stored.notes == "C6 injury; tolerates 6 N at the index"
     assert stored.force_limit("index") == 6.0
-    assert {c.changed_by for c in app.store.patient_changes("P-0601")} == {"dr-archive"}
+    assert {c.changed_by for c in app.store.patient_changes("P-0601")} == {OPERATORS["engineer"][0]}
     page.screenshot(path=str(artifacts_dir / "patient_1_changed.png"), full_page=True)
     assert_page_plain(page)
 

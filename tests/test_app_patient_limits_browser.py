@@ -11,15 +11,15 @@ from app.patient_limits import new_patient_limits
 from app.wiring import build_app
 from glove.device import ACTUATORS
 from sessions.errors import SessionStoreError
-from tests.browser_util import field, open_app, type_into, wait_until
+from tests.browser_util import field, open_app, type_into, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
 def app(tmp_path):
-    a = build_app(AppConfig(port=8360, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8360, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

@@ -13,7 +13,14 @@ import pytest
 from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
-from tests.browser_util import assert_page_plain, choose, open_app, type_into, wait_until
+from tests.browser_util import (
+    assert_page_plain,
+    choose,
+    open_app,
+    type_into,
+    wait_until,
+    with_operators,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -22,8 +29,8 @@ HOLD_S, REST_S = 5.0, 3.0
 
 @pytest.fixture()
 def glove_app(calibrated_db, tmp_path, firmware_built):
-    a = build_app(AppConfig(port=8215, db_path=str(calibrated_db), policy_path="scripted",
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8215, db_path=str(calibrated_db), policy_path="scripted",
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

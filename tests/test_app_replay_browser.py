@@ -21,7 +21,7 @@ from glove.hand_pose import glove_pose
 from glove.limits import limits_of
 from glove.params import DIGITS
 from sessions.review import patient_sessions, trial_samples
-from tests.browser_util import assert_page_plain, field, open_app, wait_until
+from tests.browser_util import assert_page_plain, field, open_app, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -29,8 +29,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 @pytest.fixture()
 def app(tmp_path):
     # Previews of 8 s: long enough to replay while the second one runs.
-    a = build_app(AppConfig(port=8380, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            trial_duration_s=8.0, export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8380, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           trial_duration_s=8.0, export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

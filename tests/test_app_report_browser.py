@@ -19,7 +19,7 @@ from glove.device import ACTUATORS, LINEAR, Mode
 from sessions.schema import measured_col, mode_col
 from sessions.store import SessionStore
 from sessions.synthetic import observation, write_samples
-from tests.browser_util import assert_plain_words, open_app, wait_until
+from tests.browser_util import assert_plain_words, open_app, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -80,8 +80,8 @@ def history(tmp_path) -> dict:
 
 @pytest.fixture()
 def app(history, tmp_path):
-    a = build_app(AppConfig(port=8395, db_path=str(history["db"]), policy_path="scripted",
-                            operator="dr-report", export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8395, db_path=str(history["db"]), policy_path="scripted",
+                                           operator="dr-report", export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

@@ -20,7 +20,15 @@ import pytest
 from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
-from tests.browser_util import assert_page_plain, choose, field, open_app, wait_until
+from tests.browser_util import (
+    OPERATORS,
+    assert_page_plain,
+    choose,
+    field,
+    open_app,
+    wait_until,
+    with_operators,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -97,9 +105,9 @@ def _assert_stopped_within_a_period(app, runner, pressed_after: float, how: str,
 
 @pytest.fixture()
 def sim_app(tmp_path):
-    a = build_app(AppConfig(port=8330, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            trial_duration_s=20.0, export_dir=str(tmp_path / "exports"))
-                  ).start()
+    a = with_operators(build_app(AppConfig(port=8330, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           trial_duration_s=20.0, export_dir=str(tmp_path / "exports"))
+                                 )).start()
     yield a
     a.stop()
 
@@ -189,9 +197,9 @@ def test_stop_door_takes_only_the_apps_own_page(sim_app):
 
 @pytest.fixture()
 def glove_app(calibrated_db, tmp_path, firmware_built):
-    a = build_app(AppConfig(port=8331, db_path=str(calibrated_db), glove_trial_duration_s=15.0,
-                            trial_duration_s=20.0, policy_path="scripted",
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8331, db_path=str(calibrated_db), glove_trial_duration_s=15.0,
+                                           trial_duration_s=20.0, policy_path="scripted",
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 
@@ -210,7 +218,8 @@ def test_a_watching_browser_stops_the_glove_and_stop_works_over_the_modal(
     wait_until(lambda: app.state.glove.connected and app.glove_runner is not None,
                timeout_s=60, what=f"glove connected ({app.state.message})")
     watcher = open_app(chromium, app.port, width=1000, height=640)
-    watcher.get_by_text("Control: another browser").first.wait_for(timeout=30_000)
+    watcher.get_by_text(f"Control: {OPERATORS['engineer'][0]} at another browser").first \
+        .wait_for(timeout=30_000)
 
     # 1. The holder runs the grasp on the glove; the watcher, without control, stops it.
     holder.get_by_role("tab", name="Grasp").click()

@@ -19,6 +19,7 @@ from tests.browser_util import (
     field,
     open_app,
     wait_until,
+    with_operators,
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -27,8 +28,8 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 @pytest.fixture()
 def app(calibrated_db, tmp_path, firmware_built):
     # A long grasp, so that Stop lands mid-grasp even when the software-rendered page is slow.
-    a = build_app(AppConfig(port=8190, db_path=str(calibrated_db), glove_trial_duration_s=15.0,
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8190, db_path=str(calibrated_db), glove_trial_duration_s=15.0,
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 
@@ -113,8 +114,8 @@ def test_preview_run_stop_review(app, chromium, artifacts_dir):
 def app_12s(calibrated_db, tmp_path, firmware_built):
     """The same clinic with 12 s glove trials: long enough to hold the jar through the success
     rule's last second, and to land Stop during the lift on a slow software-rendered page."""
-    a = build_app(AppConfig(port=8191, db_path=str(calibrated_db), glove_trial_duration_s=12.0,
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8191, db_path=str(calibrated_db), glove_trial_duration_s=12.0,
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 

@@ -12,16 +12,24 @@ from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
 from sessions.review import patient_trends
-from tests.browser_util import assert_page_plain, choose, field, open_app, wait_until
+from tests.browser_util import (
+    OPERATORS,
+    assert_page_plain,
+    choose,
+    field,
+    open_app,
+    wait_until,
+    with_operators,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 @pytest.fixture()
 def app(calibrated_db, tmp_path, firmware_built):
-    a = build_app(AppConfig(port=8370, db_path=str(calibrated_db), glove_trial_duration_s=6.0,
-                            policy_path="scripted", operator="dr-verdict",
-                            export_dir=str(tmp_path / "exports"))).start()
+    a = with_operators(build_app(AppConfig(port=8370, db_path=str(calibrated_db), glove_trial_duration_s=6.0,
+                                           policy_path="scripted", operator="dr-verdict",
+                                           export_dir=str(tmp_path / "exports")))).start()
     yield a
     a.stop()
 
@@ -69,7 +77,8 @@ def test_a_verdict_on_a_glove_trial_is_stored_and_counted(app, chromium, artifac
     verdict = app.store.verdict(trial_id)
     assert verdict is not None
     assert (verdict.outcome, verdict.pain, verdict.fatigue, verdict.note, verdict.judged_by) \
-        == ("partly", 2, None, "slipped at the lift, no complaint", "dr-verdict")
+        == ("partly", 2, None, "slipped at the lift, no complaint",
+           OPERATORS["engineer"][0])
 
     # Counted in the trends, previews and glove trials apart.
     trends = patient_trends(app.store, "P-0501")

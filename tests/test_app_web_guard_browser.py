@@ -20,7 +20,7 @@ from websockets.exceptions import InvalidStatus
 from app.config import AppConfig
 from app.web_guard import GuardPolicy
 from app.wiring import build_app
-from tests.browser_util import open_app, wait_until
+from tests.browser_util import open_app, wait_until, with_operators
 from tests.conftest import CHROMIUM, CHROMIUM_ARGS
 
 pytestmark = pytest.mark.browser
@@ -40,8 +40,8 @@ ws.onclose = (e) => { if (window.result === "pending") window.result = "closed "
 
 @pytest.fixture()
 def app(tmp_path):
-    a = build_app(AppConfig(port=8240, db_path=str(tmp_path / "s.db"), policy_path="scripted",
-                            allowed_origins=(PROXY,))).start()
+    a = with_operators(build_app(AppConfig(port=8240, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+                                           allowed_origins=(PROXY,)))).start()
     yield a
     a.stop()
 
@@ -135,7 +135,7 @@ def test_the_apps_own_page_works(app, chromium):
     page = open_app(chromium, app.port)
     page.get_by_role("tab", name="Patient").wait_for(timeout=60_000)
     assert len(app.views) == 1
-    assert app.store.security_events() == []
+    assert [e.kind for e in app.store.security_events()] == ["signed_in"]   # nothing refused
     page.close()
 
 
@@ -160,7 +160,8 @@ def test_foreign_host_and_origin_are_refused_from_any_client(app):
     assert len(_stored(app, "origin_refused")) == 4
     hosts = _stored(app, "host_refused")
     assert len(hosts) == 2 and all("rebind.example" in d for d in hosts)
-    assert all(e.source.startswith("127.0.0.1:") for e in app.store.security_events())
+    assert all(e.source.startswith("127.0.0.1:") for e in app.store.security_events()
+               if e.kind.endswith("_refused"))
 
 
 def test_policy_names_only_the_apps_own_hosts():

@@ -109,3 +109,14 @@ def test_local_time_words_read_a_stored_utc_time(monkeypatch):
     finally:
         monkeypatch.delenv("TZ")
         time.tzset()
+
+
+def test_each_event_says_who_was_in_control(store):
+    session = store.start_session("P-0801", "glove-1", operator="dr-a", device_kind="sim")
+    store.log_event(session.id, "operator_action", "browser 2 took control", operator="dr-b")
+    store.log_event(session.id, "note", "samples dropped")   # the machine alone
+    items = session_events(store, session.id)
+    assert [event_words(i).who for i in items] == ["dr-b", ""]
+    plain, _ = events_table(items)
+    rows = plain.splitlines()[2:]
+    assert "| dr-b |" in rows[0] and "| — |" in rows[1]

@@ -61,6 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help=f.metadata[CLI_HELP] + shown)
     p.add_argument("--access-code-file", default=None,
                    help="file holding the access code (or set EXOGLOVE_ACCESS_CODE)")
+    p.add_argument("--demo", action="store_true",
+                   help="simulation only, on a throw-away database deleted at exit, with no "
+                        "sign-in: to show the app, never for a patient")
     p.set_defaults(func=_run)
 
 
@@ -84,7 +87,8 @@ def _value(f: Field[Any], args: argparse.Namespace) -> Any:
 def config_from_args(args: argparse.Namespace) -> AppConfig:
     """The AppConfig the parsed options describe."""
     values = {f.name: _value(f, args) for f in _cli_fields()}
-    return AppConfig(**values, access_code=_access_code(args.access_code_file))
+    return AppConfig(**values, access_code=_access_code(args.access_code_file),
+                     demo=bool(getattr(args, "demo", False)))
 
 
 def _run(args: argparse.Namespace) -> int:

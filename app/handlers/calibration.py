@@ -20,6 +20,7 @@ from app import stored_calibrations
 from app.calibration_session import CalibrationSession, CalibrationUpdate, HandSetup
 from app.core import AppCore
 from app.messages import CalibrationProgress
+from app.sign_in import ENGINEER_PROCEDURES
 from app.view import ClientView
 from app.words import day_words, stiffness_words
 from glove.calibration_hand import HAND_PROCEDURE, HandProcedure
@@ -49,6 +50,21 @@ class CalibrationControl:
         if self.session is not None:
             self.session.close()
             self.session = None
+
+    def permitted(self, req: rq.CalibrationAction, view: ClientView) -> bool:
+        """Whether the browser's operator may do this: a glove calibration is an engineer's
+        (app/sign_in.py); cancelling is anyone's. A refusal is told and logged."""
+        procedure = (req.procedure if req.action == "start"
+                     else self.session.procedure if self.session is not None else "")
+        if req.action == "cancel" or procedure not in ENGINEER_PROCEDURES or view.engineer:
+            return True
+        who = view.operator.name if view.operator is not None else "?"
+        view.notify("Engineers only", "Calibrating the glove is for engineers: ask one to "
+                                      "sign in.", color="orange")
+        self._core.log_security("role_refused", self._core.guard.peer_of(req.client_id),
+                                f"browser {req.client_id}: {who} (therapist) asked to "
+                                f"{req.action} the {procedure} calibration")
+        return False
 
     def on_action(self, req: rq.CalibrationAction) -> None:
         core = self._core
@@ -108,7 +124,7 @@ class CalibrationControl:
         core = self._core
         g = core.state.glove
         assert isinstance(cal.proc, CalibrationProcedure)
-        rec = cal.proc.save(core.store, g.identity, core.cfg.operator, g.firmware)
+        rec = cal.proc.save(core.store, g.identity, core.actor(), g.firmware)
         device = core.hub.glove
         if not isinstance(device, SerialDevice):
             raise RuntimeError("the glove was disconnected before its calibration was applied")
@@ -133,7 +149,7 @@ class CalibrationControl:
         try:
             core.store.register_glove(g.identity, g.firmware or None)
             rec = core.store.add_hand_identification(code, g.identity, ident,
-                                                     operator=core.cfg.operator)
+                                                     operator=core.actor())
         except SessionStoreError as exc:
             log.exception("could not store the hand identification of %s", code)
             core.set(message=f"The hand identification was not stored: {exc}")

@@ -1,6 +1,7 @@
-"""Browsers: one joins (a view is built, or the code prompt when access needs a code), is
-unlocked by the access code (tries limited per source address, each wrong one stored in the
-security log, the code never), takes control, or leaves.
+"""Browsers: one joins (the sign-in prompt, with the access code where the station needs
+one; the view at once in --demo), signs in (tries limited per source address, each failure
+stored in the security log, a code or password never), takes control, signs out (or is
+signed out when unused, app/sign_in.py), or leaves.
 
 A browser that joins or reconnects is brought up to the current state (`populate`). The
 documented rule for leaving: if the browser in control goes away while a grasp runs, the
@@ -10,20 +11,23 @@ grasp is stopped and the glove opens; a browser that only watches may leave free
 from __future__ import annotations
 
 import logging
+import time
 
 import viser
 
 from app import requests as rq
-from app.access import wait_words
+from app.access import Verdict, wait_words
 from app.core import AppCore
 from app.handlers.calibration import CalibrationControl
 from app.handlers.glove_link import GloveLink
 from app.handlers.patients import Patients
 from app.handlers.review import Review
 from app.handlers.stop import StopAndAlarms
+from app.sign_in import idle_words
 from app.view import ClientView
 from app.web_guard import UNKNOWN_PEER
 from glove.hand_pose import glove_pose
+from sessions.records import Operator
 
 log = logging.getLogger(__name__)
 FORGED_STORED_PER_BROWSER = 20
@@ -49,12 +53,12 @@ class Clients:
         if not isinstance(client, viser.ClientHandle):
             raise TypeError(f"ClientJoined.handle must be a viser ClientHandle, got {client!r}")
         view = ClientView(client, core.params, core.submit, core.hub.objects_for,
-                          locked=core.gate.required)
+                          ask_code=core.gate.required, ask_sign_in=core.sign_in_required)
         # Where it came from, read now: the guard forgets it when the browser leaves.
         self._sources[req.client_id] = core.guard.peer_of(req.client_id)
         with core.lock:
             core.views[req.client_id] = view
-        if not core.gate.required:
+        if view.unlocked:
             self.populate(view)
 
     def on_left(self, req: rq.ClientLeft) -> None:
@@ -79,8 +83,10 @@ class Clients:
             return
         source = self._sources.get(req.client_id, UNKNOWN_PEER)
         verdict = core.gate.check(source, req.code)
-        if verdict.ok:
-            view.build()
+        if verdict.ok and core.sign_in_required:
+            self._sign_in(view, source, req)
+        elif verdict.ok:
+            view.build(None)
             self.populate(view)
             log.info("browser %d unlocked", req.client_id)
         elif verdict.locked_out:
@@ -97,6 +103,81 @@ class Clients:
             core.log_security("code_failed", source,
                               f"browser {req.client_id}: wrong access code "
                               f"({verdict.failures} from this address)")
+
+    def _sign_in(self, view: ClientView, source: str, req: rq.Unlock) -> None:
+        core = self._core
+        found: list[Operator] = []
+
+        def right() -> bool:
+            op = core.store.verify_operator(req.name, req.secret)
+            found.extend([op] if op is not None else [])
+            return op is not None
+
+        verdict: Verdict = core.sign_in_gate.limited(source, right)
+        if verdict.ok:
+            op = found[0]
+            view.build(op)
+            view.last_active_s = time.monotonic()
+            self.populate(view)
+            core.log_security("signed_in", source,
+                              f"browser {req.client_id}: {op.name} ({op.role}) signed in")
+            return
+        if not verdict.locked_out and not core.store.operators():
+            view.refuse_sign_in(no_accounts=True)
+        else:
+            view.refuse_sign_in(wait_words(verdict.wait_s) if verdict.locked_out else None)
+        # The name only if it is an account's: a password typed into the name field
+        # must not reach the log.
+        known = any(o.name.casefold() == req.name.strip().casefold()
+                    for o in core.store.operators(include_disabled=True))
+        who = f"as {req.name.strip()!r}" if known else "with a name that has no account"
+        if verdict.locked_out:
+            if (source, -verdict.failures) not in self._lockouts_logged:
+                self._lockouts_logged.add((source, -verdict.failures))
+                core.log_security("sign_in_locked_out", source,
+                                  f"browser {req.client_id}: sign-in {who} refused unread, "
+                                  f"{verdict.failures} failures from this address, wait "
+                                  f"{wait_words(verdict.wait_s)}")
+        else:
+            core.log_security("sign_in_failed", source,
+                              f"browser {req.client_id}: sign-in {who} failed "
+                              f"({verdict.failures} from this address)")
+
+    def on_sign_out(self, req: rq.SignOut) -> None:
+        self.sign_out(req.client_id, "You signed out.")
+
+    def sign_out(self, client_id: int, why: str) -> None:
+        """Take browser `client_id` back to the sign-in prompt; it gives up control (a
+        grasp it runs is stopped first, as when it leaves)."""
+        core = self._core
+        view = core.views.get(client_id)
+        if view is None or not view.unlocked or view.operator is None:
+            return
+        name = view.operator.name
+        if core.state.controller == client_id:
+            if core.state.grasping:
+                self._stop.stop_all(f"{name} signed out")
+                core.log_event("operator_action", f"{name} signed out: trial stopped")
+            core.set(controller=None)
+        view.sign_out(why)
+        core.log_security("signed_out", self._sources.get(client_id, UNKNOWN_PEER),
+                          f"browser {client_id}: {name} {why.rstrip('.').lower()}")
+        core.animator.refresh()
+
+    def sign_out_idle(self) -> None:
+        """Sign out every browser unused for the configured time, but never one whose grasp,
+        protocol or calibration is moving the glove: it is being watched."""
+        core = self._core
+        limit_s = core.cfg.idle_sign_out_s
+        now = time.monotonic()
+        for cid, view in list(core.views.items()):
+            if not view.unlocked or view.operator is None \
+                    or now - view.last_active_s < limit_s:
+                continue
+            if core.state.controller == cid and (core.state.grasping
+                                                  or self._calibration.running):
+                continue
+            self.sign_out(cid, f"Signed out after {idle_words(limit_s)} without use.")
 
     def on_forged(self, req: rq.ForgedInput) -> None:
         """Store it (at most FORGED_STORED_PER_BROWSER per browser: a flood stays small)."""

@@ -31,6 +31,10 @@ class GloveLink:
         core = self._core
         if not core.needs_control(req):
             return
+        if core.cfg.demo:
+            core.set(message="This is the demo: it runs on the simulation only, and no glove "
+                             "can be connected. Serve without --demo to use the glove.")
+            return
         if core.state.grasping:
             core.set(message="Wait for the grasp (or the exercise protocol) to end.")
             return

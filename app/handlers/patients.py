@@ -42,7 +42,7 @@ class Sessions:
         info = core.hub.sim_info() if source == "sim" else core.hub.glove_info()
         core.store.register_glove(info.identity, info.firmware_version)
         session = core.store.start_session(core.state.patient, info.identity,
-                                           operator=core.cfg.operator,
+                                           operator=core.actor(),
                                            device_kind=kind if kind != "none" else "sim")
         self._key = key
         core.set(session_id=session.id)
@@ -138,7 +138,8 @@ class Patients:
             core.set(message="Limits not changed: " + "; ".join(problems) + ".")
             return
         try:
-            core.store.update_patient(code, changed_by=core.cfg.operator, notes=req.notes,
+            core.store.update_patient(code, changed_by=core.actor(req.client_id),
+                                      notes=req.notes,
                                       force_limits=req.force_limits or None)
         except SessionStoreError as exc:
             core.set(message=f"Limits not changed: {exc}")
@@ -155,7 +156,7 @@ class Patients:
         if code is None:
             return
         try:
-            core.store.set_archived(code, req.archived, changed_by=core.cfg.operator)
+            core.store.set_archived(code, req.archived, changed_by=core.actor(req.client_id))
         except SessionStoreError as exc:
             core.set(message=f"Patient not changed: {exc}")
             return

@@ -79,7 +79,7 @@ class Protocols:
             return
         self.halt.clear()
         sid = self._sessions.ensure("glove")
-        run = core.store.start_protocol_run(sid, spec, started_by=core.cfg.operator)
+        run = core.store.start_protocol_run(sid, spec, started_by=core.actor(req.client_id))
         core.log_event("operator_action", f"protocol {run.id} started: {spec.repetitions} "
                        f"repetitions x {spec.sets} sets of {spec.grasp_type} / "
                        f"{spec.object_name}, hold {spec.hold_s:g} s, rest {spec.rest_s:g} s")

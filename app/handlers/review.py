@@ -82,13 +82,15 @@ def export_name(patient: str, at_epoch_s: float) -> str:
     return f"{code}-{datetime.fromtimestamp(at_epoch_s):%Y-%m-%d-%H%M}.zip"
 
 
-def export_zip(store: SessionStore, patient: str, folder: str) -> bytes:
-    """The patient's CSV export (sessions.export) as a zip whose files sit in `folder`."""
+def export_zip(store: SessionStore, patient: str, folder: str, *, exported_by: str) -> bytes:
+    """The patient's CSV export (sessions.export) as a zip whose files sit in `folder`, its
+    manifest naming who exported it."""
     from sessions.export import export
 
     buffer = io.BytesIO()
     with tempfile.TemporaryDirectory(prefix="exoglove-export-") as tmp:
-        files = export(store, Path(tmp) / "export", patient_code=patient)
+        files = export(store, Path(tmp) / "export", patient_code=patient,
+                       exported_by=exported_by)
         with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as z:
             for path in files.values():
                 z.write(path, f"{folder}/{path.name}")
@@ -96,9 +98,10 @@ def export_zip(store: SessionStore, patient: str, folder: str) -> bytes:
 
 
 def session_label(session: Session) -> str:
-    """A session as the Review tab names it: "session 3, emulated glove, 17 Dec 2026, 09:15"."""
+    """A session as the Review tab names it, with who opened it: "session 3, emulated glove,
+    17 Dec 2026, 09:15, T. Therapist"."""
     return (f"session {session.id}, {device_kind_words(session.device_kind)}, "
-            f"{local_time_words(session.started_at)}")
+            f"{local_time_words(session.started_at)}, {session.operator}")
 
 
 def replay_frame(params: GloveParams, s: TrialSamples, at_s: float) -> ReplayFrame:
@@ -138,9 +141,12 @@ class Review:
             for t in s.trials:
                 tr = t.trial
                 mark = {True: "success", False: "no success", None: "—"}[tr.success]
+                # Who ran it, where it was not the one who opened the session.
+                by = f" · {tr.operator}" if tr.operator not in (None, s.session.operator) \
+                    else ""
                 trials[f"#{tr.id} {tr.grasp_type} grasp, {object_words(tr.object_name)} · "
                        f"{device_kind_words(s.session.device_kind)} · "
-                       f"{status_words(tr.status)} · {mark}"] = tr.id
+                       f"{status_words(tr.status)} · {mark}{by}"] = tr.id
         by_label = {session_label(s.session): s.session.id for s in reversed(sessions)}
         trends = "\n\n".join(x for x in (
             trend_rows(patient_trends(core.store, patient)),
@@ -181,7 +187,8 @@ class Review:
                 raise SessionStoreError("a preview in simulation is judged by the "
                                         "simulation; verdicts are for trials on the glove")
             verdict = core.store.record_verdict(
-                req.trial_id, req.outcome, judged_by=core.cfg.operator, pain=req.pain,
+                req.trial_id, req.outcome, judged_by=core.actor(req.client_id),
+                pain=req.pain,
                 fatigue=req.fatigue, note=req.note)
         except SessionStoreError as exc:
             core.set(message=f"Verdict not saved: {exc}")
@@ -345,7 +352,8 @@ class Review:
             return
         view, patient = asker
         name = export_name(patient, time.time())
-        payload = export_zip(core.store, patient, name.removesuffix(".zip"))
+        payload = export_zip(core.store, patient, name.removesuffix(".zip"),
+                             exported_by=core.actor(req.client_id))
         view.client.send_file_download(name, payload, save_immediately=True)
         view.notify("Export", f"{name} is downloading to this computer (the browser's "
                               "downloads): the patient's sessions, trials and samples as "
@@ -366,7 +374,7 @@ class Review:
         view, patient = asker
         page = progress_report_html(core.store.get_patient(patient),
                                     patient_progress(core.store, patient),
-                                    made_by=core.cfg.operator, made_at_utc=utc_now())
+                                    made_by=core.actor(req.client_id), made_at_utc=utc_now())
         name = report_name(patient, time.time())
         view.client.send_file_download(name, page.encode("utf-8"), save_immediately=True)
         view.notify("Progress report", f"{name} is downloading to this computer: open it "

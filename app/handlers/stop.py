@@ -91,7 +91,7 @@ class StopAndAlarms:
         for a in gone:
             if a.event_id is not None:
                 try:
-                    core.store.acknowledge_event(a.event_id, core.cfg.operator)
+                    core.store.acknowledge_event(a.event_id, core.actor(req.client_id))
                 except SessionStoreError:
                     log.exception("could not mark event acknowledged")
             core.log_event("operator_action", f"alarm acknowledged: {a.message}")

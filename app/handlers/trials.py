@@ -176,7 +176,8 @@ class Trials:
         options = hand_options(PatientProfile(**hand.profile)) if hand is not None else {}
         trial_id = core.recorder.start_trial(sid, grasp, obj, policy_name=controller.name,
                                              policy_version=controller.version, seed=seed,
-                                             hand_id=None if hand is None else hand.id).id
+                                             hand_id=None if hand is None else hand.id,
+                                             operator=core.actor()).id
         self._runners.limits_changed()
         warning = beyond_limits_words(core.hub.beyond_limits(
             obj, self._runners.limits().force_max))

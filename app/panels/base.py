@@ -11,6 +11,7 @@ import viser
 from app import requests as rq
 from app.glove_scene import GloveScene
 from glove.params import GloveParams
+from sessions.records import Operator
 
 Submit = Callable[[rq.Request], None]
 PLOT_COLORS = ("#e6550d", "#3182bd", "#31a354", "#756bb1", "#636363", "#d6616b")
@@ -20,6 +21,7 @@ class PanelBase:
     client: viser.ClientHandle
     params: GloveParams
     unlocked: bool
+    operator: Operator | None    # who signed in here (None in --demo, which has no accounts)
     scene: GloveScene | None
     _submit: Submit
     _objects_for: Callable[[str], Sequence[tuple[str, str]]]
@@ -28,6 +30,11 @@ class PanelBase:
     @property
     def id(self) -> int:
         return self.client.client_id
+
+    @property
+    def engineer(self) -> bool:
+        """May calibrate the glove: an engineer signed in, or --demo (no accounts)."""
+        return self.operator is None or self.operator.engineer
 
     def _send(self, req_type: type, **kw: object) -> None:
         self._submit(req_type(client_id=self.id, **kw))

@@ -16,6 +16,7 @@ import viser
 
 from app import requests as rq
 from app.panels.base import PanelBase
+from app.sign_in import ENGINEER_PROCEDURES
 from app.words import ACTUATOR_WORDS, calibration_result_words, hand_result_words
 from glove.calibration_hand_fit import HandIdentification
 from glove.params import DIGITS
@@ -41,7 +42,11 @@ class GlovePanel(PanelBase):
         from app.calibration_session import PROCEDURE_LABELS, TARGETS
 
         self.active_cal_md = gui.add_markdown("Connect the glove to see its calibration.")
-        labels = tuple(PROCEDURE_LABELS)
+        labels = tuple(label for label, proc in PROCEDURE_LABELS.items()
+                       if self.engineer or proc not in ENGINEER_PROCEDURES)
+        if not self.engineer:
+            gui.add_markdown("Calibrating the glove's motors and sensors is for engineers; "
+                             "here you can identify the patient's hand.")
         self.cal_proc_dd = gui.add_dropdown("Procedure", options=labels)
         self.cal_target_dd = gui.add_dropdown("Actuator or sensor",
                                               options=TARGETS[PROCEDURE_LABELS[labels[0]]])
