@@ -63,7 +63,8 @@ class Animator:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=2.0)
+        if self._thread.ident is not None:
+            self._thread.join(timeout=2.0)
 
     def refresh(self) -> None:
         self._dirty.set()

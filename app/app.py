@@ -209,7 +209,8 @@ class ExoGloveApp:
         """Stop the loop, open and close the gloves, close the session, store and server."""
         self._stop.set()
         self._queue.put(None)
-        self._thread.join(timeout=5.0)
+        if self._thread.ident is not None:   # an app built but never started stops too
+            self._thread.join(timeout=5.0)
         core = self.core
         core.animator.close()
         self.runners.close()
