@@ -10,7 +10,14 @@ import pytest
 from app.config import AppConfig
 from app.wiring import build_app
 from glove import protocol as p
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until, with_operators
+from tests.browser_util import (
+    OPERATORS,
+    assert_page_plain,
+    choose,
+    open_app,
+    wait_until,
+    with_operators,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -72,6 +79,7 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
     # read its table back.
     page.get_by_text("Saved and applied.", exact=True).wait_for(timeout=30_000)
     rec = app.store.active_calibrations(app.state.glove.identity)["fsr"]
+    assert rec.operator == OPERATORS["engineer"][0]    # who signed in at the browser
     entry = rec.coefficients["sensors"]["index"]
     # The firmware now holds exactly the stored table (float32).
     back = app.hub.glove.calibration_data(p.CalKind.TABLE_READ, int(entry["table_target"]))

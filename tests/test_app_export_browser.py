@@ -5,6 +5,7 @@ Screenshot in test-artifacts/."""
 from __future__ import annotations
 
 import io
+import json
 import zipfile
 
 import pandas as pd
@@ -14,7 +15,7 @@ from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
 from sessions.review import patient_sessions, trial_samples
-from tests.browser_util import assert_page_plain, open_app, wait_until, with_operators
+from tests.browser_util import OPERATORS, assert_page_plain, open_app, wait_until, with_operators
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -62,6 +63,8 @@ def test_export_downloads_the_patients_tables_to_the_browser(app, chromium, arti
         patients = pd.read_csv(io.BytesIO(z.read(names["patients.csv"])))
         got_trials = pd.read_csv(io.BytesIO(z.read(names["trials.csv"])))
         samples = pd.read_csv(io.BytesIO(z.read(names["samples.csv"])))
+        manifest = json.loads(z.read(names["export.json"]))
+    assert manifest["exported_by"] == OPERATORS["engineer"][0]   # who signed in there
     assert list(patients["code"]) == ["P-0301"]
     assert list(got_trials["id"]) == [trials[0].id]
     assert got_trials["status"].iloc[0] == trials[0].status

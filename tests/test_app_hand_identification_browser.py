@@ -12,7 +12,14 @@ from app.config import AppConfig
 from app.wiring import build_app
 from glove.calibration_procedure import Phase
 from sessions import SessionStore
-from tests.browser_util import assert_page_plain, choose, open_app, wait_until, with_operators
+from tests.browser_util import (
+    OPERATORS,
+    assert_page_plain,
+    choose,
+    open_app,
+    wait_until,
+    with_operators,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -78,6 +85,7 @@ def test_identify_the_patients_hand_in_the_app(app, chromium, artifacts_dir):
                what="the hand stored")
     rec = app.store.active_hand(PATIENT)
     assert rec is not None and rec.status == "identified" and rec.glove_identity
+    assert rec.operator == OPERATORS["engineer"][0]    # who signed in at the browser
     mcp = rec.profile["mcp_stiffness_nm_per_rad"]
     print(f"identified in the app: {rec.profile}, intervals {rec.intervals}")
     assert mcp == pytest.approx(TRUTH_MCP, rel=0.15)   # issue 19: within 15 % of the truth

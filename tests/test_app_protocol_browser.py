@@ -14,6 +14,7 @@ from app import requests as rq
 from app.config import AppConfig
 from app.wiring import build_app
 from tests.browser_util import (
+    OPERATORS,
     assert_page_plain,
     choose,
     open_app,
@@ -86,7 +87,7 @@ def test_a_three_repetition_protocol_stopped_in_the_second(glove_app, chromium, 
     assert p.phase == "ended" and p.done == 1, p
     assert p.run_id is not None
     run = app.store.protocol_run(p.run_id)
-    assert run.status == "stopped"
+    assert run.status == "stopped" and run.started_by == OPERATORS["engineer"][0]
     assert [(r.repetition, r.status) for r in run.repetitions] == [(1, "completed"),
                                                                    (2, "stopped")]
     assert app.state.trial.phase == "idle"
