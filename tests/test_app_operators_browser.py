@@ -160,3 +160,29 @@ def test_the_demo_needs_no_sign_in_and_has_no_glove(tmp_path, chromium, artifact
         assert "demo" in a.state.message and not a.state.glove.connected
     finally:
         a.stop()
+
+
+def test_a_browser_nobody_signed_in_at_can_still_stop(tmp_path, chromium):
+    """Stop is for whoever stands beside the patient: a page still at the sign-in prompt
+    stops a grasp that a signed-in therapist started."""
+    a = with_operators(build_app(AppConfig(
+        port=8480, db_path=str(tmp_path / "s.db"), policy_path="scripted",
+        trial_duration_s=20.0))).start()
+    try:
+        open_app(chromium, a.port, sign_in_as="therapist")
+        tid, _ = _view_of(a, THERAPIST)
+        prompt = open_app(chromium, a.port, sign_in_as=None)
+        a.submit(rq.CreatePatient(tid, code="P-0502", hand_side="right"))
+        a.submit(rq.Preview(tid, grasp="cylinder", object_name="glue_jar"))
+        wait_until(lambda: a.state.trial.phase == "running", timeout_s=60,
+                   what="the preview running")
+        stop = prompt.get_by_role("button", name="Stop (Esc key)")
+        box = stop.bounding_box()
+        assert box is not None
+        prompt.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        wait_until(lambda: a.state.trial.phase == "idle" and a.state.result is not None,
+                   timeout_s=30, what="the preview's end")
+        assert a.state.result.status == "stopped", a.state.result
+        assert prompt.get_by_role("tab", name="Patient").count() == 0   # still signed out
+    finally:
+        a.stop()
