@@ -44,7 +44,8 @@ class Clients:
         self._glove_link = glove_link
         self._calibration = calibration
         self._sources: dict[int, str] = {}      # client id -> peer address
-        self._lockouts_logged: set[tuple[str, int]] = set()
+        self._lockouts_logged: set[tuple[str, int]] = set()          # access code
+        self._sign_in_lockouts_logged: set[tuple[str, int]] = set()
         self._forged: dict[int, int] = {}       # client id -> forged inputs seen
 
     def on_joined(self, req: rq.ClientJoined) -> None:
@@ -132,8 +133,8 @@ class Clients:
                     for o in core.store.operators(include_disabled=True))
         who = f"as {req.name.strip()!r}" if known else "with a name that has no account"
         if verdict.locked_out:
-            if (source, -verdict.failures) not in self._lockouts_logged:
-                self._lockouts_logged.add((source, -verdict.failures))
+            if (source, verdict.failures) not in self._sign_in_lockouts_logged:
+                self._sign_in_lockouts_logged.add((source, verdict.failures))
                 core.log_security("sign_in_locked_out", source,
                                   f"browser {req.client_id}: sign-in {who} refused unread, "
                                   f"{verdict.failures} failures from this address, wait "
@@ -144,11 +145,12 @@ class Clients:
                               f"({verdict.failures} from this address)")
 
     def on_sign_out(self, req: rq.SignOut) -> None:
-        self.sign_out(req.client_id, "You signed out.")
+        self.sign_out(req.client_id, "You signed out.", "signed out")
 
-    def sign_out(self, client_id: int, why: str) -> None:
-        """Take browser `client_id` back to the sign-in prompt; it gives up control (a
-        grasp it runs is stopped first, as when it leaves)."""
+    def sign_out(self, client_id: int, shown: str, logged: str) -> None:
+        """Take browser `client_id` back to the sign-in prompt, which says `shown`; it gives
+        up control (a grasp it runs is stopped first, as when it leaves). `logged`: what the
+        security log says the operator did."""
         core = self._core
         view = core.views.get(client_id)
         if view is None or not view.unlocked or view.operator is None:
@@ -159,9 +161,9 @@ class Clients:
                 self._stop.stop_all(f"{name} signed out")
                 core.log_event("operator_action", f"{name} signed out: trial stopped")
             core.set(controller=None)
-        view.sign_out(why)
+        view.sign_out(shown)
         core.log_security("signed_out", self._sources.get(client_id, UNKNOWN_PEER),
-                          f"browser {client_id}: {name} {why.rstrip('.').lower()}")
+                          f"browser {client_id}: {name} {logged}")
         core.animator.refresh()
 
     def sign_out_idle(self) -> None:
@@ -177,7 +179,8 @@ class Clients:
             if core.state.controller == cid and (core.state.grasping
                                                   or self._calibration.running):
                 continue
-            self.sign_out(cid, f"Signed out after {idle_words(limit_s)} without use.")
+            idle = f"after {idle_words(limit_s)} without use"
+            self.sign_out(cid, f"Signed out {idle}.", f"signed out {idle}")
 
     def on_forged(self, req: rq.ForgedInput) -> None:
         """Store it (at most FORGED_STORED_PER_BROWSER per browser: a flood stays small)."""
