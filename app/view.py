@@ -200,7 +200,8 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         self.protocol_btn.disabled = self.run_btn.disabled
         self.preview_btn.disabled = self.preview_btn.disabled or s.protocol.active
         self.show_protocol(s.protocol)
-        self.connect_btn.disabled = not (you and s.trial.phase == "idle")
+        self.connect_btn.disabled = not (you and s.trial.phase == "idle") \
+            or self.operator is None   # --demo: no glove
         self.disconnect_btn.disabled = not (you and g.kind != "none" and s.trial.phase == "idle")
         if self.scene is not None and s.trial.source is not None:
             self.scene.set_source(f"Showing: {source_words(s.trial.source, g.kind)}")

@@ -152,6 +152,8 @@ def test_the_demo_needs_no_sign_in_and_has_no_glove(tmp_path, chromium, artifact
         dismiss_webgl_toast(page)
         page.get_by_text("Demo: simulation only").wait_for(timeout=10_000)
         assert page.get_by_role("button", name="Sign out").count() == 0
+        page.get_by_role("tab", name="Glove").click()
+        page.get_by_text("no glove can be connected").wait_for(timeout=10_000)
         page.screenshot(path=str(artifacts_dir / "operators_4_demo.png"))
         wait_until(lambda: len(a.views) == 1, what="the view")
         cid = next(iter(a.views))

@@ -27,6 +27,9 @@ HAND_DIGIT_LABELS: tuple[str, ...] = tuple(ACTUATOR_WORDS[d].capitalize() for d 
 class GlovePanel(PanelBase):
     # --- glove connection and calibration ------------------------------------------------------
     def _build_glove(self, gui: viser.GuiApi) -> None:
+        if self.operator is None:   # --demo: the simulation only
+            gui.add_markdown("This is the demo: it runs on the simulation only, and no glove "
+                             "can be connected.")
         self.port_dd = gui.add_dropdown("Glove port", options=("emulator",),
                                         hint="'emulator' starts the firmware emulator")
         self.connect_btn = gui.add_button("Connect glove", icon=viser.Icon.PLUG_CONNECTED)
