@@ -8,6 +8,7 @@ ones built before it are closed again and the error names what was wrong.
 
 from __future__ import annotations
 
+import signal
 import tempfile
 import threading
 from contextlib import ExitStack
@@ -71,6 +72,10 @@ def run_app(cfg: AppConfig) -> None:
     _serve(cfg)
 
 
+def _exit_on_signal(signum: int, _frame: object) -> None:
+    raise SystemExit(128 + signum)
+
+
 def _serve(cfg: AppConfig) -> None:
     app = build_app(cfg)
     if not cfg.demo and not app.store.operators():
@@ -80,6 +85,9 @@ def _serve(cfg: AppConfig) -> None:
             f"first: exoglove operator add NAME --role engineer --db {cfg.db_path} (or "
             "serve --demo to show the app on the simulation)")
     tune_interpreter_for_latency()
+    # A service manager stops with SIGTERM: stop in order (the glove opened, the store and
+    # a demo's throw-away database closed and deleted), as for Ctrl+C.
+    signal.signal(signal.SIGTERM, _exit_on_signal)
     app.start()
     print(f"ExoGlove running at http://{cfg.host}:{app.port}  (Ctrl+C to stop)", flush=True)
     try:

@@ -45,6 +45,6 @@ def test_the_demo_keeps_nothing(tmp_path) -> None:
         dbs = list(Path(tmp_path).glob("exoglove-demo-*/demo.db"))
         assert len(dbs) == 1, list(Path(tmp_path).iterdir())
     finally:
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signal.SIGTERM)   # how a service manager stops it
         proc.wait(timeout=60)
     assert not list(Path(tmp_path).glob("exoglove-demo-*")), "the demo left its database"
