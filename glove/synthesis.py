@@ -26,6 +26,7 @@ from scipy.optimize import minimize
 from glove.params import DIGITS, GloveParams, JointLimits, LinkageParams, design_fields
 
 FloatArray = NDArray[np.float64]
+IndexArray = NDArray[np.intp]
 N_JOINTS_PER_DIGIT = 3
 JOINT_NAMES: tuple[str, ...] = tuple(
     f"{d}_{j}" for d in DIGITS for j in (("cmc", "mcp", "ip") if d == "thumb"
@@ -305,11 +306,11 @@ class SynthesisResult:
                                                         self.digits.items()}})
 
 
-def _glove_angles(link: LinkageParams, target: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _glove_angles(link: LinkageParams, target: FloatArray) -> tuple[IndexArray, IndexArray]:
     """Which glove joints compare with which landmark columns: (glove idx, landmark idx)."""
-    if link.is_thumb:
-        return np.array([0, 2]), np.array([1, 2])   # glove mcp, ip  vs  landmark mcp, ip
-    return np.array([0, 1, 2]), np.array([0, 1, 2])
+    if link.is_thumb:  # glove mcp, ip  vs  landmark mcp, ip
+        return np.array([0, 2], dtype=np.intp), np.array([1, 2], dtype=np.intp)
+    return np.arange(3, dtype=np.intp), np.arange(3, dtype=np.intp)
 
 
 def synthesize_digit(link: LinkageParams, limits: JointLimits, target_rad: FloatArray,

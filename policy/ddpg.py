@@ -370,7 +370,7 @@ class DDPGAgent:
             y = batch["reward"] + c.gamma * (1.0 - batch["done"]) * q2
         obs_n = norm(batch["obs"])
         a = self._unit(batch["action"])
-        return sum(((q(obs_n, a) - y) ** 2).mean() for q in self.critics)
+        return torch.stack([((q(obs_n, a) - y) ** 2).mean() for q in self.critics]).sum()
 
     def actor_loss(self, batch: dict[str, torch.Tensor],
                    demo: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
