@@ -7,7 +7,8 @@ STAMP := $(VENV)/.installed
 
 .PHONY: serve test lint check firmware system-deps build-deps
 
-$(STAMP): pyproject.toml
+# setup.py and the gymnasium hook it installs are copied at install time: reinstall on change.
+$(STAMP): pyproject.toml setup.py sim/gymnasium_plugin.py
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e ".[dev]"

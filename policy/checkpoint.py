@@ -22,10 +22,10 @@ import numpy as np
 import torch
 
 from policy.ddpg import Actor, DDPGCfg
+from sim import ENV_ID as GRASP_ENV_ID
 
 POLICY_FORMAT = "exoglove-policy/1"
 TRAIN_STATE_FORMAT = "exoglove-train-state/1"
-GRASP_ENV_ID = "exoglove/Grasp-v0"
 
 
 class CheckpointError(ValueError):

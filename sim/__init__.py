@@ -1,12 +1,12 @@
 """ExoGlove sim layer: the glove, a passive hand and the Table 3 objects in MuJoCo.
 
-Importing `sim` registers the gymnasium environment `exoglove/Grasp-v0` (cheaply: MuJoCo is
-loaded only when it is made). Gymnasium 1.x has no plugin entry points (0.26-0.29 loaded
-the `gymnasium.envs` group; 1.0 removed it), so in a fresh interpreter name the module in
-the id, which `gymnasium.make` imports first:
+The gymnasium environment `exoglove/Grasp-v0` is registered in any interpreter where the
+project is installed, as soon as gymnasium is imported (`sim.gymnasium_plugin`; MuJoCo is
+loaded only when it is made), and again by importing `sim`:
 
     import gymnasium as gym
-    env = gym.make("sim:exoglove/Grasp-v0")     # MAKE_ID; or `import sim` and ENV_ID
+    env = gym.make("exoglove/Grasp-v0")         # ENV_ID
+    env = gym.make("sim:exoglove/Grasp-v0")     # MAKE_ID: also where the plugin is not installed
 """
 
 import os
@@ -16,9 +16,8 @@ import os
 if not os.environ.get("DISPLAY") and "MUJOCO_GL" not in os.environ:
     os.environ["MUJOCO_GL"] = "egl"
 
-from gymnasium.envs.registration import register, registry  # noqa: E402
+from sim.gymnasium_plugin import ENV_ID, register_grasp_env  # noqa: E402
 
-ENV_ID = "exoglove/Grasp-v0"
 MAKE_ID = f"sim:{ENV_ID}"
 """The id `gymnasium.make` accepts in any interpreter: it imports `sim`, which registers."""
 
@@ -41,5 +40,4 @@ natural spot (`sim.scene.placement`: no offsets chosen from a controller's resul
 body at `layout.BOWL_BODY_ANGLE_RAD`); the firmware's POSITION mode is current-limited to 30 %
 of the force limit, so position-held digits rest on an object instead of stalling on it."""
 
-if ENV_ID not in registry:
-    register(id=ENV_ID, entry_point="sim.env:GraspEnv", disable_env_checker=True)
+register_grasp_env()
