@@ -1,14 +1,16 @@
 """Benchmark: calibration fit error against the noise floor over many emulator plant seeds.
 
 Run: .venv/bin/python -m bench.bench_calibration [--seeds 20] [--first-seed 1000]
-      [--parallel 3] [--procedures current-torque,current-force,fsr]
+      [--parallel 3] [--procedures current-torque,current-force,fsr] [--plan-baseline]
 Goal (issue 18): every procedure's held-out MAPE within 1.2x the noise floor on any plant
 seed, not only on the seeds the tests use. The noise floor is the plant's true curve scored
 on the same held-out readings (as tests/test_calibration_emulator.py measures it): what a
 fit that recovered the truth exactly would show. Each seed's recorded readings are fitted
 twice, by the current fit model and by the previous one (the same-run baseline), so the
-two columns differ only in the model. The default seeds start at 1000: none of them was
-used to develop or tune the fits.
+two columns differ only in the model. With --plan-baseline each thumb plant is also
+recorded with the previous sweep plan (1 s of settling per level, not 2.5 s), the same-run
+baseline for the plan. The default seeds start at 1000; evaluate a change on seeds nobody
+used to develop it (--first-seed).
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +40,9 @@ from glove.calibration import (
     weights_to_force_n,
 )
 from glove.calibration_procedure import CalibrationProcedure, InputKind, Phase
+from glove.calibration_results import ForcePoint
 from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig
+from glove.calibration_sweeps import ROTARY_PLAN, settling_drift_pct
 from glove.kinematics import force_ratio
 from glove.params import GloveParams, default_params
 from glove.serial_device import SerialConfig, SerialDevice
@@ -46,6 +50,9 @@ from glove.serial_device import SerialConfig, SerialDevice
 INDEX, CMC = 1, 5
 PROCEDURES = ("current-torque", "current-force", "fsr")
 GOAL_RATIO = 1.2
+# The thumb's sweep before its settling went from 1 s to 2.5 s per level.
+PREVIOUS_PLAN = "current-torque, previous plan"
+PREVIOUS_ROTARY_PLAN = replace(ROTARY_PLAN, settle_min_s=1.0)
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,8 @@ def _make(procedure: str, dev: SerialDevice) -> CalibrationProcedure:
     rig = EmulatorRig(dev)
     if procedure == "current-torque":
         return CalibrationProcedure.current_torque(dev, rig)
+    if procedure == PREVIOUS_PLAN:
+        return CalibrationProcedure.current_torque(dev, rig, plan=PREVIOUS_ROTARY_PLAN)
     if procedure == "current-force":
         return CalibrationProcedure.current_force(dev, rig, "index")
     return CalibrationProcedure.fsr(dev, rig, "index")
@@ -192,6 +201,7 @@ def report(recs: dict[str, list[Recorded]], params: GloveParams) -> bool:
     """Print the ratio table; True when every plant meets the goal with the current model."""
     scorers: dict[str, Callable[[Recorded, bool], tuple[float, float]]] = {
         "current-torque": torque_ratio,
+        PREVIOUS_PLAN: torque_ratio,
         "current-force": lambda r, g: force_ratio_pct(r, g, params),
         "fsr": lambda r, g: fsr_ratio_pct(r, params),
     }
@@ -213,11 +223,25 @@ def report(recs: dict[str, list[Recorded]], params: GloveParams) -> bool:
             return sc(r, False)
 
         now = _ratios(rs, grouped)
-        all_ok &= all(m / f <= GOAL_RATIO for _, m, f in now)
+        if name != PREVIOUS_PLAN:
+            all_ok &= all(m / f <= GOAL_RATIO for _, m, f in now)
         print(_row(f"{name}, current model", now))
-        if name != "fsr":
+        if name in ("current-torque", "current-force"):
             print(_row(f"{name}, previous model", _ratios(rs, ungrouped)))
+    _settling_table(recs)
     return all_ok
+
+
+def _settling_table(recs: dict[str, list[Recorded]]) -> None:
+    """Whether each sweep read its holds settled (glove.calibration_sweeps), and its cost."""
+    print("\n| sweep | load-cell drift over a hold, % (median, range) | procedure s (median) |")
+    print("|---|---:|---:|")
+    for name, rs in recs.items():
+        if not rs or name == "fsr":
+            continue
+        d = [settling_drift_pct([ForcePoint(**q) for q in r.points]) for r in rs]
+        print(f"| {name} | {statistics.median(d):+.2f} ({min(d):+.2f} to {max(d):+.2f}) "
+              f"| {statistics.median(r.seconds for r in rs):.0f} |")
 
 
 def _load(path: Path) -> dict[str, list[Recorded]]:
@@ -232,6 +256,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parallel", type=int, default=3,
                     help="emulators run at once (each runs in real time, mostly waiting)")
     ap.add_argument("--procedures", default=",".join(PROCEDURES))
+    ap.add_argument("--plan-baseline", action="store_true",
+                    help="also record each thumb plant with the previous sweep plan")
     ap.add_argument("--save", type=Path, help="write the recorded readings here (JSON)")
     ap.add_argument("--load", type=Path, help="fit readings recorded earlier with --save")
     args = ap.parse_args(argv)
@@ -243,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
         recs = _load(args.load)
     else:
         seeds = range(args.first_seed, args.first_seed + args.seeds)
+        if args.plan_baseline and "current-torque" in names:
+            names.append(PREVIOUS_PLAN)
         jobs = [(n, s) for n in names for s in seeds]
         with ThreadPoolExecutor(args.parallel) as pool:
             done = list(pool.map(lambda j: record(*j), jobs))

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Generator
+from collections.abc import Generator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -103,18 +103,24 @@ class SweepPlan:
 # of one level, so distinct levels, not repeats, make a fit (and its validation) trustworthy.
 # The thumb's fit takes 12 readings per level, not the paper's 4 (192 fit pairs): its load
 # cell reads 0.6-4.2 N through the 86 mm lever, where the cell's own noise is up to 2 % of a
-# reading. With 4, 1 of 40 emulator plants (seeds 1000-1019, 2000-2019) fitted above 1.2 x
-# its noise floor (1.27 x); on the readings of those 40, keeping 1, 2, 3 or 4 per
-# level gave a mean of 1.17, 1.07, 1.04 and 1.03 x. With 12, on 20 fresh plants (seeds
-# 3000-3019, `bench.bench_calibration`): all 20 within 1.2 x, at most 1.14 x; the same
-# readings thinned to 4 per level: 1.27 x at most, one above 1.2 x. The mean hardly moves
-# (1.046 to 1.044 x): the extra readings trim the tail, the level's shared current error
-# stays. They add 6.4 s to the procedure.
+# reading; with 4, the fit's error reached 1.27 x its noise floor on some plants.
+# The thumb holds each level 2.5 s before reading, not 1 s: each step up overshoots, and the
+# CMC then creeps back for seconds (a few mrad/s, held back by the gear's friction, so the
+# load cell reads more than the motor's torque) while the 2 Hz fifth-order current filter
+# lags the falling current. After 1 s the load cell still drifted over the 12 readings (by
+# -1.2 % on average, sd 1.1 %; the readings' error against the true curve rose from -0.14 %
+# to +0.28 %), so the 4 early validation readings of a level disagreed with the 12 later fit
+# readings: on 20 emulator plants (seeds 1000-1019) the fit reached up to 1.12 x its noise
+# floor in one run, 1.24 x in another. After 2.5 s the drift is gone (-0.13 %, sd 0.76 %:
+# noise) and the creep is below the encoder's resolution. On 20 fresh plants (seeds
+# 5000-5019, bench.bench_calibration --plan-baseline, both plans in one run): drift per
+# plant -0.37 to +0.27 % (1 s: -1.71 to -0.79 %), fit at most 1.14 x its noise floor, 20 of
+# 20 within 1.2 x (1 s: up to 1.44 x, 19 of 20). The procedure takes 118 s instead of 85 s.
 LINEAR_PLAN = SweepPlan(angles_deg=(0.0, 20.0, 40.0), levels=10, fit_levels=(0, 2, 4, 6, 8),
                         fit_samples=9, validate_samples=6, sample_spacing_s=0.05)
 ROTARY_PLAN = SweepPlan(angles_deg=(0.0, 30.0), levels=14,
                         fit_levels=(0, 1, 3, 5, 7, 9, 11, 13), fit_samples=12,
-                        validate_samples=4, sample_spacing_s=0.05)
+                        validate_samples=4, sample_spacing_s=0.05, settle_min_s=2.5)
 
 
 
@@ -293,6 +299,21 @@ def hold_ids(points: list[ForcePoint]) -> list[int]:
     """One id per (angle, level) hold: the readings of a hold share its current error."""
     ids: dict[tuple[float, int], int] = {}
     return [ids.setdefault((q.angle_rad, q.level), len(ids)) for q in points]
+
+
+def settling_drift_pct(points: Sequence[ForcePoint]) -> float:
+    """How far the load cell still moves across a fitting hold's readings (its linear trend
+    over the hold, % of the hold's mean), averaged over the holds: near 0 when each hold was
+    read after the plant settled, whatever the cell's noise."""
+    holds: dict[tuple[float, int], list[float]] = {}
+    for q in points:
+        if q.subset == "fit":
+            holds.setdefault((q.angle_rad, q.level), []).append(q.load_cell_n)
+    drifts = [np.polyfit(np.arange(len(y)), y, 1)[0] * (len(y) - 1) / np.mean(y) * 100.0
+              for y in holds.values() if len(y) > 1]
+    if not drifts:
+        raise ValueError("points: expected at least one fitting hold of two or more readings")
+    return float(np.mean(drifts))
 
 
 def fit_sweep(ctx: ProcedureContext, axis: int, points: list[ForcePoint],

@@ -23,7 +23,9 @@ from glove.calibration_procedure import (
     apply_calibrations,
     describe_active,
 )
+from glove.calibration_results import ForcePoint
 from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig, HardwareRig, fsr_target
+from glove.calibration_sweeps import settling_drift_pct
 from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, Fault, GraspTask, Mode
 from glove.kinematics import force_ratio
 from glove.serial_device import SerialConfig, SerialDevice
@@ -190,6 +192,12 @@ def test_current_torque_recovers_truth_at_noise_floor(emulator, device, store):
                                                                          for q in val]))
     floor = mape_pct(pred, lc)
     assert res.quality.mape_pct <= 1.2 * floor, (res.quality.mape_pct, floor)
+    # Each level is read once the thumb has stopped creeping back from the step's overshoot:
+    # after 1 s of settling its load cell still fell by 0.8-1.7 % over a hold's readings on
+    # each of 20 plants (seeds 5000-5019, bench.bench_calibration --plan-baseline); after
+    # 2.5 s it moved by 0.37 % at most.
+    drift = settling_drift_pct([q for q in proc.points if isinstance(q, ForcePoint)])
+    assert abs(drift) < 0.5, drift
     proc.advance()
     rec = proc.save(store, device.info.identity, "tester")
     assert rec.kind == "current_torque" and rec.error_unit == "N·m"

@@ -16,6 +16,8 @@ from glove.calibration import (
     weights_to_force_n,
 )
 from glove.calibration_procedure import LINEAR_PLAN, ROTARY_PLAN, FsrPlan, SweepPlan, _interp
+from glove.calibration_results import ForcePoint
+from glove.calibration_sweeps import settling_drift_pct
 from glove.kinematics import force_ratio
 
 pytestmark = pytest.mark.numerics   # also run on another FP path: tests/fp_paths.py
@@ -171,3 +173,21 @@ def test_a_procedure_uses_the_gloves_own_limits():
                                        params=weak)
     assert proc.state.phase is Phase.SETUP and proc.state.step_index == 1
     assert proc.params is weak and proc.limits.force_max[1] == 9.0
+
+
+def _hold(level: int, readings_n: np.ndarray, subset: str = "fit") -> list[ForcePoint]:
+    return [ForcePoint(subset, 0.0, level, 0.1, 0.5, 0.1, float(y)) for y in readings_n]
+
+
+def test_settling_drift_is_the_trend_across_each_hold_not_its_noise():
+    rng = np.random.default_rng(7)
+    settled = [q for lvl in range(8) for q in _hold(lvl, 2.0 + 0.02 * rng.standard_normal(12))]
+    assert abs(settling_drift_pct(settled)) < 0.5
+    # Each hold falls by 1 % of its level from its first reading to its last.
+    creeping = [q for lvl in range(1, 9) for q in _hold(lvl, lvl * np.linspace(1.005, 0.995, 12))]
+    assert settling_drift_pct(creeping) == pytest.approx(-1.0, rel=1e-3)
+    # Validation holds are not the fit's: a drifting one does not count.
+    assert settling_drift_pct(settled + _hold(9, np.linspace(3.0, 2.0, 4), "validate")) \
+        == pytest.approx(settling_drift_pct(settled))
+    with pytest.raises(ValueError, match="points"):
+        settling_drift_pct(_hold(0, np.ones(4), "validate"))
