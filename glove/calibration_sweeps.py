@@ -116,6 +116,10 @@ class SweepPlan:
 # 5000-5019, bench.bench_calibration --plan-baseline, both plans in one run): drift per
 # plant -0.37 to +0.27 % (1 s: -1.71 to -0.79 %), fit at most 1.14 x its noise floor, 20 of
 # 20 within 1.2 x (1 s: up to 1.44 x, 19 of 20). The procedure takes 118 s instead of 85 s.
+# The linear actuators' load cell drifts across a hold too (-1.8 %, median of 10 plants,
+# seeds 5000-5009), but there 2.5 s neither removed the drift (-0.8 %) nor brought the fit
+# closer to the true curve (+0.26 % and +0.38 % off on average over the current range;
+# fit / noise floor at most 1.067 and 1.076 x): they keep 1 s, which is 29 s quicker.
 LINEAR_PLAN = SweepPlan(angles_deg=(0.0, 20.0, 40.0), levels=10, fit_levels=(0, 2, 4, 6, 8),
                         fit_samples=9, validate_samples=6, sample_spacing_s=0.05)
 ROTARY_PLAN = SweepPlan(angles_deg=(0.0, 30.0), levels=14,
