@@ -104,22 +104,17 @@ class SweepPlan:
 # The thumb's fit takes 12 readings per level, not the paper's 4 (192 fit pairs): its load
 # cell reads 0.6-4.2 N through the 86 mm lever, where the cell's own noise is up to 2 % of a
 # reading; with 4, the fit's error reached 1.27 x its noise floor on some plants.
-# The thumb holds each level 2.5 s before reading, not 1 s: each step up overshoots, and the
-# CMC then creeps back for seconds (a few mrad/s, held back by the gear's friction, so the
-# load cell reads more than the motor's torque) while the 2 Hz fifth-order current filter
-# lags the falling current. After 1 s the load cell still drifted over the 12 readings (by
-# -1.2 % on average, sd 1.1 %; the readings' error against the true curve rose from -0.14 %
-# to +0.28 %), so the 4 early validation readings of a level disagreed with the 12 later fit
-# readings: on 20 emulator plants (seeds 1000-1019) the fit reached up to 1.12 x its noise
-# floor in one run, 1.24 x in another. After 2.5 s the drift is gone (-0.13 %, sd 0.76 %:
-# noise) and the creep is below the encoder's resolution. On 20 fresh plants (seeds
-# 5000-5019, bench.bench_calibration --plan-baseline, both plans in one run): drift per
-# plant -0.37 to +0.27 % (1 s: -1.71 to -0.79 %), fit at most 1.14 x its noise floor, 20 of
-# 20 within 1.2 x (1 s: up to 1.44 x, 19 of 20). The procedure takes 118 s instead of 85 s.
-# The linear actuators' load cell drifts across a hold too (-1.8 %, median of 10 plants,
-# seeds 5000-5009), but there 2.5 s neither removed the drift (-0.8 %) nor brought the fit
-# closer to the true curve (+0.26 % and +0.38 % off on average over the current range;
-# fit / noise floor at most 1.067 and 1.076 x): they keep 1 s, which is 29 s quicker.
+# The thumb holds each level 2.5 s before reading, not 1 s: after each step up the CMC
+# creeps back for seconds (below the encoder's resolution, held back by the gear's friction,
+# so the load cell reads more than the motor's torque) while the 2 Hz current filter lags.
+# Read after 1 s, the load cell still fell across a level's readings, so its early
+# validation readings disagreed with the later fit readings. On 20 fresh plants (seeds
+# 5000-5019, `bench.bench_calibration --plan-baseline`, both plans in one run) the drift per
+# plant was -0.37 to +0.27 % (1 s: -1.71 to -0.79 %) and the fit at most 1.14 x its noise
+# floor, 20 of 20 within 1.2 x (1 s: up to 1.44 x, 19 of 20); it takes 118 s, not 85 s.
+# The linear sweeps drift too (-1.8 %, 10 plants), but 2.5 s neither removed it (-0.8 %)
+# nor brought their fit closer to the true curve (+0.26 % and +0.38 % off on average;
+# at most 1.067 and 1.076 x the floor): they keep 1 s, 29 s quicker.
 LINEAR_PLAN = SweepPlan(angles_deg=(0.0, 20.0, 40.0), levels=10, fit_levels=(0, 2, 4, 6, 8),
                         fit_samples=9, validate_samples=6, sample_spacing_s=0.05)
 ROTARY_PLAN = SweepPlan(angles_deg=(0.0, 30.0), levels=14,
@@ -299,7 +294,7 @@ def _release(ctx: ProcedureContext, axis: int) -> None:
             raise StepFailed("the actuator did not open within 10 s")
 
 
-def hold_ids(points: list[ForcePoint]) -> list[int]:
+def hold_ids(points: Sequence[ForcePoint]) -> list[int]:
     """One id per (angle, level) hold: the readings of a hold share its current error."""
     ids: dict[tuple[float, int], int] = {}
     return [ids.setdefault((q.angle_rad, q.level), len(ids)) for q in points]
@@ -309,10 +304,10 @@ def settling_drift_pct(points: Sequence[ForcePoint]) -> float:
     """How far the load cell still moves across a fitting hold's readings (its linear trend
     over the hold, % of the hold's mean), averaged over the holds: near 0 when each hold was
     read after the plant settled, whatever the cell's noise."""
-    holds: dict[tuple[float, int], list[float]] = {}
-    for q in points:
-        if q.subset == "fit":
-            holds.setdefault((q.angle_rad, q.level), []).append(q.load_cell_n)
+    fit = [q for q in points if q.subset == "fit"]
+    holds: dict[int, list[float]] = {}
+    for hold, q in zip(hold_ids(fit), fit, strict=True):
+        holds.setdefault(hold, []).append(q.load_cell_n)
     drifts = [np.polyfit(np.arange(len(y)), y, 1)[0] * (len(y) - 1) / np.mean(y) * 100.0
               for y in holds.values() if len(y) > 1]
     if not drifts:
