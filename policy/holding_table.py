@@ -76,7 +76,7 @@ class Shortfall:
     """The patient's limit on that actuator, same unit."""
 
 
-def measure(episodes: int = 4, seed: int = TABLE_SEED) -> HoldingTable:
+def measure(episodes: int = 8, seed: int = TABLE_SEED) -> HoldingTable:
     """Measure every object's need on the nominal suite (minutes: about six episodes per
     object and episode)."""
     from policy.evaluate import minimum_holding_forces
@@ -139,7 +139,8 @@ def shortfalls(table: HoldingTable, obj: str, patient_limits: tuple[float, ...],
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Measure each object's minimum holding force "
                                  "and write the table the app ships.")
-    ap.add_argument("--episodes", type=int, default=4)
+    ap.add_argument("--episodes", type=int, default=8,
+                    help="nominal-suite episodes per object (the shipped table: 8)")
     ap.add_argument("--seed", type=int, default=TABLE_SEED)
     ap.add_argument("--out", type=Path, default=TABLE_PATH)
     args = ap.parse_args(argv)
