@@ -21,7 +21,7 @@ from sim.gymnasium_plugin import ENV_ID, register_grasp_env  # noqa: E402
 MAKE_ID = f"sim:{ENV_ID}"
 """The id `gymnasium.make` accepts in any interpreter: it imports `sim`, which registers."""
 
-SIM_VERSION = "6"
+SIM_VERSION = "7"
 """Version of the grasp scene's dynamics, stored in every policy checkpoint; bump it on any
 change that alters what a controller meets (geometry, placement, contact or solver
 settings). 1: the sim as merged before it was versioned ("unversioned" in old
@@ -38,6 +38,8 @@ and back-EMF instead of the paper's actuator damping; an episode ends on a firmw
 grasp runner would safe-stop on (`glove.device.STOP_FAULTS`). 6: every object at its grasp's
 natural spot (`sim.scene.placement`: no offsets chosen from a controller's results; the bowl's
 body at `layout.BOWL_BODY_ANGLE_RAD`); the firmware's POSITION mode is current-limited to 30 %
-of the force limit, so position-held digits rest on an object instead of stalling on it."""
+of the force limit, so position-held digits rest on an object instead of stalling on it.
+7: the thumb's FSR pad faces where the thumb presses (+y of its distal phalanx: it flexes
+about z), so its fingertip sensor reads its contacts; it read 0 N in every grasp before."""
 
 register_grasp_env()

@@ -203,7 +203,11 @@ def _phalanges(x: _Xml, digit: str, c: DigitCoupling, params: GloveParams, frame
             x.add(f'<geom name="{digit}_{name}_collision" class="fingertip" type="capsule" '
                   f'fromto="0 0 0 {ln - r:.6g} 0 0" size="{r:.6g}"/>')
             x.add(f'<site name="{digit}_tip" pos="{ln:.6g} 0 0" size="0.002"/>')
-            x.add(f'<site name="{digit}_pad" class="pad" pos="{ln - r:.6g} 0 {-0.5 * r:.6g}" '
+            # The pad faces where the digit presses: the fingers flex about y and press
+            # with -z, the thumb flexes about z and presses with +y.
+            pad_y, pad_z = (0.5 * r, 0.0) if digit == "thumb" else (0.0, -0.5 * r)
+            x.add(f'<site name="{digit}_pad" class="pad" '
+                  f'pos="{ln - r:.6g} {pad_y:.6g} {pad_z:.6g}" '
                   f'size="{0.9 * r:.6g} {0.9 * r:.6g} {0.9 * r:.6g}"/>')
         else:
             x.add(f'<geom name="{digit}_{name}_collision" class="collision" type="capsule" '

@@ -32,15 +32,7 @@ def _distal_contact_n(env: GraspEnv, digit: str) -> float:
     return total
 
 
-@pytest.mark.parametrize("digit", [
-    "index",
-    pytest.param("thumb", marks=pytest.mark.xfail(strict=True, raises=BlindPad, reason=(
-        "known gap: the thumb's pad site sits on the -z side of its distal phalanx, as the "
-        "fingers' do, but the thumb flexes about z, so its pad faces +y: the glue jar and "
-        "the tennis ball press it at +y (2.1-2.3 N) and its FSR reads 0 in every grasp "
-        "measured. Moving the site changes what the baseline and the policy observe (a new "
-        "SIM_VERSION and a retrained policy: issue 15)."))),
-])
+@pytest.mark.parametrize("digit", ["index", "thumb"])
 @pytest.mark.parametrize("obj", ["glue_jar", "tennis_ball"])
 def test_fsr_reads_the_pads_contact(digit: str, obj: str) -> None:
     env = GraspEnv()

@@ -23,11 +23,11 @@ the 600 g bottle can turn on a hundredth of one action (on sim version 4 the scr
 held the large bowl of seed 6001, and threw it when its thumb CMC command at step 2 was 0.01
 instead of 0; at 0.03 it held again; a bottle slipped 10.5 mm where 10 is the limit). Two episodes below on
 any object fail."""
-KNOWN_SHORTFALL = {"tennis_ball": 1}
+KNOWN_SHORTFALL = {"tennis_ball": 2}
 """Episodes of EPISODES the shipped policy is known to fall short of the baseline by, on top
-of NOISE_EPISODES: on sim version 6 it holds the tennis ball in 14 of these 20 episodes, the
-baseline 16 (policy/checkpoints/README.md, issue #15). Measured, not chosen: remove it when a
-policy that matches the baseline ships."""
+of NOISE_EPISODES: on sim version 7 it holds the tennis ball in 14 of these 20 episodes, the
+baseline 17 (on version 6: 14 and 16; policy/checkpoints/README.md, issue #15). Measured, not
+chosen: remove it when a policy that matches the baseline ships."""
 
 
 def test_shipped_policy_is_small_and_fits_this_build():
