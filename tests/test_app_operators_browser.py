@@ -154,6 +154,9 @@ def test_the_demo_needs_no_sign_in_and_has_no_glove(tmp_path, chromium, artifact
         assert page.get_by_role("button", name="Sign out").count() == 0
         page.get_by_role("tab", name="Glove").click()
         page.get_by_text("no glove can be connected").wait_for(timeout=10_000)
+        # Nothing in the tab offers what the demo cannot do.
+        for label in ("Connect glove", "Start calibration"):
+            assert page.get_by_role("button", name=label, exact=True).is_disabled(), label
         page.screenshot(path=str(artifacts_dir / "operators_4_demo.png"))
         wait_until(lambda: len(a.views) == 1, what="the view")
         cid = next(iter(a.views))

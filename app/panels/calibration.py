@@ -54,7 +54,8 @@ class GlovePanel(PanelBase):
         self.cal_target_dd = gui.add_dropdown("Actuator or sensor",
                                               options=TARGETS[PROCEDURE_LABELS[labels[0]]])
         self._on_update(self.cal_proc_dd, lambda _e: self._cal_targets())
-        self.cal_start_btn = gui.add_button("Start calibration", icon=viser.Icon.RULER_MEASURE)
+        self.cal_start_btn = gui.add_button("Start calibration", icon=viser.Icon.RULER_MEASURE,
+                                            disabled=self.operator is None)  # --demo: no glove
         self._on_click(self.cal_start_btn, lambda _e: self._send(
             rq.CalibrationAction, action="start",
             procedure=PROCEDURE_LABELS[self.cal_proc_dd.value], target=self.cal_target_dd.value))
