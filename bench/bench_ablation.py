@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from app.commands.train import run_training
-from bench.bench_policy import BENCH_SEED, bench_seeds
+from app.commands.train import config_from_args, register, run_training
+from bench.bench_policy import BENCH_SEED, bench_seeds, training_seeds
 from policy.evaluate import EvaluationResult, evaluate
 from policy.learned import LearnedPolicy
 from policy.scripted import ScriptedController
@@ -45,9 +45,12 @@ from sim.suite import NOMINAL, ROBUST
 
 
 def shipped_recipe(seed: int, steps: int, out: Path) -> TrainCfg:
-    """`exoglove train --seed S --steps N --suite robust --out OUT`."""
-    return replace(TrainCfg(), seed=seed, steps=steps, out=out, progress=False,
-                   env_kwargs={"cfg": GraspEnvCfg(suite=ROBUST)})
+    """What `exoglove train --seed S --steps N --suite robust --out OUT` trains."""
+    p = argparse.ArgumentParser()
+    register(p.add_subparsers())
+    args = p.parse_args(["train", "--seed", str(seed), "--steps", str(steps), "--out", str(out),
+                         "--suite", "robust", "--no-progress"])
+    return config_from_args(args)
 
 
 VARIANTS: dict[str, Callable[[TrainCfg], TrainCfg]] = {
@@ -60,9 +63,10 @@ VARIANTS: dict[str, Callable[[TrainCfg], TrainCfg]] = {
 
 
 def _check_seeds(cfg: TrainCfg, episodes: int, seed: int) -> None:
-    used = set(range(cfg.eval_seed, cfg.eval_seed + cfg.eval_episodes))
-    if used & bench_seeds(seed, episodes):
-        raise ValueError(f"bench seeds from {seed} overlap the selection seeds of the runs")
+    clash = training_seeds(cfg) & bench_seeds(seed, episodes)
+    if clash:
+        raise ValueError(f"bench seeds {sorted(clash)[:5]} were used by the runs' training or "
+                         "selection")
 
 
 def train_variant(name: str, seed: int, steps: int, out_dir: Path) -> tuple[Path, dict]:

@@ -32,6 +32,8 @@ TABLE_PATH = Path(__file__).resolve().parent / "data" / "min_holding_force.json"
 TABLE_SEED = 9_000_000
 """Episode seeds of the shipped table (`policy.evaluate.episode_seed` from here): disjoint
 from training (0-999,999), selection (1,000,000+) and the benches' fresh seeds (5,000,000+)."""
+TABLE_EPISODES = 8
+"""Nominal-suite episodes per object of the shipped table."""
 
 
 class HoldingTableError(ValueError):
@@ -76,7 +78,7 @@ class Shortfall:
     """The patient's limit on that actuator, same unit."""
 
 
-def measure(episodes: int = 8, seed: int = TABLE_SEED) -> HoldingTable:
+def measure(episodes: int = TABLE_EPISODES, seed: int = TABLE_SEED) -> HoldingTable:
     """Measure every object's need on the nominal suite (minutes: about six episodes per
     object and episode)."""
     from policy.evaluate import minimum_holding_forces
@@ -139,8 +141,8 @@ def shortfalls(table: HoldingTable, obj: str, patient_limits: tuple[float, ...],
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="Measure each object's minimum holding force "
                                  "and write the table the app ships.")
-    ap.add_argument("--episodes", type=int, default=8,
-                    help="nominal-suite episodes per object (the shipped table: 8)")
+    ap.add_argument("--episodes", type=int, default=TABLE_EPISODES,
+                    help=f"nominal-suite episodes per object (default {TABLE_EPISODES})")
     ap.add_argument("--seed", type=int, default=TABLE_SEED)
     ap.add_argument("--out", type=Path, default=TABLE_PATH)
     args = ap.parse_args(argv)
