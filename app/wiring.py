@@ -93,4 +93,7 @@ def _serve(cfg: AppConfig) -> None:
     try:
         threading.Event().wait()
     finally:
+        # Stopping in order takes seconds: a second Ctrl+C or SIGTERM must not cut it short.
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
         app.stop()

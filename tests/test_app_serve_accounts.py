@@ -46,5 +46,10 @@ def test_the_demo_keeps_nothing(tmp_path) -> None:
         assert len(dbs) == 1, list(Path(tmp_path).iterdir())
     finally:
         proc.send_signal(signal.SIGTERM)   # how a service manager stops it
-        proc.wait(timeout=60)
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)   # and a second one, impatient, while it stops
+        rest = proc.communicate(timeout=60)[0]
     assert not list(Path(tmp_path).glob("exoglove-demo-*")), "the demo left its database"
+    # A stop in order, not an error (a second signal once cut the stop short: "exoglove
+    # serve: error: release unlocked lock", or a traceback).
+    assert proc.returncode == 128 + signal.SIGTERM and "error" not in rest, rest
