@@ -131,10 +131,16 @@ def calibration_words(cal: CalibrationStatus, glove: GloveStatus,
     return "none yet: calibrate the glove in the Glove tab"
 
 
-def calibration_panel_words(cal: CalibrationStatus, glove: GloveStatus) -> str:
-    """The Glove tab's calibration summary and table, from the same status."""
+NO_GLOVE_CALIBRATION_WORDS = "Connect the glove to see its calibration."
+DEMO_CALIBRATION_WORDS = "The demo has no glove, so it has no calibration to show."
+
+
+def calibration_panel_words(cal: CalibrationStatus, glove: GloveStatus, demo: bool = False
+                            ) -> str:
+    """The Glove tab's calibration summary and table, from the same status (`demo`: the
+    simulation-only app, where no glove can be connected)."""
     if glove.kind == "none":
-        return "Connect the glove to see its calibration."
+        return DEMO_CALIBRATION_WORDS if demo else NO_GLOVE_CALIBRATION_WORDS
     if cal.valid:
         head = "**This glove is calibrated and ready for grasps.**"
     elif cal.label != "none":

@@ -182,7 +182,8 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
             f"**Calibration:** {cal_txt}  ",
             f"**Now:** {trial}  ",
             f"**Control:** {control}"])
-        self.active_cal_md.content = calibration_panel_words(cal, g)
+        self.active_cal_md.content = calibration_panel_words(cal, g,
+                                                             demo=self.operator is None)
         self.control_btn.visible = not you
         if s.alarms:
             a = s.alarms[0]

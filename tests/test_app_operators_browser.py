@@ -13,6 +13,7 @@ import pytest
 from app import requests as rq
 from app.calibration_session import PROCEDURE_LABELS
 from app.config import AppConfig
+from app.state import DEMO_CALIBRATION_WORDS, NO_GLOVE_CALIBRATION_WORDS
 from app.wiring import build_app
 from glove.calibration_hand import HAND_PROCEDURE
 from tests.browser_util import (
@@ -154,6 +155,8 @@ def test_the_demo_needs_no_sign_in_and_has_no_glove(tmp_path, chromium, artifact
         assert page.get_by_role("button", name="Sign out").count() == 0
         page.get_by_role("tab", name="Glove").click()
         page.get_by_text("no glove can be connected").wait_for(timeout=10_000)
+        page.get_by_text(DEMO_CALIBRATION_WORDS).wait_for(timeout=10_000)
+        assert page.get_by_text(NO_GLOVE_CALIBRATION_WORDS).count() == 0
         # Nothing in the tab offers what the demo cannot do.
         for label in ("Connect glove", "Start calibration"):
             assert page.get_by_role("button", name=label, exact=True).is_disabled(), label

@@ -17,6 +17,7 @@ import viser
 from app import requests as rq
 from app.panels.base import PanelBase
 from app.sign_in import ENGINEER_PROCEDURES
+from app.state import DEMO_CALIBRATION_WORDS, NO_GLOVE_CALIBRATION_WORDS
 from app.words import ACTUATOR_WORDS, calibration_result_words, hand_result_words
 from glove.calibration_hand_fit import HandIdentification
 from glove.params import DIGITS
@@ -44,7 +45,8 @@ class GlovePanel(PanelBase):
     def _build_calibration(self, gui: viser.GuiApi) -> None:
         from app.calibration_session import PROCEDURE_LABELS, TARGETS
 
-        self.active_cal_md = gui.add_markdown("Connect the glove to see its calibration.")
+        self.active_cal_md = gui.add_markdown(
+            DEMO_CALIBRATION_WORDS if self.operator is None else NO_GLOVE_CALIBRATION_WORDS)
         labels = tuple(label for label, proc in PROCEDURE_LABELS.items()
                        if self.engineer or proc not in ENGINEER_PROCEDURES)
         if not self.engineer:
