@@ -88,9 +88,13 @@ def _serve(cfg: AppConfig) -> None:
     # A service manager stops with SIGTERM: stop in order (the glove opened, the store and
     # a demo's throw-away database closed and deleted), as for Ctrl+C.
     signal.signal(signal.SIGTERM, _exit_on_signal)
-    app.start()
-    print(f"ExoGlove running at http://{cfg.host}:{app.port}  (Ctrl+C to stop)", flush=True)
+    # Inside the try from the start: a signal that lands right after the announcement (a
+    # service manager, a test) still stops in order. Outside it, the app was never stopped
+    # and a second SIGTERM, during the interpreter's exit, killed the process.
     try:
+        app.start()
+        print(f"ExoGlove running at http://{cfg.host}:{app.port}  (Ctrl+C to stop)",
+              flush=True)
         threading.Event().wait()
     finally:
         # Stopping in order takes seconds: a second Ctrl+C or SIGTERM must not cut it short.
