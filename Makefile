@@ -33,10 +33,15 @@ system-deps:
 build-deps:
 	@bash tests/system_deps.sh build
 
+# pytest in PYTEST_WORKERS processes, a test file to each at a time (its module fixtures stay
+# in one process): most tests wait on the real-time emulator or on Chromium, so two share
+# two cores well. PYTEST_WORKERS=0 runs it in this process.
+PYTEST_WORKERS ?= 2
+
 test: $(STAMP) system-deps
 	$(BIN)/ruff check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 	$(BIN)/python tests/fp_paths.py
 
 check: test
