@@ -19,6 +19,7 @@ from glove.calibration_hand import HAND_PROCEDURE
 from tests.browser_util import (
     OPERATORS,
     dismiss_webgl_toast,
+    field,
     open_app,
     sign_in,
     wait_until,
@@ -45,6 +46,17 @@ def _view_of(app, name: str):
                 if v.operator is not None and v.operator.name == name)
 
 
+def _refused(app, page, n: int) -> None:
+    """Wait until the app has refused the n-th sign-in and the browser shows it, its password
+    box emptied by the app. The words alone stay from the first refusal: typing the next
+    attempt before the app had handled this one sent a stale name (seen under load)."""
+    wait_until(lambda: len(app.store.security_events("sign_in_failed")) == n,
+               timeout_s=30.0, what=f"sign-in refusal {n}")
+    page.get_by_text("do not match an account").wait_for(timeout=20_000)
+    wait_until(lambda: field(page, "Password").input_value() == "", timeout_s=20.0,
+               what="the password box emptied")
+
+
 def test_sign_in_roles_and_attribution(app, chromium, artifacts_dir, caplog):
     caplog.set_level(logging.DEBUG)
     page = open_app(chromium, app.port, sign_in_as=None)
@@ -52,11 +64,11 @@ def test_sign_in_roles_and_attribution(app, chromium, artifacts_dir, caplog):
     assert page.get_by_role("button", name="Stop (Esc key)").count() == 1
     # The password box masks what is typed.
     sign_in(page, THERAPIST, "not my password")
-    page.get_by_text("do not match an account").wait_for(timeout=20_000)
+    _refused(app, page, 1)
     assert page.locator("input[type=password]").count() == 1
     page.screenshot(path=str(artifacts_dir / "operators_1_sign_in_refused.png"))
     sign_in(page, "someone's password typed as a name", "x")
-    page.get_by_text("do not match an account").wait_for(timeout=20_000)
+    _refused(app, page, 2)
     sign_in(page, *OPERATORS["therapist"])
     page.get_by_role("tab", name="Patient").wait_for(timeout=60_000)
     dismiss_webgl_toast(page)
