@@ -27,7 +27,7 @@ EMULATOR_FIRST_OBJECT = "glue_jar"
 if TYPE_CHECKING:
 
     from firmware.emulator_process import EmulatorProcess
-    from policy.holding_table import HoldingTable, Shortfall
+    from policy.holding_table import GraspNeed, HoldingTable
     from policy.learned import LearnedController
 
 log = logging.getLogger(__name__)
@@ -75,12 +75,12 @@ class DeviceHub:
         return tuple((name, f"{spec.label} ({spec.mass_kg * 1000:.0f} g)")
                      for name, spec in OBJECTS.items() if spec.grasp == grasp)
 
-    def beyond_limits(self, obj: str, patient_force_max: tuple[float, ...]
-                      ) -> list[Shortfall]:
-        """The digits whose patient limit lies below what `obj` needs to stay held (the
-        shipped table of minimum holding forces, `policy.holding_table`); empty when the
+    def grasp_need(self, obj: str, mcp_stiffness_nm_per_rad: float,
+                   patient_force_max: tuple[float, ...]) -> GraspNeed | None:
+        """What `obj` needs to stay held from a patient with this hand and these limits (the
+        shipped table of minimum holding forces, `policy.holding_table`); None when the
         table cannot be read, which is logged: the warning is advice, never a gate."""
-        from policy.holding_table import HoldingTableError, load, shortfalls
+        from policy.holding_table import HoldingTableError, assess, load
 
         if self._holding is None:
             try:
@@ -89,9 +89,9 @@ class DeviceHub:
                 log.exception("no minimum-holding-force table: no beyond-limits warnings")
                 self._holding = False
         if self._holding is False:
-            return []
-        return shortfalls(self._holding, obj, patient_force_max,
-                          tuple(limits_of(self.params).force_max))
+            return None
+        return assess(self._holding, obj, mcp_stiffness_nm_per_rad, patient_force_max,
+                      tuple(limits_of(self.params).force_max))
 
     @staticmethod
     def object_display(name: str) -> ObjectDisplay:

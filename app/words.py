@@ -16,7 +16,7 @@ import numpy as np
 from glove.calibration_hand_fit import HandIdentification
 from glove.calibration_results import CalibrationResult
 from glove.device import ACTUATORS, ROTARY, Fault
-from policy.holding_table import Shortfall
+from policy.holding_table import GraspNeed, Shortfall
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, Violation
 from sessions.records import DivergenceTrendPoint, HandRecord, TrialDivergence
@@ -199,6 +199,34 @@ def beyond_limits_words(shortfalls: list[Shortfall]) -> str:
             f"(measured in simulation), and this patient's limit there is "
             f"{s.limit:.{digits}f} {unit}. It may slip; raise the limit only if the "
             "patient tolerates it.")
+
+
+def beyond_glove_words(need: GraspNeed, identified: bool) -> str:
+    """That the glove's full force did not hold the object in simulation on a hand as stiff
+    as the patient's, said before the grasp runs; "" when it did. `identified`: the
+    patient's hand is an identified one (else the default hand stands in for it)."""
+    if not need.beyond_glove:
+        return ""
+    n = need.need
+    hand = stiffness_value_words(need.hand.mcp_stiffness_nm_per_rad)
+    patient = stiffness_value_words(need.patient_mcp_stiffness_nm_per_rad)
+    whose = (f"this patient's measures {patient}" if identified else
+             "no hand is identified for this patient, so the default hand stands in")
+    why = ("stiff fingers take most of the glove's force" if need.held_on_supple_hand else
+           "it did not hold on the most supple hand measured either")
+    held = "none" if n.held_at_max == 0 else f"only {n.held_at_max}"
+    return (f"Beyond this glove for this hand: in simulation, on a hand at least as stiff as "
+            f"this patient's (MCP {hand} N·m/rad; {whose}), even the glove's full force held "
+            f"the {object_words(n.object_name)} in {held} of {n.episodes} grasps; {why}. "
+            "Expect the grasp not to hold it.")
+
+
+def grasp_need_words(need: GraspNeed | None, identified: bool) -> str:
+    """What the therapist is told before a grasp about its force: beyond the glove for this
+    hand, beyond the patient's limits, or "" (within both, or no table to read)."""
+    if need is None:
+        return ""
+    return beyond_glove_words(need, identified) or beyond_limits_words(list(need.shortfalls))
 
 
 CALIBRATION_WORDS = {"current-force": "force calibration", "current-torque": "torque calibration",

@@ -11,6 +11,8 @@ from app import requests as rq
 from glove.limits import limits_of
 from glove.params import default_params
 from policy.holding_table import load
+from sim.model import PatientProfile
+from sim.objects import object_spec
 from tests.browser_util import assert_plain_words
 from tests.drill_util import handle, make_app, wait_trial_ended
 
@@ -27,7 +29,9 @@ def app(tmp_path_factory):
 
 def _objects_by_need() -> tuple[str, str]:
     """(an object that needs more than FRACTION, one that needs less), from the table."""
-    needs = {n.object_name: n.fraction for n in load().needs.values() if n.fraction is not None}
+    default_hand = load().hand_for(PatientProfile().mcp_stiffness_nm_per_rad)
+    needs = {n.object_name: n.fraction for n in default_hand.needs.values()
+             if n.fraction is not None and not n.beyond_glove}
     over = max(needs, key=lambda o: needs[o])
     under = min(needs, key=lambda o: needs[o])
     assert needs[over] > FRACTION > needs[under], \
@@ -42,7 +46,7 @@ def test_a_preview_beyond_the_limits_says_so_and_one_within_does_not(app):
     limits = tuple(round(FRACTION * m, 3) for m in dev)
     assert handle(app, rq.CreatePatient(client_id=-1, code="P-0404", force_limits=limits)) \
         == "Patient P-0404 created."
-    grasp_of = {n.object_name: n.grasp for n in load().needs.values()}
+    grasp_of = {o: object_spec(o).grasp for o in (over, under)}
 
     msg = handle(app, rq.Preview(client_id=-1, grasp=grasp_of[over], object_name=over))
     assert WARNING in msg, msg

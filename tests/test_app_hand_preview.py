@@ -84,9 +84,9 @@ def test_a_stiff_identified_hand_closes_less_in_the_preview(previews):
 
 
 def _hand_words(text: str) -> str:
-    """The message without the beyond-limits warning a lowered limit may add after it
-    (tests/test_app_beyond_limits.py checks that one)."""
-    return text.split(" Beyond this patient's limits")[0]
+    """The message without the warning a lowered limit or a stiff hand may add after it
+    (tests/test_app_beyond_limits.py checks the limits' one, the test below the hand's)."""
+    return text.split(" Beyond this ")[0]
 
 
 def test_the_app_says_which_hand_each_preview_used(previews):
@@ -120,3 +120,26 @@ def test_the_patient_view_shows_the_identified_hand(previews):
     assert "MCP 0.49 (0.46 to 0.52), PIP 0.33 (0.31 to 0.35), DIP 0.16 (0.15 to 0.17)" in line
     assert line.rstrip().endswith("Previews use this hand.")
     assert_plain_words(stiff)
+
+
+def test_a_preview_on_a_hand_beyond_the_glove_says_so_before_it_runs(previews):
+    """The stiff hand (MCP 0.49) is read as the table's next stiffer hand (0.64), on which
+    the glove's full force did not hold the glue jar; the default hand's preview gives no such
+    warning. The table decides which hands are beyond the glove, so the test reads it."""
+    from policy.holding_table import load
+
+    table = load()
+    stiff, plain = table.hand_for(STIFF_HAND["mcp"]), table.hand_for(0.03)
+    assert stiff.needs["glue_jar"].beyond_glove and not plain.needs["glue_jar"].beyond_glove
+    out = previews[2]
+    _, started, ended = out[STIFF]
+    warning = started[started.index(" Beyond this glove") + 1:]
+    assert warning.startswith("Beyond this glove for this hand: in simulation, on a hand at "
+                              "least as stiff as this patient's (MCP "
+                              f"{stiff.mcp_stiffness_nm_per_rad:g} N·m/rad; this patient's "
+                              "measures 0.49)"), warning
+    assert "glue jar" in warning and "stiff fingers take most of the glove's force" in warning
+    assert_plain_words(warning)
+    assert "Beyond this glove" in ended
+    for text in out[PLAIN][1:]:
+        assert "Beyond this glove" not in text, text

@@ -11,7 +11,9 @@ from app.words import (
     RAW_IDENTIFIERS,
     actuator_label,
     actuator_words,
+    beyond_glove_words,
     beyond_limits_words,
+    grasp_need_words,
     object_words,
     peak_force_words,
     result_stop_words,
@@ -20,7 +22,7 @@ from app.words import (
 )
 from glove.device import ACTUATORS, ROTARY, STOP_FAULTS, Fault, GraspTask, Observation
 from glove.params import default_params
-from policy.holding_table import load, shortfalls
+from policy.holding_table import assess, load
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, SafetyLimits, Violation, check_observation
 from sim.objects import OBJECTS
@@ -94,7 +96,7 @@ def test_result_words_by_status():
 def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
     dev = SafetyLimits.for_device(default_params()).force_max
     limits = tuple(f * m for f, m in zip(fractions, dev, strict=True))
-    short = shortfalls(load(), obj, limits, dev)
+    short = list(assess(load(), obj, 0.03, limits, dev).shortfalls)
     said = beyond_limits_words(short)
     assert bool(said) == bool(short)
     if short:
@@ -102,6 +104,28 @@ def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
         assert object_words(obj) in said
         assert any(actuator_words(ACTUATORS.index(s.actuator)) in said for s in short)
         assert_plain_words(said)
+
+
+@given(obj=st.sampled_from(tuple(OBJECTS)), mcp=st.floats(0.01, 1.0),
+       identified=st.booleans(), fraction=st.floats(0.05, 1.0))
+def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp, identified,
+                                                                      fraction):
+    dev = SafetyLimits.for_device(default_params()).force_max
+    need = assess(load(), obj, mcp, tuple(fraction * m for m in dev), dev)
+    said = grasp_need_words(need, identified)
+    glove = beyond_glove_words(need, identified)
+    assert bool(glove) == need.beyond_glove
+    if need.beyond_glove:
+        assert said == glove and not need.shortfalls
+        assert said.startswith("Beyond this glove for this hand: ") and said.endswith(".")
+        assert object_words(obj) in said
+        assert f"MCP {stiffness_value_words(need.hand.mcp_stiffness_nm_per_rad)} N·m/rad" in said
+        assert ("this patient's measures" in said) == identified
+        assert ("stiff fingers take most" in said) == need.held_on_supple_hand
+        assert_plain_words(said)
+    else:
+        assert said == beyond_limits_words(list(need.shortfalls))
+    assert grasp_need_words(None, identified) == ""
 
 
 @given(st.floats(min_value=1e-6, max_value=10.0))

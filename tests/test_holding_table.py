@@ -1,6 +1,7 @@
 """The shipped table of minimum holding forces (`policy.holding_table`): current for the scene,
-refused when stale, reproducible episode by episode, and read the same way by the warning the
-app gives before a grasp that lies beyond a patient's limits."""
+measured on hands from supple to spastic, refused when stale, reproducible episode by episode,
+and read the same way by the warnings the app gives before a grasp that lies beyond a
+patient's limits or beyond the glove for the patient's hand."""
 
 from __future__ import annotations
 
@@ -17,12 +18,16 @@ from glove.grasps import grasp_type
 from glove.limits import limits_of
 from glove.params import default_params
 from policy.holding_table import (
+    TABLE_MCP_STIFFNESS_NM_PER_RAD,
     TABLE_PATH,
     HoldingTableError,
+    assess,
     load,
     save,
     shortfalls,
+    table_hand,
 )
+from sim.model import PatientProfile
 from sim.objects import OBJECT_NAMES, object_spec
 
 DEVICE_MAX = tuple(limits_of(default_params()).force_max)
@@ -33,14 +38,48 @@ def table():
     return load()
 
 
-def test_the_shipped_table_covers_every_object_at_this_scene_version(table):
-    assert set(table.needs) == set(OBJECT_NAMES)
-    for need in table.needs.values():
-        assert need.grasp == object_spec(need.object_name).grasp
-        assert len(need.fractions) == need.episodes == table.episodes
-        held = [f for f in need.fractions if f is not None]
-        assert need.held_at_max == len(held)
-        assert need.fraction == (statistics.median(held) if held else None)
+def test_the_shipped_table_covers_every_object_on_every_hand_at_this_scene_version(table):
+    assert [h.mcp_stiffness_nm_per_rad for h in table.hands] == \
+        list(TABLE_MCP_STIFFNESS_NM_PER_RAD)
+    for hand in table.hands:
+        assert set(hand.needs) == set(OBJECT_NAMES)
+        for need in hand.needs.values():
+            assert need.grasp == object_spec(need.object_name).grasp
+            assert len(need.fractions) == need.episodes == table.episodes
+            held = [f for f in need.fractions if f is not None]
+            assert need.held_at_max == len(held)
+            assert need.fraction == (statistics.median(held) if held else None)
+            assert need.beyond_glove == (2 * len(held) < need.episodes)
+
+
+def test_a_stiffer_hand_holds_no_more_often_at_the_device_maximum(table):
+    """What the table shows of the glove: more stiffness never helps the grasp (summed over
+    the objects, so one episode's chance cannot decide it), and the clinical range's spastic
+    end is beyond the glove for every object."""
+    held = [sum(n.held_at_max for n in h.needs.values()) for h in table.hands]
+    assert held == sorted(held, reverse=True), held
+    assert all(n.beyond_glove for n in table.hands[-1].needs.values())
+
+
+@given(st.floats(0.001, 2.0))
+def test_a_hand_is_read_as_the_least_stiff_measured_hand_at_or_above_it(mcp):
+    table = load()
+    hand = table.hand_for(mcp)
+    above = [h for h in table.hands if h.mcp_stiffness_nm_per_rad >= mcp]
+    assert hand is (above[0] if above else table.hands[-1])
+    assert table_hand(mcp).mcp_stiffness_nm_per_rad == mcp
+    base = PatientProfile()
+    assert table_hand(mcp).pip_stiffness_nm_per_rad == pytest.approx(
+        base.pip_stiffness_nm_per_rad * mcp / base.mcp_stiffness_nm_per_rad)
+
+
+def test_a_hand_stiffness_that_is_not_a_positive_number_is_refused_by_name(table):
+    for bad in (0.0, -0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="mcp_stiffness_nm_per_rad: expected a finite "
+                           "number above 0"):
+            table.hand_for(bad)
+    with pytest.raises(ValueError, match="object: expected one of"):
+        assess(table, "teacup", 0.03, DEVICE_MAX, DEVICE_MAX)
 
 
 def test_a_stale_or_malformed_table_is_refused_by_name(table, tmp_path):
@@ -49,49 +88,67 @@ def test_a_stale_or_malformed_table_is_refused_by_name(table, tmp_path):
     with pytest.raises(HoldingTableError, match="sim version 0.*regenerate"):
         load(stale)
     body = json.loads(TABLE_PATH.read_text())
-    body["needs"] = body["needs"][1:]
+    body["hands"][1]["needs"] = body["hands"][1]["needs"][1:]
     short = tmp_path / "short.json"
     short.write_text(json.dumps(body))
-    with pytest.raises(HoldingTableError, match=f"no entry for {OBJECT_NAMES[0]}"):
+    with pytest.raises(HoldingTableError, match=f"MCP 0.045 N·m/rad: no entry for "
+                       f"{OBJECT_NAMES[0]}"):
         load(short)
+    body = json.loads(TABLE_PATH.read_text())
+    body["hands"] = body["hands"][::-1]
+    (tmp_path / "order.json").write_text(json.dumps(body))
+    with pytest.raises(HoldingTableError, match="ascending"):
+        load(tmp_path / "order.json")
     (tmp_path / "bad.json").write_text("{")
     with pytest.raises(HoldingTableError, match="not a minimum-holding-force table"):
         load(tmp_path / "bad.json")
 
 
-@given(obj=st.sampled_from(OBJECT_NAMES),
+@given(obj=st.sampled_from(OBJECT_NAMES), mcp=st.sampled_from(TABLE_MCP_STIFFNESS_NM_PER_RAD),
        fractions=st.lists(st.floats(0.01, 1.0), min_size=len(ACTUATORS),
                           max_size=len(ACTUATORS)))
-def test_a_shortfall_is_a_controlled_digit_limited_below_the_need(obj, fractions):
+def test_a_shortfall_is_a_controlled_digit_limited_below_the_need(obj, mcp, fractions):
     table = load()
     limits = tuple(f * m for f, m in zip(fractions, DEVICE_MAX, strict=True))
-    found = {s.actuator: s for s in shortfalls(table, obj, limits, DEVICE_MAX)}
-    need = table.needs[obj].fraction
+    got = assess(table, obj, mcp, limits, DEVICE_MAX)
+    assert got.hand is table.hand_for(mcp) and got.need is got.hand.needs[obj]
+    found = {s.actuator: s for s in got.shortfalls}
+    need = None if got.beyond_glove else got.need.fraction
     mask = grasp_type(object_spec(obj).grasp).force_mask
     for a, on, lim, m in zip(ACTUATORS, mask, limits, DEVICE_MAX, strict=True):
         short = need is not None and on and need * m > lim + 1e-9
         assert (a in found) == short, (a, need, lim)
         if short:
             assert found[a].limit == lim and found[a].need == pytest.approx(need * m)
-    assert not shortfalls(table, obj, DEVICE_MAX, DEVICE_MAX)
+    assert not assess(table, obj, mcp, DEVICE_MAX, DEVICE_MAX).shortfalls
+    assert got.held_on_supple_hand == (not table.hands[0].needs[obj].beyond_glove)
 
 
 def test_shortfalls_refuse_limits_of_the_wrong_length(table):
+    need = table.hands[0].needs[OBJECT_NAMES[0]]
     with pytest.raises(ValueError, match="patient_limits and device_max need 6 entries"):
-        shortfalls(table, OBJECT_NAMES[0], DEVICE_MAX[:5], DEVICE_MAX)
+        shortfalls(need, DEVICE_MAX[:5], DEVICE_MAX)
 
 
 @pytest.mark.slow
-def test_an_episode_of_the_table_measures_again_as_shipped(table):
-    """The first episode of one object, measured again from its seed, gives the fraction the
-    table holds for it: the table is a measurement, not a number typed in."""
+@pytest.mark.parametrize("mcp", [0.03, 0.15])
+def test_an_episode_of_the_table_measures_again_as_shipped(table, mcp):
+    """The first glue-jar episode on the default hand and on a stiff one, measured again from
+    its seed, gives what the table holds for it (a fraction, and on the stiff hand none
+    held): the table is a measurement, not a number typed in. The jar is chosen because its
+    episodes measure the same on other CPUs (the 8 g paper bowl's do not: see the README)."""
     from policy.evaluate import episode_seed
     from policy.holding import min_holding_force, probe_env
+    from sim.env import GraspEnvCfg
 
-    obj = "glue_jar"
-    env = probe_env()
+    obj, hand = "glue_jar", table.hand_for(mcp)
+    assert hand.mcp_stiffness_nm_per_rad == mcp
+    env = probe_env(GraspEnvCfg(patient=table_hand(mcp)))
     try:
         found = min_holding_force(env, episode_seed(table.seed, obj, 0), obj, DEVICE_MAX)
     finally:
         env.close()
-    assert found.fraction == pytest.approx(table.needs[obj].fractions[0], rel=1e-9)
+    shipped = hand.needs[obj].fractions[0]
+    assert (found.fraction is None) == (shipped is None)
+    if shipped is not None:
+        assert found.fraction == pytest.approx(shipped, rel=1e-9)

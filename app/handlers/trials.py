@@ -28,7 +28,7 @@ from app.messages import RunnerMessage
 from app.runners import Runners
 from app.state import Source, TrialStatus
 from app.words import (
-    beyond_limits_words,
+    grasp_need_words,
     object_words,
     preview_hand_words,
     result_stop_words,
@@ -172,15 +172,19 @@ class Trials:
         controller = core.hub.controller
         seed = int(time.time() * 1000) % 1_000_000
         # A preview runs on the patient's identified hand; the glove on the patient's own.
-        hand = self._preview_hand() if source == "sim" else None
+        identified = self._preview_hand()
+        hand = identified if source == "sim" else None
         options = hand_options(PatientProfile(**hand.profile)) if hand is not None else {}
         trial_id = core.recorder.start_trial(sid, grasp, obj, policy_name=controller.name,
                                              policy_version=controller.version, seed=seed,
                                              hand_id=None if hand is None else hand.id,
                                              operator=core.actor()).id
         self._runners.limits_changed()
-        warning = beyond_limits_words(core.hub.beyond_limits(
-            obj, self._runners.limits().force_max))
+        # The warning reads the table on the patient's identified hand for either source.
+        mcp = (identified.profile["mcp_stiffness_nm_per_rad"] if identified is not None
+               else PatientProfile().mcp_stiffness_nm_per_rad)
+        warning = grasp_need_words(core.hub.grasp_need(obj, mcp, self._runners.limits().force_max),
+                                   identified is not None)
         self._live = _Live(source, trial_id, warning=warning)
         core.event_trial_id = trial_id
         cfg = core.cfg
