@@ -15,6 +15,9 @@ used (`bench_seeds`, checked against `policy.train.TrainCfg`). Rows:
   (`policy.holding`: the smallest constant force that holds, by bisection on the same seeds);
   hold-phase ripple (std over mean of each digit's force in the last second);
 - episodes whose minimum holding force lies beyond the patient's limits, apart;
+- the app's "beyond this glove" warning (the shipped `policy.holding_table`, read on each
+  episode's hand) against each episode's own bisection: on how many of the episodes that no
+  constant force holds it warns, and on how many that some force holds;
 - the 40 %-limits run: every episode again on the simulated glove (`SimDevice`) through the
   grasp runner with the patient's limits at 40 % of the device's, as the app previews: safety
   stops by kind (a bad command: the controller's output refused; over-force: the measured
@@ -49,6 +52,7 @@ from policy.evaluate import (
     runner_controller,
 )
 from policy.holding import MinHold
+from policy.holding_table import HoldingTable, HoldingTableError, load
 from policy.learned import LearnedController, LearnedPolicy
 from policy.runner import GraspRunner, RunnerCfg, TrialRequest
 from policy.safety import SafetyLimits
@@ -228,6 +232,33 @@ def episode_mcp_stiffness(episodes: int, seed: int, suite: SuiteCfg = ROBUST
     return out
 
 
+@dataclass(frozen=True)
+class WarningCheck:
+    """The beyond-the-glove warning against the episodes' own minimum holding forces."""
+
+    warned_unheld: int
+    unheld: int
+    warned_held: int
+    held: int
+
+
+def check_glove_warning(table: HoldingTable, mins: dict[str, list[MinHold]],
+                        stiffness: dict[str, list[float]]) -> WarningCheck:
+    """Count, over the episodes, where the table read on the episode's hand says "beyond
+    this glove" and where the episode's bisection found no constant force that holds."""
+    warned_unheld = unheld = warned_held = held = 0
+    for obj, ms in mins.items():
+        for m, mcp in zip(ms, stiffness[obj], strict=True):
+            warned = table.hand_for(mcp).needs[obj].beyond_glove
+            if m.held_at_max:
+                held += 1
+                warned_held += warned
+            else:
+                unheld += 1
+                warned_unheld += warned
+    return WarningCheck(warned_unheld, unheld, warned_held, held)
+
+
 def _mean(vals: list[float | None]) -> float | None:
     v = [x for x in vals if x is not None]
     return float(np.mean(v)) if v else None
@@ -361,6 +392,13 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
                      f"this patient's limits {beyond}, no constant force holds {unheld}; "
                      f"success within: ddpg {_fmt(_mean([float(x) for x in within_ok]), '.0%')}"
                      f", scripted {_fmt(_mean([float(x) for x in base_ok]), '.0%')}")
+    try:
+        wc = check_glove_warning(load(), mins, stiff)
+        lines.append(f"the app's beyond-this-glove warning (shipped table, each episode's hand): "
+                     f"given on {wc.warned_unheld} of the {wc.unheld} episodes no constant force"
+                     f" holds, and on {wc.warned_held} of the {wc.held} that some force holds")
+    except HoldingTableError as exc:
+        lines.append(f"the app's beyond-this-glove warning: not checked ({exc})")
     lines.append("-" * len(head))
     lines.append(f"patient limits at 40 % of the device's, simulated glove through the runner "
                  f"({lim_ours.episodes} episodes each; beyond those limits: "
