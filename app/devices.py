@@ -75,12 +75,11 @@ class DeviceHub:
         return tuple((name, f"{spec.label} ({spec.mass_kg * 1000:.0f} g)")
                      for name, spec in OBJECTS.items() if spec.grasp == grasp)
 
-    def grasp_need(self, obj: str, mcp_stiffness_nm_per_rad: float,
-                   patient_force_max: tuple[float, ...]) -> GraspNeed | None:
-        """What `obj` needs to stay held from a patient with this hand and these limits (the
-        shipped table of minimum holding forces, `policy.holding_table`); None when the
-        table cannot be read, which is logged: the warning is advice, never a gate."""
-        from policy.holding_table import HoldingTableError, assess, load
+    def _table(self) -> HoldingTable | None:
+        """The shipped table of minimum holding forces (`policy.holding_table`), loaded on
+        first use; None when it cannot be read, which is logged: its warnings are advice,
+        never a gate."""
+        from policy.holding_table import HoldingTableError, load
 
         if self._holding is None:
             try:
@@ -88,10 +87,28 @@ class DeviceHub:
             except HoldingTableError:
                 log.exception("no minimum-holding-force table: no beyond-limits warnings")
                 self._holding = False
-        if self._holding is False:
+        return self._holding or None
+
+    def grasp_need(self, obj: str, mcp_stiffness_nm_per_rad: float,
+                   patient_force_max: tuple[float, ...]) -> GraspNeed | None:
+        """What `obj` needs to stay held from a patient with this hand and these limits;
+        None without a table."""
+        from policy.holding_table import assess
+
+        table = self._table()
+        if table is None:
             return None
-        return assess(self._holding, obj, mcp_stiffness_nm_per_rad, patient_force_max,
+        return assess(table, obj, mcp_stiffness_nm_per_rad, patient_force_max,
                       tuple(limits_of(self.params).force_max))
+
+    def objects_beyond_glove(self, mcp_stiffness_nm_per_rad: float) -> tuple[str, ...]:
+        """The catalogue's objects the glove's full force does not hold on a hand this stiff
+        (`ObjectNeed.beyond_glove`); () without a table."""
+        table = self._table()
+        if table is None:
+            return ()
+        hand = table.hand_for(mcp_stiffness_nm_per_rad)
+        return tuple(name for name, need in hand.needs.items() if need.beyond_glove)
 
     @staticmethod
     def object_display(name: str) -> ObjectDisplay:

@@ -9,6 +9,7 @@ names that must never reach the screen; the browser tests check each page agains
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from datetime import UTC, datetime
 
 import numpy as np
@@ -219,6 +220,16 @@ def beyond_glove_words(need: GraspNeed, identified: bool) -> str:
             f"this patient's (MCP {hand} N·m/rad; {whose}), even the glove's full force held "
             f"the {object_words(n.object_name)} in {held} of {n.episodes} grasps; {why}. "
             "Expect the grasp not to hold it.")
+
+
+def objects_beyond_glove_words(objects: Sequence[str], every: bool) -> str:
+    """The Patient view's line on which objects the patient's hand is too stiff for; "" when
+    none is. `every`: they are the whole catalogue."""
+    if not objects:
+        return ""
+    names = "every object" if every else ", ".join(f"the {object_words(o)}" for o in objects)
+    return (f"Beyond the glove for this hand: {names}. In simulation, on a hand at least as "
+            "stiff, even the glove's full force held each in fewer than half of its grasps.")
 
 
 def grasp_need_words(need: GraspNeed | None, identified: bool) -> str:

@@ -120,6 +120,15 @@ def test_the_patient_view_shows_the_identified_hand(previews):
     assert "MCP 0.49 (0.46 to 0.52), PIP 0.33 (0.31 to 0.35), DIP 0.16 (0.15 to 0.17)" in line
     assert line.rstrip().endswith("Previews use this hand.")
     assert_plain_words(stiff)
+    # With the table, the view says which objects the hand is too stiff for: on MCP 0.49,
+    # read as the table's 0.64 hand, every one; the default hand, none.
+    beyond = app.hub.objects_beyond_glove
+    assert "Beyond the glove for this hand" not in patient_summary(app.store, PLAIN, beyond)
+    stiff = patient_summary(app.store, STIFF, beyond)
+    assert ("Beyond the glove for this hand: every object. In simulation, on a hand at least "
+            "as stiff, even the glove's full force held each in fewer than half of its "
+            "grasps.") in stiff, stiff
+    assert_plain_words(stiff)
 
 
 def test_a_preview_on_a_hand_beyond_the_glove_says_so_before_it_runs(previews):

@@ -38,6 +38,8 @@ def test_the_patient_view_and_the_preview_name_the_identified_hand(app, chromium
     page.get_by_role("button", name="Use this patient").first.click()
     page.get_by_text("Hand: stiff, identified").first.wait_for(timeout=15_000)
     page.get_by_text("MCP 0.49 (0.46 to 0.52)").first.wait_for(timeout=5_000)
+    page.get_by_text("Beyond the glove for this hand: every object.").first.wait_for(
+        timeout=5_000)
     page.screenshot(path=str(artifacts_dir / "hand_1_patient_view.png"))
     assert_page_plain(page)
 

@@ -15,6 +15,7 @@ from app.words import (
     beyond_limits_words,
     grasp_need_words,
     object_words,
+    objects_beyond_glove_words,
     peak_force_words,
     result_stop_words,
     stiffness_value_words,
@@ -126,6 +127,21 @@ def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp,
     else:
         assert said == beyond_limits_words(list(need.shortfalls))
     assert grasp_need_words(None, identified) == ""
+
+
+@given(st.sets(st.sampled_from(tuple(OBJECTS))))
+def test_the_objects_beyond_the_glove_are_named_or_said_to_be_all(objects):
+    objs = sorted(objects)
+    every = set(objs) == set(OBJECTS)
+    said = objects_beyond_glove_words(objs, every)
+    assert bool(said) == bool(objs)
+    if objs:
+        assert said.startswith("Beyond the glove for this hand: ") and said.endswith(".")
+        if every:
+            assert "every object" in said
+        else:
+            assert all(f"the {object_words(o)}" in said for o in objs)
+        assert_plain_words(said)
 
 
 @given(st.floats(min_value=1e-6, max_value=10.0))

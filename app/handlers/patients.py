@@ -8,6 +8,7 @@ handles the patient requests and keeps the runners' limits in step with the pati
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 from app import requests as rq
 from app.core import AppCore
@@ -16,10 +17,12 @@ from app.patient_limits import limit_problems, new_patient_limits
 from app.runners import Runners
 from app.state import Source
 from app.view import ClientView
-from app.words import day_words, hand_summary_words
+from app.words import day_words, hand_summary_words, objects_beyond_glove_words
 from glove.device import ACTUATORS, ROTARY
 from sessions.errors import SessionStoreError
 from sessions.store import SessionStore
+from sim.model import PatientProfile
+from sim.objects import OBJECT_NAMES
 
 log = logging.getLogger(__name__)
 
@@ -183,20 +186,30 @@ class Patients:
         core = self._core
         patients = core.store.list_patients()
         current = next((p for p in patients if p.code == core.state.patient), None)
-        summary = patient_summary(core.store, current.code) if current else ""
+        summary = (patient_summary(core.store, current.code, core.hub.objects_beyond_glove)
+                   if current else "")
         for v in views or core.views_snapshot():
             v.show_patients(patients, current, summary)
 
 
-def patient_summary(store: SessionStore, code: str) -> str:
+def patient_summary(store: SessionStore, code: str,
+                    beyond_glove: Callable[[float], tuple[str, ...]] | None = None) -> str:
     """The Patient view's summary of a patient: hand side, force limits, the identified hand
-    the previews use (or that they use the default one), notes."""
+    the previews use (or that they use the default one), the objects that hand is too stiff
+    for (`beyond_glove`: those of an MCP stiffness, `Devices.objects_beyond_glove`), notes."""
     p = store.get_patient(code)
     lim = ", ".join(
         f"{'thumb base' if a == 'thumb_cmc' else a} {p.force_limit(a):g} "
         f"{'N·m' if i == ROTARY else 'N'}" for i, a in enumerate(ACTUATORS))
     try:
-        hand = hand_summary_words(store.active_hand(p.code))
+        record = store.active_hand(p.code)
+        hand = hand_summary_words(record)
+        if beyond_glove is not None:
+            mcp = (record.profile["mcp_stiffness_nm_per_rad"] if record is not None
+                   else PatientProfile().mcp_stiffness_nm_per_rad)
+            objects = beyond_glove(mcp)
+            words = objects_beyond_glove_words(objects, set(objects) == set(OBJECT_NAMES))
+            hand += f"  \n{words}" if words else ""
     except SessionStoreError:
         log.exception("could not read the hand of %s", p.code)
         hand = "Hand: could not be read; previews use the default hand."
