@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from firmware.emulator_process import EmulatorProcess
     from policy.holding_table import GraspNeed, HoldingTable
     from policy.learned import LearnedController
+    from sim.model import PatientProfile
 
 log = logging.getLogger(__name__)
 
@@ -89,7 +90,7 @@ class DeviceHub:
                 self._holding = False
         return self._holding or None
 
-    def grasp_need(self, obj: str, mcp_stiffness_nm_per_rad: float,
+    def grasp_need(self, obj: str, hand: PatientProfile,
                    patient_force_max: tuple[float, ...]) -> GraspNeed | None:
         """What `obj` needs to stay held from a patient with this hand and these limits;
         None without a table."""
@@ -98,17 +99,19 @@ class DeviceHub:
         table = self._table()
         if table is None:
             return None
-        return assess(table, obj, mcp_stiffness_nm_per_rad, patient_force_max,
+        return assess(table, obj, hand, patient_force_max,
                       tuple(limits_of(self.params).force_max))
 
-    def objects_beyond_glove(self, mcp_stiffness_nm_per_rad: float) -> tuple[str, ...]:
+    def objects_beyond_glove(self, hand: PatientProfile) -> tuple[str, ...]:
         """The catalogue's objects the glove's full force does not hold on a hand this stiff
         (`ObjectNeed.beyond_glove`); () without a table."""
+        from policy.holding_table import table_stiffness
+
         table = self._table()
         if table is None:
             return ()
-        hand = table.hand_for(mcp_stiffness_nm_per_rad)
-        return tuple(name for name, need in hand.needs.items() if need.beyond_glove)
+        measured = table.hand_for(table_stiffness(hand))
+        return tuple(name for name, need in measured.needs.items() if need.beyond_glove)
 
     @staticmethod
     def object_display(name: str) -> ObjectDisplay:

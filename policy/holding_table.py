@@ -12,11 +12,11 @@ table behind (regenerate it).
 
 A hand is the default `PatientProfile` with its joint stiffnesses scaled to the MCP's, PIP
 and DIP in proportion (as the robust suite draws them). A patient's hand is read as the
-least stiff measured hand at or above its MCP stiffness, so a need is never read off a hand
-more supple than the patient's. Through its linkage the glove's 13 N per digit
-is a fraction of a newton-metre at the finger's joints, so a stiff hand's springs take most of
-it: from about 0.15 N·m/rad on, nothing closes far enough to hold (README, "Evaluation
-suites").
+least stiff measured hand that is at least as stiff in every joint (`table_stiffness`), so a
+need is never read off a hand more supple than the patient's. Through its linkage the
+glove's 13 N per digit is a fraction of a newton-metre at the finger's joints, so a stiff
+hand's springs take most of it: from about 0.15 N·m/rad on, nothing closes far enough to hold
+(README, "Evaluation suites").
 
 The need is the median over the episodes that held at the device maximum, as a fraction of
 each force-controlled actuator's device maximum (the probe holds every one at the same
@@ -70,9 +70,21 @@ def table_hand(mcp_stiffness_nm_per_rad: float) -> PatientProfile:
 
 def _check_stiffness(mcp_stiffness_nm_per_rad: float) -> None:
     if not (isinstance(mcp_stiffness_nm_per_rad, int | float)
-            and math.isfinite(mcp_stiffness_nm_per_rad) and mcp_stiffness_nm_per_rad > 0):
-        raise ValueError(f"mcp_stiffness_nm_per_rad: expected a finite number above 0, got "
-                         f"{mcp_stiffness_nm_per_rad!r}")
+            and math.isfinite(mcp_stiffness_nm_per_rad) and mcp_stiffness_nm_per_rad >= 0):
+        raise ValueError(f"mcp_stiffness_nm_per_rad: expected a finite number, 0 or above, "
+                         f"got {mcp_stiffness_nm_per_rad!r}")
+
+
+def table_stiffness(hand: PatientProfile) -> float:
+    """The MCP stiffness of the least stiff `table_hand` that is at least as stiff as `hand`
+    in every finger joint: an identified hand's PIP or DIP may be stiffer, for its MCP, than
+    the default hand's proportion."""
+    hand.validate()
+    base = PatientProfile()
+    mcp = base.mcp_stiffness_nm_per_rad
+    return max(hand.mcp_stiffness_nm_per_rad,
+               hand.pip_stiffness_nm_per_rad * mcp / base.pip_stiffness_nm_per_rad,
+               hand.dip_stiffness_nm_per_rad * mcp / base.dip_stiffness_nm_per_rad)
 
 
 @dataclass(frozen=True)
@@ -144,7 +156,7 @@ class GraspNeed:
     object_name: str
     patient_mcp_stiffness_nm_per_rad: float
     hand: HandNeeds
-    """The measured hand the patient's is read as (`HoldingTable.hand_for`)."""
+    """The measured hand the patient's is read as (`table_stiffness`, `HoldingTable.hand_for`)."""
     shortfalls: tuple[Shortfall, ...]
     """The patient's limits below the need (empty when the object is beyond the glove)."""
     held_on_supple_hand: bool
@@ -238,15 +250,15 @@ def shortfalls(need: ObjectNeed, patient_limits: tuple[float, ...],
             if on and need.fraction * m > lim + 1e-9]
 
 
-def assess(table: HoldingTable, obj: str, mcp_stiffness_nm_per_rad: float,
+def assess(table: HoldingTable, obj: str, hand: PatientProfile,
            patient_limits: tuple[float, ...], device_max: tuple[float, ...]) -> GraspNeed:
-    """What a grasp of `obj` asks of a patient whose hand has this MCP stiffness and these
-    force limits (N, N·m)."""
-    hand = table.hand_for(mcp_stiffness_nm_per_rad)
-    if obj not in hand.needs:
+    """What a grasp of `obj` asks of a patient with this hand (read as `table_stiffness`)
+    and these force limits (N, N·m)."""
+    measured = table.hand_for(table_stiffness(hand))
+    if obj not in measured.needs:
         raise ValueError(f"object: expected one of {', '.join(OBJECT_NAMES)}, got {obj!r}")
-    return GraspNeed(obj, float(mcp_stiffness_nm_per_rad), hand,
-                     tuple(shortfalls(hand.needs[obj], patient_limits, device_max)),
+    return GraspNeed(obj, hand.mcp_stiffness_nm_per_rad, measured,
+                     tuple(shortfalls(measured.needs[obj], patient_limits, device_max)),
                      not table.hands[0].needs[obj].beyond_glove)
 
 

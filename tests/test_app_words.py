@@ -23,9 +23,10 @@ from app.words import (
 )
 from glove.device import ACTUATORS, ROTARY, STOP_FAULTS, Fault, GraspTask, Observation
 from glove.params import default_params
-from policy.holding_table import assess, load
+from policy.holding_table import assess, load, table_hand
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, SafetyLimits, Violation, check_observation
+from sim.model import PatientProfile
 from sim.objects import OBJECTS
 from tests.browser_util import assert_plain_words
 
@@ -97,7 +98,7 @@ def test_result_words_by_status():
 def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
     dev = SafetyLimits.for_device(default_params()).force_max
     limits = tuple(f * m for f, m in zip(fractions, dev, strict=True))
-    short = list(assess(load(), obj, 0.03, limits, dev).shortfalls)
+    short = list(assess(load(), obj, PatientProfile(), limits, dev).shortfalls)
     said = beyond_limits_words(short)
     assert bool(said) == bool(short)
     if short:
@@ -112,7 +113,7 @@ def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
 def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp, identified,
                                                                       fraction):
     dev = SafetyLimits.for_device(default_params()).force_max
-    need = assess(load(), obj, mcp, tuple(fraction * m for m in dev), dev)
+    need = assess(load(), obj, table_hand(mcp), tuple(fraction * m for m in dev), dev)
     said = grasp_need_words(need, identified)
     glove = beyond_glove_words(need, identified)
     assert bool(glove) == need.beyond_glove

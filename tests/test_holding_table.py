@@ -26,6 +26,7 @@ from policy.holding_table import (
     save,
     shortfalls,
     table_hand,
+    table_stiffness,
 )
 from sim.model import PatientProfile
 from sim.objects import OBJECT_NAMES, object_spec
@@ -73,13 +74,30 @@ def test_a_hand_is_read_as_the_least_stiff_measured_hand_at_or_above_it(mcp):
         base.pip_stiffness_nm_per_rad * mcp / base.mcp_stiffness_nm_per_rad)
 
 
-def test_a_hand_stiffness_that_is_not_a_positive_number_is_refused_by_name(table):
-    for bad in (0.0, -0.1, float("nan"), float("inf")):
+STIFFNESS = st.floats(0.0, 1.0, allow_subnormal=False)
+
+
+@given(mcp=STIFFNESS, pip=STIFFNESS, dip=STIFFNESS)
+def test_an_identified_hand_is_read_on_a_table_hand_as_stiff_in_every_joint(mcp, pip, dip):
+    """Whichever joint is stiffest for the default proportion decides, so no joint of the
+    table hand it is read as is more supple than the patient's."""
+    k = table_stiffness(PatientProfile(mcp, pip, dip))
+    read = table_hand(k)
+    assert read.mcp_stiffness_nm_per_rad >= mcp
+    assert read.pip_stiffness_nm_per_rad >= pip * (1 - 1e-12)
+    assert read.dip_stiffness_nm_per_rad >= dip * (1 - 1e-12)
+    assert k in (mcp, pytest.approx(read.mcp_stiffness_nm_per_rad))
+    assert table_stiffness(table_hand(max(mcp, 1e-3))) == pytest.approx(max(mcp, 1e-3))
+
+
+def test_a_hand_stiffness_that_is_not_a_number_or_below_0_is_refused_by_name(table):
+    for bad in (-0.1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="mcp_stiffness_nm_per_rad: expected a finite "
-                           "number above 0"):
+                           "number, 0 or above"):
             table.hand_for(bad)
+    assert table.hand_for(0.0) is table.hands[0]
     with pytest.raises(ValueError, match="object: expected one of"):
-        assess(table, "teacup", 0.03, DEVICE_MAX, DEVICE_MAX)
+        assess(table, "teacup", PatientProfile(), DEVICE_MAX, DEVICE_MAX)
 
 
 def test_a_stale_or_malformed_table_is_refused_by_name(table, tmp_path):
@@ -110,7 +128,7 @@ def test_a_stale_or_malformed_table_is_refused_by_name(table, tmp_path):
 def test_a_shortfall_is_a_controlled_digit_limited_below_the_need(obj, mcp, fractions):
     table = load()
     limits = tuple(f * m for f, m in zip(fractions, DEVICE_MAX, strict=True))
-    got = assess(table, obj, mcp, limits, DEVICE_MAX)
+    got = assess(table, obj, table_hand(mcp), limits, DEVICE_MAX)
     assert got.hand is table.hand_for(mcp) and got.need is got.hand.needs[obj]
     found = {s.actuator: s for s in got.shortfalls}
     need = None if got.beyond_glove else got.need.fraction
@@ -120,7 +138,7 @@ def test_a_shortfall_is_a_controlled_digit_limited_below_the_need(obj, mcp, frac
         assert (a in found) == short, (a, need, lim)
         if short:
             assert found[a].limit == lim and found[a].need == pytest.approx(need * m)
-    assert not assess(table, obj, mcp, DEVICE_MAX, DEVICE_MAX).shortfalls
+    assert not assess(table, obj, table_hand(mcp), DEVICE_MAX, DEVICE_MAX).shortfalls
     assert got.held_on_supple_hand == (not table.hands[0].needs[obj].beyond_glove)
 
 

@@ -193,10 +193,10 @@ class Patients:
 
 
 def patient_summary(store: SessionStore, code: str,
-                    beyond_glove: Callable[[float], tuple[str, ...]] | None = None) -> str:
+                    beyond_glove: Callable[[PatientProfile], tuple[str, ...]] | None = None) -> str:
     """The Patient view's summary of a patient: hand side, force limits, the identified hand
     the previews use (or that they use the default one), the objects that hand is too stiff
-    for (`beyond_glove`: those of an MCP stiffness, `Devices.objects_beyond_glove`), notes."""
+    for (`beyond_glove`: those of a hand, `Devices.objects_beyond_glove`), notes."""
     p = store.get_patient(code)
     lim = ", ".join(
         f"{'thumb base' if a == 'thumb_cmc' else a} {p.force_limit(a):g} "
@@ -205,9 +205,8 @@ def patient_summary(store: SessionStore, code: str,
         record = store.active_hand(p.code)
         hand = hand_summary_words(record)
         if beyond_glove is not None:
-            mcp = (record.profile["mcp_stiffness_nm_per_rad"] if record is not None
-                   else PatientProfile().mcp_stiffness_nm_per_rad)
-            objects = beyond_glove(mcp)
+            objects = beyond_glove(PatientProfile(**record.profile) if record is not None
+                                   else PatientProfile())
             words = objects_beyond_glove_words(objects, set(objects) == set(OBJECT_NAMES))
             hand += f"  \n{words}" if words else ""
     except SessionStoreError:

@@ -181,10 +181,10 @@ class Trials:
                                              operator=core.actor()).id
         self._runners.limits_changed()
         # The warning reads the table on the patient's identified hand for either source.
-        mcp = (identified.profile["mcp_stiffness_nm_per_rad"] if identified is not None
-               else PatientProfile().mcp_stiffness_nm_per_rad)
-        warning = grasp_need_words(core.hub.grasp_need(obj, mcp, self._runners.limits().force_max),
-                                   identified is not None)
+        patient_hand = (PatientProfile(**identified.profile) if identified is not None
+                        else PatientProfile())
+        need = core.hub.grasp_need(obj, patient_hand, self._runners.limits().force_max)
+        warning = grasp_need_words(need, identified is not None)
         self._live = _Live(source, trial_id, warning=warning)
         core.event_trial_id = trial_id
         cfg = core.cfg
