@@ -17,7 +17,8 @@ used (`bench_seeds`, checked against `policy.train.TrainCfg`). Rows:
 - episodes whose minimum holding force lies beyond the patient's limits, apart;
 - the app's "beyond this glove" warning (the shipped `policy.holding_table`, read on each
   episode's hand) against each episode's own bisection: on how many of the episodes that no
-  constant force holds it warns, and on how many that some force holds;
+  constant force holds it warns, and on how many that some force holds; and success on the
+  episodes where the app warns of nothing (beyond the glove or beyond the episode's limits);
 - the 40 %-limits run: every episode again on the simulated glove (`SimDevice`) through the
   grasp runner with the patient's limits at 40 % of the device's, as the app previews: safety
   stops by kind (a bad command: the controller's output refused; over-force: the measured
@@ -52,7 +53,7 @@ from policy.evaluate import (
     runner_controller,
 )
 from policy.holding import MinHold
-from policy.holding_table import HoldingTable, HoldingTableError, load
+from policy.holding_table import HoldingTable, HoldingTableError, assess, load, table_hand
 from policy.learned import LearnedController, LearnedPolicy
 from policy.runner import GraspRunner, RunnerCfg, TrialRequest
 from policy.safety import SafetyLimits
@@ -62,7 +63,7 @@ from sim.device import SimDevice
 from sim.env import GraspEnvCfg
 from sim.model import PatientProfile
 from sim.objects import OBJECT_NAMES, object_spec
-from sim.suite import ROBUST, SUITES, SuiteCfg, draw_episode, suite_named
+from sim.suite import ROBUST, SUITES, EpisodeDraw, SuiteCfg, draw_episode, suite_named
 
 
 def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
@@ -219,16 +220,35 @@ STIFFNESS_BANDS = ((0.03, 0.06), (0.06, 0.15), (0.15, 0.65))
 mild, spastic (Modified Ashworth 2-3 at the top)."""
 
 
+def episode_draws(episodes: int, seed: int, suite: SuiteCfg = ROBUST
+                  ) -> dict[str, list[EpisodeDraw]]:
+    """Each benchmark episode's draw (hand, limits, ...), drawn as the environment draws it."""
+    mcp = PatientProfile().mcp_stiffness_nm_per_rad
+    return {obj: [draw_episode(suite, np.random.default_rng(episode_seed(seed, obj, i)), obj,
+                               object_spec(obj).grasp, mcp) for i in range(episodes)]
+            for obj in OBJECT_NAMES}
+
+
 def episode_mcp_stiffness(episodes: int, seed: int, suite: SuiteCfg = ROBUST
                           ) -> dict[str, list[float]]:
     """Each benchmark episode's MCP stiffness (N·m/rad), drawn as the environment draws it."""
     mcp = PatientProfile().mcp_stiffness_nm_per_rad
-    out: dict[str, list[float]] = {}
-    for obj in OBJECT_NAMES:
-        grasp = object_spec(obj).grasp
-        out[obj] = [mcp * draw_episode(suite, np.random.default_rng(episode_seed(seed, obj, i)),
-                                       obj, grasp, mcp).stiffness_scale
-                    for i in range(episodes)]
+    return {obj: [mcp * d.stiffness_scale for d in draws]
+            for obj, draws in episode_draws(episodes, seed, suite).items()}
+
+
+def app_warns(table: HoldingTable, draws: dict[str, list[EpisodeDraw]],
+              device_max: tuple[float, ...]) -> dict[str, list[bool]]:
+    """Per episode: whether the app would warn before it runs (beyond the glove for the
+    episode's hand, or beyond its patient's limits), read from the shipped table."""
+    mcp = PatientProfile().mcp_stiffness_nm_per_rad
+    out: dict[str, list[bool]] = {}
+    for obj, ds in draws.items():
+        out[obj] = []
+        for d in ds:
+            need = assess(table, obj, table_hand(mcp * d.stiffness_scale),
+                          d.force_limits(device_max), device_max)
+            out[obj].append(need.beyond_glove or bool(need.shortfalls))
     return out
 
 
@@ -393,10 +413,19 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
                      f"success within: ddpg {_fmt(_mean([float(x) for x in within_ok]), '.0%')}"
                      f", scripted {_fmt(_mean([float(x) for x in base_ok]), '.0%')}")
     try:
-        wc = check_glove_warning(load(), mins, stiff)
+        table = load()
+        wc = check_glove_warning(table, mins, stiff)
         lines.append(f"the app's beyond-this-glove warning (shipped table, each episode's hand): "
                      f"given on {wc.warned_unheld} of the {wc.unheld} episodes no constant force"
                      f" holds, and on {wc.warned_held} of the {wc.held} that some force holds")
+        warns = app_warns(table, episode_draws(episodes, seed, suite),
+                          tuple(limits_of(default_params()).force_max))
+
+        def quiet(r: EvaluationResult) -> str:
+            ok = [x for o in r.objects for x, w in zip(o.successes, warns[o.object],
+                                                       strict=True) if not w]
+            return f"{np.mean(ok):.0%} of {len(ok)}" if ok else "-"
+        row("success where the app warns of nothing", [quiet(r) for r in results])
     except HoldingTableError as exc:
         lines.append(f"the app's beyond-this-glove warning: not checked ({exc})")
     lines.append("-" * len(head))
