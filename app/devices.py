@@ -86,7 +86,8 @@ class DeviceHub:
             try:
                 self._holding = load()
             except HoldingTableError:
-                log.exception("no minimum-holding-force table: no beyond-limits warnings")
+                log.exception("no minimum-holding-force table: no beyond-limits or "
+                              "beyond-the-glove warnings")
                 self._holding = False
         return self._holding or None
 
@@ -105,13 +106,11 @@ class DeviceHub:
     def objects_beyond_glove(self, hand: PatientProfile) -> tuple[str, ...]:
         """The catalogue's objects the glove's full force does not hold on a hand this stiff
         (`ObjectNeed.beyond_glove`); () without a table."""
-        from policy.holding_table import table_stiffness
-
         table = self._table()
         if table is None:
             return ()
-        measured = table.hand_for(table_stiffness(hand))
-        return tuple(name for name, need in measured.needs.items() if need.beyond_glove)
+        return tuple(name for name, need in table.hand_of(hand).needs.items()
+                     if need.beyond_glove)
 
     @staticmethod
     def object_display(name: str) -> ObjectDisplay:

@@ -29,7 +29,8 @@ so for such objects the therapist raises the limit. The peak measured force lies
 step in current (a filter artifact the runner's over-force check allows for: its margin,
 `policy.safety.measured_force_margin`, is derived from the cap and the filter, 1.317 x; the
 table above was measured when it was a fixed 1.25 x). Objects that need more than a
-patient's limits are named before the grasp runs (`policy.holding_table`).
+patient's limits, or that the glove cannot hold on the patient's hand at any limit, are named
+before the grasp runs (`policy.holding_table`).
 NOTE: before the limits shaped the controllers' output, any limit below the maximum
 refused the first command (both commanded forces scaled to the glove's maximum).
 """

@@ -202,34 +202,46 @@ def beyond_limits_words(shortfalls: list[Shortfall]) -> str:
             "patient tolerates it.")
 
 
+def _joints_words(hand: PatientProfile) -> str:
+    v = stiffness_value_words
+    return (f"MCP {v(hand.mcp_stiffness_nm_per_rad)}, PIP {v(hand.pip_stiffness_nm_per_rad)}, "
+            f"DIP {v(hand.dip_stiffness_nm_per_rad)} N·m/rad")
+
+
 def beyond_glove_words(need: GraspNeed, identified: bool) -> str:
     """That the glove's full force did not hold the object in simulation on a hand as stiff
     as the patient's, said before the grasp runs; "" when it did. `identified`: the
     patient's hand is an identified one (else the default hand stands in for it)."""
     if not need.beyond_glove:
         return ""
-    n = need.need
-    hand = stiffness_value_words(need.hand.mcp_stiffness_nm_per_rad)
-    patient = stiffness_value_words(need.patient_mcp_stiffness_nm_per_rad)
-    whose = (f"this patient's measures {patient}" if identified else
-             "no hand is identified for this patient, so the default hand stands in")
-    why = ("stiff fingers take most of the glove's force" if need.held_on_supple_hand else
-           "it did not hold on the most supple hand measured either")
+    n = need.object_need
+    whose = (f"this patient's ({_joints_words(need.patient_hand)})" if identified else
+             f"the default hand ({_joints_words(need.patient_hand)}), which stands in while "
+             "no hand is identified for this patient")
+    table = f"MCP {stiffness_value_words(need.hand.mcp_stiffness_nm_per_rad)} N·m/rad"
+    where = (f"on the stiffest hand measured, of {table}, less stiff than {whose}"
+             if need.stiffer_than_table else
+             f"on a measured hand of {table}, at least as stiff in every finger joint as "
+             f"{whose}")
     held = "none" if n.held_at_max == 0 else f"only {n.held_at_max}"
-    return (f"Beyond this glove for this hand: in simulation, on a hand at least as stiff as "
-            f"this patient's (MCP {hand} N·m/rad; {whose}), even the glove's full force held "
-            f"the {object_words(n.object_name)} in {held} of {n.episodes} grasps; {why}. "
-            "Expect the grasp not to hold it.")
+    why = ("the finger joints' stiffness takes much of the glove's force"
+           if need.held_on_supple_hand else
+           "this object does not hold well in this grasp on any hand measured")
+    return (f"Beyond the glove for this hand: in simulation, {where}, even the glove's full "
+            f"force held the {object_words(n.object_name)} in {held} of {n.episodes} grasps; "
+            f"{why}. Expect the grasp not to hold it.")
 
 
-def objects_beyond_glove_words(objects: Sequence[str], every: bool) -> str:
+def objects_beyond_glove_words(objects: Sequence[str]) -> str:
     """The Patient view's line on which objects the patient's hand is too stiff for; "" when
-    none is. `every`: they are the whole catalogue."""
+    none is."""
     if not objects:
         return ""
-    names = "every object" if every else ", ".join(f"the {object_words(o)}" for o in objects)
-    return (f"Beyond the glove for this hand: {names}. In simulation, on a hand at least as "
-            "stiff, even the glove's full force held each in fewer than half of its grasps.")
+    names = ("every object" if set(objects) == set(OBJECTS) else
+             ", ".join(f"the {object_words(o)}" for o in objects))
+    return (f"Beyond the glove for this hand: {names}. In simulation, on a measured hand at "
+            "least as stiff in every finger joint (or the stiffest measured), even the "
+            "glove's full force held each in fewer than half of its grasps.")
 
 
 def grasp_need_words(need: GraspNeed | None, identified: bool) -> str:

@@ -15,7 +15,7 @@ used (`bench_seeds`, checked against `policy.train.TrainCfg`). Rows:
   (`policy.holding`: the smallest constant force that holds, by bisection on the same seeds);
   hold-phase ripple (std over mean of each digit's force in the last second);
 - episodes whose minimum holding force lies beyond the patient's limits, apart;
-- the app's "beyond this glove" warning (the shipped `policy.holding_table`, read on each
+- the app's "beyond the glove" warning (the shipped `policy.holding_table`, read on each
   episode's hand) against each episode's own bisection: on how many of the episodes that no
   constant force holds it warns, and on how many that some force holds; and success on the
   episodes where the app warns of nothing (beyond the glove or beyond the episode's limits);
@@ -220,33 +220,33 @@ STIFFNESS_BANDS = ((0.03, 0.06), (0.06, 0.15), (0.15, 0.65))
 mild, spastic (Modified Ashworth 2-3 at the top)."""
 
 
+DEFAULT_MCP = PatientProfile().mcp_stiffness_nm_per_rad
+"""The default hand's MCP stiffness (N·m/rad): the suite scales it per episode."""
+
+
 def episode_draws(episodes: int, seed: int, suite: SuiteCfg = ROBUST
                   ) -> dict[str, list[EpisodeDraw]]:
     """Each benchmark episode's draw (hand, limits, ...), drawn as the environment draws it."""
-    mcp = PatientProfile().mcp_stiffness_nm_per_rad
     return {obj: [draw_episode(suite, np.random.default_rng(episode_seed(seed, obj, i)), obj,
-                               object_spec(obj).grasp, mcp) for i in range(episodes)]
+                               object_spec(obj).grasp, DEFAULT_MCP) for i in range(episodes)]
             for obj in OBJECT_NAMES}
 
 
-def episode_mcp_stiffness(episodes: int, seed: int, suite: SuiteCfg = ROBUST
+def episode_mcp_stiffness(draws: dict[str, list[EpisodeDraw]]
                           ) -> dict[str, list[float]]:
-    """Each benchmark episode's MCP stiffness (N·m/rad), drawn as the environment draws it."""
-    mcp = PatientProfile().mcp_stiffness_nm_per_rad
-    return {obj: [mcp * d.stiffness_scale for d in draws]
-            for obj, draws in episode_draws(episodes, seed, suite).items()}
+    """Each episode's MCP stiffness (N·m/rad)."""
+    return {obj: [DEFAULT_MCP * d.stiffness_scale for d in ds] for obj, ds in draws.items()}
 
 
 def app_warns(table: HoldingTable, draws: dict[str, list[EpisodeDraw]],
               device_max: tuple[float, ...]) -> dict[str, list[bool]]:
     """Per episode: whether the app would warn before it runs (beyond the glove for the
     episode's hand, or beyond its patient's limits), read from the shipped table."""
-    mcp = PatientProfile().mcp_stiffness_nm_per_rad
     out: dict[str, list[bool]] = {}
     for obj, ds in draws.items():
         out[obj] = []
         for d in ds:
-            need = assess(table, obj, table_hand(mcp * d.stiffness_scale),
+            need = assess(table, obj, table_hand(DEFAULT_MCP * d.stiffness_scale),
                           d.force_limits(device_max), device_max)
             out[obj].append(need.beyond_glove or bool(need.shortfalls))
     return out
@@ -265,11 +265,11 @@ class WarningCheck:
 def check_glove_warning(table: HoldingTable, mins: dict[str, list[MinHold]],
                         stiffness: dict[str, list[float]]) -> WarningCheck:
     """Count, over the episodes, where the table read on the episode's hand says "beyond
-    this glove" and where the episode's bisection found no constant force that holds."""
+    the glove" and where the episode's bisection found no constant force that holds."""
     warned_unheld = unheld = warned_held = held = 0
     for obj, ms in mins.items():
         for m, mcp in zip(ms, stiffness[obj], strict=True):
-            warned = table.hand_for(mcp).needs[obj].beyond_glove
+            warned = table.hand_of(table_hand(mcp)).needs[obj].beyond_glove
             if m.held_at_max:
                 held += 1
                 warned_held += warned
@@ -277,6 +277,13 @@ def check_glove_warning(table: HoldingTable, mins: dict[str, list[MinHold]],
                 unheld += 1
                 warned_unheld += warned
     return WarningCheck(warned_unheld, unheld, warned_held, held)
+
+
+def success_where(result: EvaluationResult, keep: dict[str, list[bool]]) -> str:
+    """Success over the episodes `keep` marks, as "57% of 7" ("-": none marked)."""
+    ok = [x for o in result.objects for x, k in zip(o.successes, keep[o.object], strict=True)
+          if k]
+    return f"{np.mean(ok):.0%} of {len(ok)}" if ok else "-"
 
 
 def _mean(vals: list[float | None]) -> float | None:
@@ -390,13 +397,12 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
                                     for r in results])
     row("mean peak force (N)", [f"{np.mean([x.mean_peak_force_n for x in r.objects]):.2f}"
                                 for r in results])
-    stiff = episode_mcp_stiffness(episodes, seed, suite)
+    draws = episode_draws(episodes, seed, suite)
+    stiff = episode_mcp_stiffness(draws)
     for lo, hi in STIFFNESS_BANDS:
-        def band(r: EvaluationResult, lo: float = lo, hi: float = hi) -> str:
-            ok = [x for o in r.objects for x, k in zip(o.successes, stiff[o.object],
-                                                       strict=True) if lo <= k < hi]
-            return f"{np.mean(ok):.0%} of {len(ok)}" if ok else "-"
-        row(f"success, MCP stiffness {lo:.2f}-{hi:.2f} N·m/rad", [band(r) for r in results])
+        in_band = {o: [lo <= k < hi for k in ks] for o, ks in stiff.items()}
+        row(f"success, MCP stiffness {lo:.2f}-{hi:.2f} N·m/rad",
+            [success_where(r, in_band) for r in results])
     lines.append("-" * len(head))
     lines.append("minimum holding force (same episodes, controller-independent; N: mean over "
                  "episodes within the patient's limits):")
@@ -413,21 +419,19 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
                      f"success within: ddpg {_fmt(_mean([float(x) for x in within_ok]), '.0%')}"
                      f", scripted {_fmt(_mean([float(x) for x in base_ok]), '.0%')}")
     try:
-        table = load()
+        table: HoldingTable | None = load()
+    except HoldingTableError as exc:
+        table = None
+        lines.append(f"the app's beyond-the-glove warning: not checked ({exc})")
+    if table is not None:
         wc = check_glove_warning(table, mins, stiff)
-        lines.append(f"the app's beyond-this-glove warning (shipped table, each episode's hand): "
+        lines.append(f"the app's beyond-the-glove warning (shipped table, each episode's hand): "
                      f"given on {wc.warned_unheld} of the {wc.unheld} episodes no constant force"
                      f" holds, and on {wc.warned_held} of the {wc.held} that some force holds")
-        warns = app_warns(table, episode_draws(episodes, seed, suite),
-                          tuple(limits_of(default_params()).force_max))
-
-        def quiet(r: EvaluationResult) -> str:
-            ok = [x for o in r.objects for x, w in zip(o.successes, warns[o.object],
-                                                       strict=True) if not w]
-            return f"{np.mean(ok):.0%} of {len(ok)}" if ok else "-"
-        row("success where the app warns of nothing", [quiet(r) for r in results])
-    except HoldingTableError as exc:
-        lines.append(f"the app's beyond-this-glove warning: not checked ({exc})")
+        warns = app_warns(table, draws, tuple(limits_of(default_params()).force_max))
+        row("success where the app warns of nothing",
+            [success_where(r, {o: [not w for w in ws] for o, ws in warns.items()})
+             for r in results])
     lines.append("-" * len(head))
     lines.append(f"patient limits at 40 % of the device's, simulated glove through the runner "
                  f"({lim_ours.episodes} episodes each; beyond those limits: "

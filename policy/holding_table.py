@@ -13,21 +13,24 @@ table behind (regenerate it).
 A hand is the default `PatientProfile` with its joint stiffnesses scaled to the MCP's, PIP
 and DIP in proportion (as the robust suite draws them). A patient's hand is read as the
 least stiff measured hand that is at least as stiff in every joint (`table_stiffness`), so a
-need is never read off a hand more supple than the patient's. Through its linkage the
-glove's 13 N per digit is a fraction of a newton-metre at the finger's joints, so a stiff
-hand's springs take most of it: from about 0.15 N·m/rad on, nothing closes far enough to hold
-(README, "Evaluation suites").
+need is never read off a hand more supple than the patient's, up to the stiffest measured
+(MCP 0.64 N·m/rad, Modified Ashworth 3; a stiffer hand is read as that one, and the app says
+so). Through its linkage the glove's 13 N per digit is a fraction of a newton-metre at the
+finger's joints, so a stiff hand's springs take most of it: from MCP 0.15 N·m/rad on, no
+object held in half of its episodes (README, "Evaluation suites").
 
 The need is the median over the episodes that held at the device maximum, as a fraction of
 each force-controlled actuator's device maximum (the probe holds every one at the same
 fraction). An object is beyond a patient's limits when some actuator its grasp
 force-controls is limited below that fraction of its maximum, and beyond the glove for a
-hand on which fewer than half of the measured episodes held even at the device maximum.
+hand on which fewer than half of the measured episodes held even at the device maximum (half
+or more counts as held).
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import statistics
@@ -58,6 +61,10 @@ class HoldingTableError(ValueError):
     """A table that is missing, malformed or of another scene version."""
 
 
+STIFFNESS_TOLERANCE_NM_PER_RAD = 1e-12
+"""A hand this close to a table hand's MCP stiffness is read as that hand (JSON round trip)."""
+
+
 def table_hand(mcp_stiffness_nm_per_rad: float) -> PatientProfile:
     """The default hand with its joint stiffnesses scaled to this MCP's (PIP and DIP in
     proportion, damping unchanged), as the robust suite draws a hand."""
@@ -69,10 +76,12 @@ def table_hand(mcp_stiffness_nm_per_rad: float) -> PatientProfile:
 
 
 def _check_stiffness(mcp_stiffness_nm_per_rad: float) -> None:
-    if not (isinstance(mcp_stiffness_nm_per_rad, int | float)
-            and math.isfinite(mcp_stiffness_nm_per_rad) and mcp_stiffness_nm_per_rad >= 0):
+    """ValueError naming the field unless it is a finite number, 0 or above (not a bool)."""
+    value = mcp_stiffness_nm_per_rad
+    if isinstance(value, bool) or not isinstance(value, int | float) \
+            or not math.isfinite(value) or value < 0:
         raise ValueError(f"mcp_stiffness_nm_per_rad: expected a finite number, 0 or above, "
-                         f"got {mcp_stiffness_nm_per_rad!r}")
+                         f"got {value!r}")
 
 
 def table_stiffness(hand: PatientProfile) -> float:
@@ -127,13 +136,18 @@ class HoldingTable:
     """By MCP stiffness, ascending."""
 
     def hand_for(self, mcp_stiffness_nm_per_rad: float) -> HandNeeds:
-        """The measured hand a patient's hand is read as: the least stiff at or above its
-        MCP stiffness (the stiffest for a hand stiffer than all)."""
+        """The least stiff measured hand at or above this MCP stiffness (the stiffest for a
+        stiffness above all)."""
         _check_stiffness(mcp_stiffness_nm_per_rad)
         for hand in self.hands:
-            if hand.mcp_stiffness_nm_per_rad >= mcp_stiffness_nm_per_rad - 1e-12:
+            if hand.mcp_stiffness_nm_per_rad >= \
+                    mcp_stiffness_nm_per_rad - STIFFNESS_TOLERANCE_NM_PER_RAD:
                 return hand
         return self.hands[-1]
+
+    def hand_of(self, hand: PatientProfile) -> HandNeeds:
+        """The measured hand a patient's hand is read as (`table_stiffness`, `hand_for`)."""
+        return self.hand_for(table_stiffness(hand))
 
 
 @dataclass(frozen=True)
@@ -154,9 +168,11 @@ class GraspNeed:
     """What a grasp of one object asks of one patient, read from the table before it runs."""
 
     object_name: str
-    patient_mcp_stiffness_nm_per_rad: float
+    patient_hand: PatientProfile
+    read_stiffness_nm_per_rad: float
+    """The patient's hand as a table hand's MCP stiffness (`table_stiffness`)."""
     hand: HandNeeds
-    """The measured hand the patient's is read as (`table_stiffness`, `HoldingTable.hand_for`)."""
+    """The measured hand the patient's is read as (`HoldingTable.hand_of`)."""
     shortfalls: tuple[Shortfall, ...]
     """The patient's limits below the need (empty when the object is beyond the glove)."""
     held_on_supple_hand: bool
@@ -164,16 +180,24 @@ class GraspNeed:
     the glove, the hand's stiffness is why)."""
 
     @property
-    def need(self) -> ObjectNeed:
+    def object_need(self) -> ObjectNeed:
+        """The object's need on the measured hand."""
         return self.hand.needs[self.object_name]
 
     @property
     def beyond_glove(self) -> bool:
-        return self.need.beyond_glove
+        """On the measured hand the glove's full force did not hold the object."""
+        return self.object_need.beyond_glove
+
+    @property
+    def stiffer_than_table(self) -> bool:
+        """The patient's hand is stiffer than the stiffest measured one (read as that one)."""
+        return (self.read_stiffness_nm_per_rad
+                > self.hand.mcp_stiffness_nm_per_rad + STIFFNESS_TOLERANCE_NM_PER_RAD)
 
 
 def measure(episodes: int = TABLE_EPISODES, seed: int = TABLE_SEED,
-            mcp_stiffness_nm_per_rad: tuple[float, ...] = TABLE_MCP_STIFFNESS_NM_PER_RAD,
+            hands_mcp_nm_per_rad: tuple[float, ...] = TABLE_MCP_STIFFNESS_NM_PER_RAD,
             objects: tuple[str, ...] = OBJECT_NAMES) -> HoldingTable:
     """Measure every object's need on the nominal suite, on each hand (minutes: about six
     episodes per object and episode where the glove holds it, one where it does not)."""
@@ -181,7 +205,7 @@ def measure(episodes: int = TABLE_EPISODES, seed: int = TABLE_SEED,
     from sim.env import GraspEnvCfg
 
     hands = []
-    for mcp in sorted(mcp_stiffness_nm_per_rad):
+    for mcp in sorted(hands_mcp_nm_per_rad):
         found = minimum_holding_forces(episodes, seed, objects,
                                        cfg=GraspEnvCfg(patient=table_hand(mcp)))
         needs = {}
@@ -221,18 +245,37 @@ def load(path: Path = TABLE_PATH) -> HoldingTable:
                                 f"scene is version {SIM_VERSION}: regenerate it with "
                                 "`python -m policy.holding_table`")
     stiffness = [h.mcp_stiffness_nm_per_rad for h in table.hands]
-    if not stiffness or stiffness != sorted(set(stiffness)) or stiffness[0] <= 0:
-        raise HoldingTableError(f"{path}: hands must be by MCP stiffness above 0, ascending, "
-                                f"got {stiffness}")
+    if not stiffness or not all(math.isfinite(k) and k > 0 for k in stiffness) \
+            or any(a >= b for a, b in itertools.pairwise(stiffness)):
+        raise HoldingTableError(f"{path}: hands must be by MCP stiffness, finite and above 0, "
+                                f"ascending, got {stiffness}")
     for hand in table.hands:
         where = f"{path}: hand of MCP {hand.mcp_stiffness_nm_per_rad} N·m/rad"
         if missing := set(OBJECT_NAMES) - set(hand.needs):
             raise HoldingTableError(f"{where}: no entry for {', '.join(sorted(missing))}")
         for n in hand.needs.values():
-            if n.fraction is not None and not 0 < n.fraction <= 1:
-                raise HoldingTableError(f"{where}: {n.object_name}: fraction must be in "
-                                        f"(0, 1], got {n.fraction}")
+            _check_need(n, where)
     return table
+
+
+def _check_need(n: ObjectNeed, where: str) -> None:
+    """HoldingTableError naming the object and field where an entry does not add up."""
+    bad = f"{where}: {n.object_name}:"
+    fractions = [f for f in n.fractions if f is not None]
+    if any(isinstance(f, bool) or not isinstance(f, int | float) or not 0 < f <= 1
+           for f in fractions):
+        raise HoldingTableError(f"{bad} fractions must be None or in (0, 1], got "
+                                f"{n.fractions}")
+    if isinstance(n.episodes, bool) or n.episodes != len(n.fractions):
+        raise HoldingTableError(f"{bad} episodes must count the fractions "
+                                f"({len(n.fractions)}), got {n.episodes!r}")
+    if isinstance(n.held_at_max, bool) or n.held_at_max != len(fractions):
+        raise HoldingTableError(f"{bad} held_at_max must count the fractions that held "
+                                f"({len(fractions)}), got {n.held_at_max!r}")
+    median = float(statistics.median(fractions)) if fractions else None
+    if n.fraction != median:
+        raise HoldingTableError(f"{bad} fraction must be the median of the held fractions "
+                                f"({median}), got {n.fraction!r}")
 
 
 def shortfalls(need: ObjectNeed, patient_limits: tuple[float, ...],
@@ -254,10 +297,11 @@ def assess(table: HoldingTable, obj: str, hand: PatientProfile,
            patient_limits: tuple[float, ...], device_max: tuple[float, ...]) -> GraspNeed:
     """What a grasp of `obj` asks of a patient with this hand (read as `table_stiffness`)
     and these force limits (N, N·m)."""
-    measured = table.hand_for(table_stiffness(hand))
+    read = table_stiffness(hand)
+    measured = table.hand_for(read)
     if obj not in measured.needs:
         raise ValueError(f"object: expected one of {', '.join(OBJECT_NAMES)}, got {obj!r}")
-    return GraspNeed(obj, hand.mcp_stiffness_nm_per_rad, measured,
+    return GraspNeed(obj, hand, read, measured,
                      tuple(shortfalls(measured.needs[obj], patient_limits, device_max)),
                      not table.hands[0].needs[obj].beyond_glove)
 

@@ -86,7 +86,7 @@ def test_a_stiff_identified_hand_closes_less_in_the_preview(previews):
 def _hand_words(text: str) -> str:
     """The message without the warning a lowered limit or a stiff hand may add after it
     (tests/test_app_beyond_limits.py checks the limits' one, the test below the hand's)."""
-    return text.split(" Beyond this ")[0]
+    return text.split(" Beyond th")[0]
 
 
 def test_the_app_says_which_hand_each_preview_used(previews):
@@ -124,11 +124,12 @@ def test_the_patient_view_shows_the_identified_hand(previews):
     # read as the table's 0.64 hand, every one; the default hand, none.
     beyond = app.hub.objects_beyond_glove
     assert "Beyond the glove for this hand" not in patient_summary(app.store, PLAIN, beyond)
-    stiff = patient_summary(app.store, STIFF, beyond)
-    assert ("Beyond the glove for this hand: every object. In simulation, on a hand at least "
-            "as stiff, even the glove's full force held each in fewer than half of its "
-            "grasps.") in stiff, stiff
-    assert_plain_words(stiff)
+    with_table = patient_summary(app.store, STIFF, beyond)
+    assert ("Beyond the glove for this hand: every object. In simulation, on a measured hand "
+            "at least as stiff in every finger joint (or the stiffest measured), even the "
+            "glove's full force held each in fewer than half of its grasps.") in with_table, \
+        with_table
+    assert_plain_words(with_table)
 
 
 def test_a_preview_on_a_hand_beyond_the_glove_says_so_before_it_runs(previews):
@@ -138,17 +139,18 @@ def test_a_preview_on_a_hand_beyond_the_glove_says_so_before_it_runs(previews):
     from policy.holding_table import load
 
     table = load()
-    stiff, plain = table.hand_for(STIFF_HAND["mcp"]), table.hand_for(0.03)
-    assert stiff.needs["glue_jar"].beyond_glove and not plain.needs["glue_jar"].beyond_glove
+    read, default = table.hand_for(STIFF_HAND["mcp"]), table.hand_for(0.03)
+    assert read.needs["glue_jar"].beyond_glove and not default.needs["glue_jar"].beyond_glove
     out = previews[2]
     _, started, ended = out[STIFF]
-    warning = started[started.index(" Beyond this glove") + 1:]
-    assert warning.startswith("Beyond this glove for this hand: in simulation, on a hand at "
-                              "least as stiff as this patient's (MCP "
-                              f"{stiff.mcp_stiffness_nm_per_rad:g} N·m/rad; this patient's "
-                              "measures 0.49)"), warning
-    assert "glue jar" in warning and "stiff fingers take most of the glove's force" in warning
+    warning = started[started.index(" Beyond the glove") + 1:]
+    assert warning.startswith("Beyond the glove for this hand: in simulation, on a measured "
+                              f"hand of MCP {read.mcp_stiffness_nm_per_rad:g} N·m/rad, at "
+                              "least as stiff in every finger joint as this patient's (MCP "
+                              "0.49, PIP 0.33, DIP 0.16 N·m/rad), even the glove's full force "
+                              "held the glue jar in "), warning
+    assert "the finger joints' stiffness takes much of the glove's force" in warning
     assert_plain_words(warning)
-    assert "Beyond this glove" in ended
+    assert "Beyond the glove" in ended
     for text in out[PLAIN][1:]:
-        assert "Beyond this glove" not in text, text
+        assert "Beyond the glove" not in text, text

@@ -49,7 +49,7 @@ def test_the_patient_view_and_the_preview_name_the_identified_hand(app, chromium
     hand = f"{STIFF}'s identified hand (stiff: MCP 0.49 N·m/rad,"
     page.get_by_text(f"Preview on {hand}").first.wait_for(timeout=15_000)
     # So stiff a hand is beyond the glove for the jar: the therapist is told before it runs.
-    page.get_by_text("Beyond this glove for this hand").first.wait_for(timeout=5_000)
+    page.get_by_text("Beyond the glove for this hand: in simulation").first.wait_for(timeout=5_000)
     page.screenshot(path=str(artifacts_dir / "hand_2_preview_running.png"))
     wait_until(lambda: app.state.result is not None, timeout_s=60, what="preview result")
     page.get_by_text("SIMULATION preview) — completed").first.wait_for(timeout=15_000)

@@ -23,7 +23,7 @@ from app.words import (
 )
 from glove.device import ACTUATORS, ROTARY, STOP_FAULTS, Fault, GraspTask, Observation
 from glove.params import default_params
-from policy.holding_table import assess, load, table_hand
+from policy.holding_table import TABLE_MCP_STIFFNESS_NM_PER_RAD, assess, load, table_hand
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, SafetyLimits, Violation, check_observation
 from sim.model import PatientProfile
@@ -109,21 +109,35 @@ def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
 
 
 @given(obj=st.sampled_from(tuple(OBJECTS)), mcp=st.floats(0.01, 1.0),
-       identified=st.booleans(), fraction=st.floats(0.05, 1.0))
-def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp, identified,
-                                                                      fraction):
+       pip_scale=st.floats(0.5, 3.0), identified=st.booleans(), fraction=st.floats(0.05, 1.0))
+def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp, pip_scale,
+                                                                      identified, fraction):
     dev = SafetyLimits.for_device(default_params()).force_max
-    need = assess(load(), obj, table_hand(mcp), tuple(fraction * m for m in dev), dev)
+    base = table_hand(mcp)
+    hand = PatientProfile(mcp, base.pip_stiffness_nm_per_rad * pip_scale,
+                          base.dip_stiffness_nm_per_rad)
+    need = assess(load(), obj, hand, tuple(fraction * m for m in dev), dev)
     said = grasp_need_words(need, identified)
     glove = beyond_glove_words(need, identified)
     assert bool(glove) == need.beyond_glove
     if need.beyond_glove:
         assert said == glove and not need.shortfalls
-        assert said.startswith("Beyond this glove for this hand: ") and said.endswith(".")
-        assert object_words(obj) in said
-        assert f"MCP {stiffness_value_words(need.hand.mcp_stiffness_nm_per_rad)} N·m/rad" in said
-        assert ("this patient's measures" in said) == identified
-        assert ("stiff fingers take most" in said) == need.held_on_supple_hand
+        assert said.startswith("Beyond the glove for this hand: ") and said.endswith(".")
+        assert f"held the {object_words(obj)} in " in said
+        table = stiffness_value_words(need.hand.mcp_stiffness_nm_per_rad)
+        joints = (f"MCP {stiffness_value_words(mcp)}, PIP "
+                  f"{stiffness_value_words(hand.pip_stiffness_nm_per_rad)}, DIP "
+                  f"{stiffness_value_words(hand.dip_stiffness_nm_per_rad)} N·m/rad")
+        assert joints in said
+        # A hand stiffer than every measured one is not said to be matched by it.
+        if need.read_stiffness_nm_per_rad > max(TABLE_MCP_STIFFNESS_NM_PER_RAD):
+            assert f"on the stiffest hand measured, of MCP {table} N·m/rad, less stiff" in said
+            assert "at least as stiff" not in said
+        else:
+            assert f"on a measured hand of MCP {table} N·m/rad, at least as stiff" in said
+        assert ("this patient's (" in said) == identified
+        assert ("the default hand (" in said) == (not identified)
+        assert ("stiffness takes much of the glove's force" in said) == need.held_on_supple_hand
         assert_plain_words(said)
     else:
         assert said == beyond_limits_words(list(need.shortfalls))
@@ -133,15 +147,15 @@ def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp,
 @given(st.sets(st.sampled_from(tuple(OBJECTS))))
 def test_the_objects_beyond_the_glove_are_named_or_said_to_be_all(objects):
     objs = sorted(objects)
-    every = set(objs) == set(OBJECTS)
-    said = objects_beyond_glove_words(objs, every)
+    said = objects_beyond_glove_words(objs)
     assert bool(said) == bool(objs)
     if objs:
         assert said.startswith("Beyond the glove for this hand: ") and said.endswith(".")
-        if every:
+        if set(objs) == set(OBJECTS):
             assert "every object" in said
         else:
             assert all(f"the {object_words(o)}" in said for o in objs)
+            assert "every object" not in said
         assert_plain_words(said)
 
 

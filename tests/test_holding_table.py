@@ -26,7 +26,6 @@ from policy.holding_table import (
     save,
     shortfalls,
     table_hand,
-    table_stiffness,
 )
 from sim.model import PatientProfile
 from sim.objects import OBJECT_NAMES, object_spec
@@ -62,32 +61,42 @@ def test_a_stiffer_hand_holds_no_more_often_at_the_device_maximum(table):
     assert all(n.beyond_glove for n in table.hands[-1].needs.values())
 
 
-@given(st.floats(0.001, 2.0))
-def test_a_hand_is_read_as_the_least_stiff_measured_hand_at_or_above_it(mcp):
+@given(st.sampled_from(TABLE_MCP_STIFFNESS_NM_PER_RAD), st.floats(0.0, 1.0))
+def test_a_stiffness_is_read_as_the_least_stiff_measured_hand_at_or_above_it(upper, where):
+    """Any stiffness between two table hands reads as the upper one (on a table hand, that
+    hand); above the stiffest, the stiffest."""
     table = load()
-    hand = table.hand_for(mcp)
-    above = [h for h in table.hands if h.mcp_stiffness_nm_per_rad >= mcp]
-    assert hand is (above[0] if above else table.hands[-1])
-    assert table_hand(mcp).mcp_stiffness_nm_per_rad == mcp
-    base = PatientProfile()
-    assert table_hand(mcp).pip_stiffness_nm_per_rad == pytest.approx(
-        base.pip_stiffness_nm_per_rad * mcp / base.mcp_stiffness_nm_per_rad)
+    ks = [h.mcp_stiffness_nm_per_rad for h in table.hands]
+    i = ks.index(upper)
+    lower = ks[i - 1] if i else 0.0
+    mcp = upper - where * 0.999 * (upper - lower)
+    assert table.hand_for(mcp).mcp_stiffness_nm_per_rad == upper
+    assert table.hand_for(ks[-1] * (1 + where) + 1e-6) is table.hands[-1]
 
 
-STIFFNESS = st.floats(0.0, 1.0, allow_subnormal=False)
+STIFFNESS = st.floats(0.0, 2.0, allow_subnormal=False)
 
 
 @given(mcp=STIFFNESS, pip=STIFFNESS, dip=STIFFNESS)
 def test_an_identified_hand_is_read_on_a_table_hand_as_stiff_in_every_joint(mcp, pip, dip):
-    """Whichever joint is stiffest for the default proportion decides, so no joint of the
-    table hand it is read as is more supple than the patient's."""
-    k = table_stiffness(PatientProfile(mcp, pip, dip))
-    read = table_hand(k)
-    assert read.mcp_stiffness_nm_per_rad >= mcp
-    assert read.pip_stiffness_nm_per_rad >= pip * (1 - 1e-12)
-    assert read.dip_stiffness_nm_per_rad >= dip * (1 - 1e-12)
-    assert k in (mcp, pytest.approx(read.mcp_stiffness_nm_per_rad))
-    assert table_stiffness(table_hand(max(mcp, 1e-3))) == pytest.approx(max(mcp, 1e-3))
+    """The measured hand a patient's is read as is at least as stiff in every joint, up to
+    the stiffest measured, which a stiffer hand is read as and is told apart by."""
+    table = load()
+    hand = PatientProfile(mcp, pip, dip)
+    need = assess(table, OBJECT_NAMES[0], hand, DEVICE_MAX, DEVICE_MAX)
+    assert need.hand is table.hand_of(hand)
+    read = table_hand(need.hand.mcp_stiffness_nm_per_rad)
+    at_least = (read.mcp_stiffness_nm_per_rad >= mcp * (1 - 1e-9)
+                and read.pip_stiffness_nm_per_rad >= pip * (1 - 1e-9)
+                and read.dip_stiffness_nm_per_rad >= dip * (1 - 1e-9))
+    assert at_least != need.stiffer_than_table
+    assert need.stiffer_than_table == (need.hand is table.hands[-1] and not at_least)
+    # The least such hand: the next less stiff one is more supple in some joint.
+    i = table.hands.index(need.hand)
+    if i and not need.stiffer_than_table:
+        below = table_hand(table.hands[i - 1].mcp_stiffness_nm_per_rad)
+        assert (below.mcp_stiffness_nm_per_rad < mcp or below.pip_stiffness_nm_per_rad < pip
+                or below.dip_stiffness_nm_per_rad < dip)
 
 
 def test_a_hand_stiffness_that_is_not_a_number_or_below_0_is_refused_by_name(table):
@@ -117,6 +126,19 @@ def test_a_stale_or_malformed_table_is_refused_by_name(table, tmp_path):
     (tmp_path / "order.json").write_text(json.dumps(body))
     with pytest.raises(HoldingTableError, match="ascending"):
         load(tmp_path / "order.json")
+    for hand, field, value, match in ((0, "mcp_stiffness_nm_per_rad", float("nan"),
+                                        "finite and above 0"),
+                                       (1, "held_at_max", 3, "held_at_max must count"),
+                                       (2, "episodes", "x", "episodes must count"),
+                                       (3, "fraction", 0.99, "median of the held")):
+        body = json.loads(TABLE_PATH.read_text())
+        if field == "mcp_stiffness_nm_per_rad":
+            body["hands"][hand][field] = value
+        else:
+            body["hands"][hand]["needs"][0][field] = value
+        (tmp_path / "entry.json").write_text(json.dumps(body))
+        with pytest.raises(HoldingTableError, match=match):
+            load(tmp_path / "entry.json")
     (tmp_path / "bad.json").write_text("{")
     with pytest.raises(HoldingTableError, match="not a minimum-holding-force table"):
         load(tmp_path / "bad.json")
@@ -129,9 +151,9 @@ def test_a_shortfall_is_a_controlled_digit_limited_below_the_need(obj, mcp, frac
     table = load()
     limits = tuple(f * m for f, m in zip(fractions, DEVICE_MAX, strict=True))
     got = assess(table, obj, table_hand(mcp), limits, DEVICE_MAX)
-    assert got.hand is table.hand_for(mcp) and got.need is got.hand.needs[obj]
+    assert got.hand is table.hand_for(mcp) and got.object_need is got.hand.needs[obj]
     found = {s.actuator: s for s in got.shortfalls}
-    need = None if got.beyond_glove else got.need.fraction
+    need = None if got.beyond_glove else got.object_need.fraction
     mask = grasp_type(object_spec(obj).grasp).force_mask
     for a, on, lim, m in zip(ACTUATORS, mask, limits, DEVICE_MAX, strict=True):
         short = need is not None and on and need * m > lim + 1e-9

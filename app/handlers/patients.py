@@ -22,7 +22,6 @@ from glove.device import ACTUATORS, ROTARY
 from sessions.errors import SessionStoreError
 from sessions.store import SessionStore
 from sim.model import PatientProfile
-from sim.objects import OBJECT_NAMES
 
 log = logging.getLogger(__name__)
 
@@ -205,9 +204,8 @@ def patient_summary(store: SessionStore, code: str,
         record = store.active_hand(p.code)
         hand = hand_summary_words(record)
         if beyond_glove is not None:
-            objects = beyond_glove(PatientProfile(**record.profile) if record is not None
-                                   else PatientProfile())
-            words = objects_beyond_glove_words(objects, set(objects) == set(OBJECT_NAMES))
+            words = objects_beyond_glove_words(beyond_glove(
+                PatientProfile(**record.profile) if record is not None else PatientProfile()))
             hand += f"  \n{words}" if words else ""
     except SessionStoreError:
         log.exception("could not read the hand of %s", p.code)

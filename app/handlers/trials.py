@@ -173,18 +173,18 @@ class Trials:
         seed = int(time.time() * 1000) % 1_000_000
         # A preview runs on the patient's identified hand; the glove on the patient's own.
         identified = self._preview_hand()
+        patient_hand = (PatientProfile(**identified.profile) if identified is not None
+                        else PatientProfile())
         hand = identified if source == "sim" else None
-        options = hand_options(PatientProfile(**hand.profile)) if hand is not None else {}
+        options = hand_options(patient_hand) if hand is not None else {}
+        self._runners.limits_changed()
+        # The warning reads the table on the patient's identified hand for either source.
+        need = core.hub.grasp_need(obj, patient_hand, self._runners.limits().force_max)
+        warning = grasp_need_words(need, identified is not None)
         trial_id = core.recorder.start_trial(sid, grasp, obj, policy_name=controller.name,
                                              policy_version=controller.version, seed=seed,
                                              hand_id=None if hand is None else hand.id,
                                              operator=core.actor()).id
-        self._runners.limits_changed()
-        # The warning reads the table on the patient's identified hand for either source.
-        patient_hand = (PatientProfile(**identified.profile) if identified is not None
-                        else PatientProfile())
-        need = core.hub.grasp_need(obj, patient_hand, self._runners.limits().force_max)
-        warning = grasp_need_words(need, identified is not None)
         self._live = _Live(source, trial_id, warning=warning)
         core.event_trial_id = trial_id
         cfg = core.cfg
