@@ -139,7 +139,12 @@ def test_an_unused_browser_is_signed_out(tmp_path, chromium):
                        port=8475, db_path=str(tmp_path / "s.db"), policy_path="scripted",
                        idle_sign_out_s=3.0))).start()
     try:
-        page = open_app(chromium, a.port, sign_in_as="therapist")
+        # Signed in, it is left alone; under load the page may not have drawn its tabs
+        # within the 3 s, so the test waits on the app's record of the sign-in, not on them.
+        page = open_app(chromium, a.port, sign_in_as=None)
+        sign_in(page, *OPERATORS["therapist"])
+        wait_until(lambda: bool(a.store.security_events("signed_in")), timeout_s=60,
+                   what="the sign-in")
         page.get_by_text("Signed out after 3 s without use.").wait_for(timeout=30_000)
         assert page.get_by_role("tab", name="Patient").count() == 0
         assert a.wait_idle()
