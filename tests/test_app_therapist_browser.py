@@ -16,8 +16,8 @@ from tests.browser_util import (
     assert_page_plain,
     assert_plain_words,
     choose,
-    field,
     open_app,
+    type_into,
     wait_until,
     with_operators,
 )
@@ -42,13 +42,24 @@ def _tab(page, name: str) -> None:
     page.get_by_role("tab", name=name).click()
 
 
+def _create_patient(page, app, code: str) -> None:
+    """Create a patient from the New patient form, one step at a time on the app's side (the
+    code reaching the app, the patient selected, the page showing it), so that a slow step
+    under load waits rather than races and a failure names the step."""
+    page.get_by_text("New patient").click()
+    type_into(page, "Patient code", code)
+    (view,) = app.views.values()
+    wait_until(lambda: view.new_code.value == code, timeout_s=60,
+               what=f"the typed code {code} to reach the app")
+    _click(page, "Create patient")
+    wait_until(lambda: app.state.patient == code, timeout_s=60, what=f"patient {code} created")
+    page.get_by_text(f"Patient: {code}").first.wait_for(timeout=60_000)
+
+
 def test_preview_run_stop_review(app, chromium, artifacts_dir):
     page = open_app(chromium, app.port)
     # 1. Create a patient (the Patient tab is open at start).
-    page.get_by_text("New patient").click()
-    field(page, "Patient code").fill("P-0042")
-    _click(page, "Create patient")
-    page.get_by_text("Patient: P-0042").first.wait_for(timeout=15_000)
+    _create_patient(page, app, "P-0042")
     assert app.state.patient == "P-0042"
 
     # 2. Preview a cylinder grasp of the glue jar in simulation.
@@ -139,10 +150,7 @@ def test_a_grasp_on_the_emulated_glove_lifts_the_object_and_physics_judges_it(
     the jar does what the emulator's physics says, shown as it is."""
     app = app_12s
     page = open_app(chromium, app.port)
-    page.get_by_text("New patient").click()
-    field(page, "Patient code").fill("P-0043")
-    _click(page, "Create patient")
-    page.get_by_text("Patient: P-0043").first.wait_for(timeout=15_000)
+    _create_patient(page, app, "P-0043")
     _tab(page, "Glove")
     choose(page, "Glove port", "emulator")
     _click(page, "Connect glove")
