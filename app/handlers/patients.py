@@ -191,11 +191,15 @@ class Patients:
             v.show_patients(patients, current, summary)
 
 
-def patient_summary(store: SessionStore, code: str,
-                    beyond_glove: Callable[[PatientProfile], tuple[str, ...]] | None = None) -> str:
+BeyondGlove = Callable[[PatientProfile], tuple[str, ...]]
+"""The objects a hand is too stiff for the glove to hold (`DeviceHub.objects_beyond_glove`)."""
+
+
+def patient_summary(store: SessionStore, code: str, beyond_glove: BeyondGlove | None = None
+                    ) -> str:
     """The Patient view's summary of a patient: hand side, force limits, the identified hand
     the previews use (or that they use the default one), the objects that hand is too stiff
-    for (`beyond_glove`: those of a hand, `Devices.objects_beyond_glove`), notes."""
+    for (with `beyond_glove`), notes."""
     p = store.get_patient(code)
     lim = ", ".join(
         f"{'thumb base' if a == 'thumb_cmc' else a} {p.force_limit(a):g} "
