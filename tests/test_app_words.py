@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from app.words import (
@@ -23,7 +23,13 @@ from app.words import (
 )
 from glove.device import ACTUATORS, ROTARY, STOP_FAULTS, Fault, GraspTask, Observation
 from glove.params import default_params
-from policy.holding_table import TABLE_MCP_STIFFNESS_NM_PER_RAD, assess, load, table_hand
+from policy.holding_table import (
+    STIFFNESS_TOLERANCE_NM_PER_RAD,
+    TABLE_MCP_STIFFNESS_NM_PER_RAD,
+    assess,
+    load,
+    table_hand,
+)
 from policy.runner import TrialResult
 from policy.safety import VIOLATION_KINDS, SafetyLimits, Violation, check_observation
 from sim.model import PatientProfile
@@ -108,6 +114,8 @@ def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
         assert_plain_words(said)
 
 
+@example(obj="glue_jar", mcp=0.64, pip_scale=1.0, identified=False, fraction=1.0)
+@example(obj="glue_jar", mcp=0.64, pip_scale=1.01, identified=True, fraction=1.0)
 @given(obj=st.sampled_from(tuple(OBJECTS)), mcp=st.floats(0.01, 1.0),
        pip_scale=st.floats(0.5, 3.0), identified=st.booleans(), fraction=st.floats(0.05, 1.0))
 def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp, pip_scale,
@@ -130,7 +138,8 @@ def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp,
                   f"{stiffness_value_words(hand.dip_stiffness_nm_per_rad)} N·m/rad")
         assert joints in said
         # A hand stiffer than every measured one is not said to be matched by it.
-        if need.read_stiffness_nm_per_rad > max(TABLE_MCP_STIFFNESS_NM_PER_RAD):
+        if need.read_stiffness_nm_per_rad > (max(TABLE_MCP_STIFFNESS_NM_PER_RAD)
+                                             + STIFFNESS_TOLERANCE_NM_PER_RAD):
             assert f"on the stiffest hand measured, of MCP {table} N·m/rad, less stiff" in said
             assert "at least as stiff" not in said
         else:

@@ -18,6 +18,7 @@ from glove.grasps import grasp_type
 from glove.limits import limits_of
 from glove.params import default_params
 from policy.holding_table import (
+    STIFFNESS_TOLERANCE_NM_PER_RAD,
     TABLE_MCP_STIFFNESS_NM_PER_RAD,
     TABLE_PATH,
     HoldingTableError,
@@ -85,12 +86,16 @@ def test_an_identified_hand_is_read_on_a_table_hand_as_stiff_in_every_joint(mcp,
     hand = PatientProfile(mcp, pip, dip)
     need = assess(table, OBJECT_NAMES[0], hand, DEVICE_MAX, DEVICE_MAX)
     assert need.hand is table.hand_of(hand)
-    read = table_hand(need.hand.mcp_stiffness_nm_per_rad)
-    at_least = (read.mcp_stiffness_nm_per_rad >= mcp * (1 - 1e-9)
-                and read.pip_stiffness_nm_per_rad >= pip * (1 - 1e-9)
-                and read.dip_stiffness_nm_per_rad >= dip * (1 - 1e-9))
-    assert at_least != need.stiffer_than_table
-    assert need.stiffer_than_table == (need.hand is table.hands[-1] and not at_least)
+    stiffest = table.hands[-1].mcp_stiffness_nm_per_rad
+    assert need.stiffer_than_table == (
+        need.read_stiffness_nm_per_rad > stiffest + STIFFNESS_TOLERANCE_NM_PER_RAD)
+    if need.stiffer_than_table:
+        assert need.hand is table.hands[-1]
+    else:
+        read = table_hand(need.hand.mcp_stiffness_nm_per_rad)
+        assert read.mcp_stiffness_nm_per_rad >= mcp * (1 - 1e-9)
+        assert read.pip_stiffness_nm_per_rad >= pip * (1 - 1e-9)
+        assert read.dip_stiffness_nm_per_rad >= dip * (1 - 1e-9)
     # The least such hand: the next less stiff one is more supple in some joint.
     i = table.hands.index(need.hand)
     if i and not need.stiffer_than_table:
