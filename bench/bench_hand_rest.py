@@ -1,0 +1,163 @@
+"""What-if benchmark: the patient's finger springs pulling toward a flexed rest instead of
+full extension (README, "Evaluation suites", the known gap in how the hand is modelled).
+
+Run: `python -m bench.bench_hand_rest [--episodes N] [--seed S] [--mcp-rest-deg A]
+[--ip-rest-deg B]`.
+
+`sim.model.PatientProfile`'s springs pull every finger joint toward 0 rad, so a stiff hand
+resists every degree of the glove's closing. The stiffness range of the robust suite comes
+from a study that measured it about a flexed resting angle (MCP 35-64° in its stroke
+subjects, 40-58° in its healthy ones; Front. Bioeng. Biotechnol. 2020, Table 2). This bench
+asks what that difference does to what the glove can hold, on the robust bench's episodes
+(`bench.bench_policy`'s seeds), with no controller in the way: each episode is the maximum
+holding force probe of `policy.holding` (the scripted closing, then every force-controlled
+digit held at the device's maximum), once with the model's springs (rest 0 rad) and once with
+the four fingers' springs at rest at `--mcp-rest-deg` (default 51°, the study's stroke
+subjects' mean) and their PIP and DIP at `--ip-rest-deg` (default 30°: a guess, the study
+measured the MCP only). The thumb's springs are left at 0 rad. Both columns run in this run
+on the same episodes.
+
+It changes only this bench's compiled models (`mjModel.qpos_spring`): the product's hand
+model, and so every other figure, stays as it is. It is a what-if, not a model: with the
+rest flexed, a stiff hand's springs drive the fingers' motors, which the simulated drive lets
+them do (the real 1000:1 gear is not back-drivable), and the firmware stops on over-force;
+modelling such a hand needs that drive too.
+
+Outcomes per episode: held (the strict success rule, `sim.outcome`); a firmware stop (the
+episode ended on a fault the grasp runner stops the glove on: over-force, a stall, a sensor
+out of range); no lift (thumb and index never both touched the object, so the lift never
+began); lost (lifted, then dropped or slipped beyond the success rule).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+from bench.bench_policy import BENCH_SEED, STIFFNESS_BANDS
+from glove.device import Fault
+from policy.evaluate import episode_seed
+from policy.holding import ConstantForceController, probe_env
+from sim.env import GraspEnv, GraspEnvCfg
+from sim.objects import OBJECT_NAMES
+from sim.scene import GraspScene
+from sim.suite import suite_named
+
+FINGERS = ("index", "middle", "ring", "little")
+OUTCOMES = ("held", "firmware stop", "no lift", "lost")
+
+
+@dataclass(frozen=True)
+class RestAngles:
+    """Where the four fingers' passive springs pull (rad): the MCP, and the PIP and DIP."""
+
+    mcp_rad: float
+    ip_rad: float
+
+    def __post_init__(self) -> None:
+        for name, v in (("mcp_rad", self.mcp_rad), ("ip_rad", self.ip_rad)):
+            if not (math.isfinite(v) and 0 <= v <= math.pi / 2):
+                raise ValueError(f"{name} must be in [0, pi/2] rad, got {v}")
+
+
+def set_spring_rest(scene: GraspScene, rest: RestAngles) -> None:
+    """Move the fingers' spring rest angles in this scene's compiled model."""
+    m = scene.model
+    for d in FINGERS:
+        for joint, angle in (("mcp", rest.mcp_rad), ("pip", rest.ip_rad), ("dip", rest.ip_rad)):
+            m.qpos_spring[m.jnt_qposadr[m.joint(f"{d}_{joint}").id]] = angle
+
+
+class RestEnv(GraspEnv):
+    """The probe environment with every scene's finger springs at rest at `rest`."""
+
+    def __init__(self, cfg: GraspEnvCfg, rest: RestAngles) -> None:
+        super().__init__(cfg)
+        self.rest = rest
+
+    def _scene(self, name: str) -> GraspScene:
+        new = name not in self._scenes
+        scene = super()._scene(name)
+        if new:
+            set_spring_rest(scene, self.rest)
+        return scene
+
+
+def probe_at_max(env: GraspEnv, seed: int, obj: str) -> tuple[str, float]:
+    """One episode's outcome at the device's maximum force, and its MCP stiffness
+    (N·m/rad)."""
+    ctrl = ConstantForceController(1.0, env.params)
+    obs, _ = env.reset(seed=seed, options={"object": obj})
+    ctrl.set_force_limits(env.force_limits)
+    mcp = env.cfg.patient.mcp_stiffness_nm_per_rad * env.draw.stiffness_scale
+    while True:
+        obs, _, term, trunc, info = env.step(ctrl(obs))
+        if term or trunc:
+            break
+    assert env.scene is not None
+    if info["is_success"]:
+        return "held", mcp
+    if Fault(info["faults"]):
+        return "firmware stop", mcp
+    return ("lost" if env.scene.lifted else "no lift"), mcp
+
+
+def run(episodes: int, seed: int, rest: RestAngles) -> dict[str, list[tuple[str, float]]]:
+    """Per column, each episode's (outcome, MCP stiffness), objects in OBJECT_NAMES order."""
+    cfg = GraspEnvCfg(suite=suite_named("robust"))
+    model = probe_env(cfg)
+    envs = {"springs rest at 0 rad (the model)": model,
+            f"flexed rest (MCP {math.degrees(rest.mcp_rad):.0f}°, PIP/DIP "
+            f"{math.degrees(rest.ip_rad):.0f}°)": RestEnv(model.cfg, rest)}
+    out: dict[str, list[tuple[str, float]]] = {name: [] for name in envs}
+    for name, env in envs.items():
+        for obj in OBJECT_NAMES:
+            for i in range(episodes):
+                out[name].append(probe_at_max(env, episode_seed(seed, obj, i), obj))
+        env.close()
+    return out
+
+
+def table(results: dict[str, list[tuple[str, float]]]) -> str:
+    """Per stiffness band and column: held of all, then every outcome's count."""
+    names = list(results)
+    rows = [(f"MCP {lo:g}-{hi:g} N·m/rad", lo, hi) for lo, hi in STIFFNESS_BANDS]
+    rows.append(("all", -math.inf, math.inf))
+    w, c = 30, 46
+    lines = [f"{'':{w}}" + "".join(f"{n:>{c}}" for n in names), "-" * (w + c * len(names))]
+    for label, lo, hi in rows:
+        cells = []
+        for n in names:
+            count = Counter(o for o, k in results[n] if lo <= k < hi)
+            held = f"held {count['held']} of {sum(count.values())}"
+            rest = " / ".join(str(count[o]) for o in OUTCOMES[1:])
+            cells.append(f"{held} ({rest})")
+        lines.append(f"{label:{w}}" + "".join(f"{x:>{c}}" for x in cells))
+    return "\n".join(lines)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--episodes", type=int, default=10, help="episodes per object (default 10)")
+    p.add_argument("--seed", type=int, default=BENCH_SEED,
+                   help=f"first episode seed (default {BENCH_SEED}: bench_policy's)")
+    p.add_argument("--mcp-rest-deg", type=float, default=51.0)
+    p.add_argument("--ip-rest-deg", type=float, default=30.0)
+    a = p.parse_args()
+    rest = RestAngles(math.radians(a.mcp_rest_deg), math.radians(a.ip_rest_deg))
+    load0, t0 = os.getloadavg(), time.monotonic()
+    results = run(a.episodes, a.seed, rest)
+    print(f"hand-rest what-if, robust suite: {a.episodes} episodes per object from seed "
+          f"{a.seed}, every force-controlled digit at the device maximum; load avg "
+          f"{load0[0]:.2f} on {os.cpu_count()} CPUs")
+    print(table(results))
+    print(f"in brackets: {' / '.join(OUTCOMES[1:])}; wall {time.monotonic() - t0:.0f} s, load avg "
+          f"at the end {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
