@@ -64,6 +64,11 @@ def test_limits_are_refused_by_name_and_never_changed(app, chromium, artifacts_d
     assert {a: stored.force_limit(a) for a in ACTUATORS} == pytest.approx(want)
     page.get_by_text(f"index 9 N, middle {defaults[2]:g} N, ring 4 N").first.wait_for(
         timeout=10_000)
+    # The form is empty again for the next patient, its limits back at the defaults.
+    wait_until(lambda: field(page, "Patient code").input_value() == "",
+               what="the New patient form emptied")
+    assert float(field(page, "Index limit (N)").input_value()) == pytest.approx(defaults[1])
+    assert float(field(page, "Ring limit (N)").input_value()) == pytest.approx(defaults[3])
     # The runner enforces the stored limits at once.
     assert app.sim_runner.limits.force_max == pytest.approx(tuple(want.values()))
     page.screenshot(path=str(artifacts_dir / "patient_limits_created.png"), full_page=True)

@@ -50,11 +50,27 @@ class PatientPanel(PanelBase):
                 self.new_limits.append(box)
             self.limits_hint_md = gui.add_markdown("")
             create = gui.add_button("Create patient")
-            self._on_click(create, lambda _e: self._send(
-                rq.CreatePatient, code=self.new_code.value.strip(),
-                hand_side=self.new_hand.value, notes=self.new_notes.value,
-                force_limits=tuple(float(n.value) for n in self.new_limits)))
+            self._on_click(create, lambda _e: self._create())
+        self._creating: str | None = None   # the code this browser last asked to create
         self._build_patient_edit(gui)
+
+    def _create(self) -> None:
+        code = self.new_code.value.strip()
+        # A code already listed is refused by the store: nothing to clear after it.
+        self._creating = None if code in self.patient_dd.options else code
+        self._send(rq.CreatePatient, code=code, hand_side=self.new_hand.value,
+                   notes=self.new_notes.value,
+                   force_limits=tuple(float(n.value) for n in self.new_limits))
+
+    def _clear_new_patient(self) -> None:
+        """Empty the New patient form once the patient it described exists, so that the
+        next patient does not start from the last one's code, notes or limits."""
+        self.new_code.value = ""  # type: ignore[misc]
+        self.new_notes.value = ""  # type: ignore[misc]
+        self.new_hand.value = "right"  # type: ignore[misc]
+        for box, value in zip(self.new_limits, new_patient_limits(self.params), strict=True):
+            box.value = value  # type: ignore[misc]
+        self.limits_hint_md.content = ""
 
     def _build_patient_edit(self, gui: viser.GuiApi) -> None:
         """Change the current patient's limits and notes (each change kept with who made
@@ -111,6 +127,9 @@ class PatientPanel(PanelBase):
         if current is None:
             self._edited = None
             return
+        if current.code == self._creating:   # created (a refusal keeps what was typed)
+            self._creating = None
+            self._clear_new_patient()
         self.archive_btn.label = ("Restore this patient" if current.archived
                                   else "Archive this patient")
         if self._edited != (current.code, current.updated_at):
