@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from glove.device import GraspTask
+from glove.device import GraspTask, PlantFaultError
 from glove.limits import TRIAL_S, limits_of
 from glove.params import default_params
 from policy.evaluate import (
@@ -73,7 +73,8 @@ def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
 
 def inference_latency(controller: Any, steps: int = 2000) -> tuple[float, float]:
     """p50, p99 (ms) of one control step's computation: the controller's __call__ on
-    device Observations recorded from a real SimDevice grasp (device time excluded)."""
+    device Observations recorded from a real SimDevice grasp (device time excluded). A grasp
+    whose physics blows up gives its observations up to the blow-up only."""
     dev = SimDevice()
     observations = []
     for obj, grasp in (("glue_jar", "cylinder"), ("tennis_ball", "sphere"), ("pen", "tripod"),
@@ -83,13 +84,16 @@ def inference_latency(controller: Any, steps: int = 2000) -> tuple[float, float]
         controller.reset(task)
         for _ in range(40):
             observations.append((task, obs))
-            obs = dev.step(controller(obs))
+            try:
+                obs = dev.step(controller(obs))
+            except PlantFaultError:
+                break
     dev.close()
     times = []
     for i in range(steps):
         task, obs = observations[i % len(observations)]
-        if i % 40 == 0:
-            controller.reset(task)
+        if i % len(observations) == 0 or task is not observations[i % len(observations) - 1][0]:
+            controller.reset(task)   # each grasp's observations from its own start
         t0 = time.perf_counter()
         controller(obs)
         times.append(time.perf_counter() - t0)
