@@ -297,10 +297,12 @@ def calibration_result_words(result: CalibrationResult) -> str:
     digit = ACTUATOR_WORDS.get(result.target, f"{result.target} fingertip")
     what = CALIBRATION_WORDS.get(result.procedure, "calibration")
     unit = q.units.split()[0] if q.units else ""
+    # No-break spaces keep a figure on the line of its unit in the narrow panel.
     scatter = ("" if result.noise_floor_pct is None else
-               f" (the readings' own scatter is {result.noise_floor_pct:.2f} %)")
+               f" (the readings' own scatter is {result.noise_floor_pct:.2f}\u00a0%)")
     text = (f"{what.capitalize()} of the {digit}: on readings kept back to check it, the fit "
-            f"is off by {q.mape_pct:.2f} % on average{scatter} and by {q.max_error:.3f} {unit} "
+            f"is off by {q.mape_pct:.2f}\u00a0% on average{scatter} and by "
+            f"{q.max_error:.3f}\u00a0{unit} "
             f"at worst; {q.n_fit} readings fitted, {q.n_validate} kept back, "
             f"{len(q.outliers)} left out as outliers.")
     return text + "".join(f" Look at this: {w}." for w in result.warnings)
