@@ -266,6 +266,22 @@ def beyond_glove_words(need: GraspNeed, identified: bool) -> str:
             f"{why}. Expect the grasp not to hold it.")
 
 
+def may_not_hold_words(need: GraspNeed, identified: bool) -> str:
+    """That the glove's full force held the object in some but not all of the simulated
+    grasps on a hand as stiff as the patient's (fewer than half is beyond the glove), said
+    before the grasp runs; "" otherwise."""
+    if not need.may_not_hold:
+        return ""
+    n = need.object_need
+    whose = "this patient's" if identified else "the default hand"
+    hand = (f"the stiffest hand measured, less stiff than {whose}" if need.stiffer_than_table
+            else f"a measured hand at least as stiff as {whose}")
+    return (f"May not hold: in simulation the glove's full force held the "
+            f"{object_words(n.object_name)} in {n.held_at_max} of {n.episodes} grasps, on "
+            f"{hand} (MCP {stiffness_value_words(need.hand.mcp_stiffness_nm_per_rad)} "
+            "N·m/rad).")
+
+
 def objects_beyond_glove_words(objects: Sequence[str]) -> str:
     """The Patient view's line on which objects the patient's hand is too stiff for; "" when
     none is."""
@@ -280,10 +296,13 @@ def objects_beyond_glove_words(objects: Sequence[str]) -> str:
 
 def grasp_need_words(need: GraspNeed | None, identified: bool) -> str:
     """What the therapist is told before a grasp about its force: beyond the glove for this
-    hand, beyond the patient's limits, or "" (within both, or no table to read)."""
+    hand; else that it may not hold on this hand, and beyond the patient's limits; or ""
+    (held in every simulated grasp and within the limits, or no table to read)."""
     if need is None:
         return ""
-    return beyond_glove_words(need, identified) or beyond_limits_words(list(need.shortfalls))
+    return beyond_glove_words(need, identified) or " ".join(
+        x for x in (may_not_hold_words(need, identified),
+                    beyond_limits_words(list(need.shortfalls))) if x)
 
 
 CALIBRATION_WORDS = {"current-force": "force calibration", "current-torque": "torque calibration",

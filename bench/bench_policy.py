@@ -18,7 +18,8 @@ used (`bench_seeds`, checked against `policy.train.TrainCfg`). Rows:
 - the app's "beyond the glove" warning (the shipped `policy.holding_table`, read on each
   episode's hand) against each episode's own bisection: on how many of the episodes that no
   constant force holds it warns, and on how many that some force holds; and success on the
-  episodes where the app warns of nothing (beyond the glove or beyond the episode's limits);
+  episodes where the app warns of nothing (beyond the glove, may not hold on this hand, or
+  beyond the episode's limits);
 - the 40 %-limits run: every episode again on the simulated glove (`SimDevice`) through the
   grasp runner with the patient's limits at 40 % of the device's, as the app previews: safety
   stops by kind (a bad command: the controller's output refused; over-force: the measured
@@ -245,14 +246,15 @@ def episode_mcp_stiffness(draws: dict[str, list[EpisodeDraw]]
 def app_warns(table: HoldingTable, draws: dict[str, list[EpisodeDraw]],
               device_max: tuple[float, ...]) -> dict[str, list[bool]]:
     """Per episode: whether the app would warn before it runs (beyond the glove for the
-    episode's hand, or beyond its patient's limits), read from the shipped table."""
+    episode's hand, may not hold on it, or beyond its patient's limits), read from the
+    shipped table."""
     out: dict[str, list[bool]] = {}
     for obj, ds in draws.items():
         out[obj] = []
         for d in ds:
             need = assess(table, obj, table_hand(DEFAULT_MCP * d.stiffness_scale),
                           d.force_limits(device_max), device_max)
-            out[obj].append(need.beyond_glove or bool(need.shortfalls))
+            out[obj].append(need.beyond_glove or need.may_not_hold or bool(need.shortfalls))
     return out
 
 

@@ -190,6 +190,13 @@ class GraspNeed:
         return self.object_need.beyond_glove
 
     @property
+    def may_not_hold(self) -> bool:
+        """Within the glove on the measured hand, but its full force did not hold the object
+        in every measured grasp there."""
+        n = self.object_need
+        return not n.beyond_glove and n.held_at_max < n.episodes
+
+    @property
     def stiffer_than_table(self) -> bool:
         """The patient's hand is stiffer than the stiffest measured one (read as that one)."""
         return (self.read_stiffness_nm_per_rad

@@ -15,6 +15,7 @@ from app.words import (
     beyond_glove_words,
     beyond_limits_words,
     grasp_need_words,
+    may_not_hold_words,
     object_words,
     objects_beyond_glove_words,
     peak_force_words,
@@ -123,6 +124,7 @@ def test_beyond_limits_is_one_plain_sentence_naming_the_digit(obj, fractions):
 
 
 @example(obj="glue_jar", mcp=0.64, pip_scale=1.0, identified=False, fraction=1.0)
+@example(obj="orange", mcp=0.03, pip_scale=1.0, identified=False, fraction=0.4)
 @example(obj="glue_jar", mcp=0.64, pip_scale=1.01, identified=True, fraction=1.0)
 @given(obj=st.sampled_from(tuple(OBJECTS)), mcp=st.floats(0.01, 1.0),
        pip_scale=st.floats(0.5, 3.0), identified=st.booleans(), fraction=st.floats(0.05, 1.0))
@@ -157,7 +159,17 @@ def test_beyond_the_glove_is_said_before_the_limits_and_names_the_hand(obj, mcp,
         assert ("stiffness takes much of the glove's force" in said) == need.held_on_supple_hand
         assert_plain_words(said)
     else:
-        assert said == beyond_limits_words(list(need.shortfalls))
+        n = need.object_need
+        caution = may_not_hold_words(need, identified)
+        assert bool(caution) == (n.held_at_max < n.episodes)
+        assert said == " ".join(x for x in (caution, beyond_limits_words(list(need.shortfalls)))
+                                if x)
+        if caution:
+            assert caution.startswith("May not hold: in simulation ")
+            assert (f"held the {object_words(obj)} in {n.held_at_max} of {n.episodes} "
+                    "grasps, on ") in caution
+            assert ("this patient's" in caution) == identified
+            assert_plain_words(caution)
     assert grasp_need_words(None, identified) == ""
 
 
