@@ -171,6 +171,9 @@ def stop_words(v: Violation) -> str:
         # A simulation preview, or the emulated glove's simulated hand: never the glove's.
         return ("The simulation's physics became unstable, so the grasp stopped: it tells "
                 "nothing about this grasp, the patient's hand or the glove. Run it again.")
+    if v.kind == "software":
+        return ("The grasp stopped on an error in the station's software; the glove was told "
+                "to stop and open. Tell the engineer: the event log has the detail.")
     return ("The glove stopped answering as expected; its own watchdog opens it. Check the "
             "cable and the glove's power.")
 

@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING, Any
 _FORMATS = {"u8": "B", "u16": "H", "u32": "I", "u64": "Q", "f32": "f"}
 _INT_BITS = {"u8": 8, "u16": 16, "u32": 32, "u64": 64}
 FRAME_OVERHEAD = 5  # type (1) + seq (2) + crc (2)
-_F32_MAX = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]
+F32_MAX = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]
+"""The largest finite float32: the most an f32 field of the wire carries."""
 
 
 class ProtocolError(ValueError):
@@ -176,7 +177,7 @@ def _check_value(where: str, f: FieldSpec, v: Any) -> None:
     if f.type == "f32":
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise ProtocolError(f"{where}: expected a finite number, got {v!r}")
-        if abs(v) > _F32_MAX:
+        if abs(v) > F32_MAX:
             raise ProtocolError(f"{where}: {v!r} does not fit a float32")
         return
     if isinstance(v, bool) or not isinstance(v, int):

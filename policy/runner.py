@@ -157,6 +157,7 @@ class GraspRunner:
         self.last_stop_period: int | None = None
         """`counters.periods` when the last stop was commanded: at most one more than
         `stop_requested_period` (the loop checks for a stop before every command)."""
+        self._snapshot_failed = False
         self._thread = threading.Thread(target=self._loop, name="grasp-runner", daemon=True)
         self._thread.start()
 
@@ -208,10 +209,24 @@ class GraspRunner:
                 continue
             self._busy.set()
             try:
-                self.last_result = self._run_trial(req)
+                try:
+                    self.last_result = self._run_trial(req)
+                except Exception as exc:  # noqa: BLE001 - the thread must outlive any bug
+                    self.last_result = self._software_stop(req, exc)
                 self._emit(self.last_result)
             finally:
                 self._busy.clear()
+
+    def _software_stop(self, req: TrialRequest, exc: Exception) -> TrialResult:
+        """The last line of defence: an error the trial did not catch (a bug in the runner,
+        the controller or a device). The glove is told to stop, the trial ends as a safety
+        stop saying so, and the runner keeps serving requests, Stop included."""
+        log.exception("grasp runner: trial %s ended on an uncaught error", req.trial)
+        v = Violation("software", f"uncaught error in the grasp runner: {exc!r}")
+        self._safe_stop(req.trial, 0.0, "fault", f"{v.kind}: {v.detail}", v)
+        self._emit(RunnerEvent(req.trial, 0.0, "trial_ended", "safety_stopped"))
+        return TrialResult(req.trial, req.task, "safety_stopped", None, 0.0, None, 0.0,
+                           f"{v.kind}: {v.detail}", v)
 
     def _safe_stop(self, trial: int, t: float, kind: str, detail: str,
                    violation: Violation | None = None) -> Observation | None:
@@ -263,6 +278,19 @@ class GraspRunner:
             time.sleep(min(self.cfg.period_s, 0.05))
         return None
 
+    def _scene_snapshot(self) -> object | None:
+        """The device's scene for the browsers' 3-D view, None where it has none or it
+        failed (a view only: no reason to stop the glove)."""
+        if not isinstance(self.device, SnapshotsScene):
+            return None
+        try:
+            return self.device.scene_snapshot()
+        except Exception:  # noqa: BLE001 - logged (once a trial); the grasp goes on
+            if not self._snapshot_failed:
+                log.warning("grasp runner: scene snapshot failed", exc_info=True)
+            self._snapshot_failed = True
+            return None
+
     def _run_trial(self, req: TrialRequest) -> TrialResult:
         """One trial; in real time with the garbage collector held off until the glove
         has opened (`glove.realtime.collector_paused`)."""
@@ -276,6 +304,7 @@ class GraspRunner:
         period = self.cfg.period_s
         peak = over = 0.0
         t = 0.0
+        self._snapshot_failed = False
         self._emit(RunnerEvent(trial, 0.0, "trial_started", f"{task.grasp} / {task.object_name}"))
         try:
             obs = self.device.reset(task)
@@ -283,9 +312,10 @@ class GraspRunner:
                 # The controller shapes its output to the patient's limits.
                 self.controller.set_force_limits(self.limits.force_max)
             self.controller.reset(task)
-        except DeviceError as exc:
+        except Exception as exc:  # noqa: BLE001 - whatever fails, the glove is stopped
+            kind = "device" if isinstance(exc, DeviceError) else "software"
             self._safe_stop(trial, 0.0, "fault", f"reset failed: {exc}",
-                            Violation("device", f"reset failed: {exc}"))
+                            Violation(kind, f"reset failed: {exc}"))
             return TrialResult(trial, task, "failed", None, 0.0, None, 0.0, str(exc))
         status, reason = "completed", ""
         stop: Violation | None = None
@@ -314,8 +344,9 @@ class GraspRunner:
             assert cmd is not None
             try:
                 obs = self.device.step(cmd)
-            except DeviceError as exc:
-                kind = "plant_fault" if isinstance(exc, PlantFaultError) else "device"
+            except Exception as exc:  # noqa: BLE001 - a command that fails stops the glove
+                kind = ("plant_fault" if isinstance(exc, PlantFaultError) else
+                        "device" if isinstance(exc, DeviceError) else "software")
                 status, reason = "safety_stopped", f"{kind}: {exc}"
                 stop = Violation(kind, str(exc))
                 self._safe_stop(trial, t, "fault", reason, stop)
@@ -323,8 +354,7 @@ class GraspRunner:
             t = (k + 1) * period   # a product, not a running sum: no drift over a trial
             peak = max(peak, max(obs.force[:ROTARY]))
             over = max(over, finger_over_limit(obs.force, self.limits))
-            scene = (self.device.scene_snapshot()
-                     if isinstance(self.device, SnapshotsScene) else None)
+            scene = self._scene_snapshot()
             self._emit(RunnerSample(trial, t, obs, cmd, scene))
             self.counters.periods += 1
             if self.cfg.realtime:
@@ -353,7 +383,11 @@ class GraspRunner:
         success: bool | None = None
         slip: float | None = None
         if isinstance(self.device, ReportsGraspOutcome):
-            res = self.device.grasp_outcome()
+            try:
+                res = self.device.grasp_outcome()
+            except Exception:  # noqa: BLE001 - the glove has stopped; the judgement is lost
+                log.exception("grasp runner: trial %s: the device's judgement failed", trial)
+                res = None
             if res is not None:
                 success, slip = res
         if status != "completed":

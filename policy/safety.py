@@ -15,6 +15,7 @@ from scipy import signal
 from glove.device import ACTUATORS, LINEAR, STOP_FAULTS, Command, Fault, Mode, Observation
 from glove.limits import force_unit, limits_of
 from glove.params import GloveParams
+from glove.protocol import F32_MAX
 
 
 @dataclass(frozen=True)
@@ -102,10 +103,11 @@ def checked_force_limits(force_max: tuple[float, ...] | list[float],
 
 
 VIOLATION_KINDS = ("bad_command", "over_force", "over_position", "device_fault", "device",
-                   "plant_fault")
+                   "plant_fault", "software")
 """What can stop a trial for safety: a refused command, a measured force or position out of
 its limits, a fault the glove reports, a device (link) error, a simulated plant whose
-physics blew up (`glove.device.PlantFaultError`: the episode is void, no glove's doing)."""
+physics blew up (`glove.device.PlantFaultError`: the episode is void, no glove's doing), an
+error in the station's own software that the grasp runner caught (a bug)."""
 
 
 @dataclass(frozen=True)
@@ -146,12 +148,16 @@ def _outside(value: float, low: float, high: float) -> float:
 
 
 def check_command(cmd: Command, limits: SafetyLimits) -> Violation | None:
-    """A command the runner refuses: NaN or out-of-range force or position setpoints."""
+    """A command the runner refuses: NaN or out-of-range force or position setpoints, and
+    in any mode a value the wire's float32 cannot carry."""
     for i, sp in enumerate(cmd.setpoints):
         name = ACTUATORS[i]
         if not math.isfinite(sp.value):
             return Violation("bad_command", f"{name}: non-finite setpoint {sp.value}",
                              actuator=i)
+        if abs(sp.value) > F32_MAX:
+            return Violation("bad_command", f"{name}: setpoint {sp.value:.4g} beyond the "
+                                            f"wire's float32 range", actuator=i)
         if sp.mode == Mode.FORCE and not 0.0 <= sp.value <= limits.force_max[i] + 1e-9:
             unit = force_unit(i)
             return Violation("bad_command", f"{name}: force {sp.value:.4g} {unit} outside "

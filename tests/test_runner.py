@@ -247,3 +247,63 @@ def test_device_fault_safe_stops(params):
         dev.close()
         emu.stop()
         time.sleep(0.1)
+
+
+def test_a_setpoint_the_wire_cannot_carry_is_refused_in_any_mode(sim, params):
+    """An OFF or RELEASE setpoint carries no force, but the wire still has to encode it: one
+    beyond float32 would raise in the serial encoder mid-trial, so it is refused first."""
+    sps = [ActuatorSetpoint(Mode.OFF, 0.0)] * (N_ACTUATORS - 1)
+    cmd = Command((*sps, ActuatorSetpoint(Mode.OFF, 1e39)))
+    col = _run(sim, HoldController(cmd), params, TrialRequest(TASK, 1.0, trial=11))
+    result = col.of(TrialResult)[-1]
+    assert result.status == "safety_stopped"
+    assert result.stop is not None and result.stop.kind == "bad_command"
+    assert "float32" in result.stop_reason
+    assert col.of(RunnerSample) == []
+
+
+class _BrokenStep(SimDevice):
+    """A simulated glove whose step raises an error no device should (a bug in a driver),
+    once, on its `fail_at`-th call; it counts its stops."""
+
+    def __init__(self, fail_at: int) -> None:
+        super().__init__()
+        self.fail_at, self.steps, self.stops = fail_at, 0, 0
+
+    def step(self, command):
+        self.steps += 1
+        if self.steps == self.fail_at:
+            raise RuntimeError("driver bug")
+        return super().step(command)
+
+    def stop(self):
+        self.stops += 1
+        return super().stop()
+
+
+def test_an_uncaught_error_stops_the_glove_and_the_runner_serves_on(params):
+    dev = _BrokenStep(fail_at=4)
+    col = Collector()
+    runner = GraspRunner(dev, HoldController(_force_all(4.0)), SafetyLimits.for_device(params),
+                         RunnerCfg(realtime=False), [col])
+    try:
+        runner.request_trial(TrialRequest(TASK, 2.0, trial=12))
+        assert runner.wait_idle(60.0)
+        first = col.of(TrialResult)[-1]
+        assert first.status == "safety_stopped" and first.stop is not None
+        assert first.stop.kind == "software" and "driver bug" in first.stop_reason
+        assert dev.stops == 1          # the safe stop
+        assert any(e.kind == "fault" for e in col.of(RunnerEvent) if e.trial == 12)
+        # The thread is alive: the next trial runs, and Stop still reaches it.
+        runner.request_trial(TrialRequest(TASK, 30.0, trial=13))
+        deadline = time.monotonic() + 30
+        while not [s for s in col.of(RunnerSample) if s.trial == 13]:
+            assert time.monotonic() < deadline, "the second trial never ran"
+            time.sleep(0.01)
+        runner.request_stop()
+        assert runner.wait_idle(60.0)
+        assert col.of(TrialResult)[-1].trial == 13
+        assert col.of(TrialResult)[-1].status == "stopped"
+    finally:
+        runner.close()
+        dev.close()
