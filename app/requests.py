@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 
@@ -93,20 +94,30 @@ class ChooseGrasp(Request):
 
 
 @dataclass(frozen=True)
-class Preview(Request):
+class StartsMotion(Request):
+    """A request that starts a grasp (a preview or the glove). A Stop pressed after it was
+    made, while it waited in the app's queue, cancels it: Stop skips the queue, so without
+    this the start would run after the Stop (`Runners.stopped_since`)."""
+
+    made_at: float = field(default_factory=time.monotonic, compare=False, repr=False)
+    """`time.monotonic()` when the browser's callback made it."""
+
+
+@dataclass(frozen=True)
+class Preview(StartsMotion):
     grasp: str = ""
     object_name: str = ""
 
 
 @dataclass(frozen=True)
-class RunOnGlove(Request):
+class RunOnGlove(StartsMotion):
     grasp: str = ""
     object_name: str = ""
     confirmed: bool = False
 
 
 @dataclass(frozen=True)
-class StartProtocol(Request):
+class StartProtocol(StartsMotion):
     """Run an exercise protocol on the glove (`sessions.store_protocols.ExerciseProtocol`)."""
 
     grasp: str = ""

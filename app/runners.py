@@ -56,6 +56,10 @@ class Runners:
             if runner is not None:
                 runner.limits = limits
 
+    def stopped_since(self, t: float) -> bool:
+        """A Stop came at or after monotonic time `t` (a request made then is cancelled)."""
+        return self.stop_clicked_at is not None and self.stop_clicked_at >= t
+
     def stop_now(self) -> None:
         """Stop from any thread: reaches both runners at once, bypassing the queue."""
         self.stop_clicked_at = time.monotonic()

@@ -20,7 +20,9 @@ def _classes(module: object) -> set[type]:
             if c.__module__ == module.__name__}   # type: ignore[attr-defined]
 
 
-REQUESTS = {c for c in _classes(rq) if issubclass(c, rq.Request) and c is not rq.Request}
+# The bases are never sent themselves: Request, and StartsMotion (a start that Stop cancels).
+REQUESTS = {c for c in _classes(rq) if issubclass(c, rq.Request)
+            and c not in (rq.Request, rq.StartsMotion)}
 MESSAGES = _classes(messages)
 
 

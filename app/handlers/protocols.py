@@ -52,6 +52,7 @@ class Protocols:
         self._sessions = sessions
         self._spec: ExerciseProtocol | None = None
         self._trial_id: int | None = None       # the repetition under way
+        self._asked_at = 0.0                    # when the running protocol was asked for
         self.halt = threading.Event()           # set by Stop from any thread
         self.started = 0                        # repetitions started since the app began
         trials.ended_listeners.append(self.on_trial_ended)
@@ -73,7 +74,8 @@ class Protocols:
         except SessionStoreError as exc:
             core.set(message=f"Protocol not started: {refusal_words(exc)}")
             return
-        problem = self._trials.glove_problem(spec.grasp_type, spec.object_name, req.confirmed)
+        problem = self._trials.stopped_problem(req) or self._trials.glove_problem(
+            spec.grasp_type, spec.object_name, req.confirmed)
         if problem:
             core.set(message=f"Protocol not started: {problem}")
             return
@@ -84,6 +86,7 @@ class Protocols:
                        f"repetitions x {spec.sets} sets of {spec.grasp_type} / "
                        f"{spec.object_name}, hold {spec.hold_s:g} s, rest {spec.rest_s:g} s")
         self._spec = spec
+        self._asked_at = req.made_at
         core.set(protocol=ProtocolStatus("grasping", run.id, spec.grasp_type, spec.object_name,
                                          1, 1, spec.sets, spec.repetitions))
         self._start_repetition()
@@ -92,7 +95,7 @@ class Protocols:
         core, spec, st = self._core, self._spec, self.status
         assert spec is not None and st.run_id is not None
         self._trial_id = self._trials.start_on_glove(spec.grasp_type, spec.object_name,
-                                                     spec.hold_s)
+                                                     spec.hold_s, asked_at=self._asked_at)
         self.started += 1
         core.store.add_repetition(st.run_id, self._trial_id, st.set_number, st.repetition)
         core.set(protocol=replace(st, phase="grasping"))

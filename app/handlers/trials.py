@@ -109,23 +109,31 @@ class Trials:
         core = self._core
         if not core.needs_control(req):
             return
-        problem = self._check_task(req.grasp, req.object_name) or self._protocol_problem()
+        problem = (self.stopped_problem(req) or self._check_task(req.grasp, req.object_name)
+                   or self._protocol_problem())
         if problem:
             core.set(message=problem)
             return
         assert self._runners.sim is not None, "the app was not started"
-        self._start("sim", self._runners.sim, req.grasp, req.object_name)
+        self._start("sim", self._runners.sim, req.grasp, req.object_name, asked_at=req.made_at)
 
     def on_run_on_glove(self, req: rq.RunOnGlove) -> None:
         core = self._core
         if not core.needs_control(req):
             return
-        problem = self._protocol_problem() or self.glove_problem(req.grasp, req.object_name,
-                                                                 req.confirmed)
+        problem = self.stopped_problem(req) or self._protocol_problem() or self.glove_problem(
+            req.grasp, req.object_name, req.confirmed)
         if problem:
             core.set(message=problem)
             return
-        self.start_on_glove(req.grasp, req.object_name)
+        self.start_on_glove(req.grasp, req.object_name, asked_at=req.made_at)
+
+    def stopped_problem(self, req: rq.StartsMotion) -> str | None:
+        """Why a start is not taken when Stop was pressed after it was asked for (it waited
+        in the queue meanwhile); None otherwise."""
+        if self._runners.stopped_since(req.made_at):
+            return "Not started: Stop was pressed after it was asked for."
+        return None
 
     def _protocol_problem(self) -> str | None:
         if self._core.state.protocol.active:
@@ -160,14 +168,16 @@ class Trials:
             log.exception("could not read the hand of %s", core.state.patient)
             return None
 
-    def start_on_glove(self, grasp: str, obj: str, duration_s: float | None = None) -> int:
-        """Start a grasp on the glove (after `glove_problem` said None); its trial id."""
+    def start_on_glove(self, grasp: str, obj: str, duration_s: float | None = None, *,
+                       asked_at: float) -> int:
+        """Start a grasp on the glove (after `glove_problem` said None); its trial id.
+        `asked_at`: when the request behind it was made (`rq.StartsMotion.made_at`)."""
         runner = self._runners.glove
         assert runner is not None, "glove_problem checks the glove is connected"
-        return self._start("glove", runner, grasp, obj, duration_s)
+        return self._start("glove", runner, grasp, obj, duration_s, asked_at=asked_at)
 
     def _start(self, source: Source, runner: GraspRunner, grasp: str, obj: str,
-               duration_s: float | None = None) -> int:
+               duration_s: float | None = None, *, asked_at: float) -> int:
         core = self._core
         sid = self._sessions.ensure(source)
         controller = core.hub.controller
@@ -193,6 +203,10 @@ class Trials:
             cfg.glove_trial_duration_s or cfg.trial_duration_s))
         runner.request_trial(TrialRequest(GraspTask(grasp, obj, seed=seed, options=options),
                                           duration, trial=trial_id))
+        if self._runners.stopped_since(asked_at):
+            # Stop came since the checks, before the runner had the request (which clears
+            # its stop): it must still stop this trial.
+            runner.request_stop()
         words = ""
         if source == "sim" and core.state.patient is not None:
             words = preview_hand_words(core.state.patient, hand)
