@@ -10,6 +10,7 @@ animator's thread reads it).
 from __future__ import annotations
 
 import logging
+import sqlite3
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -115,8 +116,15 @@ class AppCore:
         if self.state.session_id is None:
             log.info("event (no session yet) %s: %s", kind, detail)
             return None
-        ev = self.store.log_event(self.state.session_id, kind, detail,
-                                  trial_id=self.event_trial_id, operator=self.actor())
+        sid, trial, who = self.state.session_id, self.event_trial_id, self.actor()
+        try:
+            ev = self.store.log_event(sid, kind, detail, trial_id=trial, operator=who)
+        except sqlite3.OperationalError as exc:
+            # The database refuses writes for now (another program holds its lock, the disk
+            # is full): the recorder keeps the event and commits it when it can.
+            log.warning("event %s not stored at once (%s): queued to the recorder", kind, exc)
+            self.recorder.log_event(sid, kind, detail, trial_id=trial, operator=who)
+            return None
         return ev.id
 
     def log_security(self, kind: str, source: str, detail: str) -> None:

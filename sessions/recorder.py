@@ -118,11 +118,28 @@ class _EndTrial:
     trial_id: int
     result: dict[str, Any]
     future: Future[Trial]
+    dropped: int = 0
+    """Samples of the trial the queue refused (all of them are recorded before its end)."""
 
 
 @dataclass(frozen=True)
 class _Flush:
     done: threading.Event
+
+
+@dataclass(frozen=True)
+class _Retry:
+    """A batch the database refused, kept to commit again (`Recorder._commit`)."""
+
+    rows: list[tuple[Any, ...]]
+    controls: list[Any]
+    since: float
+    """`time.monotonic()` of its first refusal."""
+
+
+RETRY_FOR_S = 60.0
+"""How long a batch the database refused is tried again before its rows, events and trial
+ends are counted lost (a lock held by a long read, a disk being freed)."""
 
 
 _STOP = object()
@@ -150,6 +167,7 @@ class Recorder:
         self._count = itertools.count(1)
         self._recorded = 0
         self._taken = 0       # written by the writer thread only
+        self._retry: _Retry | None = None   # the writer thread's only
         self._written = 0
         self._failed = 0
         self._commits = 0
@@ -238,7 +256,7 @@ class Recorder:
         self._open_trials.discard(trial_id)
         self._t0_us.pop(trial_id, None)
         future: Future[Trial] = Future()
-        self._queue.put(_EndTrial(trial_id, result, future))
+        self._queue.put(_EndTrial(trial_id, result, future, self._take_drops(trial_id)))
         self._wake.set()
         return future
 
@@ -345,16 +363,22 @@ class Recorder:
                 self._commit(db, rows, controls)
                 rows, controls = [], []
             if stop or time.monotonic() >= next_flush:
-                self._commit(db, rows, controls)
+                self._commit(db, rows, controls, final=stop)
                 rows, controls = [], []
                 next_flush = time.monotonic() + self.flush_interval_s
 
     def _commit(self, db: sqlite_utils.Database, rows: list[tuple[Any, ...]],
-                controls: list[Any]) -> None:
-        """One transaction: the samples, then events and trial ends in queue order."""
+                controls: list[Any], final: bool = False) -> None:
+        """One transaction: the samples, then events and trial ends in queue order. A batch
+        the database refused as a whole (locked past its busy timeout, disk full, an I/O
+        error) is tried again with the next commit, for up to `RETRY_FOR_S`: a safety
+        stop's event and a trial's end are what a clinic must keep. `final`: the last
+        commit (closing), tried once more at most."""
+        self._taken += len(rows)
+        if self._retry is not None:
+            rows, controls = self._retry.rows + rows, self._retry.controls + controls
         if not rows and not controls:
             return
-        self._taken += len(rows)
         ends: list[tuple[_EndTrial, int]] = []
         try:
             with write_txn(db):
@@ -369,13 +393,30 @@ class Recorder:
                         ends.append((item, self._end_trial(db, item)))
                     # _Flush needs nothing but this commit.
         except BaseException as exc:  # the batch as a whole failed: say so, keep running
-            log.exception("recorder commit failed; %d samples lost", len(rows))
+            since = self._retry.since if self._retry is not None else time.monotonic()
+            if not final and time.monotonic() - since < RETRY_FOR_S:
+                if self._retry is None:
+                    log.exception("recorder commit failed; %d samples and %d events and "
+                                  "trial ends kept to try again", len(rows), len(controls))
+                self._retry = _Retry(rows, [c for c in controls
+                                            if not isinstance(c, _Flush)], since)
+                for item in controls:
+                    if isinstance(item, _Flush):
+                        item.done.set()
+                return
+            log.exception("recorder commit failed for %.0f s; %d samples and %d events and "
+                          "trial ends lost", time.monotonic() - since, len(rows), len(controls))
+            self._retry = None
             self._failed += len(rows)
             for item in controls:
                 if isinstance(item, _EndTrial) and not item.future.done():
                     item.future.set_exception(exc)
             written = 0
         else:
+            if self._retry is not None:
+                log.warning("recorder: the commit kept since %.1f s ago went through",
+                            time.monotonic() - self._retry.since)
+            self._retry = None
             self._commits += 1
         self._written += written
         for item, _ in ends:
@@ -426,7 +467,7 @@ class Recorder:
 
     def _end_trial(self, db: sqlite_utils.Database, item: _EndTrial) -> int:
         """Close the trial inside a savepoint: a refusal fails its future, not the batch."""
-        dropped = self._take_drops(item.trial_id)
+        dropped = item.dropped
         db.conn.execute("SAVEPOINT end_trial")
         try:
             self._close_trial(db, item, dropped)

@@ -183,3 +183,35 @@ def test_concurrent_reading_while_recording(store, session) -> None:
     rec.close()
     assert counts == sorted(counts) and counts[-1] == n and len(set(counts)) > 2
     reader.close()
+
+
+def test_a_batch_refused_while_the_database_is_locked_is_kept_and_committed_later(
+        store, session, monkeypatch) -> None:
+    """Another program holds the write lock past the busy timeout: the batch with a safety
+    stop's event and the trial's end is tried again, not thrown away, and the trial closes
+    once the lock is gone (before, the event and the end were lost and the trial stayed
+    'running')."""
+    import sessions.db as sdb
+
+    monkeypatch.setattr(sdb, "BUSY_TIMEOUT_S", 0.2)
+    with Recorder(store) as rec:
+        trial = rec.start_trial(session.id, "cylinder", "glue_jar", policy_name="p",
+                                policy_version="1")
+        for i in range(20):
+            rec.record(trial.id, observation(i / 10))
+        rec.flush()
+        other = sqlite3.connect(store.path, isolation_level=None)
+        other.execute("BEGIN IMMEDIATE")            # a backup, a second program
+        for i in range(20, 40):
+            rec.record(trial.id, observation(i / 10))
+        rec.log_event(session.id, "safety_stop", "over_force: index", trial_id=trial.id)
+        done = rec.end_trial(trial.id, status="stopped", stop_reason="over_force: index")
+        time.sleep(1.0)                             # several refused commits meanwhile
+        assert not done.done()
+        other.execute("ROLLBACK")
+        other.close()
+        closed = done.result(timeout=10)
+        assert closed.status == "stopped" and closed.stop_reason == "over_force: index"
+        assert rec.stats.written == 40 and rec.stats.failed == 0
+    assert [e.kind for e in store.events(trial_id=trial.id)] == ["safety_stop"]
+    assert len(trial_samples(store, trial.id)) == 40

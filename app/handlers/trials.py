@@ -45,6 +45,9 @@ from sim.model import PatientProfile
 
 log = logging.getLogger(__name__)
 
+RECORD_WAIT_S = 10.0
+"""How long the app waits for a trial's end to be committed before it says it is not."""
+
 # What the therapist reads as a trial ends, by where it ran: a preview moves no glove.
 RESULT_WORDS = {("glove", "completed"): "The grasp ended and the glove opened.",
                 ("glove", "stopped"): "Stopped. The glove opened.",
@@ -260,10 +263,19 @@ class Trials:
 
     def _result(self, source: Source, item: TrialResult) -> None:
         core = self._core
-        core.recorder.end_trial(item.trial, status=STORE_STATUS.get(item.status, "stopped"),
-                                success=item.success, slip_m=item.slip_m,
-                                peak_force_n=item.peak_force, duration_s=item.duration_s,
-                                stop_reason=item.stop_reason).result(timeout=10.0)
+        ended = core.recorder.end_trial(
+            item.trial, status=STORE_STATUS.get(item.status, "stopped"), success=item.success,
+            slip_m=item.slip_m, peak_force_n=item.peak_force, duration_s=item.duration_s,
+            stop_reason=item.stop_reason)
+        try:
+            ended.result(timeout=RECORD_WAIT_S)
+        except Exception as exc:  # noqa: BLE001 - the station must go on: say it, not hang
+            # The recorder keeps a batch the database refused and tries it again; the
+            # trial's state is reset below either way, so the next grasp can start.
+            log.exception("trial %s: its end is not stored yet", item.trial)
+            core.raise_alarm("This trial's result could not be saved to the database yet "
+                             "(busy or full); the station keeps trying. Tell the engineer.",
+                             detail=f"trial {item.trial}: {exc!r}")
         warning = self._live.warning if self._live is not None else ""
         self._live = None
         core.event_trial_id = None

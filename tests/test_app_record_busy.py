@@ -1,0 +1,55 @@
+"""A database that refuses the recorder's commit for a while (another program holding its
+write lock) neither loses the trial's end nor hangs the station: the app says so with an
+alarm, the next grasp can start once it is acknowledged, and the end is stored when the
+database frees up. Before, the trial stayed 'running' in the store and the station kept
+saying "A grasp is already running"."""
+
+from __future__ import annotations
+
+import sqlite3
+
+import pytest
+
+import app.handlers.trials as trials_handler
+import sessions.db as sdb
+from app import requests as rq
+from tests.browser_util import wait_until
+from tests.drill_util import handle, make_app
+
+
+@pytest.fixture
+def app(tmp_path, monkeypatch):
+    monkeypatch.setattr(sdb, "BUSY_TIMEOUT_S", 0.2)     # every connection the app opens
+    monkeypatch.setattr(trials_handler, "RECORD_WAIT_S", 1.0)
+    a = make_app(tmp_path, operator="dr-busy", realtime=True)
+    assert handle(a, rq.CreatePatient(client_id=-1, code="P-0801")) == "Patient P-0801 created."
+    yield a
+    a.stop()
+
+
+def test_a_locked_database_delays_the_record_but_loses_nothing_and_hangs_nothing(app):
+    runner = app.runners.sim
+    handle(app, rq.Preview(client_id=-1, grasp="cylinder", object_name="glue_jar"))
+    wait_until(lambda: runner.counters.periods > 3, timeout_s=30, what="the preview running")
+    (trial_id,) = [t["id"] for t in app.store.db.query("SELECT id FROM trials")]
+    other = sqlite3.connect(app.store.path, isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")                # a backup, a second program
+    try:
+        app.stop_alarms.stop_now("127.0.0.1", "button")
+        wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30,
+                   what="the station back to idle")
+        assert [a.message for a in app.state.alarms] == [
+            "This trial's result could not be saved to the database yet (busy or full); the "
+            "station keeps trying. Tell the engineer."]
+    finally:
+        other.execute("ROLLBACK")
+        other.close()
+    app.core.recorder.flush()
+    wait_until(lambda: app.store.get_trial(trial_id).status == "stopped", timeout_s=30,
+               what="the trial's end stored once the lock was gone")
+    # Acknowledged, the next grasp starts.
+    handle(app, rq.AcknowledgeAlarm(client_id=-1, alarm_id=app.state.alarms[0].id))
+    handle(app, rq.Preview(client_id=-1, grasp="cylinder", object_name="glue_jar"))
+    assert app.state.trial.phase == "running", app.state.message
+    app.stop_alarms.stop_now("127.0.0.1", "button")
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="the second ended")
