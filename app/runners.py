@@ -7,6 +7,7 @@ thread (the Stop button's own callback calls it), so a busy loop cannot delay it
 
 from __future__ import annotations
 
+import logging
 import time
 
 from app.core import AppCore
@@ -16,6 +17,8 @@ from glove.device import ACTUATORS, GloveDevice
 from policy.runner import GraspRunner, RunnerCfg
 from policy.safety import SafetyLimits
 from sessions.errors import SessionStoreError
+
+log = logging.getLogger(__name__)
 
 
 class Runners:
@@ -38,16 +41,20 @@ class Runners:
         return runner
 
     def limits(self) -> SafetyLimits:
-        """The device's limits lowered by the current patient's force limits."""
+        """The device's limits lowered by the current patient's force limits and range of
+        motion. A patient whose record cannot be read gets limits of 0 (nothing moves), not
+        the device's."""
         core = self._core
-        patient = None
-        if core.state.patient:
-            try:
-                p = core.store.get_patient(core.state.patient)
-                patient = tuple(p.force_limit(a) for a in ACTUATORS)
-            except SessionStoreError:
-                patient = None
-        return SafetyLimits.for_device(core.params, patient)
+        if not core.state.patient:
+            return SafetyLimits.for_device(core.params)
+        try:
+            p = core.store.get_patient(core.state.patient)
+        except SessionStoreError:
+            log.exception("the limits of %s cannot be read: nothing may move",
+                          core.state.patient)
+            return SafetyLimits.for_device(core.params, (0.0,) * len(ACTUATORS))
+        return SafetyLimits.for_device(core.params, tuple(p.force_limit(a) for a in ACTUATORS),
+                                       p.range_limits_frac)
 
     def limits_changed(self) -> None:
         """Give both runners the current patient's limits (the patient or limits changed)."""

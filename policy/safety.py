@@ -30,11 +30,22 @@ class SafetyLimits:
     glove (`measured_force_margin`)."""
 
     @staticmethod
-    def for_device(params: GloveParams, patient_force_max: tuple[float, ...] | None = None
-                   ) -> SafetyLimits:
-        """The device's limits, lowered (never raised) by a patient's force limits."""
+    def for_device(params: GloveParams, patient_force_max: tuple[float, ...] | None = None,
+                   patient_range_frac: tuple[float, ...] | None = None) -> SafetyLimits:
+        """The device's limits, lowered (never raised) by a patient's force limits and range
+        of motion (per actuator, the largest fraction of its stroke the glove may close)."""
         lim = limits_of(params)
         dev = lim.force_max
+        position_max = lim.position_max
+        if patient_range_frac is not None:
+            if len(patient_range_frac) != len(ACTUATORS):
+                raise ValueError(f"patient range limits must have {len(ACTUATORS)} entries")
+            for name, f in zip(ACTUATORS, patient_range_frac, strict=True):
+                if not (math.isfinite(f) and 0 <= f <= 1):
+                    raise ValueError(f"patient range limit for {name} must be in [0, 1] of "
+                                     f"its stroke, got {f}")
+            position_max = tuple(lo + f * (hi - lo) for lo, hi, f in zip(
+                lim.position_min, lim.position_max, patient_range_frac, strict=True))
         if patient_force_max is not None:
             if len(patient_force_max) != len(ACTUATORS):
                 raise ValueError(f"patient force limits must have {len(ACTUATORS)} entries")
@@ -46,7 +57,7 @@ class SafetyLimits:
                                      f"device's {d}")
             dev = tuple(patient_force_max)
         return SafetyLimits(force_max=dev, position_min=lim.position_min,
-                            position_max=lim.position_max,
+                            position_max=position_max,
                             measured_force_margin=measured_force_margin(params))
 
 

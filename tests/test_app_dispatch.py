@@ -11,6 +11,8 @@ import pytest
 
 from app import messages
 from app import requests as rq
+from policy.safety import SafetyLimits
+from sessions.errors import SessionStoreError
 from tests.browser_util import assert_plain_words
 from tests.drill_util import handle, make_app
 
@@ -83,3 +85,23 @@ def test_update_patient_limits_refused_beyond_the_device(app):
                           "maximum of 13 N"), msg
     assert app.store.get_patient("P-0321") == before
     assert app.sim_runner.limits.force_max == before.force_limits
+
+
+def test_the_patients_stored_range_of_motion_reaches_both_runners(app):
+    """The store keeps a range of motion per actuator; the runners enforce it (it was stored
+    and never applied)."""
+    app.store.create_patient("P-0902", "right", range_limits_frac={"ring": 0.6})
+    handle(app, rq.SelectPatient(client_id=-1, code="P-0902"))
+    lim = app.runners.sim.limits
+    full = SafetyLimits.for_device(app.core.params)
+    lo, hi = full.position_min[3], full.position_max[3]
+    assert lim.position_max[3] == pytest.approx(lo + 0.6 * (hi - lo))
+    assert lim.position_max[1] == full.position_max[1]
+
+
+def test_a_patient_whose_record_cannot_be_read_gets_no_force(app, monkeypatch):
+    handle(app, rq.CreatePatient(client_id=-1, code="P-0903"))
+    def unreadable(code):
+        raise SessionStoreError(f"patient {code}: the database is unreadable")
+    monkeypatch.setattr(app.store, "get_patient", unreadable)
+    assert app.runners.limits().force_max == (0.0,) * 6     # not the device's 13 N

@@ -221,6 +221,27 @@ def test_patient_limit_lowers_device_limit(params):
         SafetyLimits.for_device(params, (30.0, 3.0, 3.0, 3.0, 3.0, 0.1))
 
 
+def test_a_patients_range_of_motion_lowers_the_position_limit_and_is_enforced(sim, params):
+    full = SafetyLimits.for_device(params)
+    limits = SafetyLimits.for_device(params, None, (1.0, 0.5, 1.0, 1.0, 1.0, 1.0))
+    lo, hi = full.position_min[1], full.position_max[1]
+    assert limits.position_max[1] == pytest.approx(lo + 0.5 * (hi - lo))
+    assert limits.position_max[2] == full.position_max[2]
+    with pytest.raises(ValueError, match="range limit for index"):
+        SafetyLimits.for_device(params, None, (1.0, 1.5, 1.0, 1.0, 1.0, 1.0))
+    # A POSITION setpoint past the patient's range is refused before it reaches the glove.
+    sps = [ActuatorSetpoint(Mode.OFF, 0.0)] * N_ACTUATORS
+    sps[1] = ActuatorSetpoint(Mode.POSITION, lo + 0.8 * (hi - lo))
+    col = Collector()
+    runner = GraspRunner(sim, HoldController(Command(tuple(sps))), limits, RunnerCfg(), [col])
+    runner.request_trial(TrialRequest(TASK, 1.0, trial=14))
+    assert runner.wait_idle(60.0)
+    runner.close()
+    result = col.of(TrialResult)[-1]
+    assert result.status == "safety_stopped" and "position" in result.stop_reason
+    assert col.of(RunnerSample) == []
+
+
 def test_device_fault_safe_stops(params):
     emu = EmulatorProcess(EmulatorConfig(seed=4, link=Path(f"/tmp/exoglove-runner-{os.getpid()}")))
     emu.start()
