@@ -79,3 +79,4 @@ def test_a_stop_between_the_checks_and_the_runner_still_stops_the_trial(app):
     assert [t["status"] for t in _trials(app)] == ["stopped"]
     assert runner.counters.periods <= 1
 
+

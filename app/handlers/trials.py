@@ -263,10 +263,14 @@ class Trials:
 
     def _result(self, source: Source, item: TrialResult) -> None:
         core = self._core
+        # A trial that never started ("failed": the glove did not get ready) has no peak or
+        # duration: stored as none (from its samples, of which there are none), not as 0, so
+        # the patient's trends do not average it in.
+        ran = item.status != "failed"
         ended = core.recorder.end_trial(
             item.trial, status=STORE_STATUS.get(item.status, "stopped"), success=item.success,
-            slip_m=item.slip_m, peak_force_n=item.peak_force, duration_s=item.duration_s,
-            stop_reason=item.stop_reason)
+            slip_m=item.slip_m, peak_force_n=item.peak_force if ran else None,
+            duration_s=item.duration_s if ran else None, stop_reason=item.stop_reason)
         try:
             ended.result(timeout=RECORD_WAIT_S)
         except Exception as exc:  # noqa: BLE001 - the station must go on: say it, not hang

@@ -1,8 +1,9 @@
-"""A database that refuses the recorder's commit for a while (another program holding its
-write lock) neither loses the trial's end nor hangs the station: the app says so with an
-alarm, the next grasp can start once it is acknowledged, and the end is stored when the
-database frees up. Before, the trial stayed 'running' in the store and the station kept
-saying "A grasp is already running"."""
+"""What the store keeps of a trial when something goes wrong. A database that refuses the
+recorder's commit for a while (another program holding its write lock) neither loses the
+trial's end nor hangs the station: the app says so with an alarm, the next grasp can start
+once it is acknowledged, and the end is stored when the database frees up (before, the trial
+stayed 'running' in the store and the station kept saying "A grasp is already running").
+A trial that never started keeps no made-up peak force or duration."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import pytest
 import app.handlers.trials as trials_handler
 import sessions.db as sdb
 from app import requests as rq
+from glove.device import DeviceError
 from tests.browser_util import wait_until
 from tests.drill_util import handle, make_app
 
@@ -53,3 +55,18 @@ def test_a_locked_database_delays_the_record_but_loses_nothing_and_hangs_nothing
     assert app.state.trial.phase == "running", app.state.message
     app.stop_alarms.stop_now("127.0.0.1", "button")
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="the second ended")
+
+
+def test_a_trial_that_never_started_stores_no_peak_or_duration(app, monkeypatch):
+    """The glove did not get ready: the trial is kept (stopped, with the reason), but with no
+    peak force or duration, so the patient's trend of peak force does not average in a 0."""
+    def not_ready(task):
+        raise DeviceError("the glove did not arm")
+
+    monkeypatch.setattr(app.runners.sim.device, "reset", not_ready)
+    handle(app, rq.Preview(client_id=-1, grasp="cylinder", object_name="glue_jar"))
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="the trial ended")
+    (row,) = list(app.store.db.query(
+        "SELECT status, peak_force_n, duration_s, stop_reason FROM trials"))
+    assert row["status"] == "stopped" and "did not arm" in row["stop_reason"]
+    assert row["peak_force_n"] is None and row["duration_s"] is None
