@@ -112,11 +112,11 @@ class AppCore:
         return False
 
     def log_event(self, kind: str, detail: str) -> int | None:
-        """Store an event in the current session (against the live trial); its id."""
-        if self.state.session_id is None:
-            log.info("event (no session yet) %s: %s", kind, detail)
-            return None
-        sid, trial, who = self.state.session_id, self.event_trial_id, self.actor()
+        """Store an event in the current session (against the live trial), or as the
+        station's own where no session is open (a patient's sessions open with their first
+        grasp); its id (None: queued to the recorder, the database refusing writes now)."""
+        sid, who = self.state.session_id, self.actor()
+        trial = self.event_trial_id if sid is not None else None
         try:
             ev = self.store.log_event(sid, kind, detail, trial_id=trial, operator=who)
         except sqlite3.OperationalError as exc:

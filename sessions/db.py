@@ -100,7 +100,8 @@ def insert_row(db: sqlite_utils.Database, table: str, row: dict[str, Any]) -> in
 
 # --- writes shared by the store and the recorder's writer thread ---------------------------
 
-def insert_event(db: sqlite_utils.Database, session_id: int, kind: str, detail: str = "", *,
+def insert_event(db: sqlite_utils.Database, session_id: int | None, kind: str,
+                 detail: str = "", *,
                  trial_id: int | None = None, t_s: float | None = None,
                  faults: int | None = None, operator: str | None = None) -> int:
     """Insert an event (an empty detail is stored as NULL); its id."""
@@ -199,11 +200,15 @@ def check_trial_result(*, status: str, success: bool | None, peak_force_n: float
                               required=False)}
 
 
-def check_event(session_id: int, kind: str, detail: str, *, trial_id: int | None,
+def check_event(session_id: int | None, kind: str, detail: str, *, trial_id: int | None,
                 t_s: float | None, faults: int | None, operator: str | None = None
-                ) -> tuple[int, str, str, dict[str, Any]]:
-    """Validate an event; returns the arguments for `insert_event`."""
-    return (v.record_id("session id", session_id), v.choice("event kind", kind, EVENT_KINDS),
+                ) -> tuple[int | None, str, str, dict[str, Any]]:
+    """Validate an event (session_id None: the station's own, outside any session, and then
+    of no trial); returns the arguments for `insert_event`."""
+    if session_id is None and trial_id is not None:
+        raise v.fail("trial id", f"{trial_id} given for an event outside any session")
+    return (None if session_id is None else v.record_id("session id", session_id),
+            v.choice("event kind", kind, EVENT_KINDS),
             v.text("detail", detail, max_len=v.MAX_NOTES_LEN, required=False),
             {"trial_id": None if trial_id is None else v.record_id("trial id", trial_id),
              "t_s": v.optional_number("t_s", t_s),

@@ -102,7 +102,7 @@ class RecorderStats:
 
 @dataclass(frozen=True)
 class _Event:
-    args: tuple[int, str, str, dict[str, Any]]
+    args: tuple[int | None, str, str, dict[str, Any]]
 
 
 @dataclass(frozen=True)
@@ -228,7 +228,7 @@ class Recorder:
         self._queue.put(sample_row(trial_id, obs, command, t0_us))
         return True
 
-    def log_event(self, session_id: int, kind: str, detail: str = "", *,
+    def log_event(self, session_id: int | None, kind: str, detail: str = "", *,
                   trial_id: int | None = None, t_s: float | None = None,
                   faults: int | None = None, operator: str | None = None) -> None:
         """Queue an event (safety stop, fault, ...); written with the next commit. Never
@@ -236,7 +236,7 @@ class Recorder:
         recorder belongs to (one read, to refuse unknown sessions here, not in the writer)."""
         args = check_event(session_id, kind, detail, trial_id=trial_id, t_s=t_s, faults=faults,
                            operator=operator)
-        if args[0] not in self._known_sessions:
+        if args[0] is not None and args[0] not in self._known_sessions:
             self.store.get_session(args[0])
             self._known_sessions.add(args[0])
         self._queue.put(_Event(args))

@@ -186,7 +186,8 @@ class Event:
     dropped samples or an interrupted trial. t_s is device time where known."""
 
     id: int
-    session_id: int
+    session_id: int | None
+    """None: the station's own event, outside any session (`SessionStore.station_events`)."""
     trial_id: int | None
     t_s: float | None
     kind: str

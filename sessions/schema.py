@@ -18,6 +18,7 @@ a placeholder string ('', 'n/a'); the `modes` and `faults` tables name the integ
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Mapping
 
 import sqlite_utils
@@ -273,7 +274,17 @@ def _rebuild(db: sqlite_utils.Database, table: str, edits: Mapping[str, str],
     indexes = [r["sql"] for r in db.query(
         "SELECT sql FROM sqlite_master WHERE type = 'index' AND tbl_name = ? AND sql IS NOT NULL",
         (table,))]
-    db.execute(sql.replace(f"CREATE TABLE {table} (", f"CREATE TABLE {table}_new (", 1))
+    # Views are dropped and made again around it: renaming the new table is refused while a
+    # view names the dropped one.
+    views = [(r["name"], r["sql"]) for r in db.query(
+        "SELECT name, sql FROM sqlite_master WHERE type = 'view' ORDER BY rowid")]
+    for name, _ in views:
+        db.execute(f"DROP VIEW {name}")
+    # A table renamed before (a rebuild's own last step) has its name quoted in sqlite_master.
+    head = re.compile(rf'CREATE TABLE\s+"?{table}"?\s*\(')
+    if not head.match(sql):
+        raise SchemaError(f"migrating {table}: its definition does not start as expected")
+    db.execute(head.sub(f"CREATE TABLE {table}_new (", sql, count=1))
     new_cols = [r["name"] for r in db.query(f"PRAGMA table_info({table}_new)")]
     exprs = {c: c for c in new_cols} | dict(select or {})
     db.execute(f"INSERT INTO {table}_new ({', '.join(new_cols)})"
@@ -282,6 +293,8 @@ def _rebuild(db: sqlite_utils.Database, table: str, edits: Mapping[str, str],
     db.execute(f"ALTER TABLE {table}_new RENAME TO {table}")
     for index_sql in indexes:
         db.execute(index_sql)
+    for _, view_sql in views:
+        db.execute(view_sql)
 
 
 def _nullable_text(column: str, default: bool = True) -> dict[str, str]:
@@ -533,11 +546,21 @@ ALTER TABLE events ADD COLUMN operator TEXT CHECK (operator <> '');
 """)
 
 
+def _v12_station_events(db: sqlite_utils.Database) -> None:
+    """The station's own events, outside any session (`session_id` NULL): a cable pulled, a
+    Stop pressed, a calibration or hand identification begun while no session is open
+    (sessions open with a patient's first grasp). Before, they were only printed to the
+    console log, and an alarm among them could not be acknowledged on the record."""
+    _rebuild(db, "events", {"session_id INTEGER NOT NULL REFERENCES sessions(id)":
+                            "session_id INTEGER REFERENCES sessions(id)"})
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
                                      _v4_exact_time_nulls_lookups, _v5_security_events,
                                      _v6_trial_verdicts, _v7_exercise_protocols,
                                      _v8_hand_identifications, _v9_patient_archive,
-                                     _v10_replay_divergence, _v11_named_operators)
+                                     _v10_replay_divergence, _v11_named_operators,
+                                     _v12_station_events)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

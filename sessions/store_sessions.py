@@ -158,16 +158,18 @@ class SessionQueries(StoreBase):
         return TrialVerdict.from_row(rows[0]) if rows else None
 
     @locked
-    def log_event(self, session_id: int, kind: str, detail: str = "", *,
+    def log_event(self, session_id: int | None, kind: str, detail: str = "", *,
                   trial_id: int | None = None, t_s: float | None = None,
                   faults: int | None = None, operator: str | None = None) -> Event:
         """Record a safety stop, fault, operator action, lost link or note; `operator`: who
-        was signed in and in control. From the control thread, use `Recorder.log_event`,
+        was signed in and in control; session_id None: the station's own event, outside any
+        session (`station_events`). From the control thread, use `Recorder.log_event`,
         which never blocks."""
         args = check_event(session_id, kind, detail, trial_id=trial_id, t_s=t_s, faults=faults,
                            operator=operator)
-        self._get_session(args[0])
-        if args[3]["trial_id"] is not None:
+        if args[0] is not None:
+            self._get_session(args[0])
+        if args[0] is not None and args[3]["trial_id"] is not None:
             if self._get_trial(args[3]["trial_id"]).session_id != args[0]:
                 raise v.fail("trial id", f"{args[3]['trial_id']} is not in session {args[0]}")
         with write_txn(self.db):
@@ -183,6 +185,12 @@ class SessionQueries(StoreBase):
                             " acknowledged_at = ? WHERE id = ?",
                             (v.text("acknowledged_by", by), utc_now(), event.id))
         return self._get_event(event.id)
+
+    @locked
+    def station_events(self) -> list[Event]:
+        """The station's own events, outside any session, oldest first."""
+        return [Event.from_row(r) for r in self.db.query(
+            "SELECT * FROM events WHERE session_id IS NULL ORDER BY id")]
 
     @locked
     def events(self, *, session_id: int | None = None, trial_id: int | None = None,

@@ -70,3 +70,17 @@ def test_a_trial_that_never_started_stores_no_peak_or_duration(app, monkeypatch)
         "SELECT status, peak_force_n, duration_s, stop_reason FROM trials"))
     assert row["status"] == "stopped" and "did not arm" in row["stop_reason"]
     assert row["peak_force_n"] is None and row["duration_s"] is None
+
+
+def test_an_alarm_before_any_session_is_stored_as_the_stations_and_acknowledged(app):
+    """Before a patient's first grasp no session is open: an alarm then (a cable pulled after
+    connecting) was only printed to the console; now it is the station's own event, and its
+    acknowledgement is stored with it."""
+    assert app.state.session_id is None
+    app.core.raise_alarm("The glove's cable was pulled.", kind="link_lost", detail="EOF")
+    (alarm,) = app.state.alarms
+    (event,) = app.store.station_events()
+    assert alarm.event_id == event.id and event.kind == "link_lost"
+    assert event.detail == "The glove's cable was pulled. [EOF]" and event.operator == "dr-busy"
+    handle(app, rq.AcknowledgeAlarm(client_id=-1, alarm_id=alarm.id))
+    assert app.store.station_events()[0].acknowledged

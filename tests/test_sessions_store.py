@@ -180,6 +180,19 @@ def test_events_log_and_acknowledge(store, session) -> None:
         store.log_event(77, "note", "")
 
 
+def test_the_stations_own_events_need_no_session(store, session) -> None:
+    """A cable pulled before a patient's first grasp: stored with no session, listed apart,
+    acknowledgeable like any other; it cannot name a trial (a trial has a session)."""
+    e = store.log_event(None, "link_lost", "the glove's cable was pulled", operator="t")
+    store.log_event(session.id, "operator_action", "armed")
+    assert [(x.kind, x.session_id) for x in store.station_events()] == [("link_lost", None)]
+    assert [x.kind for x in store.events(session_id=session.id)] == ["operator_action"]
+    assert store.acknowledge_event(e.id, "reviewer-b").acknowledged
+    trial = store.start_trial(session.id, "tip", "pen", policy_name="p", policy_version="1")
+    with pytest.raises(SessionStoreError, match="trial id"):
+        store.log_event(None, "fault", "", trial_id=trial.id)
+
+
 def test_recovery_marks_dead_trials_but_spares_live_ones(tmp_path) -> None:
     path = tmp_path / "s.db"
     live = SessionStore(path)
