@@ -128,6 +128,8 @@ def _redact(table: str, columns: list[str], row: list[Any]) -> None:
         row[columns.index("note")] = ""
     elif table == "patient_changes" and row[columns.index("field")] == "notes":
         row[columns.index("old_value")] = row[columns.index("new_value")] = REDACTED
+    elif table == "events" and row[columns.index("kind")] == "note":
+        row[columns.index("detail")] = REDACTED   # a note's text is free text too
 
 
 def _rows(db: sqlite_utils.Database, table: str, scope: Scope, *, include_notes: bool = True
@@ -192,7 +194,8 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
     by table (plus "columns" and "manifest", which names who exported them: `exported_by`).
     Exactly one of session_id, patient_code.
     include_notes=False blanks the free-text notes of patients and sessions (and their
-    change history), for data that leaves the clinic."""
+    change history), of trial verdicts and of note events, for data that leaves the
+    clinic."""
     if (session_id is None) == (patient_code is None):
         raise v.fail("export scope", "give exactly one of a session id or a patient code")
     fmt = v.choice("format", fmt, ("csv", "parquet"))  # type: ignore[assignment]

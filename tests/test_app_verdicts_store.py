@@ -72,6 +72,9 @@ def test_trends_count_verdicts_with_previews_apart(store) -> None:
 def test_verdicts_are_exported_and_the_note_stays_when_asked(store, tmp_path) -> None:
     tid = _trial(store, "hardware")
     store.record_verdict(tid, "held", judged_by="ther", fatigue=4, note="named someone")
+    sid = store.get_trial(tid).session_id
+    store.log_event(sid, "note", 'patient said "it hurts", name: John Smith')
+    store.log_event(sid, "operator_action", "armed")
     for include, note in ((True, "named someone"), (False, "")):
         files = export(store, tmp_path / f"out-{include}", patient_code="P-0001",
                        include_notes=include, exported_by="ther")
@@ -79,6 +82,10 @@ def test_verdicts_are_exported_and_the_note_stays_when_asked(store, tmp_path) ->
             rows = list(csv.DictReader(f))
         assert [(r["trial_id"], r["outcome"], r["fatigue"], r["note"]) for r in rows] == \
             [(str(tid), "held", "4", note)]
+        with files["events"].open(newline="") as f:
+            details = {r["kind"]: r["detail"] for r in csv.DictReader(f)}
+        assert details["operator_action"] == "armed"        # technical, kept
+        assert (details["note"] == 'patient said "it hurts", name: John Smith') == include
 
 
 def test_an_older_database_gains_the_verdicts_table(tmp_path) -> None:
