@@ -49,6 +49,10 @@ from sessions.store import SessionStore
 
 log = logging.getLogger(__name__)
 
+SHUTDOWN_DRAIN_S = 5.0
+"""How long a stopping app waits for its loop to handle what is queued (the runners' last
+results and events) before it stops the loop."""
+
 Handler = Callable[[Any], None]
 # Requests a locked browser (one that has not entered the access code) may still send.
 WHILE_LOCKED: tuple[type[rq.Request], ...] = (rq.Unlock, rq.ClientJoined, rq.ClientLeft)
@@ -206,14 +210,18 @@ class ExoGloveApp:
         return self
 
     def stop(self) -> None:
-        """Stop the loop, open and close the gloves, close the session, store and server."""
+        """Open and close the gloves, let the loop store what their runners said last (a
+        trial stopped by the shutdown ends as stopped, not as interrupted), then stop the
+        loop and close the session, store and server."""
+        self.runners.close()
+        if self._thread.is_alive():
+            self.wait_idle(SHUTDOWN_DRAIN_S)
         self._stop.set()
         self._queue.put(None)
         if self._thread.ident is not None:   # an app built but never started stops too
             self._thread.join(timeout=5.0)
         core = self.core
         core.animator.close()
-        self.runners.close()
         core.hub.close()
         self.sessions.end()
         core.recorder.close()

@@ -84,3 +84,19 @@ def test_an_alarm_before_any_session_is_stored_as_the_stations_and_acknowledged(
     assert event.detail == "The glove's cable was pulled. [EOF]" and event.operator == "dr-busy"
     handle(app, rq.AcknowledgeAlarm(client_id=-1, alarm_id=alarm.id))
     assert app.store.station_events()[0].acknowledged
+
+
+def test_shutting_the_station_down_mid_grasp_stores_the_trial_as_stopped(tmp_path):
+    """The glove is opened first and what its runner says last is stored before the loop
+    ends (before, the loop stopped first and the trial was closed as interrupted)."""
+    from sessions.store import SessionStore
+
+    a = make_app(tmp_path, operator="dr-shutdown", realtime=True)
+    handle(a, rq.CreatePatient(client_id=-1, code="P-0804"))
+    handle(a, rq.Preview(client_id=-1, grasp="cylinder", object_name="glue_jar"))
+    wait_until(lambda: a.runners.sim.counters.periods > 3, timeout_s=30,
+               what="the preview running")
+    a.stop()
+    with SessionStore(tmp_path / "sessions.db") as store:
+        (row,) = list(store.db.query("SELECT status, stop_reason FROM trials"))
+    assert row == {"status": "stopped", "stop_reason": "operator stop"}
