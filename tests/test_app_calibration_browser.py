@@ -10,6 +10,7 @@ import pytest
 from app.config import AppConfig
 from app.wiring import build_app
 from glove import protocol as p
+from glove.device import DeviceError
 from tests.browser_util import (
     OPERATORS,
     assert_page_plain,
@@ -74,6 +75,20 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
         timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "calibration_fsr_review.png"))
     assert_page_plain(page)
+    # The glove refuses the table once (a busy firmware, a bad read-back): nothing is stored,
+    # and the record keeps the calibration the glove uses.
+    glove = app.hub.glove
+    upload = glove.upload_table
+
+    def refuse(*_args, **_kw):
+        raise DeviceError("BAD_STATE")
+
+    glove.upload_table = refuse
+    page.get_by_role("button", name="Save and apply").click()
+    page.get_by_text("Not saved: the glove did not take the new table").first.wait_for(
+        timeout=30_000)
+    assert "fsr" not in app.store.active_calibrations(app.state.glove.identity)
+    glove.upload_table = upload
     page.get_by_role("button", name="Save and apply").click()
     # "Saved and applied" appears once the app has stored the version and the firmware
     # read its table back.

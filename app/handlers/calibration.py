@@ -25,7 +25,7 @@ from app.view import ClientView
 from app.words import day_words, stiffness_words
 from glove.calibration_hand import HAND_PROCEDURE, HandProcedure
 from glove.calibration_procedure import CalibrationProcedure, Phase
-from glove.device import ACTUATORS
+from glove.device import ACTUATORS, DeviceError
 from glove.serial_device import SerialDevice
 from sessions.errors import SessionStoreError
 
@@ -124,12 +124,38 @@ class CalibrationControl:
         core = self._core
         g = core.state.glove
         assert isinstance(cal.proc, CalibrationProcedure)
-        rec = cal.proc.save(core.store, g.identity, core.actor(), g.firmware)
         device = core.hub.glove
-        if not isinstance(device, SerialDevice):
-            raise RuntimeError("the glove was disconnected before its calibration was applied")
-        stored_calibrations.apply(core.store, device, g.identity)
+        problem = ("Already saved." if self._saved else
+                   "Wait for the grasp to end before saving: the glove takes no new table "
+                   "while it moves." if core.state.grasping else
+                   "Not saved: the glove was disconnected." if not isinstance(
+                       device, SerialDevice) else None)
+        if problem:
+            core.set(message=problem)
+            return
+        assert isinstance(device, SerialDevice)
+        # The glove takes the new table first: the store names a version active only once
+        # the glove holds it (read back), so the record never says what the glove does not.
+        try:
+            cal.proc.apply(device)
+        except DeviceError as exc:
+            log.warning("the glove refused the new %s table: %s", cal.proc.target, exc)
+            try:
+                stored_calibrations.apply(core.store, device, g.identity)   # the old ones back
+            except DeviceError:
+                log.exception("the glove's stored tables could not be sent again")
+            core.set(message=f"Not saved: the glove did not take the new table ({exc}). The "
+                             "calibration in use is unchanged; try Save again.")
+            return
+        rec = cal.proc.save(core.store, g.identity, core.actor(), g.firmware)
         self._saved = True
+        try:
+            stored_calibrations.apply(core.store, device, g.identity)   # shared tables too
+        except DeviceError as exc:
+            core.raise_alarm(f"Calibration saved as version {rec.version}, but the glove did "
+                             "not take every table: disconnect and connect the glove to send "
+                             "them again.", detail=repr(exc))
+            return
         core.log_event("operator_action", f"calibration saved and applied: {rec.kind} "
                                           f"v{rec.version} ({cal.proc.target})")
         # One status for every panel: the top bar and the Glove tab render it at once.
