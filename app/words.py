@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 import numpy as np
 
 from glove.calibration_hand_fit import HandIdentification
-from glove.calibration_results import CalibrationResult
+from glove.calibration_results import CalibrationResult, max_error_in_store_units, max_error_unit
 from glove.device import ACTUATORS, ROTARY, Fault
 from glove.params import GloveParams
 from policy.holding_table import GraspNeed, Shortfall
@@ -318,13 +318,13 @@ def calibration_result_words(result: CalibrationResult) -> str:
     q = result.quality
     digit = ACTUATOR_WORDS.get(result.target, f"{result.target} fingertip")
     what = CALIBRATION_WORDS.get(result.procedure, "calibration")
-    unit = q.units.split()[0] if q.units else ""
+    unit = max_error_unit(result.kind)
     # No-break spaces keep a figure on the line of its unit in the narrow panel.
     scatter = ("" if result.noise_floor_pct is None else
                f" (the readings' own scatter is {result.noise_floor_pct:.2f}\u00a0%)")
     text = (f"{what.capitalize()} of the {digit}: on readings kept back to check it, the fit "
             f"is off by {q.mape_pct:.2f}\u00a0% on average{scatter} and by "
-            f"{q.max_error:.3f}\u00a0{unit} "
+            f"{max_error_in_store_units(result):.3f}\u00a0{unit} "
             f"at worst; {q.n_fit} readings fitted, {q.n_validate} kept back, "
             f"{len(q.outliers)} left out as outliers.")
     return text + "".join(f" Look at this: {w}." for w in result.warnings)

@@ -149,11 +149,20 @@ def repeatability_pct(values: list[float], groups: list[Any]) -> float | None:
 
 
 def max_error_in_store_units(res: CalibrationResult) -> float:
-    """The store keeps max_error in N (current_force, fsr) or N·m (current_torque); the fits
-    report it at the load cell, so the torque fit's is taken on the torques of Eq. 19."""
+    """The store keeps max_error as the glove reads it: N of actuator force (current_force),
+    N·m of thumb torque (current_torque), N on the sensor (fsr). The force and torque fits
+    report theirs at the load cell, so theirs is taken on the forces of Eq. 18 and the
+    torques of Eq. 19 (the load cell reads about a tenth of an index's actuator force)."""
     if res.kind == "current_torque":
         return float(res.details["max_error_nm"])
+    if res.kind == "current_force":
+        return float(res.details["max_error_n"])
     return res.quality.max_error
+
+
+def max_error_unit(kind: str) -> str:
+    """The unit of `max_error_in_store_units` for a calibration kind."""
+    return "N·m" if kind == "current_torque" else "N"
 
 
 def apply_table(device: CalibrationDevice, target: int, x: tuple[float, ...],

@@ -366,9 +366,11 @@ def fit_sweep(ctx: ProcedureContext, axis: int, points: list[ForcePoint],
                                       float(cal(q.current_a)), subset,
                                       f"{math.degrees(q.angle_rad):.0f}°",
                                       subset == "fit" and j in out))
-    if lever_m is not None:
-        held_out = [q for q in plot_pts if q.subset == "validate"]
-        details["max_error_nm"] = max(abs(q.measured - q.fitted) for q in held_out)
+    # The fit's own max error is at the load cell; the glove's reading, its limits and FORCE
+    # control are in actuator force (torque), which the plot's points are in (Eq. 18, 19).
+    held_out = [q for q in plot_pts if q.subset == "validate"]
+    worst = max(abs(q.measured - q.fitted) for q in held_out)
+    details["max_error_nm" if lever_m is not None else "max_error_n"] = worst
     tx, ty = cal.table()
     cx = np.linspace(0.0, tx[-1], 40)
     plot = PlotData("motor current (A)", y_label, tuple(plot_pts),

@@ -160,6 +160,11 @@ def test_current_force_recovers_truth_stores_applies_and_firmware_uses_it(
     assert proc.state.phase is Phase.DONE
     rec = proc.save(store, device.info.identity, "tester", device.info.firmware_version)
     assert rec.kind == "current_force" and rec.version == 1 and rec.active
+    # Its worst error is stored in actuator force, what the glove reads and limits, not at
+    # the load cell, which sees about a tenth of it through the linkage (Eq. 18).
+    worst = max(abs(q.measured - q.fitted) for q in res.plot.points if q.subset == "validate")
+    assert rec.max_error == pytest.approx(worst) == res.details["max_error_n"]
+    assert rec.max_error > 3 * res.quality.max_error
     assert rec.coefficients["actuators"]["index"]["n_validate"] == 90
     proc.apply()
     table = device.calibration_data(p.CalKind.TABLE_READ, INDEX)
