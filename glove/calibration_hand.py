@@ -73,8 +73,9 @@ from glove.params import DIGITS, GloveParams, default_params
 
 HAND_PROCEDURE = "hand"
 PATIENT_ABORT_FACTOR = 1.25
-"""With a patient's force limit below the plan's cap, a measured force above this times the
-limit ends the sweep (the grasp runner's measured-force margin, `SafetyLimits`)."""
+"""A measured force above this times the patient's lowest force limit among the swept digits
+ends the sweep, where that is below the plan's abort level (the grasp runner's
+measured-force margin, `SafetyLimits`)."""
 STORE_KIND_HAND = "hand_stiffness"
 NOMINAL_TABLE_SCALE_SD = 0.05
 """How far (1 sd) a glove's force estimate may be off in scale on the boot-time current-force
@@ -301,9 +302,10 @@ class HandProcedure(SteppedProcedure):
                     raise ValueError(f"the patient's force limit for {d} must be in (0, "
                                      f"{fmax:g}] N to sweep it, got {lim}")
             lowest = min(patient_force_max[DIGITS.index(d)] for d in self.plan.digits)
-            if lowest < self.cap_n:
-                self.cap_n = lowest
-                self.abort_n = min(self.abort_n, PATIENT_ABORT_FACTOR * lowest)
+            self.cap_n = min(self.cap_n, lowest)
+            # Whatever the cap, no force past the runner's margin over the patient's limit
+            # (before, only a limit below the cap lowered it: 4 N aborted at 9.1 N, not 5).
+            self.abort_n = min(self.abort_n, PATIENT_ABORT_FACTOR * lowest)
         self._force_table = force_table
         if not (math.isfinite(force_scale_rel_sd) and 0 <= force_scale_rel_sd < 1):
             raise ValueError(f"force_scale_rel_sd must be in [0, 1), got {force_scale_rel_sd}")

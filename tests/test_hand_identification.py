@@ -249,3 +249,23 @@ def test_cancel_stops_the_sweep_at_once_and_opens_the_glove(emulated_glove):
     # It stopped within a telemetry period or two of the request, not at the end of a sweep.
     assert len(proc.record.time_s) <= n_before + 3
     assert _released(dev)
+
+
+@pytest.mark.parametrize("limit_n, cap_n, abort_n", [(2.0, 2.0, 2.5), (4.0, None, 5.0),
+                                                     (7.0, None, 8.75), (13.0, None, None)])
+def test_the_abort_level_follows_the_patients_limit_at_any_limit(limit_n, cap_n, abort_n):
+    """1.25 x the patient's lowest limit ends the sweep wherever that is below the plan's own
+    abort (9.1 N); before, only a limit below the probe's cap (2.9 N) lowered it, so a patient
+    limited to 4 N could be pressed to 9.1 N."""
+    from sim.device import SimDevice
+
+    dev = SimDevice()
+    try:
+        proc = HandProcedure(dev, CallbackHandRig(None),
+                             patient_force_max=(limit_n,) * 5 + (0.35,))
+        plan = HandProcedure(dev, CallbackHandRig(None))
+        assert proc.cap_n == pytest.approx(cap_n if cap_n is not None else plan.cap_n)
+        assert proc.abort_n == pytest.approx(abort_n if abort_n is not None else plan.abort_n)
+        assert proc.abort_n > proc.cap_n
+    finally:
+        dev.close()
