@@ -33,6 +33,7 @@ EINVAL/ENOTTY), writes block once nobody reads (hence `write_timeout`), and read
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -58,6 +59,7 @@ from glove.realtime import raise_priority
 from glove.serial_config import SerialConfig
 
 # What resets the firmware's 300 ms watchdog while armed (firmware/core/firmware.cpp).
+log = logging.getLogger(__name__)
 _FEEDS_WATCHDOG = (p.CommandMsg, p.Heartbeat)
 # The protocol's enums are built from protocol.json at import, so a type checker sees none of
 # their members: the ones used here, looked up by name once (a KeyError at import if renamed).
@@ -69,6 +71,9 @@ _MSG_CAL_REQUEST = p.MsgType["CAL_REQUEST"]
 _MSG_HELLO = p.MsgType["HELLO"]
 # The first frame goes this far above the TELEMETRY.last_rx_seq it was read from: room for
 # frames a previous host sent after that telemetry was built (firmware/PROTOCOL.md).
+COMMAND_RESEND_FRAMES = 2
+"""Telemetry frames that may come after a COMMAND without reflecting it before it is sent
+once more: one frame lost on the wire is no lost link."""
 _SEQ_MARGIN = 64
 _HELLO_RESEND_S = 0.25
 
@@ -369,7 +374,12 @@ class SerialDevice:
                               f"{p.AckStatus(ack.status).name}")
         return ack
 
-    def _wait_telemetry(self, after_count: int, cmd_seq: int | None) -> Any:
+    def _wait_telemetry(self, after_count: int, cmd_seq: int | None,
+                        resend_after: int | None = None) -> Any:
+        """The first telemetry after `after_count` that reflects COMMAND `cmd_seq` (any, for
+        None; or one saying the glove is no longer armed); None once `resend_after` newer
+        frames came that do not (the COMMAND was lost on the wire). LinkLostError after
+        `silence_timeout_s` without one."""
         timeout = self.config.silence_timeout_s
         deadline = time.monotonic() + timeout
         extended = False
@@ -380,6 +390,9 @@ class SerialDevice:
                         cmd_seq is None or t.last_cmd_seq == cmd_seq
                         or not t.state == _STATE_ARMED):
                     return t
+                if resend_after is not None and self._telemetry_count - after_count >= \
+                        resend_after:
+                    return None
                 self._check_link()
                 left = deadline - time.monotonic()
                 if left <= 0 and not extended and self._unread_bytes():
@@ -474,7 +487,16 @@ class SerialDevice:
         seq = self._send(msg)
         self._last_command = command
         self._last_step_s = time.monotonic()
-        obs = self._to_observation(self._wait_telemetry(count, seq))
+        t = self._wait_telemetry(count, seq, resend_after=COMMAND_RESEND_FRAMES)
+        if t is None:
+            # Telemetry comes, but not for this COMMAND: its frame was lost on the wire (a
+            # CRC error, which the firmware counts and drops). Send it once more.
+            log.warning("COMMAND %d not reflected in %d telemetry frames: sent again", seq,
+                        COMMAND_RESEND_FRAMES)
+            count = self._telemetry_count
+            seq = self._send(msg)
+            t = self._wait_telemetry(count, seq)
+        obs = self._to_observation(t)
         with self._cond:  # an ACK to a COMMAND means it was clamped or refused
             refused = any(t >= mark and _is(m, p.Ack) and m.acked_seq == seq
                           and m.acked_type == _MSG_COMMAND and m.status != _ACK_OK

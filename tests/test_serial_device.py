@@ -141,6 +141,42 @@ def test_bad_frames_are_dropped_counted_and_never_acted_on(device):
     device.stop()
 
 
+def test_a_command_frame_lost_on_the_wire_is_sent_again_not_taken_for_a_lost_link(device):
+    """One COMMAND arrives corrupted (the firmware counts it under drop_crc and drops it):
+    telemetry keeps coming, so the driver sends the command again instead of reporting the
+    link lost after 0.5 s (which aborted the grasp with a false diagnosis)."""
+    device.reset(TASK)
+    hold = one(INDEX, Mode.POSITION, 0.004)
+    for _ in range(5):
+        device.step(hold)
+    before = device.telemetry
+    send = device._send
+    corrupted: list[int] = []
+
+    def lose_one_command(msg):
+        if not isinstance(msg, p.CommandMsg) or corrupted:
+            return send(msg)
+        seq = device.next_seq()
+        frame = bytearray(p.encode_frame(msg, seq))
+        frame[8] = frame[8] ^ 0x10 or 0x10            # one bit flipped on the wire
+        device._seq = (seq + 1) & 0xFFFF
+        device.send_raw(bytes(frame))
+        corrupted.append(seq)
+        return seq
+
+    device._send = lose_one_command
+    t0 = time.monotonic()
+    obs = device.step(one(INDEX, Mode.POSITION, 0.006))
+    took = time.monotonic() - t0
+    assert corrupted and device.telemetry.last_cmd_seq != corrupted[0]
+    assert device.telemetry.drop_crc - before.drop_crc == 1
+    assert took < device.config.silence_timeout_s, took
+    for _ in range(15):
+        obs = device.step(one(INDEX, Mode.POSITION, 0.006))
+    assert obs.position[INDEX] == pytest.approx(0.006, abs=3e-4)
+    device.stop()
+
+
 def test_keepalive_bridges_a_slow_step_but_not_a_hung_runner(device, emulator):
     device.reset(TASK)
     cmd = one(INDEX, Mode.POSITION, 0.003)
