@@ -87,6 +87,7 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
     page.get_by_role("button", name="Save and apply").click()
     page.get_by_text("Not saved: the glove did not take the new table").first.wait_for(
         timeout=30_000)
+    page.screenshot(path=str(artifacts_dir / "calibration_not_saved.png"))
     assert "fsr" not in app.store.active_calibrations(app.state.glove.identity)
     glove.upload_table = upload
     page.get_by_role("button", name="Save and apply").click()

@@ -132,6 +132,7 @@ class CalibrationControl:
                        device, SerialDevice) else None)
         if problem:
             core.set(message=problem)
+            self.show(note=problem)
             return
         assert isinstance(device, SerialDevice)
         # The glove takes the new table first: the store names a version active only once
@@ -144,8 +145,10 @@ class CalibrationControl:
                 stored_calibrations.apply(core.store, device, g.identity)   # the old ones back
             except DeviceError:
                 log.exception("the glove's stored tables could not be sent again")
-            core.set(message=f"Not saved: the glove did not take the new table ({exc}). The "
-                             "calibration in use is unchanged; try Save again.")
+            said = (f"Not saved: the glove did not take the new table ({exc}). The "
+                    "calibration in use is unchanged; try Save again.")
+            core.set(message=said)
+            self.show(note=said)
             return
         rec = cal.proc.save(core.store, g.identity, core.actor(), g.firmware)
         self._saved = True
@@ -215,8 +218,9 @@ class CalibrationControl:
         if self.session is not None:
             view.show_calibration(self.session.proc.state, None, "", self._saved)
 
-    def show(self, update: CalibrationUpdate | None = None) -> None:
-        """Show the procedure's state: `update`'s, or the procedure's own when None."""
+    def show(self, update: CalibrationUpdate | None = None, note: str = "") -> None:
+        """Show the procedure's state: `update`'s, or the procedure's own when None (with
+        `note` beside it: why a Save was not taken, say, where the Save button is)."""
         cal = self.session
         if cal is None:
             return
@@ -227,6 +231,6 @@ class CalibrationControl:
                 result = cal.proc.result()
             except ValueError:
                 result = None
-        error = update.error if update is not None else ""
+        error = update.error if update is not None else note
         for v in self._core.views_snapshot():
             v.show_calibration(state, result, error, self._saved)
