@@ -69,8 +69,9 @@ class ExoGloveApp:
         self.runners = Runners(core)
         self.review = Review(core)
         self.sessions = Sessions(core)
-        self.patients = Patients(core, self.runners, self.sessions, self.review)
         self.calibration = CalibrationControl(core)
+        self.patients = Patients(core, self.runners, self.sessions, self.review,
+                                 self.calibration)
         self.calibration.on_hand_stored = self.patients.refresh
         self.stop_alarms = StopAndAlarms(core, self.runners, self.calibration)
         self.glove_link = GloveLink(core, self.runners, self.calibration)

@@ -45,3 +45,47 @@ def test_the_hand_procedure_needs_a_patient_and_keeps_a_cancelled_run(tmp_path):
                                      "record with why. Previews keep the hand they used.")
     finally:
         app.stop()
+
+
+def _identification_measuring(tmp_path):
+    app = make_app(tmp_path, operator="dr-test")
+    app.submit(rq.ConnectGlove(client_id=-1, port="emulator"))
+    assert app.wait_idle(60.0)
+    wait_until(lambda: app.state.glove.connected, timeout_s=60, what="emulator connected")
+    assert handle(app, rq.CreatePatient(client_id=-1, code=PATIENT)).endswith("created.")
+    handle(app, rq.CalibrationAction(client_id=-1, action="start", procedure=HAND_PROCEDURE,
+                                     target=TARGET))
+    handle(app, rq.CalibrationAction(client_id=-1, action="next"))   # the set-up confirmed
+    wait_until(lambda: app.calibration.session.proc.state.phase is Phase.MEASURING,
+               timeout_s=30, what="the sweep measuring")
+    return app
+
+
+def test_the_patient_cannot_change_under_a_running_hand_identification(tmp_path):
+    """The sweep took the patient's limits when it began: a change now would be stored but
+    not applied to it (and an archived patient's fingers would still be pressed)."""
+    app = _identification_measuring(tmp_path)
+    try:
+        said = handle(app, rq.UpdatePatientLimits(client_id=-1, force_limits=(1.0,) * 5
+                                                  + (0.05,)))
+        assert said.startswith("Wait for the calibration (or the hand identification) to end")
+        assert app.store.get_patient(PATIENT).force_limit("index") != 1.0
+        assert handle(app, rq.SelectPatient(client_id=-1, code=PATIENT)).startswith("Wait")
+    finally:
+        app.stop()
+
+
+def test_the_browser_in_control_leaving_stops_a_hand_identification(tmp_path):
+    """The glove never moves unattended: a sweep pressing the patient's fingers stops, and the
+    glove opens, when the browser in control goes away (as a grasp did already)."""
+    app = _identification_measuring(tmp_path)
+    try:
+        app.core.set(controller=7)                  # browser 7 is in control, and leaves
+        handle(app, rq.ClientLeft(client_id=7))
+        wait_until(lambda: app.calibration.session.proc.state.finished, timeout_s=10,
+                   what="the sweep stopped")
+        assert app.calibration.session.proc.state.phase is Phase.CANCELLED
+        assert app.state.controller is None
+    finally:
+        app.stop()
+

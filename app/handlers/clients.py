@@ -69,9 +69,11 @@ class Clients:
         self._sources.pop(req.client_id, None)
         self._forged.pop(req.client_id, None)
         if core.state.controller == req.client_id:
-            # Documented rule: a grasp never runs unattended. If the browser in control goes
-            # away mid-trial, the trial is stopped and the glove opens.
-            if core.state.trial.phase == "running" or core.state.protocol.active:
+            # Documented rule: the glove never moves unattended. If the browser in control
+            # goes away mid-trial or mid-calibration (a hand identification presses the
+            # patient's fingers), it is stopped and the glove opens.
+            if (core.state.trial.phase == "running" or core.state.protocol.active
+                    or self._stop.moving()):
                 self._stop.stop_all("the controlling browser disconnected")
                 core.log_event("operator_action", "browser in control disconnected: "
                                                   "trial stopped")
@@ -157,7 +159,7 @@ class Clients:
             return
         name = view.operator.name
         if core.state.controller == client_id:
-            if core.state.grasping:
+            if core.state.grasping or self._stop.moving():
                 self._stop.stop_all(f"{name} signed out")
                 core.log_event("operator_action", f"{name} signed out: trial stopped")
             core.set(controller=None)

@@ -8,6 +8,8 @@ raises an alarm (the firmware's watchdog opens the glove on its own).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from app import requests as rq
 from app import stored_calibrations
 from app.core import AppCore
@@ -48,18 +50,22 @@ class GloveLink:
             return
         core.store.register_glove(status.identity, status.firmware)
         applied: list[str] = []
+        calibration = stored_calibrations.status(core.store, status.identity)
         try:
             if not isinstance(device, SerialDevice):
                 raise RuntimeError(f"{type(device).__name__} takes no calibration tables")
             applied = stored_calibrations.apply(core.store, device, status.identity)
         except (SessionStoreError, RuntimeError, ValueError) as exc:
             core.raise_alarm(f"The stored calibration could not be sent to the glove: {exc}")
+            # The record has tables the glove did not get: no grasp on it until they are.
+            calibration = replace(calibration, valid=False, missing=(
+                "the stored calibration sent to the glove (disconnect and connect again)",))
         self._runners.glove = self._runners.make(device, "glove")
         core.set(glove=status, message=f"Glove connected on {status.port}. It will not move "
                                        "until you start a grasp."
                                        + (f" Calibration sent: {len(applied)} table(s)."
                                           if applied else ""),
-                 calibration=stored_calibrations.status(core.store, status.identity))
+                 calibration=calibration)
         core.log_event("operator_action", f"glove connected on {status.port}")
         if isinstance(device, SerialDevice) and device.observation().faults & Fault.RESET:
             core.log_event("fault", f"glove {status.identity} reports RESET: its firmware "

@@ -12,6 +12,7 @@ from collections.abc import Callable
 
 from app import requests as rq
 from app.core import AppCore
+from app.handlers.calibration import CalibrationControl
 from app.handlers.review import Review
 from app.patient_limits import limit_problems, new_patient_limits
 from app.runners import Runners
@@ -65,19 +66,31 @@ class Sessions:
 
 class Patients:
     def __init__(self, core: AppCore, runners: Runners, sessions: Sessions,
-                 review: Review) -> None:
+                 review: Review, calibration: CalibrationControl) -> None:
         self._core = core
         self._runners = runners
         self._sessions = sessions
         self._review = review
+        self._calibration = calibration
+
+    def _busy(self, doing: str) -> str | None:
+        """Why the patient (their limits, record or choice) may not change now: a grasp or
+        protocol runs, or a calibration does (a hand identification took the patient's
+        limits when it began and presses their fingers); None if it may."""
+        if self._core.state.grasping:
+            return f"Wait for the grasp (or the exercise protocol) to end before {doing}."
+        if self._calibration.running:
+            return (f"Wait for the calibration (or the hand identification) to end, or "
+                    f"press Stop, before {doing}.")
+        return None
 
     def on_create(self, req: rq.CreatePatient) -> None:
         core = self._core
         if not core.needs_control(req):
             return
-        if core.state.grasping:   # creating selects the new patient: not mid-grasp
-            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
-                             "creating a patient.")
+        busy = self._busy("creating a patient")   # creating selects the new patient
+        if busy:
+            core.set(message=busy)
             return
         # A new patient gets the new-patient limits unless the therapist typed others, and a
         # typed limit out of range is refused by name, never changed (app/patient_limits.py).
@@ -100,9 +113,9 @@ class Patients:
         core = self._core
         if not core.needs_control(req):
             return
-        if core.state.grasping:
-            core.set(message="Wait for the grasp (or the exercise protocol) to end before "
-                             "changing patient.")
+        busy = self._busy("changing patient")
+        if busy:
+            core.set(message=busy)
             return
         try:
             core.store.get_patient(req.code)
@@ -120,9 +133,9 @@ class Patients:
         if core.state.patient is None:
             core.set(message=no_patient)
             return None
-        if core.state.grasping:
-            core.set(message=f"Wait for the grasp (or the exercise protocol) to end before "
-                             f"{doing}.")
+        busy = self._busy(doing)
+        if busy:
+            core.set(message=busy)
             return None
         return core.state.patient
 

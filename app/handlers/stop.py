@@ -71,10 +71,14 @@ class StopAndAlarms:
                        f"{req.address or 'an unknown address'}")
 
     def stop_all(self, why: str) -> None:
-        """Stop both runners, show that the grasp is stopping, and log why."""
+        """Stop both runners and a running calibration (as the Stop bar does), show that the
+        grasp is stopping, and log why."""
         for halt in self.halts:
             halt.set()
         self._runners.stop_now()
+        cal = self._calibration.session
+        if cal is not None and not cal.finished:
+            cal.cancel()          # thread-safe: opens the glove at the safe speed
         self._stopping(why)
 
     def _stopping(self, why: str) -> None:
