@@ -108,7 +108,12 @@ class AppCore:
         """True if `req` may change things: internal (client_id < 0) or from the controller."""
         if req.client_id < 0 or self.state.controller == req.client_id:
             return True
-        self.set(message="Another browser has control. Press 'Take control' first.")
+        # Told to the browser that asked only: the shared status line would tell the browser
+        # in control, too, to take control.
+        view = self.views.get(req.client_id)
+        if view is not None:
+            view.notify("Not in control", "Another browser has control. Press 'Take control' "
+                                          "first.", color="orange")
         return False
 
     def log_event(self, kind: str, detail: str) -> int | None:

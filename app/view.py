@@ -224,6 +224,8 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
             if s.result_source == "sim" and s.result_hand:
                 self.result_md.content = (self.result_md.content.rstrip(".")
                                           + f". Preview on {s.result_hand}.")
+        else:
+            self.result_md.content = ""   # a new patient: the last one's result is not theirs
 
     def notify(self, title: str, body: str,
                color: Literal["blue", "red", "orange", "green"] = "blue") -> None:

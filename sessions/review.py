@@ -31,6 +31,8 @@ class TrialSummary:
     trial: Trial
     n_samples: int
     n_events: int
+    verdict: str | None = None
+    """The therapist's verdict on a glove trial ("held", "partly", "dropped"), if any."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,16 @@ class SessionSummary:
     @property
     def n_success(self) -> int:
         return sum(1 for t in self.trials if t.trial.success)
+
+    @property
+    def n_judged(self) -> int:
+        """Trials the therapist gave a verdict (how a glove trial is judged)."""
+        return sum(1 for t in self.trials if t.verdict is not None)
+
+    @property
+    def n_held(self) -> int:
+        """Trials the therapist judged held."""
+        return sum(1 for t in self.trials if t.verdict == "held")
 
 
 @dataclass(frozen=True)
@@ -148,11 +160,12 @@ def patient_sessions(store: SessionStore, patient_code: str) -> list[SessionSumm
         trials: dict[int, list[TrialSummary]] = {s.id: [] for s in sessions}
         for r in db.query(
                 "SELECT t.*, (SELECT COUNT(*) FROM samples WHERE trial_id = t.id) AS n_samples,"
-                " (SELECT COUNT(*) FROM events WHERE trial_id = t.id) AS n_events"
+                " (SELECT COUNT(*) FROM events WHERE trial_id = t.id) AS n_events,"
+                " (SELECT outcome FROM trial_verdicts WHERE trial_id = t.id) AS verdict"
                 " FROM trials t JOIN sessions s ON s.id = t.session_id"
                 " WHERE s.patient_id = ? ORDER BY t.started_at, t.id", (patient.id,)):
             trials[r["session_id"]].append(
-                TrialSummary(Trial.from_row(r), r["n_samples"], r["n_events"]))
+                TrialSummary(Trial.from_row(r), r["n_samples"], r["n_events"], r["verdict"]))
     return [SessionSummary(s, gloves[s.glove_id], tuple(trials[s.id])) for s in sessions]
 
 

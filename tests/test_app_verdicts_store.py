@@ -99,3 +99,27 @@ def test_an_older_database_gains_the_verdicts_table(tmp_path) -> None:
     with SessionStore(path) as s:
         assert "trial_verdicts" in s.db.table_names()
         assert schema_version(s.db) == SCHEMA_VERSION
+
+
+def test_the_review_list_counts_a_glove_sessions_verdicts_not_its_own_success(store) -> None:
+    """A real glove judges no grasp (success stays unknown): its session line counts what the
+    therapist judged held, and each trial shows its verdict; a preview's counts its own."""
+    from app.handlers.review import session_line, trial_mark
+    from sessions.review import patient_sessions
+
+    session = store.start_session("P-0001", "G-1", operator="ther", device_kind="hardware")
+    ids = []
+    for _ in range(3):
+        t = store.start_trial(session.id, "cylinder", "glue_jar", policy_name="p",
+                              policy_version="1")
+        store.end_trial(t.id, status="completed")
+        ids.append(t.id)
+    store.record_verdict(ids[0], "held", judged_by="ther")
+    store.record_verdict(ids[1], "partly", judged_by="ther")
+    _trial(store, "sim", success=True)
+    glove, sim = patient_sessions(store, "P-0001")
+    assert session_line(glove).endswith(": 3 trial(s), 1 held by your verdict (2 judged)")
+    assert [trial_mark(glove, t) for t in glove.trials] == ["held", "partly held",
+                                                            "not judged"]
+    assert session_line(sim).endswith(": 1 trial(s), 1 successful")
+    assert [trial_mark(sim, t) for t in sim.trials] == ["success"]

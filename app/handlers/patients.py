@@ -188,7 +188,9 @@ class Patients:
 
     def _select(self, code: str) -> None:
         self._sessions.end()
-        self._core.set(patient=code, session_id=None)
+        # The last grasp's result (and its verdict form) belongs to the last patient.
+        self._core.set(patient=code, session_id=None, result=None, result_source=None,
+                       result_hand="")
         self._runners.limits_changed()
         self.refresh()
         self._review.refresh()

@@ -41,7 +41,7 @@ from glove.params import DIGITS, GloveParams
 from policy.runner import TrialResult
 from sessions.errors import SessionStoreError
 from sessions.records import HandRecord, Session
-from sessions.review import TrendPoint, TrialSamples
+from sessions.review import SessionSummary, TrendPoint, TrialSamples, TrialSummary, is_void
 from sessions.store import SessionStore
 
 log = logging.getLogger(__name__)
@@ -116,6 +116,26 @@ def replay_frame(params: GloveParams, s: TrialSamples, at_s: float) -> ReplayFra
     return ReplayFrame(s.trial_id, t, s.planned, s.measured, at, pose, tips)
 
 
+def session_line(s: SessionSummary) -> str:
+    """A session in the Review tab's list: its trials and how many held. A real glove judges
+    no grasp, so on the glove the therapist's verdicts count (a simulation judges its own)."""
+    n_void = sum(is_void(t.trial.stop_reason) for t in s.trials)
+    held = (f"{s.n_held} held by your verdict ({s.n_judged} judged)"
+            if s.session.device_kind != "sim" else f"{s.n_success} successful")
+    return (f"{session_label(s.session)}: {len(s.trials)} trial(s), {held}"
+            + (f", {n_void} void" if n_void else ""))
+
+
+def trial_mark(s: SessionSummary, t: TrialSummary) -> str:
+    """How a trial ended, for its entry in the list: the verdict on the glove."""
+    if s.session.device_kind != "sim":
+        return "not judged" if t.verdict is None else VERDICT_MARKS.get(t.verdict, t.verdict)
+    return {True: "success", False: "no success", None: "—"}[t.trial.success]
+
+
+VERDICT_MARKS = {"held": "held", "partly": "partly held", "dropped": "dropped"}
+
+
 class Review:
     def __init__(self, core: AppCore) -> None:
         self._core = core
@@ -126,7 +146,7 @@ class Review:
 
     def refresh(self, views: list[ClientView] | None = None) -> None:
         """Show the current patient's sessions, trials and trends."""
-        from sessions.review import is_void, patient_sessions, patient_trends
+        from sessions.review import patient_sessions, patient_trends
 
         core = self._core
         patient = core.state.patient
@@ -136,12 +156,10 @@ class Review:
         trials: dict[str, int] = {}
         lines = [f"**{patient}**: {len(sessions)} session(s)"]
         for s in sessions:
-            n_void = sum(is_void(t.trial.stop_reason) for t in s.trials)
-            lines.append(f"- {session_label(s.session)}: {len(s.trials)} trial(s), "
-                         f"{s.n_success} successful" + (f", {n_void} void" if n_void else ""))
+            lines.append(f"- {session_line(s)}")
             for t in s.trials:
                 tr = t.trial
-                mark = {True: "success", False: "no success", None: "—"}[tr.success]
+                mark = trial_mark(s, t)
                 # Who ran it, where it was not the one who opened the session.
                 by = f" · {tr.operator}" if tr.operator not in (None, s.session.operator) \
                     else ""
