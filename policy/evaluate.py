@@ -333,8 +333,10 @@ def evaluate_on_device(device: GloveDevice, controller: RunnerController, episod
                        seed: int = 0, objects: Sequence[str] | None = None,
                        name: str = "controller", cfg: GraspEnvCfg | None = None
                        ) -> EvaluationResult:
-    """`evaluate`'s episodes (same seeds, same result) on a device that judges its grasps;
-    each episode lasts the environment's `episode_s`."""
+    """`evaluate`'s episodes (same seeds) on a device that judges its grasps; each episode
+    lasts the environment's `episode_s`. The device judges by the success rule alone
+    (`sim.outcome`), without the environment's early ends (finger spread, slip), so a
+    result can differ where an episode of `evaluate` ended early."""
     objects = _objects(episodes, objects)
     duration = (cfg or GraspEnvCfg()).episode_s
     results = []

@@ -1,5 +1,9 @@
 """The grasp success rule, in one place: the environment's `info["is_success"]`, and
-`SimDevice.grasp_outcome` (so the app's preview result) both follow it.
+`SimDevice.grasp_outcome` (so the app's preview result) both follow it. The environment
+alone also ends an episode early (paper Sec. 4.2.3: finger spread over 4 mm, slip over
+3 cm, a firmware fault; `sim.env`), which is no part of this rule: on the robust suite a
+review found 2 of the bench's 90 baseline episodes ended that way in the environment
+(spread 4.4 and 4.05 mm) that the simulated glove, judged by this rule alone, counts held.
 
 A control step *holds* when the lift has started, the object is raised at least
 `GraspEnvCfg.success_raise_m` (2 cm) and its slip (Eq. 21, `GraspScene.vertical_slip_m`) is
