@@ -116,12 +116,22 @@ class AppCore:
                                           "first.", color="orange")
         return False
 
-    def log_event(self, kind: str, detail: str) -> int | None:
+    def log_event(self, kind: str, detail: str, *, by: int | None = None,
+                  of_trial: tuple[int, int] | None = None) -> int | None:
         """Store an event in the current session (against the live trial), or as the
         station's own where no session is open (a patient's sessions open with their first
-        grasp); its id (None: queued to the recorder, the database refusing writes now)."""
-        sid, who = self.state.session_id, self.actor()
-        trial = self.event_trial_id if sid is not None else None
+        grasp); its id (None: queued to the recorder, the database refusing writes now).
+        `by`: the browser whose operator did it (else the one in control); `of_trial`:
+        (session id, trial id) of the trial it concerns, where that is not the live one
+        (a verdict on an earlier trial)."""
+        who = self.actor(by)
+        sid: int | None
+        trial: int | None
+        if of_trial is not None:
+            sid, trial = of_trial
+        else:
+            sid = self.state.session_id
+            trial = self.event_trial_id if sid is not None else None
         try:
             ev = self.store.log_event(sid, kind, detail, trial_id=trial, operator=who)
         except sqlite3.OperationalError as exc:

@@ -100,3 +100,27 @@ def test_shutting_the_station_down_mid_grasp_stores_the_trial_as_stopped(tmp_pat
     with SessionStore(tmp_path / "sessions.db") as store:
         (row,) = list(store.db.query("SELECT status, stop_reason FROM trials"))
     assert row == {"status": "stopped", "stop_reason": "operator stop"}
+
+
+def test_a_verdict_on_an_earlier_trial_is_filed_with_that_trial(app):
+    """A verdict given later (another session open, another trial live) is the earlier
+    trial's event, in its own session: before, it went to whatever session and trial were
+    open at the time."""
+    store = app.store
+    store.register_glove("G-9", "1.0.0")
+    glove = store.start_session("P-0801", "G-9", operator="dr-busy", device_kind="hardware")
+    earlier = store.start_trial(glove.id, "cylinder", "glue_jar", policy_name="p",
+                                policy_version="1")
+    store.end_trial(earlier.id, status="completed")
+    store.end_session(glove.id)
+    handle(app, rq.Preview(client_id=-1, grasp="cylinder", object_name="glue_jar"))
+    wait_until(lambda: app.state.trial.phase == "running", timeout_s=30, what="a preview")
+    live = app.state.session_id
+    assert live is not None and live != glove.id
+    said = handle(app, rq.RecordVerdict(client_id=-1, trial_id=earlier.id, outcome="held"))
+    assert said.startswith("Verdict saved"), said
+    (event,) = [e for e in store.events(session_id=glove.id) if e.kind == "operator_action"]
+    assert event.trial_id == earlier.id and event.detail.startswith("verdict on trial")
+    assert not [e for e in store.events(session_id=live) if "verdict" in e.detail]
+    app.stop_alarms.stop_now("127.0.0.1", "button")
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="the preview ended")

@@ -214,7 +214,8 @@ class Review:
             return
         words = OUTCOME_WORDS[verdict.outcome]
         core.log_event("operator_action", f"verdict on trial {trial.id}: {verdict.outcome}"
-                                          f" (pain {verdict.pain}, fatigue {verdict.fatigue})")
+                                          f" (pain {verdict.pain}, fatigue {verdict.fatigue})",
+                       by=req.client_id, of_trial=(trial.session_id, trial.id))
         core.set(message=f"Verdict saved for this glove trial: {words}.")
         for v in core.views_snapshot():
             if v.review_verdict.trial_id == trial.id:
@@ -379,7 +380,7 @@ class Review:
                               "downloads): the patient's sessions, trials and samples as "
                               "tables that open in a spreadsheet.", color="green")
         core.log_event("operator_action", f"patient {patient} exported to a browser as "
-                                          f"{name} ({len(payload)} bytes)")
+                                          f"{name} ({len(payload)} bytes)", by=req.client_id)
 
     def on_progress_report(self, req: rq.ProgressReport) -> None:
         """Send the patient's progress report (app/report.py) to the browser that asked, as
@@ -400,7 +401,7 @@ class Review:
         view.notify("Progress report", f"{name} is downloading to this computer: open it "
                                        "in the browser to read or print it.", color="green")
         core.log_event("operator_action", f"patient {patient} progress report sent to a "
-                                          f"browser as {name}")
+                                          f"browser as {name}", by=req.client_id)
 
     def on_pose(self, req: rq.PoseFromSliders) -> None:
         """Model tab: pose the glove from the stroke sliders (display only, nothing moves)."""
