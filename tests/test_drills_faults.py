@@ -169,6 +169,10 @@ def test_jammed_actuator_is_a_stall_fault_and_a_safety_stop(app, emulator):
     # STALL, which the runner, watching the glove open, makes a safety stop with an alarm.
     trial = start_glove_trial(app, emulator.port, grasp="tip", object_name="small_box",
                               min_samples=1)
+    # Seized once it has closed a little: a middle finger seized still open is open when
+    # the glove must open, and nothing stalls (the test raced the finger's first mm).
+    wait_until(lambda: trial.samples[-1].observation.position[MIDDLE] > 0.001, timeout_s=10,
+               what="the middle finger closing")
     n = len(emulator.events)
     emulator.jam(MIDDLE)
     _assert_stopped_with_alarm(trial, "safety_stop")
