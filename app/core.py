@@ -22,7 +22,7 @@ from app.access import AccessGate
 from app.animator import Animator
 from app.config import AppConfig
 from app.devices import DeviceHub
-from app.state import Alarm, AppState
+from app.state import Alarm, AppState, Source
 from app.stop_bar import StopDoor
 from app.view import ClientView
 from app.web_guard import WebGuard
@@ -117,20 +117,22 @@ class AppCore:
         return False
 
     def log_event(self, kind: str, detail: str, *, by: int | None = None,
-                  of_trial: tuple[int, int] | None = None) -> int | None:
+                  of_trial: tuple[int, int] | None = None,
+                  about: Source | None = None) -> int | None:
         """Store an event in the current session (against the live trial), or as the
         station's own where no session is open (a patient's sessions open with their first
         grasp); its id (None: queued to the recorder, the database refusing writes now).
         `by`: the browser whose operator did it (else the one in control); `of_trial`:
         (session id, trial id) of the trial it concerns, where that is not the live one
-        (a verdict on an earlier trial)."""
+        (a verdict on an earlier trial); `about`: the device it concerns (the glove's link
+        or calibration), filed in the open session only if that session is on this device."""
         who = self.actor(by)
         sid: int | None
         trial: int | None
         if of_trial is not None:
             sid, trial = of_trial
         else:
-            sid = self.state.session_id
+            sid = self.state.session_id if self._session_is_on(about) else None
             trial = self.event_trial_id if sid is not None else None
         try:
             ev = self.store.log_event(sid, kind, detail, trial_id=trial, operator=who)
@@ -142,16 +144,28 @@ class AppCore:
             return None
         return ev.id
 
+    def _session_is_on(self, about: Source | None) -> bool:
+        """Whether an event about `about` (None: the station or the patient) belongs in the
+        open session: a glove's event does not go into a simulation preview's session, nor
+        into another glove's."""
+        on = self.state.session_on
+        if about is None or on is None:
+            return True
+        return on[0] == about and (about == "sim" or on[1] == self.state.glove.identity)
+
     def log_security(self, kind: str, source: str, detail: str) -> None:
         """Store a refusal in the security log (never with a code in `detail`)."""
         log.warning("security: %s from %s: %s", kind, source, detail)
         self.store.log_security_event(kind, source, detail)
 
-    def raise_alarm(self, message: str, kind: str = "fault", detail: str = "") -> None:
+    def raise_alarm(self, message: str, kind: str = "fault", detail: str = "",
+                    about: Source | None = None) -> None:
         """Log an event and show an alarm the operator must acknowledge. `message` is what
-        the operator reads; `detail`, the technical line, is stored after it."""
+        the operator reads; `detail`, the technical line, is stored after it; `about` as
+        for `log_event`."""
         self._alarm_seq += 1
-        event_id = self.log_event(kind, f"{message} [{detail}]" if detail else message)
+        event_id = self.log_event(kind, f"{message} [{detail}]" if detail else message,
+                                  about=about)
         self.set(alarms=(*self.state.alarms, Alarm(self._alarm_seq, message,
                                                    event_id=event_id)))
         for v in self.views_snapshot():

@@ -81,6 +81,7 @@ class Alarm:
 class AppState:
     patient: str | None = None
     session_id: int | None = None
+    session_on: tuple[Source, str] | None = None  # (source, device identity) of the open one
     glove: GloveStatus = field(default_factory=GloveStatus)
     calibration: CalibrationStatus = field(default_factory=CalibrationStatus)
     controller: int | None = None           # client id holding control

@@ -79,7 +79,7 @@ class CalibrationControl:
             cal.answer(req.value)
         elif req.action == "cancel":
             cal.cancel()
-            core.log_event("operator_action", "calibration cancelled")
+            core.log_event("operator_action", "calibration cancelled", about="glove")
         elif req.action == "save":
             self._save(cal)
 
@@ -114,7 +114,8 @@ class CalibrationControl:
         self.session = CalibrationSession(
             req.procedure, req.target, device, core.state.glove.kind == "emulator",
             lambda u: core.submit(CalibrationProgress(u)), params=core.params, hand=hand)
-        core.log_event("operator_action", f"calibration started: {req.procedure} {req.target}")
+        core.log_event("operator_action", f"calibration started: {req.procedure} {req.target}",
+                       about="glove")
 
     def _save(self, cal: CalibrationSession) -> None:
         if isinstance(cal.proc, HandProcedure):
@@ -157,10 +158,11 @@ class CalibrationControl:
         except DeviceError as exc:
             core.raise_alarm(f"Calibration saved as version {rec.version}, but the glove did "
                              "not take every table: disconnect and connect the glove to send "
-                             "them again.", detail=repr(exc))
+                             "them again.", detail=repr(exc), about="glove")
             return
         core.log_event("operator_action", f"calibration saved and applied: {rec.kind} "
-                                          f"v{rec.version} ({cal.proc.target})")
+                                          f"v{rec.version} ({cal.proc.target})",
+                       about="glove")
         # One status for every panel: the top bar and the Glove tab render it at once.
         core.set(calibration=stored_calibrations.status(core.store, g.identity),
                  message=f"Calibration saved and applied: "
@@ -185,7 +187,7 @@ class CalibrationControl:
             return
         self._saved = True
         core.log_event("operator_action", f"hand identification stored: {rec.status} "
-                                          f"v{rec.version} ({code})")
+                                          f"v{rec.version} ({code})", about="glove")
         if rec.status == "identified":
             mcp = rec.profile["mcp_stiffness_nm_per_rad"]
             words = (f"{code}'s hand saved ({stiffness_words(mcp)}: MCP {mcp:.2f} N·m/rad, "

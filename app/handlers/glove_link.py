@@ -51,12 +51,13 @@ class GloveLink:
         core.store.register_glove(status.identity, status.firmware)
         applied: list[str] = []
         calibration = stored_calibrations.status(core.store, status.identity)
+        not_sent: Exception | None = None
         try:
             if not isinstance(device, SerialDevice):
                 raise RuntimeError(f"{type(device).__name__} takes no calibration tables")
             applied = stored_calibrations.apply(core.store, device, status.identity)
         except (SessionStoreError, RuntimeError, ValueError) as exc:
-            core.raise_alarm(f"The stored calibration could not be sent to the glove: {exc}")
+            not_sent = exc
             # The record has tables the glove did not get: no grasp on it until they are.
             calibration = replace(calibration, valid=False, missing=(
                 "the stored calibration sent to the glove (disconnect and connect again)",))
@@ -66,11 +67,15 @@ class GloveLink:
                                        + (f" Calibration sent: {len(applied)} table(s)."
                                           if applied else ""),
                  calibration=calibration)
-        core.log_event("operator_action", f"glove connected on {status.port}")
+        if not_sent is not None:   # filed once the state names this glove
+            core.raise_alarm(f"The stored calibration could not be sent to the glove: "
+                             f"{not_sent}", about="glove")
+        core.log_event("operator_action", f"glove connected on {status.port}", about="glove")
         if isinstance(device, SerialDevice) and device.observation().faults & Fault.RESET:
             core.log_event("fault", f"glove {status.identity} reports RESET: its firmware "
                                     "restarted since it was last connected (it comes back "
-                                    "disarmed; stored calibrations were sent again)")
+                                    "disarmed; stored calibrations were sent again)",
+                           about="glove")
             core.set(message=core.state.message + " Its firmware restarted since it was "
                                                   "last connected.")
 
@@ -116,4 +121,4 @@ class GloveLink:
                 self._runners.glove.request_stop()
             core.raise_alarm(f"The glove link was lost ({why}). The glove's own watchdog "
                              "opens it within 0.3 s. Check the cable, then reconnect.",
-                             kind="link_lost")
+                             kind="link_lost", about="glove")

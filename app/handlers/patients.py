@@ -1,7 +1,7 @@
 """Patient tab and sessions: create, select, change and archive a patient; open a session
 for the patient on the device a grasp runs on, and close it when either changes.
 
-`Sessions` owns which session is open (and for which patient and device kind); `Patients`
+`Sessions` owns which session is open (for which patient, on which device); `Patients`
 handles the patient requests and keeps the runners' limits in step with the patient's.
 """
 
@@ -30,7 +30,8 @@ log = logging.getLogger(__name__)
 class Sessions:
     def __init__(self, core: AppCore) -> None:
         self._core = core
-        self._key: tuple[str, str] | None = None    # (patient, device kind) of the open one
+        # (patient, device kind, device identity) of the open one
+        self._key: tuple[str, str, str] | None = None
 
     def ensure(self, source: Source) -> int:
         """The open session for the current patient on `source`'s device, opened if needed."""
@@ -38,17 +39,18 @@ class Sessions:
         if core.state.patient is None:
             raise ValueError("choose a patient first")
         kind = "sim" if source == "sim" else core.state.glove.kind
-        key = (core.state.patient, kind)
+        info = core.hub.sim_info() if source == "sim" else core.hub.glove_info()
+        # A second glove (another identity, same kind) gets its own session.
+        key = (core.state.patient, kind, info.identity)
         if core.state.session_id is not None and self._key == key:
             return core.state.session_id
         self.end()
-        info = core.hub.sim_info() if source == "sim" else core.hub.glove_info()
         core.store.register_glove(info.identity, info.firmware_version)
         session = core.store.start_session(core.state.patient, info.identity,
                                            operator=core.actor(),
                                            device_kind=kind if kind != "none" else "sim")
         self._key = key
-        core.set(session_id=session.id)
+        core.set(session_id=session.id, session_on=(source, info.identity))
         return session.id
 
     def end(self) -> None:
@@ -61,7 +63,7 @@ class Sessions:
                 core.store.end_session(sid)
             except SessionStoreError:
                 log.exception("could not end session %s", sid)
-            core.state = core.state.with_(session_id=None)
+            core.state = core.state.with_(session_id=None, session_on=None)
 
 
 class Patients:
@@ -189,8 +191,8 @@ class Patients:
     def _select(self, code: str) -> None:
         self._sessions.end()
         # The last grasp's result (and its verdict form) belongs to the last patient.
-        self._core.set(patient=code, session_id=None, result=None, result_source=None,
-                       result_hand="")
+        self._core.set(patient=code, session_id=None, session_on=None, result=None,
+                       result_source=None, result_hand="")
         self._runners.limits_changed()
         self.refresh()
         self._review.refresh()
