@@ -156,7 +156,12 @@ class AppCore:
     def log_security(self, kind: str, source: str, detail: str) -> None:
         """Store a refusal in the security log (never with a code in `detail`)."""
         log.warning("security: %s from %s: %s", kind, source, detail)
-        self.store.log_security_event(kind, source, detail)
+        try:
+            self.store.log_security_event(kind, source, detail)
+        except sqlite3.OperationalError as exc:
+            # As for `log_event`: the recorder keeps it until the database takes writes.
+            log.warning("security event %s not stored at once (%s): queued", kind, exc)
+            self.recorder.log_security_event(kind, source, detail)
 
     def raise_alarm(self, message: str, kind: str = "fault", detail: str = "",
                     about: Source | None = None) -> None:

@@ -23,7 +23,13 @@ from glove.device import ACTUATORS, ROTARY
 from sessions import validate as v
 from sessions.errors import NotFoundError, SessionStoreError
 from sessions.private_files import private_dir, private_file
-from sessions.schema import EVENT_KINDS, US_PER_S, measured_col, schema_version
+from sessions.schema import (
+    EVENT_KINDS,
+    SECURITY_EVENT_KINDS,
+    US_PER_S,
+    measured_col,
+    schema_version,
+)
 
 DEFAULT_DB_PATH = Path(os.environ.get("EXOGLOVE_DB", "~/.local/share/exoglove/sessions.db"))
 """Where the app and the command line keep the session database (or $EXOGLOVE_DB)."""
@@ -109,6 +115,27 @@ def insert_event(db: sqlite_utils.Database, session_id: int | None, kind: str,
         "INSERT INTO events (session_id, trial_id, t_s, kind, detail, faults, operator,"
         " created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
         (session_id, trial_id, t_s, kind, detail or None, faults, operator, utc_now()))
+    return int(cur.lastrowid or 0)
+
+
+MAX_SOURCE_LEN = 80
+MAX_DETAIL_LEN = 300
+
+
+def check_security_event(kind: str, source: str, detail: str = ""
+                         ) -> tuple[str, str | None, str | None, str]:
+    """Validate a security event (kind, source, detail cut to their limits, created_at now);
+    the arguments for `insert_security_event`."""
+    return (v.choice("security event kind", kind, SECURITY_EVENT_KINDS),
+            source[:MAX_SOURCE_LEN] or None, detail[:MAX_DETAIL_LEN] or None, utc_now())
+
+
+def insert_security_event(db: sqlite_utils.Database, kind: str, source: str | None,
+                          detail: str | None, created_at: str) -> int:
+    """Insert a checked security event (`check_security_event`); its id."""
+    cur = db.execute(
+        "INSERT INTO security_events (kind, source, detail, created_at) VALUES (?, ?, ?, ?)",
+        (kind, source, detail, created_at))
     return int(cur.lastrowid or 0)
 
 

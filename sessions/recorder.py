@@ -41,10 +41,12 @@ from glove.device import Command, Mode, Observation
 from sessions import validate as v
 from sessions.db import (
     check_event,
+    check_security_event,
     check_trial_result,
     connect,
     finish_trial,
     insert_event,
+    insert_security_event,
     write_txn,
 )
 from sessions.errors import SessionStoreError
@@ -103,6 +105,11 @@ class RecorderStats:
 @dataclass(frozen=True)
 class _Event:
     args: tuple[int | None, str, str, dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class _SecurityEvent:
+    args: tuple[str, str | None, str | None, str]
 
 
 @dataclass(frozen=True)
@@ -241,6 +248,11 @@ class Recorder:
             self._known_sessions.add(args[0])
         self._queue.put(_Event(args))
 
+    def log_security_event(self, kind: str, source: str, detail: str = "") -> None:
+        """Queue a security event (`SessionStore.log_security_event`), stamped now; written
+        with the next commit, never dropped, never blocking."""
+        self._queue.put(_SecurityEvent(check_security_event(kind, source, detail)))
+
     def end_trial(self, trial_id: int, *, status: str, success: bool | None = None,
                   peak_force_n: float | None = None, peak_torque_nm: float | None = None,
                   slip_m: float | None = None, duration_s: float | None = None,
@@ -357,7 +369,7 @@ class Recorder:
                     break
                 else:
                     controls.append(item)
-                    if isinstance(item, _Event | _TrialOrigin):
+                    if isinstance(item, _Event | _SecurityEvent | _TrialOrigin):
                         continue
                 # A full batch, a trial end or a flush request: commit now.
                 self._commit(db, rows, controls)
@@ -386,6 +398,8 @@ class Recorder:
                 for item in controls:
                     if isinstance(item, _Event):
                         self._insert_event(db, item)
+                    elif isinstance(item, _SecurityEvent):
+                        insert_security_event(db, *item.args)
                     elif isinstance(item, _TrialOrigin):
                         db.execute("UPDATE trials SET device_t0_us = ? WHERE id = ?",
                                    (item.device_t0_us, item.trial_id))

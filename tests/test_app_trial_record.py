@@ -124,3 +124,19 @@ def test_a_verdict_on_an_earlier_trial_is_filed_with_that_trial(app):
     assert not [e for e in store.events(session_id=live) if "verdict" in e.detail]
     app.stop_alarms.stop_now("127.0.0.1", "button")
     wait_until(lambda: app.state.trial.phase == "idle", timeout_s=30, what="the preview ended")
+
+
+def test_a_refusal_while_the_database_is_locked_is_kept_not_raised(app):
+    """A wrong access code while another program holds the write lock: the security log's
+    write raised into the request's handler (the refusal was lost and the handler cut
+    short); now the recorder keeps it, with the time it happened, until the lock is gone."""
+    other = sqlite3.connect(app.store.path, isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        app.core.log_security("code_failed", "192.0.2.7", "browser 3: wrong access code")
+    finally:
+        other.execute("ROLLBACK")
+        other.close()
+    app.core.recorder.flush()
+    (ev,) = app.store.security_events("code_failed")
+    assert (ev.source, ev.detail) == ("192.0.2.7", "browser 3: wrong access code")
