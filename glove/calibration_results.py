@@ -65,6 +65,10 @@ class PlotData:
     curve_y: tuple[float, ...]
 
 
+EXTRAPOLATED_ABOVE = 1.05
+"""A table reaching past this times the largest measured value says so in its summary."""
+
+
 @dataclass(frozen=True)
 class CalibrationResult:
     procedure: str
@@ -92,6 +96,27 @@ class CalibrationResult:
             out.append(f"{len(q.outliers)} readings were flagged as outliers and left out")
         return tuple(out)
 
+    @property
+    def unit(self) -> str:
+        """The table's output unit (N, or N·m for the thumb's rotation)."""
+        return self.calibration.unit if isinstance(self.calibration, LinearCalibration) \
+            else "N"
+
+    @property
+    def measured_max(self) -> float:
+        """The largest force (torque) the procedure measured, in the table's output unit."""
+        return max(q.measured for q in self.plot.points)
+
+    @property
+    def table_max(self) -> float:
+        """The largest force (torque) the table sent to the glove converts to: above
+        `measured_max` it is the fitted curve, not a measurement."""
+        return max(self.table_y)
+
+    @property
+    def extrapolated(self) -> bool:
+        return self.table_max > EXTRAPOLATED_ABOVE * self.measured_max
+
     def summary(self) -> str:
         q = self.quality
         floor = "" if self.noise_floor_pct is None else \
@@ -99,6 +124,10 @@ class CalibrationResult:
         text = (f"{self.procedure} {self.target}: held-out MAPE {q.mape_pct:.2f} %{floor}, "
                 f"max error {q.max_error:.3f} {q.units}, {q.n_fit} fit / {q.n_validate} "
                 f"validation pairs, {len(q.outliers)} outliers, model {self.model}")
+        if self.extrapolated:
+            text += (f". Measured up to {self.measured_max:.2f} {self.unit}; the glove's "
+                     f"readings above that, up to {self.table_max:.2f} {self.unit}, follow "
+                     f"the fitted curve, unmeasured")
         return text + "".join(f". Warning: {w}" for w in self.warnings)
 
     def coefficients(self) -> dict[str, Any]:
@@ -110,6 +139,7 @@ class CalibrationResult:
             "mape_pct": q.mape_pct, "max_error": q.max_error, "n_fit": q.n_fit,
             "n_validate": q.n_validate, "outliers": list(q.outliers),
             "noise_floor_pct": self.noise_floor_pct,
+            "measured_max": self.measured_max, "table_max": self.table_max,
             "calibrated_at": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             **dict(self.details)}
         cal = self.calibration

@@ -155,6 +155,11 @@ def test_current_force_recovers_truth_stores_applies_and_firmware_uses_it(
     assert res.noise_floor_pct is not None and res.noise_floor_pct <= 2 * floor
     assert len(res.plot.points) == 225 and res.plot.curve_x[0] == 0.0
     assert res.warnings == ()
+    # The table runs to 1.25 x the highest current swept: what lies past the largest
+    # measured force is the fitted curve, and the summary says where that begins.
+    top = max(q.measured for q in res.plot.points)
+    assert res.measured_max == top and res.table_max > 1.05 * top
+    assert f"Measured up to {top:.2f} N;" in res.summary()
 
     proc.advance()  # accept
     assert proc.state.phase is Phase.DONE
@@ -242,6 +247,13 @@ def test_fsr_recovers_truth_within_0_1_n_and_firmware_uses_it(emulator, device, 
     g_us = fsr_conductance(np.array([q.raw for q in val], float), c) * 1e6
     floor = mape_pct(_true_fsr_force(truth, g_us), weights_to_force_n([q.mass_g for q in val]))
     assert res.quality.mape_pct <= 1.2 * floor, (res.quality.mape_pct, floor)
+    # The paper's weights reach 1.96 N; the table goes on to the FSR's range on the fitted
+    # curve, and the technician reads so before accepting (and the record keeps both).
+    assert res.measured_max == pytest.approx(weights_to_force_n(200.0))
+    assert res.table_max == pytest.approx(c.fsr_force_max_n) and res.extrapolated
+    assert (f"Measured up to 1.96 N; the glove's readings above that, up to "
+            f"{c.fsr_force_max_n:.2f} N, follow the fitted curve, unmeasured") in res.summary()
+    assert res.coefficients()["measured_max"] == pytest.approx(res.measured_max)
 
     def fingertip_error_n(mass_g: float) -> float:
         device.sim_set(p.SimKind.FSR_WEIGHT_G, fsr_target(INDEX), mass_g)
