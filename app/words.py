@@ -327,6 +327,11 @@ def calibration_result_words(result: CalibrationResult) -> str:
             f"{max_error_in_store_units(result):.3f}\u00a0{unit} "
             f"at worst; {q.n_fit} readings fitted, {q.n_validate} kept back, "
             f"{len(q.outliers)} left out as outliers.")
+    if result.extrapolated:
+        u = result.unit
+        text += (f" It was measured up to {result.measured_max:.2f}\u00a0{u}: the glove reads "
+                 f"more, up to {result.table_max:.2f}\u00a0{u}, from the fitted curve, not "
+                 f"from a measurement.")
     return text + "".join(f" Look at this: {w}." for w in result.warnings)
 
 

@@ -73,6 +73,10 @@ def test_fsr_calibration_from_the_panel(app, page, artifacts_dir):
     # The review in plain words; the engineer's line waits in the closed "Technical detail".
     page.get_by_text("Fingertip sensor calibration of the index finger").first.wait_for(
         timeout=10_000)
+    # The weights reach 1.96 N, the sensor's table 4 N: the technician reads where the
+    # measurements end before saving.
+    page.get_by_text("It was measured up to 1.96\u00a0N: the glove reads more, up to "
+                     "4.00\u00a0N, from the fitted curve").first.wait_for(timeout=10_000)
     page.screenshot(path=str(artifacts_dir / "calibration_fsr_review.png"))
     assert_page_plain(page)
     # The glove refuses the table once (a busy firmware, a bad read-back): nothing is stored,
