@@ -169,12 +169,11 @@ struct Firmware::Handler {
       } else {
         v = 0;
       }
-      if (a.faults != 0 && mode != Mode::OFF) mode = Mode::RELEASE;  // a faulted axis only opens
+      // A faulted axis only opens, OFF asked for included: OFF alone would leave it closed.
+      if (a.faults != 0) mode = Mode::RELEASE;
       if (mode == Mode::RELEASE) {
         // Open at the safe speed from wherever the axis is, then OFF.
-        float done = is_linear(i) ? fw.safety.release_done_m : fw.safety.release_done_rad;
-        bool open = a.position <= params::kPositionMin[i] + done;
-        if (a.mode != Mode::RELEASE && !(a.mode == Mode::OFF && open)) fw.start_release(i);
+        if (fw.needs_release(i)) fw.start_release(i);
         continue;
       }
       if (mode != a.mode) { fw.current_pid_[i].reset(); fw.position_pid_[i].reset(); }
@@ -291,7 +290,18 @@ void Firmware::poll() {
 void Firmware::release_all(uint32_t fault) {
   latched_ |= fault;
   for (int i = 0; i < kNAxes; ++i)
-    if (axes_[i].mode != Mode::OFF && axes_[i].mode != Mode::RELEASE) start_release(i);
+    if (needs_release(i)) start_release(i);
+}
+
+// The gear does not back-drive: an OFF axis stays where it stopped, so it is released too
+// unless it is open, or its release already stalled (a seized drive is not driven again).
+bool Firmware::needs_release(int i) const {
+  const AxisState& a = axes_[i];
+  if (a.mode == Mode::RELEASE) return false;
+  if (a.mode != Mode::OFF) return true;
+  float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
+  bool open = a.position <= params::kPositionMin[i] + done;
+  return !open && !(a.faults & proto::fault::STALL);
 }
 
 void Firmware::start_release(int i) {

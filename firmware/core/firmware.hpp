@@ -74,6 +74,7 @@ class Firmware {
   float control(int i, float dt_s);
   float supervise(int i, float duty, float dt_s);
   void release_all(uint32_t fault);
+  bool needs_release(int i) const;
   void start_release(int i);
   void send_telemetry();
   void ack(proto::MsgType type, uint16_t seq, proto::AckStatus status);

@@ -262,6 +262,72 @@ TEST(stop_releases_and_disarms) {
   CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
 }
 
+// The gear does not back-drive: an axis left OFF where it pressed keeps pressing, so STOP
+// (and the watchdog) must open it too. It used to release only the axes still driven.
+TEST(stop_opens_a_digit_left_off_while_it_pressed) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::FORCE, 8.0f, kIndex);
+  rig.send(c);
+  rig.run(6.0, &c);
+  auto off = Rig::command(Mode::OFF, 0.0f);
+  rig.send(off);
+  rig.run(0.5, &off);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(rig.hal.plant.axis(kIndex).load > 5.0);  // still pressing, unpowered
+  rig.send(Stop{});
+  rig.run(0.05);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
+  rig.run(4.0);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(rig.fw.axis(kIndex).position < 0.0005f);
+  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
+}
+
+// A faulted axis only opens: an OFF command in the middle of its release (a host holding
+// the other axes OFF) used to stop the release where it was and leave the digit pressing.
+TEST(an_off_command_does_not_cut_a_faulted_axis_release_short) {
+  Rig rig;
+  rig.open_and_arm();
+  rig.hal.plant.axis(kIndex).i_stall = 2 * kMotorStallCurrentA;
+  rig.hal.plant.axis(kIndex).contact_k = 40000.0;
+  auto c = Rig::command(Mode::FORCE, params::kLinearForceMaxN, kIndex);
+  rig.send(c);
+  for (int k = 0; k < 400 && !(rig.fw.faults() & fault::OVER_FORCE); ++k) rig.run(0.01, &c);
+  CHECK(rig.fw.faults() & fault::OVER_FORCE);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
+  auto off = Rig::command(Mode::OFF, 0.0f);
+  rig.send(off);
+  rig.run(0.01);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
+  rig.run(3.0, &off);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(rig.fw.axis(kIndex).position < 0.0005f);
+  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
+}
+
+// ... but a release that stalled (a seized screw) is not driven again by every command.
+TEST(a_stalled_release_is_not_restarted_by_commands_or_stop) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::POSITION, 0.006f, kIndex);
+  rig.send(c);
+  rig.run(2.0, &c);
+  rig.hal.plant.axis(kIndex).jammed = true;
+  auto r = Rig::command(Mode::RELEASE, 0.0f, kIndex);
+  rig.send(r);
+  rig.run(2.5);
+  CHECK(rig.fw.faults() & fault::STALL);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  auto off = Rig::command(Mode::OFF, 0.0f);
+  rig.send(off);
+  rig.run(1.0, &off);
+  rig.send(Stop{});
+  rig.run(1.0);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(std::fabs(rig.hal.plant.axis(kIndex).amps) < 0.01 * kMotorStallCurrentA);
+}
+
 TEST(hello_on_reconnect_disarms) {
   Rig rig;
   rig.open_and_arm();

@@ -151,7 +151,7 @@ inline bool decode(Reader& r, Heartbeat& m) {
   return r.done();
 }
 
-// release every actuator at the safe speed and disarm; answered by ACK OK
+// release every actuator at the safe speed (movers release, section 7: OFF ones too, unless open) and disarm; answered by ACK OK
 struct Stop {
   static constexpr MsgType kType = MsgType::STOP;
   static constexpr size_t kPayloadBytes = 0;
