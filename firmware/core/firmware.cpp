@@ -28,7 +28,8 @@ constexpr PidGains kCurrentGains{0.5f, 3.0f, 0.0f};
 constexpr PidGains kLinearPositionGains{400.0f, 200.0f, 1.0f};
 constexpr PidGains kRotaryPositionGains{3.0f, 1.5f, 0.05f};
 
-float clampf(float v, float lo, float hi) { return v < lo ? lo : (v > hi ? hi : v); }
+// NaN gives lo: no bound is lifted by a value that compares false with everything.
+float clampf(float v, float lo, float hi) { return v > hi ? hi : (v >= lo ? v : lo); }
 
 // The drive of a digit POSITION holds blocked (an object, a stiff hand at the hand probe's
 // force cap): the nominal stall duty of its current limit plus the back-EMF of the stall
@@ -207,7 +208,8 @@ struct Firmware::Handler {
     PiecewiseLinear t;
     t.n = m.n_points;
     for (int k = 0; k < t.n; ++k) { t.x[k] = m.x[k]; t.y[k] = m.y[k]; }
-    if (!t.valid()) return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_VALUE);
+    if (!t.valid() || (m.target < kNAxes && !fw.table_fits_motor(m.target, t)))
+      return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_VALUE);
     if (m.target < kNAxes && fw.axes_[m.target].mode != Mode::OFF)
       return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_STATE);
     fw.tables_[m.target] = t;
@@ -302,6 +304,18 @@ bool Firmware::needs_release(int i) const {
   float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
   bool open = a.position <= params::kPositionMin[i] + done;
   return !open && !(a.faults & proto::fault::STALL);
+}
+
+bool Firmware::table_fits_motor(int i, const PiecewiseLinear& t) const {
+  double nominal = is_linear(i) ? kNominalNPerA : kNominalNmPerA;
+  double lo = nominal * safety.table_slope_low, hi = nominal * safety.table_slope_high;
+  for (int k = 1; k < t.n; ++k) {  // in double: float differences of huge values overflow
+    double slope = (double(t.y[k]) - t.y[k - 1]) / (double(t.x[k]) - t.x[k - 1]);
+    if (!(slope >= lo && slope <= hi)) return false;
+  }
+  double first = (double(t.y[1]) - t.y[0]) / (double(t.x[1]) - t.x[0]);
+  double at_zero = double(t.y[0]) - first * double(t.x[0]);
+  return std::fabs(at_zero) <= safety.table_offset_share * force_limit(i);
 }
 
 void Firmware::start_release(int i) {

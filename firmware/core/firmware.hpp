@@ -28,6 +28,15 @@ struct SafetyConfig {
   float stall_time_s = 1.0f;             // ... for this long: STALL
   float release_done_m = 0.0003f;        // release ends within this of the open end
   float release_done_rad = 0.02f;
+  // An actuator's table sets its duty cap and over-force trip, so one that under-reads the
+  // motor (a current in mA, an FSR table sent to an actuator) would switch both off. Every
+  // segment's slope lies within [low, high] x the nominal motor's, its reading at 0 A within
+  // offset_share x the force limit of zero, or CAL_TABLE is refused (BAD_VALUE). This
+  // catches a wrong table, not a poor calibration: a table a quarter under a motor 10 %
+  // strong still lets the cap reach 1.5 x the limit.
+  float table_slope_low = 0.75f;
+  float table_slope_high = 3.0f;
+  float table_offset_share = 0.15f;
 };
 
 struct AxisState {
@@ -75,6 +84,7 @@ class Firmware {
   float supervise(int i, float duty, float dt_s);
   void release_all(uint32_t fault);
   bool needs_release(int i) const;
+  bool table_fits_motor(int i, const PiecewiseLinear& t) const;
   void start_release(int i);
   void send_telemetry();
   void ack(proto::MsgType type, uint16_t seq, proto::AckStatus status);

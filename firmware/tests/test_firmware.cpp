@@ -237,15 +237,52 @@ TEST(current_sense_at_full_scale_flags_sensor_range_and_releases) {
 TEST(duty_cap_bounds_the_force_even_when_current_reads_low) {
   Rig rig;
   rig.open_and_arm();
-  // A table that under-reports force eight-fold would let the current loop push far harder.
+  // The most under-reading table the firmware takes (a quarter under nominal), on this
+  // rig's motor, 9.5 % stronger than nominal: the current loop pushes harder than asked,
+  // and the duty cap still bounds it (19.6 N for the 13 N limit; 25 N is the motor's stall).
   CalTable t;
-  t.target = kIndex; t.n_points = 2; t.x[1] = 1.0f; t.y[1] = kNominalNPerA / 8;
+  t.target = kIndex; t.n_points = 2; t.x[1] = 1.0f; t.y[1] = 0.75f * kNominalNPerA;
   rig.send(t);
+  rig.run(0.01);
+  CHECK(!rig.acks.empty() && rig.acks.back().status == uint8_t(AckStatus::OK));
   auto c = Rig::command(Mode::FORCE, 13.0f, kIndex);
   rig.send(c);
   double peak = 0;
   for (int k = 0; k < 60; ++k) { rig.run(0.1, &c); peak = std::max(peak, rig.hal.plant.axis(kIndex).load); }
-  CHECK(peak < 2 * params::kLinearForceMaxN);
+  std::printf("  most under-reading table taken: peak %.2f N for the 13 N limit\n", peak);
+  CHECK(peak < 1.6 * params::kLinearForceMaxN);
+}
+
+// A table far from the motor would switch off the duty cap and the over-force trip (a 5 N
+// FORCE command pressed 25.8 N through a table in mA, with no fault): it is refused, and
+// the table in use stays.
+TEST(an_actuator_table_far_from_the_motor_is_refused) {
+  Rig rig;
+  rig.open_and_arm();
+  auto table = [](std::initializer_list<float> x, std::initializer_list<float> y) {
+    CalTable t;
+    t.target = kIndex; t.n_points = uint8_t(x.size());
+    std::copy(x.begin(), x.end(), t.x); std::copy(y.begin(), y.end(), t.y);
+    return t;
+  };
+  const CalTable bad[] = {
+      table({0.0f, 750.0f}, {0.0f, 25.0f}),                  // current in mA
+      table({0.0f, 1000.0f}, {0.0f, 4.0f}),                  // an FSR table (uS -> N)
+      table({0.0f, 1.0f}, {0.0f, kNominalNPerA / 8}),        // under-reads eight-fold
+      table({0.0f, 0.3f, 1.0f}, {0.0f, 10.0f, 10.5f}),       // one flat segment
+      table({-3e38f, 3e38f}, {-3e38f, 3e38f}),               // overflows to NaN inside
+      table({0.0f, 1.0f}, {5.0f, 5.0f + kNominalNPerA}),     // reads 5 N at no current
+  };
+  for (const CalTable& t : bad) {
+    rig.send(t);
+    rig.run(0.01);
+    CHECK(!rig.acks.empty() && rig.acks.back().status == uint8_t(AckStatus::BAD_VALUE));
+  }
+  CHECK_NEAR(rig.fw.table(kIndex).eval(0.75f), 25.0f, 1e-3);
+  // A fitted table of a real motor (8 % strong, curving up, friction offset) is taken.
+  rig.send(table({0.0f, 0.47f, 0.94f}, {-0.6f, 16.5f, 36.0f}));
+  rig.run(0.01);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::OK));
 }
 
 TEST(stop_releases_and_disarms) {
