@@ -5,9 +5,11 @@ while armed and no COMMAND or HEARTBEAT (the frames the firmware's watchdog coun
 CAL_REQUEST, PING or SIM_SET does not feed it) went out for `keepalive_s`, for at most
 `keepalive_hold_s` after the last step (it bridges a slow step, not a hung runner). `step()` sends a COMMAND and returns the first
 telemetry that reflects it (the device applies commands at its next control tick and reports
-at its telemetry rate, so one telemetry period later). A closed port (unplugged cable) or a
-device silent for `silence_timeout_s` raises `LinkLostError`; the firmware's own 300 ms
-watchdog releases the glove in that case, and `reconnect()` opens the link again on request.
+at its telemetry rate, so one telemetry period later); `stop()` returns the first telemetry
+that shows the device took its STOP, sent again while telemetry comes without that. A closed
+port (unplugged cable) or a device silent for `silence_timeout_s` raises `LinkLostError`; the
+firmware's own 300 ms watchdog releases the glove in that case, and `reconnect()` opens the
+link again on request.
 
 Connecting reads one TELEMETRY first: the device's replay window restarts only at its boot,
 so this host numbers its frames from the device's `last_rx_seq` up (a stale or replayed
@@ -58,8 +60,8 @@ from glove.device import (
 from glove.realtime import raise_priority
 from glove.serial_config import SerialConfig
 
-# What resets the firmware's 300 ms watchdog while armed (firmware/core/firmware.cpp).
 log = logging.getLogger(__name__)
+# What resets the firmware's 300 ms watchdog while armed (firmware/core/firmware.cpp).
 _FEEDS_WATCHDOG = (p.CommandMsg, p.Heartbeat)
 # The protocol's enums are built from protocol.json at import, so a type checker sees none of
 # their members: the ones used here, looked up by name once (a KeyError at import if renamed).
@@ -69,11 +71,22 @@ _ACK_BAD_VERSION = p.AckStatus["BAD_VERSION"]
 _MSG_COMMAND = p.MsgType["COMMAND"]
 _MSG_CAL_REQUEST = p.MsgType["CAL_REQUEST"]
 _MSG_HELLO = p.MsgType["HELLO"]
-# The first frame goes this far above the TELEMETRY.last_rx_seq it was read from: room for
-# frames a previous host sent after that telemetry was built (firmware/PROTOCOL.md).
+_MSG_STOP = p.MsgType["STOP"]
 COMMAND_RESEND_FRAMES = 2
 """Telemetry frames that may come after a COMMAND without reflecting it before it is sent
 once more: one frame lost on the wire is no lost link."""
+STOP_RESEND_FRAMES = 1
+"""Telemetry frames that may come after a STOP without a sign the device took it (its ACK,
+or telemetry naming it the last frame accepted with the glove disarmed) before it is sent
+again. The firmware answers a STOP as it takes it, ahead of any telemetry built after, so one
+such frame means it was lost on the wire (or its ACK was: a second STOP is harmless). NOTE:
+not COMMAND_RESEND_FRAMES' two: at 10 Hz the last step's wait and two frames add up to the
+watchdog's 300 ms, and the glove would be released by the watchdog, not by the STOP."""
+STOP_SENDS = 3
+"""How many times `stop()` sends STOP before it leaves the release to the firmware's watchdog
+(no longer fed) and says so in the log."""
+# The first frame goes this far above the TELEMETRY.last_rx_seq it was read from: room for
+# frames a previous host sent after that telemetry was built (firmware/PROTOCOL.md).
 _SEQ_MARGIN = 64
 _HELLO_RESEND_S = 0.25
 
@@ -393,16 +406,22 @@ class SerialDevice:
                 if resend_after is not None and self._telemetry_count - after_count >= \
                         resend_after:
                     return None
-                self._check_link()
-                left = deadline - time.monotonic()
-                if left <= 0 and not extended and self._unread_bytes():
-                    # The reader was held up, not the glove: give it one more period.
-                    extended, deadline = True, deadline + timeout
-                    continue
-                if left <= 0:
-                    self._link_lost(f"no telemetry for {timeout} s")
-                    self._check_link()
-                self._cond.wait(left)
+                deadline, extended = self._wait_frames(deadline, extended)
+
+    def _wait_frames(self, deadline: float, extended: bool) -> tuple[float, bool]:
+        """Wait (holding `_cond`) for the reader to take frames, until `deadline`; past it,
+        the link is lost (LinkLostError) unless bytes wait unread, which buys one more
+        `silence_timeout_s` once. Returns the deadline and whether it was extended."""
+        self._check_link()
+        left = deadline - time.monotonic()
+        if left <= 0 and not extended and self._unread_bytes():
+            # The reader was held up, not the glove: give it one more period.
+            return deadline + self.config.silence_timeout_s, True
+        if left <= 0:
+            self._link_lost(f"no telemetry for {self.config.silence_timeout_s} s")
+            self._check_link()
+        self._cond.wait(left)
+        return deadline, extended
 
     # --- GloveDevice ---------------------------------------------------------------------
 
@@ -506,16 +525,100 @@ class SerialDevice:
         return obs
 
     def stop(self) -> Observation:
-        """Safe stop: release every actuator and disarm. Never raises for a lost link (the
-        firmware's watchdog releases on its own); the observation then carries LINK_LOST."""
+        """Safe stop: release every actuator and disarm. Returns the first telemetry that shows
+        the device took the STOP (its ACK OK, or telemetry naming it the last frame accepted,
+        the glove disarmed), so the observation is the glove after the stop.
+
+        A STOP lost on the wire (a corrupted frame, which the firmware drops) or whose ACK is
+        lost is sent again once a telemetry frame comes without that sign
+        (`STOP_RESEND_FRAMES`), up to `STOP_SENDS` times. Refused (an ACK other than OK) or still unanswered, the
+        STOP is logged as an error and the firmware's watchdog, no longer fed, releases the
+        glove: the observation is then the first telemetry saying it is disarmed (with
+        HEARTBEAT_TIMEOUT, the watchdog's doing); DeviceError if it still says armed once the
+        watchdog should have released it, and if no telemetry ever came.
+
+        Never raises for a lost link (the firmware's watchdog releases on its own); the
+        observation then carries LINK_LOST."""
         self._armed = False
         try:
-            self._request(p.Stop())
-            return self._to_observation(self._wait_telemetry(self._telemetry_count, None))
-        except DeviceError:
+            t, failure = self._send_stop()
+            if failure is not None:
+                log.error("%s (%s): the glove is left to the firmware's watchdog, which "
+                          "releases it %.0f ms after the last frame that fed it", failure,
+                          self.config.port, p.SPEC.heartbeat_timeout_s * 1e3)
+                t = self._wait_released(failure)
+        except LinkLostError:
             if self._telemetry is None:
                 raise
-            return self._to_observation(self._telemetry)
+            t = self._telemetry
+        return self._to_observation(t)
+
+    def _send_stop(self) -> tuple[Any, str | None]:
+        """STOP, sent again while telemetry comes without a sign the device took it. Returns
+        the telemetry that shows it took one, or None and why none was taken."""
+        mark = self._mark()
+        sent: list[int] = []
+        for _ in range(STOP_SENDS):
+            if sent:
+                log.warning("STOP %d not answered in %d telemetry frame(s): sent again",
+                            sent[-1], STOP_RESEND_FRAMES)
+            count = self._telemetry_count
+            sent.append(self._send(p.Stop()))
+            t, refused = self._wait_stopped(sent, mark, count)
+            if t is not None:
+                return t, None
+            if refused is not None:
+                return None, f"device refused STOP: {p.AckStatus(refused).name}"
+        return None, (f"STOP sent {STOP_SENDS} times and never answered while telemetry "
+                      "came")
+
+    def _wait_stopped(self, sent: list[int], since_s: float, after_count: int
+                      ) -> tuple[Any, int | None]:
+        """After a STOP (its seqs in `sent`): the first telemetry after `after_count` built
+        once the device took one (it names a STOP the last frame accepted with the glove
+        disarmed, or it came after the ACK OK), and None; (None, the status) for an ACK that
+        refuses it; (None, None) once `STOP_RESEND_FRAMES` frames came without either.
+        LinkLostError after `silence_timeout_s` without telemetry."""
+        deadline = time.monotonic() + self.config.silence_timeout_s
+        extended = False
+        acked_at: int | None = None   # the telemetry count when the ACK OK was seen
+        with self._cond:
+            while True:
+                t, count = self._telemetry, self._telemetry_count
+                if count > after_count and t.last_rx_seq in sent and t.state != _STATE_ARMED:
+                    return t, None
+                for at_s, m in self._replies:
+                    if at_s >= since_s and _is(m, p.Ack) and m.acked_type == _MSG_STOP \
+                            and m.acked_seq in sent:
+                        if m.status != _ACK_OK:
+                            return None, int(m.status)
+                        acked_at = count if acked_at is None else acked_at
+                if acked_at is not None and count > acked_at:
+                    return t, None
+                if acked_at is None and count - after_count >= STOP_RESEND_FRAMES:
+                    return None, None
+                deadline, extended = self._wait_frames(deadline, extended)
+
+    def _wait_released(self, why: str) -> Any:
+        """After a STOP the device did not take: the first telemetry saying the glove is not
+        armed, which the firmware's watchdog brings `heartbeat_timeout_s` after the last
+        COMMAND or HEARTBEAT (this host sends none once stopping). DeviceError when telemetry
+        built after that (and a control tick) still says armed; LinkLostError when none
+        comes for `silence_timeout_s`."""
+        fed_s = self._last_feed_s
+        due_s = fed_s + p.SPEC.heartbeat_timeout_s + self.control_period_s
+        deadline = max(due_s, time.monotonic()) + self.config.silence_timeout_s
+        extended = False
+        with self._cond:
+            while True:
+                t = self._telemetry
+                if t is not None and t.state != _STATE_ARMED:
+                    return t
+                if self.telemetry_rx_time_s > due_s + self.control_period_s:
+                    raise DeviceError(f"{why}, and the glove on {self.config.port} still "
+                                      f"reports armed {time.monotonic() - fed_s:.2f} s "
+                                      "after this host last fed its watchdog")
+                deadline, extended = self._wait_frames(deadline, extended)
 
     def close(self) -> None:
         if self._ser is not None and self._lost is None:

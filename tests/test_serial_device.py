@@ -27,7 +27,7 @@ from glove.device import (
 from glove.kinematics import force_ratio
 from glove.params import default_params
 from glove.serial_config import list_ports
-from glove.serial_device import SerialConfig, SerialDevice
+from glove.serial_device import STOP_SENDS, SerialConfig, SerialDevice
 
 TASK = GraspTask("cylinder", "glue_jar")
 INDEX, MIDDLE = 1, 2
@@ -175,6 +175,157 @@ def test_a_command_frame_lost_on_the_wire_is_sent_again_not_taken_for_a_lost_lin
         obs = device.step(one(INDEX, Mode.POSITION, 0.006))
     assert obs.position[INDEX] == pytest.approx(0.006, abs=3e-4)
     device.stop()
+
+
+def lose_on_the_wire(device, kind, times=1) -> list[int]:
+    """From now on the next `times` frames of message class `kind` reach the firmware with one
+    bit of their CRC flipped (it counts each under drop_crc and drops it). Returns the seqs
+    they carried, as they are lost."""
+    send = device._send
+    lost: list[int] = []
+
+    def send_or_lose(msg):
+        if not isinstance(msg, kind) or len(lost) >= times:
+            return send(msg)
+        with device._tx_lock:   # the keep-alive may send meanwhile: one numbering
+            seq = device._seq
+            device._seq = (seq + 1) & 0xFFFF
+            raw = bytearray(p.cobs_decode(p.encode_frame(msg, seq)[:-1]))
+            raw[-1] ^= 0x10                              # one bit flipped on the wire
+            device._ser.write(p.cobs_encode(bytes(raw)) + b"\0")
+        lost.append(seq)
+        return seq
+
+    device._send = send_or_lose
+    return lost
+
+
+def hold_index(device):
+    device.reset(TASK)
+    for _ in range(10):
+        device.step(one(INDEX, Mode.POSITION, 0.004))
+
+
+def test_a_stop_frame_lost_on_the_wire_is_sent_again_and_releases_before_the_watchdog(
+        device, emulator):
+    """The STOP arrives corrupted (drop_crc): telemetry keeps coming without its ACK, so the
+    driver sends it again, and the glove is disarmed by that STOP, not by the firmware's
+    watchdog 300 ms after the last step (before, stop() waited 1 s for the ACK and returned
+    telemetry saying HEARTBEAT_TIMEOUT: the wrong cause, and 0.3 s late)."""
+    hold_index(device)
+    before = device.telemetry
+    n = len(emulator.events)
+    lost = lose_on_the_wire(device, p.Stop)
+    t0 = time.monotonic()
+    obs = device.stop()
+    took = time.monotonic() - t0
+    assert len(lost) == 1 and device.telemetry.drop_crc - before.drop_crc == 1
+    stops = emulator.events_named("stop", after=n)
+    assert stops, "no STOP reached the firmware"
+    fed_s = device._last_feed_s   # the last COMMAND or HEARTBEAT: the watchdog counts from it
+    assert stops[0]["t_us"] / 1e6 - fed_s < p.SPEC.heartbeat_timeout_s, (stops, fed_s)
+    assert took < p.SPEC.heartbeat_timeout_s, took
+    assert obs.faults & Fault.NOT_ARMED and not obs.faults & Fault.HEARTBEAT_TIMEOUT, obs.faults
+    assert device.telemetry.state != p.State.ARMED
+    time.sleep(0.5)
+    assert not emulator.events_named("watchdog", after=n)
+
+
+def test_a_stop_whose_ack_is_lost_is_confirmed_by_telemetry(device, emulator):
+    """The STOP is taken but its ACK does not reach this host: telemetry naming the STOP the
+    last frame accepted, with the glove disarmed, confirms it (before, stop() waited out the
+    1 s reply timeout)."""
+    hold_index(device)
+    feed = device._rx.feed
+
+    def drop_stop_acks(data):
+        return [(seq, m) for seq, m in feed(data)
+                if not (isinstance(m, p.Ack) and m.acked_type == p.MsgType.STOP)]
+
+    device._rx.feed = drop_stop_acks
+    n = len(emulator.events)
+    t0 = time.monotonic()
+    obs = device.stop()
+    took = time.monotonic() - t0
+    device._rx.feed = feed
+    assert took < 0.5 * device.config.reply_timeout_s, took
+    assert emulator.events_named("stop", after=n)
+    assert obs.faults & Fault.NOT_ARMED and not obs.faults & Fault.HEARTBEAT_TIMEOUT, obs.faults
+
+
+def test_a_stop_never_taken_is_logged_and_left_to_the_watchdog(device, emulator, caplog):
+    """Every STOP is lost while telemetry comes: after STOP_SENDS the driver says so in the log
+    (an error) and returns the glove as its watchdog leaves it, released and saying
+    HEARTBEAT_TIMEOUT, not a stale armed observation after a 1 s timeout."""
+    hold_index(device)
+    before = device.telemetry
+    n = len(emulator.events)
+    send = device._send
+    lost = lose_on_the_wire(device, p.Stop, times=100)
+    t0 = time.monotonic()
+    with caplog.at_level("ERROR", logger="glove.serial_device"):
+        obs = device.stop()
+    took = time.monotonic() - t0
+    device._send = send
+    assert len(lost) == STOP_SENDS and device.telemetry.drop_crc - before.drop_crc == STOP_SENDS
+    assert not emulator.events_named("stop", after=n)
+    emulator.wait_for("watchdog", timeout_s=0.1, after=n)
+    assert obs.faults & Fault.NOT_ARMED and obs.faults & Fault.HEARTBEAT_TIMEOUT, obs.faults
+    assert took < device.config.reply_timeout_s, took
+    errors = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert any("never answered" in m and "watchdog" in m for m in errors), errors
+
+
+def test_a_refused_stop_is_not_sent_again_and_logged(device, emulator, caplog):
+    """The firmware never refuses STOP (PROTOCOL.md §7); one that did (here its ACK is
+    rewritten to BAD_STATE on the way in) is logged as an error, not retried, and stop()
+    returns the glove as telemetry shows it."""
+    from dataclasses import replace
+    hold_index(device)
+    feed = device._rx.feed
+
+    def refuse_stop(data):
+        return [(seq, replace(m, status=int(p.AckStatus.BAD_STATE))
+                 if isinstance(m, p.Ack) and m.acked_type == p.MsgType.STOP else m)
+                for seq, m in feed(data)]
+
+    device._rx.feed = refuse_stop
+    n = len(emulator.events)
+    with caplog.at_level("ERROR", logger="glove.serial_device"):
+        obs = device.stop()
+    device._rx.feed = feed
+    assert len(emulator.events_named("stop", after=n)) == 1
+    assert obs.faults & Fault.NOT_ARMED   # the emulator did take it
+    errors = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert any("refused STOP: BAD_STATE" in m for m in errors), errors
+
+
+def test_a_stop_never_taken_while_something_feeds_the_watchdog_raises(device, emulator):
+    """Every STOP lost, and the watchdog fed by someone else (here a thread sending HEARTBEAT):
+    the glove still reports armed after the watchdog's time, and stop() says so (DeviceError,
+    the runner's "stop failed" alarm), never an observation of a stop that did not happen."""
+    import threading
+    hold_index(device)
+    send = device._send
+    lose_on_the_wire(device, p.Stop, times=100)
+    done = threading.Event()
+
+    def feed_watchdog():
+        while not done.wait(0.05):
+            send(p.Heartbeat())
+
+    feeder = threading.Thread(target=feed_watchdog, daemon=True)
+    feeder.start()
+    try:
+        with pytest.raises(DeviceError, match="still reports armed") as err:
+            device.stop()
+        assert not isinstance(err.value, LinkLostError)
+        assert device.telemetry.state == p.State.ARMED
+    finally:
+        done.set()
+        feeder.join()
+        device._send = send
+    assert device.stop().faults & Fault.NOT_ARMED
 
 
 def test_keepalive_bridges_a_slow_step_but_not_a_hung_runner(device, emulator):
