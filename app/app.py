@@ -35,7 +35,7 @@ from app.handlers.calibration import CalibrationControl
 from app.handlers.clients import Clients
 from app.handlers.glove_link import GloveLink
 from app.handlers.patients import Patients, Sessions
-from app.handlers.protocols import Protocols
+from app.handlers.protocols import BY_SHUTDOWN, Protocols
 from app.handlers.review import Review
 from app.handlers.stop import StopAndAlarms
 from app.handlers.trials import Trials
@@ -138,6 +138,7 @@ class ExoGloveApp:
             rq.PoseFromSliders: self.review.on_pose,
             # the security log
             msg.SecurityNotice: self._on_security_notice,
+            msg.ShuttingDown: self._on_shutting_down,
             # the loop itself
             msg.Barrier: _release,
         }
@@ -212,10 +213,13 @@ class ExoGloveApp:
 
     def stop(self) -> None:
         """Open and close the gloves, let the loop store what their runners said last (a
-        trial stopped by the shutdown ends as stopped, not as interrupted), then stop the
-        loop and close the session, store and server."""
+        trial stopped by the shutdown ends as stopped, not as interrupted, and so does an
+        exercise protocol under way), then stop the loop and close the session, store and
+        server."""
+        self.protocols.halt.set(BY_SHUTDOWN)    # first: a rest ending now starts nothing
         self.runners.close()
         if self._thread.is_alive():
+            self.submit(msg.ShuttingDown())
             self.wait_idle(SHUTDOWN_DRAIN_S)
         self._stop.set()
         self._queue.put(None)
@@ -238,6 +242,9 @@ class ExoGloveApp:
     def _on_stop(self, req: rq.Stop) -> None:
         self.stop_alarms.on_stop(req)
         self.protocols.on_stop()
+
+    def _on_shutting_down(self, _: msg.ShuttingDown) -> None:
+        self.protocols.on_shutdown()
 
     def _on_tick(self, tick: msg.Tick) -> None:
         self.glove_link.on_tick(tick)

@@ -47,10 +47,17 @@ class SecurityNotice:
 
 
 @dataclass(frozen=True)
+class ShuttingDown:
+    """Posted by `ExoGloveApp.stop` once the runners are closed: end what is under way
+    (an exercise protocol at rest) as stopped by the shutdown, not left running."""
+
+
+@dataclass(frozen=True)
 class Barrier:
     """Set `done` once every message queued before this one has been handled (tests)."""
 
     done: threading.Event = field(compare=False)
 
 
-Message = Tick | RunnerMessage | CalibrationProgress | SecurityNotice | Barrier
+Message = (Tick | RunnerMessage | CalibrationProgress | SecurityNotice | ShuttingDown
+           | Barrier)

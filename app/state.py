@@ -60,7 +60,7 @@ class ProtocolStatus:
     sets: int = 0
     repetitions: int = 0
     done: int = 0                # repetitions that ran their course
-    resume_at: float = 0.0       # epoch s: when a rest ends
+    resume_at: float = 0.0       # time.monotonic() s: when a rest ends
     rest_left_s: int = 0         # whole seconds of the rest left, as the browsers show it
     words: str = ""              # how it ended, plain words (phase "ended")
 

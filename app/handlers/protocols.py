@@ -3,28 +3,33 @@ trial of its own, rests between them, progress in every browser.
 
 A protocol runs on the app's loop: a repetition starts as a glove trial (`Trials`), its end
 (`on_trial_ended`) starts the rest, and the tick starts the next repetition when the rest is
-over. Stop ends the protocol as well as the grasp: the Stop bar's press sets `halt` on the
-server's thread before anything is queued, so a rest that ends while that press waits in the
-queue cannot start another repetition. A repetition that ends early (Stop, a safety stop, a
-fault, a lost glove) ends the protocol; the repetitions done stay recorded.
+over (timed on the monotonic clock: a wall-clock jump neither cuts a rest short nor
+stretches it). Stop ends the protocol as well as the grasp: every stop sets `halt`
+(app/handlers/stop.py) with its reason before anything is queued, so a rest that ends while
+that press waits in the queue cannot start another repetition, and the end names what
+stopped it (the operator, the browser in control leaving, a sign-out, the station's
+shutdown). A repetition that ends early (Stop, a safety stop, a fault, a lost glove) ends the
+protocol; the repetitions done stay recorded.
 """
 
 from __future__ import annotations
 
 import math
-import threading
 import time
 from dataclasses import replace
 
 from app import requests as rq
 from app.core import AppCore
 from app.handlers.patients import Sessions
+from app.handlers.stop import BY_OPERATOR, Halt
 from app.handlers.trials import Trials
 from app.state import ProtocolStatus, Source
 from app.words import object_words, result_stop_words
 from policy.runner import TrialResult
 from sessions.errors import SessionStoreError
 from sessions.store_protocols import ExerciseProtocol
+
+BY_SHUTDOWN = "because the station was shut down"
 
 FIELD_WORDS = {"repetitions": "Repetitions", "sets": "Sets", "hold_s": "Hold (s)",
                "rest_s": "Rest (s)", "rest_between_sets_s": "Rest between sets (s)"}
@@ -45,6 +50,12 @@ def _which(st: ProtocolStatus) -> str:
     return f"repetition {st.repetition}" + (f" of set {st.set_number}" if st.sets > 1 else "")
 
 
+def _where(st: ProtocolStatus) -> str:
+    """Where a protocol under way stands: "during the rest before repetition 2" or "in
+    repetition 2"."""
+    return ("during the rest before " if st.phase == "resting" else "in ") + _which(st)
+
+
 class Protocols:
     def __init__(self, core: AppCore, trials: Trials, sessions: Sessions) -> None:
         self._core = core
@@ -53,7 +64,7 @@ class Protocols:
         self._spec: ExerciseProtocol | None = None
         self._trial_id: int | None = None       # the repetition under way
         self._asked_at = 0.0                    # when the running protocol was asked for
-        self.halt = threading.Event()           # set by Stop from any thread
+        self.halt = Halt()                      # set by every stop, from any thread
         self.started = 0                        # repetitions started since the app began
         trials.ended_listeners.append(self.on_trial_ended)
 
@@ -101,17 +112,19 @@ class Protocols:
         core.set(protocol=replace(st, phase="grasping"))
 
     def on_trial_ended(self, source: Source, result: TrialResult) -> None:
-        """A repetition's trial ended: rest before the next, or end the protocol."""
+        """A repetition's trial ended: rest before the next, or end the protocol. One that
+        ran its course counts as done, a Stop as it ended included (as the store has it)."""
         st, spec = self.status, self._spec
         if source != "glove" or st.phase != "grasping" or result.trial != self._trial_id \
                 or spec is None:
             return
         self._trial_id = None
-        if result.status != "completed" or self.halt.is_set():
-            why = result_stop_words(result) or "Stopped by the operator."
-            self._end("stopped", f"Ended in {_which(st)}: {why}", st.done)
+        ran = result.status == "completed"
+        done = st.done + ran
+        if not ran or self.halt.is_set():
+            when = "after" if ran else "in"
+            self._end("stopped", f"Ended {when} {_which(st)}: {self._why(result)}", done)
             return
-        done = st.done + 1
         if st.repetition < spec.repetitions:
             nxt, set_number, rest = st.repetition + 1, st.set_number, spec.rest_s
         elif st.set_number < spec.sets:
@@ -120,19 +133,26 @@ class Protocols:
             self._end("completed", "All repetitions done.", done)
             return
         self._core.set(protocol=replace(st, phase="resting", done=done, repetition=nxt,
-                                        set_number=set_number, resume_at=time.time() + rest,
+                                        set_number=set_number,
+                                        resume_at=time.monotonic() + rest,
                                         rest_left_s=math.ceil(rest)))
 
+    def _why(self, result: TrialResult) -> str:
+        """Why a repetition's end ends the protocol: a safety stop or a fault in its own
+        words, else what stopped it (the operator, a browser leaving, the shutdown)."""
+        if result.status in ("completed", "stopped") and self.halt.is_set():
+            return f"Stopped {self.halt.why}."
+        return result_stop_words(result) or f"Stopped {BY_OPERATOR}."
+
     def on_tick(self) -> None:
-        """Start the next repetition once the rest is over, if the glove is still ready."""
+        """Start the next repetition once the rest is over, if the glove is still ready; end
+        a halted protocol."""
         st, spec = self.status, self._spec
-        if st.phase != "resting" or spec is None:
+        if not st.active or spec is None or self._end_if_halted():
             return
-        if self.halt.is_set():
-            self._end("stopped", f"Stopped by the operator during the rest before "
-                                 f"{_which(st)}.", st.done)
+        if st.phase == "grasping":
             return
-        now = time.time()
+        now = time.monotonic()
         if now < st.resume_at:
             left = math.ceil(st.resume_at - now)
             if left != st.rest_left_s:
@@ -144,11 +164,31 @@ class Protocols:
             return
         self._start_repetition()
 
+    def _end_if_halted(self) -> bool:
+        """End a halted protocol that no trial's result will end (at rest, or with no grasp
+        running); True if it ended."""
+        st = self.status
+        if not self.halt.is_set() or not st.active or (
+                st.phase == "grasping" and self._core.state.trial.phase != "idle"):
+            return False
+        self._end("stopped", f"Stopped {self.halt.why} {_where(st)}.", st.done)
+        return True
+
     def on_stop(self) -> None:
-        """Stop reached the loop: a protocol at rest ends now (one mid-grasp ends with its
-        trial's result)."""
-        self.halt.set()
-        self.on_tick()
+        """Stop reached the loop: a protocol at rest (or with no grasp running) ends now; one
+        mid-grasp ends with its trial's result."""
+        self.halt.set(BY_OPERATOR)
+        self._end_if_halted()
+
+    def on_shutdown(self) -> None:
+        """The app is stopping (its runners closed, their last results handled): a protocol
+        still under way ends as stopped by the shutdown, rather than left `running` (read
+        later as a crash)."""
+        self.halt.set(BY_SHUTDOWN)
+        self._end_if_halted()
+        if self.status.active:                   # a grasp whose result never came
+            self._end("stopped", f"Stopped {self.halt.why} {_where(self.status)}.",
+                      self.status.done)
 
     def _end(self, status: str, why: str, done: int) -> None:
         core, st, spec = self._core, self.status, self._spec
@@ -158,4 +198,4 @@ class Protocols:
                  f"{done} of {spec.total} repetitions done. {why}")
         core.log_event("operator_action", f"protocol {st.run_id} {status}: {why}")
         core.set(protocol=replace(st, phase="ended", done=done, words=words))
-        self._spec = None
+        self._spec, self._trial_id = None, None

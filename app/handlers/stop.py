@@ -4,7 +4,8 @@ Stop takes effect before its request is handled: the Stop bar's door (app/stop_b
 `stop_now` on the server's thread, which sets the runners' stop events and cancels a running
 calibration; the request that follows logs it and shows "Stopping".
 Alarms are raised by the glove link and the trials (`AppCore.raise_alarm`); a grasp cannot
-start until each is acknowledged.
+start until each is acknowledged. What runs in steps (an exercise protocol) holds a `Halt`,
+set by every stop with the reason it ends for.
 """
 
 from __future__ import annotations
@@ -23,6 +24,33 @@ log = logging.getLogger(__name__)
 
 
 PRESSED = {"button": "Stop button", "key": "Esc key"}
+BY_OPERATOR = "by the operator"
+"""Why the Stop bar stopped a protocol, as "Stopped ..." says it."""
+
+
+class Halt:
+    """A stop for what runs in steps, with the first reason given since `clear` (any
+    thread): the step that ends says why ("Stopped because the station was shut down")."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._why = ""
+
+    def set(self, why: str) -> None:
+        """Halt, "Stopped {why}." being the reason ("by the operator", "because ...")."""
+        with self._lock:
+            self._why = self._why or why
+
+    def clear(self) -> None:
+        with self._lock:
+            self._why = ""
+
+    def is_set(self) -> bool:
+        return bool(self._why)
+
+    @property
+    def why(self) -> str:
+        return self._why
 
 
 class StopAndAlarms:
@@ -33,14 +61,14 @@ class StopAndAlarms:
         self._calibration = calibration
         # Set at once by every press (any thread): what runs in steps (an exercise
         # protocol) must not start its next step after a Stop.
-        self.halts: list[threading.Event] = []
+        self.halts: list[Halt] = []
 
     def stop_now(self, address: str, how: str) -> str:
         """The Stop bar's press, on the server's thread: stop everything that moves at once
         (thread-safe, no wait), queue the request that logs it, and say what was stopped."""
         what = self.moving()
         for halt in self.halts:
-            halt.set()
+            halt.set(BY_OPERATOR)
         self._runners.stop_now()
         cal = self._calibration.session
         if cal is not None and not cal.finished:
@@ -72,9 +100,10 @@ class StopAndAlarms:
 
     def stop_all(self, why: str) -> None:
         """Stop both runners and a running calibration (as the Stop bar does), show that the
-        grasp is stopping, and log why."""
+        grasp is stopping, and log why ("the controlling browser disconnected": a protocol
+        ends "because" of it)."""
         for halt in self.halts:
-            halt.set()
+            halt.set(f"because {why}")
         self._runners.stop_now()
         cal = self._calibration.session
         if cal is not None and not cal.finished:
