@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import TYPE_CHECKING, Any, Protocol
 
-from glove.device import ACTUATORS, FINGERTIP_SENSORS, ROTARY, DeviceError, Fault
+from glove.device import ACTUATORS, FINGERTIP_SENSORS, ROTARY, STOP_FAULTS, DeviceError, Fault
 from glove.params import DIGITS
 
 if TYPE_CHECKING:
@@ -38,8 +38,14 @@ BENCH_TASK_OBJECT = "calibration"
 """The object of the task a procedure arms the glove with: nothing is placed in the hand (the
 physics emulator leaves its plant as the procedure's set-up left it: on the bench, or the
 relaxed hand emptied)."""
-FAULTS_THAT_END = (Fault.OVER_FORCE | Fault.OVER_POSITION | Fault.STALL | Fault.SENSOR_RANGE
-                   | Fault.HEARTBEAT_TIMEOUT | Fault.LINK_LOST)
+FAULTS_THAT_END = STOP_FAULTS | Fault.NOT_ARMED
+"""Faults that end a current sweep or a hand identification while it presses: those after
+which a host must not go on commanding motion (`STOP_FAULTS`: over-force, over-position,
+stall, sensor range, the watchdog, a lost link, a firmware restart), and NOT_ARMED. A glove
+disarmed under a procedure (a STOP from elsewhere) or restarted (it boots disarmed, every
+actuator OFF) refuses every COMMAND, so what the procedure reads since is no press: on the
+emulator the unpowered lead screw kept the load cell's force, and a sweep whose firmware
+restarted in its last level went on to review with pairs read at 0 A."""
 
 
 def check_target(procedure: str, target: str) -> str:
