@@ -1,13 +1,17 @@
 """Exercise protocols when things go wrong (app/handlers/protocols.py), on the emulated glove
-and a real SQLite file: Stop as a repetition completes counts it as the store does; a browser
-leaving, and the shutdown, are named as the end's reason; a wall-clock jump does not cut a
-rest short.
+and a real SQLite file: a database that refuses writes (held locked by another connection,
+or one store call failing as a locked database does) never starts a grasp late or outside
+its record and never leaves a protocol under way; Stop as a repetition completes counts it
+as the store does; a browser leaving, and the shutdown, are named as the end's reason; a
+wall-clock jump does not cut a rest short.
 
 One app serves the module (each app takes seconds to start); every test leaves it with no
-protocol under way and no alarm."""
+protocol under way and no alarm. Its busy timeout is cut to BUSY_S so that a locked write
+fails in a second, not ten."""
 
 from __future__ import annotations
 
+import sqlite3
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -16,7 +20,9 @@ import pytest
 
 from app import requests as rq
 from app.app import ExoGloveApp
-from policy.runner import TrialResult
+from app.handlers import protocols
+from policy.runner import RunnerSample, TrialResult
+from sessions import db as sessions_db
 from sessions.store import SessionStore
 from tests.browser_util import assert_plain_words, wait_until
 from tests.drill_util import connect_glove, handle, make_app, prepare_patient_and_calibration
@@ -24,6 +30,8 @@ from tests.drill_util import connect_glove, handle, make_app, prepare_patient_an
 pytestmark = pytest.mark.slow
 
 HOLD_S, REST_S = 3.0, 1.5
+BUSY_S = 1.0
+LOCKED = "database is locked"
 
 
 def _protocol(**kw: object) -> rq.StartProtocol:
@@ -44,7 +52,9 @@ def _ready(tmp: Path) -> ExoGloveApp:
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ExoGloveApp]:
-    a = _ready(tmp_path_factory.mktemp("faults"))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sessions_db, "BUSY_TIMEOUT_S", BUSY_S)
+        a = _ready(tmp_path_factory.mktemp("faults"))
     yield a
     a.stop()
 
@@ -61,10 +71,135 @@ def _clean(request: pytest.FixtureRequest) -> Iterator[None]:
         handle(a, rq.AcknowledgeAlarm(client_id=-1, alarm_id=alarm.id))
 
 
+def _glove_trials(app: ExoGloveApp) -> set[int]:
+    """The trials the glove runs from now on (those it sends samples of)."""
+    seen: set[int] = set()
+    assert app.glove_runner is not None
+    app.glove_runner.add_listener(
+        lambda item: seen.add(item.trial) if isinstance(item, RunnerSample) else None)
+    return seen
+
+
+def _fail(calls: list[int], which: set[int]) -> None:
+    """Count a call; the ones numbered in `which` fail as a locked database does."""
+    calls.append(len(calls) + 1)
+    if calls[-1] in which:
+        raise sqlite3.OperationalError(LOCKED)
+
+
 def _ended(app: ExoGloveApp, timeout_s: float = 40.0) -> None:
     wait_until(lambda: app.state.protocol.phase == "ended", timeout_s=timeout_s,
                what=f"protocol ended ({app.state.protocol})")
     assert app.wait_idle()
+
+
+def test_a_rest_ending_on_a_locked_database_ends_the_protocol(app):
+    """Defect: the tick retried the start every 0.25 s, so the grasp began whenever the lock
+    went, late and unannounced. Now the protocol ends and its end is stored once it can."""
+    ran = _glove_trials(app)
+    handle(app, _protocol())
+    wait_until(lambda: app.state.protocol.phase == "resting", timeout_s=30, what="a rest")
+    run_id = app.state.protocol.run_id
+    lock = sqlite3.connect(app.cfg.db_path, isolation_level=None)
+    try:
+        lock.execute("BEGIN IMMEDIATE")       # another program holds the write lock
+        _ended(app, timeout_s=REST_S + 4 * BUSY_S + 5)
+        p = app.state.protocol
+        time.sleep(1.0)
+        assert app.state.trial.phase == "idle" and len(ran) == 1, (app.state.trial, ran)
+        assert app.store.protocol_run(run_id).status == "running"   # not written yet
+    finally:
+        lock.execute("ROLLBACK")
+        lock.close()
+    assert "1 of 2 repetitions done" in p.words and "database" in p.words, p.words
+    assert "did not move" in p.words and "keeps trying" in p.words, p.words
+    assert_plain_words(p.words)
+    alarms = [a.message for a in app.state.alarms]
+    assert any("did not move" in m for m in alarms), alarms
+    wait_until(lambda: app.store.protocol_run(run_id).status == "stopped",
+               timeout_s=protocols.END_RETRY_S + 3, what="the end stored once it could be")
+    run = app.store.protocol_run(run_id)
+    assert "Ended before repetition 2" in (run.end_reason or ""), run.end_reason
+    assert [(r.repetition, r.status) for r in run.repetitions] == [(1, "completed")]
+    time.sleep(REST_S)
+    assert len(ran) == 1 and app.state.trial.phase == "idle", ran
+
+
+def test_a_first_repetition_the_store_refuses_ends_the_protocol(app, monkeypatch):
+    """Defect: the protocol stayed "grasping" with no trial behind it; Stop did nothing and
+    every grasp and patient change was refused until a restart."""
+    calls: list[int] = []
+    start = app.core.recorder.start_trial
+
+    def start_trial(*a: object, **kw: object) -> object:
+        _fail(calls, {1})
+        return start(*a, **kw)
+
+    monkeypatch.setattr(app.core.recorder, "start_trial", start_trial)
+    handle(app, _protocol())
+    p = app.state.protocol
+    assert p.phase == "ended" and not app.state.grasping, (p, app.state.trial)
+    assert "Ended before repetition 1" in p.words and "did not move" in p.words, p.words
+    run = app.store.protocol_run(p.run_id)
+    assert run.status == "stopped" and run.repetitions == (), run
+    assert app.state.alarms, "the therapist is told"
+    for alarm in app.state.alarms:
+        handle(app, rq.AcknowledgeAlarm(client_id=-1, alarm_id=alarm.id))
+    # The station takes a protocol again.
+    handle(app, _protocol(repetitions=1))
+    assert app.state.protocol.phase == "grasping", app.state.message
+    _ended(app)
+    assert app.store.protocol_run(app.state.protocol.run_id).status == "completed"
+
+
+def test_an_end_the_store_refuses_is_shown_and_stored_later(app, monkeypatch):
+    """Defect: `end_protocol_run` failing after the last repetition left the protocol
+    "grasping" (Stop did nothing) and the run `running` in the store."""
+    calls: list[int] = []
+    end = app.core.store.end_protocol_run
+
+    def end_protocol_run(*a: object, **kw: object) -> object:
+        _fail(calls, {1, 2})
+        return end(*a, **kw)
+
+    monkeypatch.setattr(app.core.store, "end_protocol_run", end_protocol_run)
+    handle(app, _protocol(repetitions=1))
+    _ended(app)
+    p = app.state.protocol
+    assert not app.state.grasping and "1 of 1 repetitions done" in p.words, p.words
+    assert "keeps trying" in p.words, p.words
+    assert any("could not be saved" in a.message for a in app.state.alarms), app.state.alarms
+    wait_until(lambda: app.store.protocol_run(p.run_id).status == "completed",
+               timeout_s=2 * protocols.END_RETRY_S + 3, what="the end stored on a retry")
+    assert len(calls) == 3, calls
+
+
+def test_a_repetition_whose_record_fails_never_moves_the_glove(app, monkeypatch):
+    """Defect: the glove started before its repetition was written; the write failing left
+    the grasp running outside its protocol's record ("A grasp is already running")."""
+    calls: list[int] = []
+    add = app.core.store.add_repetition
+
+    def add_repetition(*a: object, **kw: object) -> object:
+        _fail(calls, {2})
+        return add(*a, **kw)
+
+    monkeypatch.setattr(app.core.store, "add_repetition", add_repetition)
+    ran = _glove_trials(app)
+    handle(app, _protocol())
+    _ended(app)
+    time.sleep(1.0)
+    p = app.state.protocol
+    assert len(ran) == 1 and app.state.trial.phase == "idle", (ran, app.state.trial)
+    assert "Ended before repetition 2" in p.words and "already running" not in p.words, p.words
+    run = app.store.protocol_run(p.run_id)
+    assert run.status == "stopped" and [r.repetition for r in run.repetitions] == [1], run
+    unrun = list(app.store.db.query(
+        "SELECT t.id, t.status, t.stop_reason, (SELECT COUNT(*) FROM samples s"
+        " WHERE s.trial_id = t.id) AS n FROM trials t WHERE t.id > ?",
+        (run.repetitions[0].trial_id,)))
+    assert [(u["status"], u["n"]) for u in unrun] == [("stopped", 0)], unrun
+    assert "not run" in unrun[0]["stop_reason"], unrun
 
 
 def test_stop_as_a_repetition_completes_counts_it_as_the_store_does(app):

@@ -1,20 +1,26 @@
 """Exercise protocols on the glove: repetitions and sets of one grasp, each repetition a
 trial of its own, rests between them, progress in every browser.
 
-A protocol runs on the app's loop: a repetition starts as a glove trial (`Trials`), its end
-(`on_trial_ended`) starts the rest, and the tick starts the next repetition when the rest is
-over (timed on the monotonic clock: a wall-clock jump neither cuts a rest short nor
-stretches it). Stop ends the protocol as well as the grasp: every stop sets `halt`
-(app/handlers/stop.py) with its reason before anything is queued, so a rest that ends while
-that press waits in the queue cannot start another repetition, and the end names what
-stopped it (the operator, the browser in control leaving, a sign-out, the station's
-shutdown). A repetition that ends early (Stop, a safety stop, a fault, a lost glove) ends the
-protocol; the repetitions done stay recorded.
+A protocol runs on the app's loop: a repetition starts as a glove trial (`Trials`), recorded
+as the run's repetition before the glove moves; its end (`on_trial_ended`) starts the rest,
+and the tick starts the next repetition when the rest is over (timed on the monotonic clock:
+a wall-clock jump neither cuts a rest short nor stretches it). Stop ends the protocol as well
+as the grasp: every stop sets `halt` (app/handlers/stop.py) with its reason before anything
+is queued, so a rest that ends while that press waits in the queue cannot start another
+repetition, and the end names what stopped it (the operator, the browser in control leaving,
+a sign-out, the station's shutdown). A repetition that ends early (Stop, a safety stop, a
+fault, a lost glove) ends the protocol; the repetitions done stay recorded.
+
+A database that refuses a write never leaves a protocol half under way: a repetition whose
+trial or record it refuses is not started and the protocol ends, with an alarm; an end it
+refuses is shown at once and written when it takes writes again.
 """
 
 from __future__ import annotations
 
+import logging
 import math
+import sqlite3
 import time
 from dataclasses import replace
 
@@ -27,13 +33,35 @@ from app.state import ProtocolStatus, Source
 from app.words import object_words, result_stop_words
 from policy.runner import TrialResult
 from sessions.errors import SessionStoreError
+from sessions.recorder import RETRY_FOR_S
 from sessions.store_protocols import ExerciseProtocol
 
+log = logging.getLogger(__name__)
+
+STORE_ERRORS = (SessionStoreError, sqlite3.Error)
+"""What a store write raises when it does not take the write."""
+END_RETRY_S = 5.0
+"""How often an end the database refused is tried again (each try may wait its busy
+timeout on the loop), for up to the recorder's `RETRY_FOR_S`."""
 BY_SHUTDOWN = "because the station was shut down"
 
 FIELD_WORDS = {"repetitions": "Repetitions", "sets": "Sets", "hold_s": "Hold (s)",
                "rest_s": "Rest (s)", "rest_between_sets_s": "Rest between sets (s)"}
 """The protocol form's labels, for a refusal that names the field the therapist typed in."""
+
+NOT_STARTED_WORDS = ("Protocol not started: the database did not take it (busy or full). "
+                     "Try again in a moment; if it goes on, tell the engineer.")
+NOT_RECORDED_ALARM = ("The exercise protocol ended: the database did not take the next "
+                      "repetition's record (busy or full), so the glove did not move. Tell "
+                      "the engineer.")
+UNREADABLE_WORDS = ("The database could not be read (busy or full), so the glove did not "
+                    "move.")
+END_UNSAVED_WORDS = ("The database has not taken this end yet (busy or full); the station "
+                     "keeps trying.")
+END_UNSAVED_ALARM = ("The end of the exercise protocol could not be saved to the database yet "
+                     "(busy or full); the station keeps trying. Tell the engineer.")
+END_LOST_ALARM = ("The end of the exercise protocol could not be saved to the database; "
+                  "Review will show the protocol as interrupted. Tell the engineer.")
 
 
 def refusal_words(exc: SessionStoreError) -> str:
@@ -66,6 +94,10 @@ class Protocols:
         self._asked_at = 0.0                    # when the running protocol was asked for
         self.halt = Halt()                      # set by every stop, from any thread
         self.started = 0                        # repetitions started since the app began
+        # An end the database refused: (run id, status, reason), when it was first refused
+        # and when it is tried next (monotonic s).
+        self._unsaved: tuple[int, str, str] | None = None
+        self._unsaved_since = self._retry_at = 0.0
         trials.ended_listeners.append(self.on_trial_ended)
 
     @property
@@ -91,8 +123,13 @@ class Protocols:
             core.set(message=f"Protocol not started: {problem}")
             return
         self.halt.clear()
-        sid = self._sessions.ensure("glove")
-        run = core.store.start_protocol_run(sid, spec, started_by=core.actor(req.client_id))
+        try:
+            sid = self._sessions.ensure("glove")
+            run = core.store.start_protocol_run(sid, spec, started_by=core.actor(req.client_id))
+        except STORE_ERRORS:
+            log.exception("protocol not started: the store refused it")
+            core.set(message=NOT_STARTED_WORDS)
+            return
         core.log_event("operator_action", f"protocol {run.id} started: {spec.repetitions} "
                        f"repetitions x {spec.sets} sets of {spec.grasp_type} / "
                        f"{spec.object_name}, hold {spec.hold_s:g} s, rest {spec.rest_s:g} s")
@@ -103,13 +140,29 @@ class Protocols:
         self._start_repetition()
 
     def _start_repetition(self) -> None:
+        """Start the repetition the status names. Its trial is recorded as the run's
+        repetition before the glove moves; a store refusing either ends the protocol
+        (retrying would start the grasp late and unannounced)."""
         core, spec, st = self._core, self._spec, self.status
         assert spec is not None and st.run_id is not None
-        self._trial_id = self._trials.start_on_glove(spec.grasp_type, spec.object_name,
-                                                     spec.hold_s, asked_at=self._asked_at)
+        try:
+            self._trial_id = self._trials.start_on_glove(
+                spec.grasp_type, spec.object_name, spec.hold_s, asked_at=self._asked_at,
+                opened=self._record_repetition)
+        except STORE_ERRORS:
+            log.exception("protocol %s: %s not started", st.run_id, _which(st))
+            self._end("stopped", f"Ended before {_which(st)}: the database did not take its "
+                                 "record (busy or full), so the glove did not move.", st.done)
+            core.raise_alarm(NOT_RECORDED_ALARM, detail=f"protocol {st.run_id}")
+            return
         self.started += 1
-        core.store.add_repetition(st.run_id, self._trial_id, st.set_number, st.repetition)
-        core.set(protocol=replace(st, phase="grasping"))
+        core.set(protocol=replace(self.status, phase="grasping"))
+
+    def _record_repetition(self, trial_id: int) -> None:
+        """Store `trial_id` as the repetition under way (before its glove moves)."""
+        st = self.status
+        assert st.run_id is not None
+        self._core.store.add_repetition(st.run_id, trial_id, st.set_number, st.repetition)
 
     def on_trial_ended(self, source: Source, result: TrialResult) -> None:
         """A repetition's trial ended: rest before the next, or end the protocol. One that
@@ -146,11 +199,15 @@ class Protocols:
 
     def on_tick(self) -> None:
         """Start the next repetition once the rest is over, if the glove is still ready; end
-        a halted protocol."""
+        a halted protocol, or one whose grasp is gone; try an unsaved end again."""
+        self._retry_end()
         st, spec = self.status, self._spec
         if not st.active or spec is None or self._end_if_halted():
             return
         if st.phase == "grasping":
+            if self._core.state.trial.phase == "idle":   # its result never reached us
+                self._end("stopped", f"Ended in {_which(st)}: its grasp ended without a "
+                                     "result. The station's log has the details.", st.done)
             return
         now = time.monotonic()
         if now < st.resume_at:
@@ -158,11 +215,20 @@ class Protocols:
             if left != st.rest_left_s:
                 self._core.set(protocol=replace(st, rest_left_s=left))
             return
-        problem = self._trials.glove_problem(spec.grasp_type, spec.object_name, True)
+        problem = self._glove_problem(spec)
         if problem:
             self._end("stopped", f"Ended before {_which(st)}: {problem}", st.done)
             return
         self._start_repetition()
+
+    def _glove_problem(self, spec: ExerciseProtocol) -> str | None:
+        """Why the next repetition cannot start (`Trials.glove_problem`); a store that cannot
+        be read is one such reason (asking again each tick would start the grasp late)."""
+        try:
+            return self._trials.glove_problem(spec.grasp_type, spec.object_name, True)
+        except STORE_ERRORS:
+            log.exception("protocol: the glove's readiness could not be read")
+            return UNREADABLE_WORDS
 
     def _end_if_halted(self) -> bool:
         """End a halted protocol that no trial's result will end (at rest, or with no grasp
@@ -183,19 +249,57 @@ class Protocols:
     def on_shutdown(self) -> None:
         """The app is stopping (its runners closed, their last results handled): a protocol
         still under way ends as stopped by the shutdown, rather than left `running` (read
-        later as a crash)."""
+        later as a crash); an unsaved end has its last try."""
         self.halt.set(BY_SHUTDOWN)
         self._end_if_halted()
         if self.status.active:                   # a grasp whose result never came
             self._end("stopped", f"Stopped {self.halt.why} {_where(self.status)}.",
                       self.status.done)
+        self._retry_end(final=True)
 
     def _end(self, status: str, why: str, done: int) -> None:
+        """End the protocol: at once in the app (the station takes grasps again), in the
+        store now or, if the database refuses the write, once it takes it."""
         core, st, spec = self._core, self.status, self._spec
         assert st.run_id is not None and spec is not None
-        core.store.end_protocol_run(st.run_id, status, why)
+        self._spec, self._trial_id = None, None
+        saved = self._save_end(st.run_id, status, why)
         words = (f"Protocol ({spec.grasp_type} grasp of the {object_words(spec.object_name)}): "
                  f"{done} of {spec.total} repetitions done. {why}")
         core.log_event("operator_action", f"protocol {st.run_id} {status}: {why}")
-        core.set(protocol=replace(st, phase="ended", done=done, words=words))
-        self._spec, self._trial_id = None, None
+        core.set(protocol=replace(st, phase="ended", done=done,
+                                  words=words if saved else f"{words} {END_UNSAVED_WORDS}"))
+        if not saved:
+            core.raise_alarm(END_UNSAVED_ALARM, detail=f"protocol {st.run_id}")
+
+    def _save_end(self, run_id: int, status: str, why: str) -> bool:
+        """Store a run's end; False if the database refused it (kept to try again)."""
+        try:
+            self._core.store.end_protocol_run(run_id, status, why)
+        except STORE_ERRORS:
+            log.exception("protocol %s: its end is not stored yet", run_id)
+            now = time.monotonic()
+            self._unsaved, self._unsaved_since = (run_id, status, why), now
+            self._retry_at = now + END_RETRY_S
+            return False
+        return True
+
+    def _retry_end(self, final: bool = False) -> None:
+        """Try an end the database refused again (every END_RETRY_S, for RETRY_FOR_S);
+        `final`: the app is stopping, this is the last try."""
+        now = time.monotonic()
+        if self._unsaved is None or (now < self._retry_at and not final):
+            return
+        run_id, status, why = self._unsaved
+        try:
+            self._core.store.end_protocol_run(run_id, status, why)
+        except STORE_ERRORS as exc:
+            if final or now - self._unsaved_since >= RETRY_FOR_S:
+                log.error("protocol %s: its end could not be stored: %r", run_id, exc)
+                self._unsaved = None
+                self._core.raise_alarm(END_LOST_ALARM, detail=f"protocol {run_id}: {exc!r}")
+            else:
+                self._retry_at = now + END_RETRY_S
+            return
+        log.info("protocol %s: its end is stored now", run_id)
+        self._unsaved = None

@@ -53,6 +53,10 @@ RESULT_WORDS = {("glove", "completed"): "The grasp ended and the glove opened.",
                 ("glove", "stopped"): "Stopped. The glove opened.",
                 ("sim", "completed"): "The simulation preview ended.",
                 ("sim", "stopped"): "Stopped. The simulation preview ended."}
+NOT_RUN = "not run: what it was started for could not be recorded"
+"""A trial opened in the store whose grasp never started (its stop reason)."""
+Opened = Callable[[int], None]
+"""Told a trial's id once the store has opened it, before the glove moves."""
 STORE_STATUS = {"completed": "completed", "stopped": "stopped", "safety_stopped": "stopped",
                 "failed": "stopped"}   # runner status -> the store's trial status
 
@@ -172,15 +176,28 @@ class Trials:
             return None
 
     def start_on_glove(self, grasp: str, obj: str, duration_s: float | None = None, *,
-                       asked_at: float) -> int:
+                       asked_at: float, opened: Opened | None = None) -> int:
         """Start a grasp on the glove (after `glove_problem` said None); its trial id.
-        `asked_at`: when the request behind it was made (`rq.StartsMotion.made_at`)."""
+        `asked_at`: when the request behind it was made (`rq.StartsMotion.made_at`);
+        `opened`: told the stored trial's id before the glove moves (see `_opened`)."""
         runner = self._runners.glove
         assert runner is not None, "glove_problem checks the glove is connected"
-        return self._start("glove", runner, grasp, obj, duration_s, asked_at=asked_at)
+        return self._start("glove", runner, grasp, obj, duration_s, asked_at=asked_at,
+                           opened=opened)
+
+    def _opened(self, trial_id: int, opened: Opened) -> None:
+        """Tell `opened` of a trial the store has opened, before its runner has it: what it
+        raises (the trial's own record refused) closes the trial unrun and goes on up, so
+        no grasp moves outside its record."""
+        try:
+            opened(trial_id)
+        except BaseException:
+            self._core.recorder.end_trial(trial_id, status="stopped", stop_reason=NOT_RUN)
+            raise
 
     def _start(self, source: Source, runner: GraspRunner, grasp: str, obj: str,
-               duration_s: float | None = None, *, asked_at: float) -> int:
+               duration_s: float | None = None, *, asked_at: float,
+               opened: Opened | None = None) -> int:
         core = self._core
         sid = self._sessions.ensure(source)
         controller = core.hub.controller
@@ -199,6 +216,8 @@ class Trials:
                                              policy_version=controller.version, seed=seed,
                                              hand_id=None if hand is None else hand.id,
                                              operator=core.actor()).id
+        if opened is not None:
+            self._opened(trial_id, opened)
         self._live = _Live(source, trial_id, warning=warning)
         core.event_trial_id = trial_id
         cfg = core.cfg
