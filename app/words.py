@@ -16,7 +16,8 @@ import numpy as np
 
 from glove.calibration_hand_fit import HandIdentification
 from glove.calibration_results import CalibrationResult, max_error_in_store_units, max_error_unit
-from glove.device import ACTUATORS, ROTARY, Fault
+from glove.device import ACTUATORS, ROTARY
+from glove.fault_words import FAULT_WORDS, fault_words
 from glove.params import GloveParams
 from policy.holding_table import GraspNeed, Shortfall
 from policy.runner import TrialResult
@@ -40,16 +41,6 @@ STATUS_WORDS = {"completed": "completed", "stopped": "stopped", "running": "runn
                 "safety_stopped": "stopped for safety", "failed": "did not start"}
 """A trial's status (the runner's or the store's) as the result line and review say it."""
 
-FAULT_WORDS: dict[Fault, str] = {
-    Fault.HEARTBEAT_TIMEOUT: "the glove heard no command for 0.3 s and opened itself",
-    Fault.OVER_FORCE: "the glove measured a force above its limit",
-    Fault.OVER_POSITION: "a digit left its safe range of motion",
-    Fault.STALL: "a motor was driven but did not move (something blocked it, or the hand "
-                 "resisted)",
-    Fault.SENSOR_RANGE: "a sensor gave a reading that cannot be true",
-    Fault.LINK_LOST: "the connection to the glove was lost",
-    Fault.RESET: "the glove restarted",
-}
 
 RAW_IDENTIFIERS: tuple[str, ...] = (
     *(name for name in OBJECTS if "_" in name),
@@ -125,12 +116,6 @@ def trial_status_words(status: str, stop_reason: str) -> str:
     if is_void(stop_reason):
         return "void: the simulation became unstable"
     return status_words(status)
-
-
-def fault_words(faults: int) -> str:
-    """Fault bits as one sentence part; unnamed bits as "a fault the glove reported"."""
-    parts = [words for flag, words in FAULT_WORDS.items() if faults & flag]
-    return "; ".join(parts) or "the glove reported a fault"
 
 
 def _amount(v: Violation) -> str:

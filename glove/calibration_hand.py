@@ -20,8 +20,9 @@ The sweeps, all digits at once (each its own actuator; the thumb CMC stays off):
    two speeds per digit.
 
 Safety, every telemetry period: a fault that ends a grasp (`FAULTS_THAT_END`: over-force,
-stall, sensor range, the watchdog, a lost link) ends the sweep; so does a measured force
-above the abort level (a hard stop or a spastic catch the probe did not meet), a digit
+stall, sensor range, the watchdog, a lost link, a firmware restart, the glove disarmed) ends
+the sweep; so does a measured force above the abort level (a hard stop or a spastic catch
+the probe did not meet), a digit
 that stops following its position command (a jam or a hard stop), and one left short of its
 command after a ramp and its hold (a jam: POSITION's current limit keeps a seized nut's
 closing drive below the supervisor's stall duty, so the glove does not fault on it). Each ends safely: the
@@ -68,6 +69,7 @@ from glove.device import (
     Observation,
     Resettable,
 )
+from glove.fault_words import disarmed_words
 from glove.limits import DeviceLimits, limits_of
 from glove.params import DIGITS, GloveParams, default_params
 
@@ -418,8 +420,9 @@ class HandProcedure(SteppedProcedure):
         if faults:
             hint = (": a digit driven hard that does not move (an object or a hard stop in "
                     "its way, or a jam)" if faults & Fault.STALL else "")
-            raise StepFailed(f"the glove reported {faults!r} during {self._state.title!r}"
-                             f"{hint}", faults)
+            raise StepFailed(f"the glove stopped {self._state.title!r}: "
+                             f"{disarmed_words(faults)}{hint}.",
+                             faults)
         for d in self.plan.digits:
             f = obs.force[DIGITS.index(d)]
             if f > self.abort_n:

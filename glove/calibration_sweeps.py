@@ -55,6 +55,7 @@ from glove.device import (
     Mode,
     Resettable,
 )
+from glove.fault_words import disarmed_words
 from glove.kinematics import force_ratio
 from glove.params import DIGITS
 
@@ -217,8 +218,9 @@ def _telemetry_checked(ctx: ProcedureContext, axis: int) -> Any:
                          "(HEARTBEAT_TIMEOUT): no command reached it in time, so this "
                          "computer stalled or the link is slow.", faults)
     if faults:
-        raise StepFailed(f"the glove reported {faults!r} on the "
-                         f"{'thumb CMC' if axis == ROTARY else 'actuator'}", faults)
+        where = "thumb CMC" if axis == ROTARY else "actuator"
+        raise StepFailed(f"the glove stopped the sweep of the {where}: "
+                         f"{disarmed_words(faults)}.", faults)
     return t
 
 

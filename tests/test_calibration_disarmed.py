@@ -25,6 +25,7 @@ from glove.serial_config import SerialConfig
 from glove.serial_device import SerialDevice
 from sim.hand_profile import write_hand_profile
 from sim.model import PatientProfile
+from tests.browser_util import assert_plain_words
 
 QUICK = SweepPlan(angles_deg=(0.0, 30.0), levels=3, fit_levels=(0, 2), fit_samples=3,
                   validate_samples=2)
@@ -68,8 +69,10 @@ def test_a_sweep_whose_glove_is_disarmed_in_its_last_level_fails_saying_so(
     s = proc.state
     assert disarmed_at, "the sweep never reached its last level"
     assert s.phase is Phase.FAILED, (s.phase, [q.current_a for q in proc.points])
-    want = Fault.RESET if disarm == "firmware restart" else Fault.NOT_ARMED
-    assert s.faults & want and want.name in s.message, (s.faults, s.message)
+    want, words = ((Fault.RESET, "the glove restarted") if disarm == "firmware restart"
+                   else (Fault.NOT_ARMED, "the glove was disarmed (a Stop from elsewhere)"))
+    assert s.faults & want and words in s.message, (s.faults, s.message)
+    assert_plain_words(s.message)
     assert len(proc.points) == disarmed_at[0]   # nothing read from the disarmed glove
     with pytest.raises(ValueError, match="no result"):
         proc.result()
@@ -102,6 +105,8 @@ def test_a_hand_identification_whose_glove_is_disarmed_fails_saying_so():
             th.join(timeout=30.0)
             s = proc.state
             assert s.phase is Phase.FAILED, (s.phase, s.message)
-            assert s.faults & Fault.NOT_ARMED and "NOT_ARMED" in s.message, s
+            assert s.faults & Fault.NOT_ARMED, s
+            assert "the glove was disarmed (a Stop from elsewhere)" in s.message, s
+            assert_plain_words(s.message)
             assert proc.result().status == "failed"
             assert len(proc.record.time_s) <= at + 3, (at, len(proc.record.time_s))
