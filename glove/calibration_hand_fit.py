@@ -514,6 +514,10 @@ def _pooled_residual(params: GloveParams, sweeps: list[_DigitSweep], v_s: float,
     return total
 
 
+ESTIMATE_WORDS = {"mcp": "MCP stiffness", "pip": "PIP stiffness", "dip": "DIP stiffness",
+                  "damping": "damping"}
+
+
 def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
              reference: tuple[float, float, float] = REFERENCE_STIFFNESS,
              force_scale_rel_sd: float = 0.0) -> HandIdentification:
@@ -549,8 +553,15 @@ def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
         if g.rms_residual_n > max(MISFIT_FLOOR_N, MISFIT_RATIO * g.noise_rms_n))
     resolved = p_value < PROPORTION_ALPHA
     model = "separate" if resolved else "proportional"
+    hand = sep if resolved else prop
+    # Below zero beyond its interval: the data contradict a passive hand (within it, an
+    # estimate near 0 is noise, and the profile takes it as 0 unremarked).
+    warnings += tuple(
+        f"the {ESTIMATE_WORDS[k]} came out below zero ({e.value:.3f} {e.unit}, all of its "
+        f"interval), which no hand has; the hand takes it as 0" for k, e in hand.items()
+        if e.hi < 0)
     return HandIdentification(status="identified", model=model,
-                              hand=sep if resolved else prop, proportional=prop, separate=sep,
+                              hand=hand, proportional=prop, separate=sep,
                               digits=digits, reference_stiffness=reference,
                               force_table=force_table, force_scale_rel_sd=force_scale_rel_sd,
                               glove_friction_speed_mm_s=v_s * 1e3, proportion_p_value=p_value,

@@ -25,6 +25,7 @@ import pytest
 from app.cli import main
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure, reach_summary
+from glove.calibration_hand_fit import ESTIMATE_WORDS
 from glove.calibration_steps import Phase
 from glove.device import Fault, Mode
 from glove.params import default_params
@@ -249,6 +250,26 @@ def test_cancel_stops_the_sweep_at_once_and_opens_the_glove(emulated_glove):
     # It stopped within a telemetry period or two of the request, not at the end of a sweep.
     assert len(proc.record.time_s) <= n_before + 3
     assert _released(dev)
+
+
+def test_an_estimate_below_zero_no_hand_has_is_a_warning(tmp_path):
+    """One digit's sweep cannot tell stiffness from damping well: on the stiff hand the index
+    alone gave a damping of -0.004 N·m·s/rad, all of its interval below zero, and no
+    warning (the profile quietly took it as 0). The therapist now reads it."""
+    hand = write_hand_profile(tmp_path / "stiff.toml", HANDS["stiff"])
+    with EmulatorProcess(EmulatorConfig(object="glue_jar", hand=hand)) as emu, \
+            SerialDevice(SerialConfig(emu.port, kind="emulator")) as dev:
+        proc = HandProcedure(dev, CallbackHandRig(emu.clear), HandPlan(digits=("index",)))
+        th = _run_in_thread(proc)
+        th.join(timeout=300.0)
+        ident = proc.result()
+    assert ident.status == "identified", ident.reason
+    below = [k for k, e in ident.hand.items() if e.hi < 0]
+    assert below, {k: (e.lo, e.hi) for k, e in ident.hand.items()}
+    for k in below:
+        assert any(f"the {ESTIMATE_WORDS[k]} came out below zero" in w
+                   for w in ident.warnings), ident.warnings
+    assert min(ident.profile_fields().values()) >= 0
 
 
 @pytest.mark.parametrize("limit_n, cap_n, abort_n", [(2.0, 2.0, 2.5), (4.0, None, 5.0),
