@@ -155,6 +155,15 @@ class LinkLostError(DeviceError):
     """The serial link closed or went silent."""
 
 
+class DeviceRefusedError(DeviceError):
+    """The device answered a request with a refusal (`status`: the protocol's AckStatus
+    name, e.g. BAD_VALUE)."""
+
+    def __init__(self, message: str, status: str) -> None:
+        super().__init__(message)
+        self.status = status
+
+
 class PlantFaultError(DeviceError):
     """The simulated plant behind a device failed (its physics blew up): what it reports
     from then on is no glove's or hand's state, and the episode is void."""

@@ -51,6 +51,7 @@ from glove.device import (
     Command,
     DeviceError,
     DeviceInfo,
+    DeviceRefusedError,
     Fault,
     GraspTask,
     LinkLostError,
@@ -383,8 +384,8 @@ class SerialDevice:
         ack = self._wait_reply(lambda m: _is(m, p.Ack) and m.acked_seq == seq, mark,
                                self.config.reply_timeout_s, f"ACK to {p.spec_of(msg).name}")
         if ack.status != _ACK_OK:
-            raise DeviceError(f"device refused {p.spec_of(msg).name}: "
-                              f"{p.AckStatus(ack.status).name}")
+            status = p.AckStatus(ack.status).name
+            raise DeviceRefusedError(f"device refused {p.spec_of(msg).name}: {status}", status)
         return ack
 
     def _wait_telemetry(self, after_count: int, cmd_seq: int | None,
@@ -585,14 +586,15 @@ class SerialDevice:
         with self._cond:
             while True:
                 t, count = self._telemetry, self._telemetry_count
-                if count > after_count and t.last_rx_seq in sent and t.state != _STATE_ARMED:
-                    return t, None
+                # The ACKs first: a refusal is reported even when a disarmed frame came too.
                 for at_s, m in self._replies:
                     if at_s >= since_s and _is(m, p.Ack) and m.acked_type == _MSG_STOP \
                             and m.acked_seq in sent:
                         if m.status != _ACK_OK:
                             return None, int(m.status)
                         acked_at = count if acked_at is None else acked_at
+                if count > after_count and t.last_rx_seq in sent and t.state != _STATE_ARMED:
+                    return t, None
                 if acked_at is not None and count > acked_at:
                     return t, None
                 if acked_at is None and count - after_count >= STOP_RESEND_FRAMES:

@@ -18,6 +18,7 @@ from glove.device import (
     ActuatorSetpoint,
     Command,
     DeviceError,
+    DeviceRefusedError,
     Fault,
     GloveDevice,
     GraspTask,
@@ -382,6 +383,19 @@ def test_calibration_table_upload_and_fsr_weight(device):
     assert 0 < raw < 4095 and conductance_us > 0 and force_n > 0
     device.sim_set(p.SimKind.FSR_WEIGHT_G, 7, 0.0)
     device.stop()
+
+
+def test_an_actuator_table_far_from_the_motor_is_refused_by_name(device):
+    """The firmware refuses a table it cannot trust its duty cap and over-force trip to (a
+    current in mA); the driver says which refusal, so the app can tell the technician to
+    calibrate again rather than press Save again."""
+    device.reset(TASK)
+    device.stop()
+    before = device.calibration_data(p.CalKind.TABLE_READ, INDEX)
+    with pytest.raises(DeviceRefusedError, match="BAD_VALUE") as refused:
+        device.upload_table(INDEX, (0.0, 750.0), (0.0, 25.0))
+    assert refused.value.status == "BAD_VALUE"
+    assert device.calibration_data(p.CalKind.TABLE_READ, INDEX) == before
 
 
 def test_on_the_emulator_only_the_digits_a_grasp_closes_in_force_meet_the_object(device):

@@ -25,11 +25,16 @@ from app.view import ClientView
 from app.words import day_words, stiffness_words
 from glove.calibration_hand import HAND_PROCEDURE, HandProcedure
 from glove.calibration_procedure import CalibrationProcedure, Phase
-from glove.device import ACTUATORS, DeviceError
+from glove.device import ACTUATORS, DeviceError, DeviceRefusedError
 from glove.serial_device import SerialDevice
 from sessions.errors import SessionStoreError
 
 log = logging.getLogger(__name__)
+
+NOT_SAVED_IMPLAUSIBLE = (
+    "Not saved: the glove refuses this table, which lies too far from its motor's own "
+    "force for its current (a fit gone wrong, or a load cell or weights not set up as the "
+    "steps say). The calibration in use is unchanged; check the set-up and calibrate again.")
 
 
 class CalibrationControl:
@@ -79,7 +84,8 @@ class CalibrationControl:
             cal.answer(req.value)
         elif req.action == "cancel":
             cal.cancel()
-            core.log_event("operator_action", "calibration cancelled", about="glove")
+            core.log_event("operator_action", "calibration cancelled",
+                           about=None if isinstance(cal.proc, HandProcedure) else "glove")
         elif req.action == "save":
             self._save(cal)
 
@@ -114,8 +120,9 @@ class CalibrationControl:
         self.session = CalibrationSession(
             req.procedure, req.target, device, core.state.glove.kind == "emulator",
             lambda u: core.submit(CalibrationProgress(u)), params=core.params, hand=hand)
+        # A glove's calibration is the glove's; a hand identification is the patient's.
         core.log_event("operator_action", f"calibration started: {req.procedure} {req.target}",
-                       about="glove")
+                       about=None if req.procedure == HAND_PROCEDURE else "glove")
 
     def _save(self, cal: CalibrationSession) -> None:
         if isinstance(cal.proc, HandProcedure):
@@ -146,7 +153,9 @@ class CalibrationControl:
                 stored_calibrations.apply(core.store, device, g.identity)   # the old ones back
             except DeviceError:
                 log.exception("the glove's stored tables could not be sent again")
-            said = (f"Not saved: the glove did not take the new table ({exc}). The "
+            said = (NOT_SAVED_IMPLAUSIBLE if isinstance(exc, DeviceRefusedError)
+                    and exc.status == "BAD_VALUE" else
+                    f"Not saved: the glove did not take the new table ({exc}). The "
                     "calibration in use is unchanged; try Save again.")
             core.set(message=said)
             self.show(note=said)
@@ -187,7 +196,7 @@ class CalibrationControl:
             return
         self._saved = True
         core.log_event("operator_action", f"hand identification stored: {rec.status} "
-                                          f"v{rec.version} ({code})", about="glove")
+                                          f"v{rec.version} ({code})")
         if rec.status == "identified":
             mcp = rec.profile["mcp_stiffness_nm_per_rad"]
             words = (f"{code}'s hand saved ({stiffness_words(mcp)}: MCP {mcp:.2f} N·m/rad, "
