@@ -104,8 +104,9 @@ class CalibrationResult:
 
     @property
     def measured_max(self) -> float:
-        """The largest force (torque) the procedure measured, in the table's output unit."""
-        return max(q.measured for q in self.plot.points)
+        """The largest force (torque) the procedure measured and kept (outliers left out),
+        in the table's output unit."""
+        return max(q.measured for q in self.plot.points if not q.outlier)
 
     @property
     def table_max(self) -> float:

@@ -157,9 +157,10 @@ def test_current_force_recovers_truth_stores_applies_and_firmware_uses_it(
     assert res.warnings == ()
     # The table runs to 1.25 x the highest current swept: what lies past the largest
     # measured force is the fitted curve, and the summary says where that begins.
-    top = max(q.measured for q in res.plot.points)
-    assert res.measured_max == top and res.table_max > 1.05 * top
-    assert f"Measured up to {top:.2f} N;" in res.summary()
+    top = res.measured_max
+    assert res.table_max == pytest.approx(res.table_y[-1]) and res.table_y[-1] > 1.05 * top
+    assert f"Measured up to {top:.2f} N; the glove's readings above that, up to " \
+           f"{res.table_max:.2f} N, follow the fitted curve" in res.summary()
 
     proc.advance()  # accept
     assert proc.state.phase is Phase.DONE
