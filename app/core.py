@@ -10,10 +10,13 @@ animator's thread reads it).
 from __future__ import annotations
 
 import logging
+import math
 import sqlite3
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import viser
 
@@ -31,6 +34,11 @@ from sessions.recorder import Recorder
 from sessions.store import SessionStore
 
 log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+STORE_BACKOFF_S = 30.0
+"""After the database refused a write, the app's events go straight to the recorder for this
+long: each direct try would hold the loop for the database's busy timeout (10 s)."""
 
 Submit = Callable[[object], None]
 
@@ -75,6 +83,7 @@ class AppCore:
         # The trial that events are logged against; written by Trials as one starts and ends.
         self.event_trial_id: int | None = None
         self._alarm_seq = 0
+        self._refused_at = -math.inf    # when the database last refused a direct write
 
     def set(self, **changes: object) -> None:
         """Replace the state snapshot and show it in every unlocked browser."""
@@ -134,15 +143,27 @@ class AppCore:
         else:
             sid = self.state.session_id if self._session_is_on(about) else None
             trial = self.event_trial_id if sid is not None else None
-        try:
-            ev = self.store.log_event(sid, kind, detail, trial_id=trial, operator=who)
-        except sqlite3.OperationalError as exc:
-            # The database refuses writes for now (another program holds its lock, the disk
-            # is full): the recorder keeps the event and commits it when it can.
-            log.warning("event %s not stored at once (%s): queued to the recorder", kind, exc)
-            self.recorder.log_event(sid, kind, detail, trial_id=trial, operator=who)
+        ev = self._stored(
+            lambda: self.store.log_event(sid, kind, detail, trial_id=trial, operator=who),
+            lambda: self.recorder.log_event(sid, kind, detail, trial_id=trial, operator=who),
+            f"event {kind}")
+        return None if ev is None else ev.id
+
+    def _stored(self, write: Callable[[], T], queue: Callable[[], None], what: str
+                ) -> T | None:
+        """`write` to the store now, or `queue` it to the recorder, which commits it when it
+        can, where the database refuses writes (another program holds its lock, the disk is
+        full) now or did within STORE_BACKOFF_S; None when queued."""
+        if time.monotonic() - self._refused_at < STORE_BACKOFF_S:
+            queue()
             return None
-        return ev.id
+        try:
+            return write()
+        except sqlite3.OperationalError as exc:
+            self._refused_at = time.monotonic()
+            log.warning("%s not stored at once (%s): queued to the recorder", what, exc)
+            queue()
+            return None
 
     def _session_is_on(self, about: Source | None) -> bool:
         """Whether an event about `about` (None: the station or the patient) belongs in the
@@ -156,12 +177,9 @@ class AppCore:
     def log_security(self, kind: str, source: str, detail: str) -> None:
         """Store a refusal in the security log (never with a code in `detail`)."""
         log.warning("security: %s from %s: %s", kind, source, detail)
-        try:
-            self.store.log_security_event(kind, source, detail)
-        except sqlite3.OperationalError as exc:
-            # As for `log_event`: the recorder keeps it until the database takes writes.
-            log.warning("security event %s not stored at once (%s): queued", kind, exc)
-            self.recorder.log_security_event(kind, source, detail)
+        self._stored(lambda: self.store.log_security_event(kind, source, detail),
+                     lambda: self.recorder.log_security_event(kind, source, detail),
+                     f"security event {kind}")
 
     def raise_alarm(self, message: str, kind: str = "fault", detail: str = "",
                     about: Source | None = None) -> None:

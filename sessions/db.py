@@ -25,6 +25,7 @@ from sessions.errors import NotFoundError, SessionStoreError
 from sessions.private_files import private_dir, private_file
 from sessions.schema import (
     EVENT_KINDS,
+    PROTOCOL_STATUSES,
     SECURITY_EVENT_KINDS,
     US_PER_S,
     measured_col,
@@ -137,6 +138,17 @@ def insert_security_event(db: sqlite_utils.Database, kind: str, source: str | No
         "INSERT INTO security_events (kind, source, detail, created_at) VALUES (?, ?, ?, ?)",
         (kind, source, detail, created_at))
     return int(cur.lastrowid or 0)
+
+
+def finish_protocol_run(db: sqlite_utils.Database, run_id: int, status: str,
+                        reason: str = "") -> None:
+    """Close a running protocol run (status checked against PROTOCOL_STATUSES' ends)."""
+    status = v.choice("status", status, PROTOCOL_STATUSES[1:])
+    cur = db.execute("UPDATE protocol_runs SET status = ?, end_reason = ?, ended_at = ?"
+                     " WHERE id = ? AND status = 'running'",
+                     (status, reason or None, utc_now(), v.record_id("protocol run id", run_id)))
+    if cur.rowcount != 1:
+        raise v.fail("protocol run", f"run {run_id} is not running (unknown, or ended)")
 
 
 def _sample_summary(db: sqlite_utils.Database, trial_id: int) -> dict[str, Any]:

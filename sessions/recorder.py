@@ -44,6 +44,7 @@ from sessions.db import (
     check_security_event,
     check_trial_result,
     connect,
+    finish_protocol_run,
     finish_trial,
     insert_event,
     insert_security_event,
@@ -51,7 +52,7 @@ from sessions.db import (
 )
 from sessions.errors import SessionStoreError
 from sessions.records import Trial
-from sessions.schema import SAMPLE_COLUMNS, to_us
+from sessions.schema import PROTOCOL_STATUSES, SAMPLE_COLUMNS, to_us
 from sessions.store import SessionStore
 
 log = logging.getLogger(__name__)
@@ -127,6 +128,14 @@ class _EndTrial:
     future: Future[Trial]
     dropped: int = 0
     """Samples of the trial the queue refused (all of them are recorded before its end)."""
+
+
+@dataclass(frozen=True)
+class _EndProtocol:
+    run_id: int
+    status: str
+    reason: str
+    future: Future[None]
 
 
 @dataclass(frozen=True)
@@ -272,6 +281,17 @@ class Recorder:
         self._wake.set()
         return future
 
+    def end_protocol_run(self, run_id: int, status: str, reason: str = "") -> Future[None]:
+        """Close a protocol run after everything queued before (its last trial's end): never
+        blocks on a database another program holds; the future fails if it was not taken
+        (refused, or the database refused writes for `RETRY_FOR_S`)."""
+        v.choice("status", status, PROTOCOL_STATUSES[1:])
+        future: Future[None] = Future()
+        self._queue.put(_EndProtocol(v.record_id("protocol run id", run_id), status, reason,
+                                     future))
+        self._wake.set()
+        return future
+
     def flush(self, timeout_s: float | None = 10.0) -> None:
         """Block until everything queued before this call is committed."""
         done = threading.Event()
@@ -405,6 +425,8 @@ class Recorder:
                                    (item.device_t0_us, item.trial_id))
                     elif isinstance(item, _EndTrial):
                         ends.append((item, self._end_trial(db, item)))
+                    elif isinstance(item, _EndProtocol):
+                        self._end_protocol(db, item)
                     # _Flush needs nothing but this commit.
         except BaseException as exc:  # the batch as a whole failed: say so, keep running
             since = self._retry.since if self._retry is not None else time.monotonic()
@@ -423,7 +445,7 @@ class Recorder:
             self._retry = None
             self._failed += len(rows)
             for item in controls:
-                if isinstance(item, _EndTrial) and not item.future.done():
+                if isinstance(item, _EndTrial | _EndProtocol) and not item.future.done():
                     item.future.set_exception(exc)
             written = 0
         else:
@@ -440,6 +462,21 @@ class Recorder:
         for item in controls:
             if isinstance(item, _Flush):
                 item.done.set()
+            elif isinstance(item, _EndProtocol) and not item.future.done():
+                item.future.set_result(None)
+
+    def _end_protocol(self, db: sqlite_utils.Database, item: _EndProtocol) -> None:
+        """Close the run inside a savepoint: a refusal fails its future, not the batch."""
+        db.conn.execute("SAVEPOINT protocol_end")
+        try:
+            finish_protocol_run(db, item.run_id, item.status, item.reason)
+            db.conn.execute("RELEASE protocol_end")
+        except Exception as exc:
+            db.conn.execute("ROLLBACK TO protocol_end")
+            db.conn.execute("RELEASE protocol_end")
+            log.error("recorder: the end of protocol run %s refused: %s", item.run_id, exc)
+            if not item.future.done():
+                item.future.set_exception(exc)
 
     def _insert_rows(self, db: sqlite_utils.Database, rows: list[tuple[Any, ...]]) -> int:
         if not rows:

@@ -11,7 +11,7 @@ from typing import Any
 
 from glove.grasps import GRASP_TYPES
 from sessions import validate as v
-from sessions.db import insert_row, one_row, utc_now, write_txn
+from sessions.db import finish_protocol_run, insert_row, one_row, utc_now, write_txn
 from sessions.errors import SessionStoreError
 from sessions.schema import PROTOCOL_STATUSES
 from sessions.store_base import StoreBase, locked
@@ -147,8 +147,7 @@ class ProtocolQueries(StoreBase):
         if run.status != "running":
             raise v.fail("protocol run", f"run {run.id} has ended ({run.status})")
         with write_txn(self.db):
-            self.db.execute("UPDATE protocol_runs SET status = ?, end_reason = ?, ended_at = ?"
-                            " WHERE id = ?", (status, reason or None, utc_now(), run.id))
+            finish_protocol_run(self.db, run.id, status, reason)
         return self._protocol_run(run.id)
 
     @locked

@@ -86,6 +86,7 @@ def test_a_three_repetition_protocol_stopped_in_the_second(glove_app, chromium, 
     p = app.state.protocol
     assert p.phase == "ended" and p.done == 1, p
     assert p.run_id is not None
+    app.core.recorder.flush()   # the end goes through the recorder
     run = app.store.protocol_run(p.run_id)
     assert run.status == "stopped" and run.started_by == OPERATORS["engineer"][0]
     assert [(r.repetition, r.status) for r in run.repetitions] == [(1, "completed"),

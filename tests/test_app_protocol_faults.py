@@ -21,9 +21,11 @@ import pytest
 from app import requests as rq
 from app.app import ExoGloveApp
 from app.handlers import protocols
+from app.handlers import trials as trials_handler
 from policy.runner import RunnerSample, TrialResult
 from sessions import db as sessions_db
 from sessions.store import SessionStore
+from sessions.store_protocols import ProtocolRun
 from tests.browser_util import assert_plain_words, wait_until
 from tests.drill_util import connect_glove, handle, make_app, prepare_patient_and_calibration
 
@@ -93,6 +95,13 @@ def _ended(app: ExoGloveApp, timeout_s: float = 40.0) -> None:
     assert app.wait_idle()
 
 
+def _stored_run(app: ExoGloveApp, run_id: int | None) -> ProtocolRun:
+    """The run as stored, once the recorder has written what was queued (the end)."""
+    assert run_id is not None
+    app.core.recorder.flush()
+    return app.store.protocol_run(run_id)
+
+
 def test_a_rest_ending_on_a_locked_database_ends_the_protocol(app):
     """Defect: the tick retried the start every 0.25 s, so the grasp began whenever the lock
     went, late and unannounced. Now the protocol ends and its end is stored once it can."""
@@ -112,12 +121,12 @@ def test_a_rest_ending_on_a_locked_database_ends_the_protocol(app):
         lock.execute("ROLLBACK")
         lock.close()
     assert "1 of 2 repetitions done" in p.words and "database" in p.words, p.words
-    assert "did not move" in p.words and "keeps trying" in p.words, p.words
+    assert "did not move" in p.words, p.words
     assert_plain_words(p.words)
     alarms = [a.message for a in app.state.alarms]
     assert any("did not move" in m for m in alarms), alarms
     wait_until(lambda: app.store.protocol_run(run_id).status == "stopped",
-               timeout_s=protocols.END_RETRY_S + 3, what="the end stored once it could be")
+               timeout_s=10, what="the end stored once it could be")
     run = app.store.protocol_run(run_id)
     assert "Ended before repetition 2" in (run.end_reason or ""), run.end_reason
     assert [(r.repetition, r.status) for r in run.repetitions] == [(1, "completed")]
@@ -140,7 +149,7 @@ def test_a_first_repetition_the_store_refuses_ends_the_protocol(app, monkeypatch
     p = app.state.protocol
     assert p.phase == "ended" and not app.state.grasping, (p, app.state.trial)
     assert "Ended before repetition 1" in p.words and "did not move" in p.words, p.words
-    run = app.store.protocol_run(p.run_id)
+    run = _stored_run(app, p.run_id)
     assert run.status == "stopped" and run.repetitions == (), run
     assert app.state.alarms, "the therapist is told"
     for alarm in app.state.alarms:
@@ -149,29 +158,34 @@ def test_a_first_repetition_the_store_refuses_ends_the_protocol(app, monkeypatch
     handle(app, _protocol(repetitions=1))
     assert app.state.protocol.phase == "grasping", app.state.message
     _ended(app)
-    assert app.store.protocol_run(app.state.protocol.run_id).status == "completed"
+    assert _stored_run(app, app.state.protocol.run_id).status == "completed"
 
 
-def test_an_end_the_store_refuses_is_shown_and_stored_later(app, monkeypatch):
+def test_an_end_the_database_refuses_is_shown_and_stored_later(app, monkeypatch):
     """Defect: `end_protocol_run` failing after the last repetition left the protocol
-    "grasping" (Stop did nothing) and the run `running` in the store."""
-    calls: list[int] = []
-    end = app.core.store.end_protocol_run
-
-    def end_protocol_run(*a: object, **kw: object) -> object:
-        _fail(calls, {1, 2})
-        return end(*a, **kw)
-
-    monkeypatch.setattr(app.core.store, "end_protocol_run", end_protocol_run)
+    "grasping" (Stop did nothing) and the run `running` in the store. The end now goes
+    through the recorder: the protocol ends in the app at once, an alarm says the end is not
+    saved yet, and it is written once the lock goes."""
+    monkeypatch.setattr(protocols, "END_WAIT_S", 1.0)
+    monkeypatch.setattr(trials_handler, "RECORD_WAIT_S", 1.0)
     handle(app, _protocol(repetitions=1))
-    _ended(app)
-    p = app.state.protocol
-    assert not app.state.grasping and "1 of 1 repetitions done" in p.words, p.words
-    assert "keeps trying" in p.words, p.words
-    assert any("could not be saved" in a.message for a in app.state.alarms), app.state.alarms
-    wait_until(lambda: app.store.protocol_run(p.run_id).status == "completed",
-               timeout_s=2 * protocols.END_RETRY_S + 3, what="the end stored on a retry")
-    assert len(calls) == 3, calls
+    wait_until(lambda: app.state.trial.phase == "running", timeout_s=20, what="the grasp")
+    run_id = app.state.protocol.run_id
+    lock = sqlite3.connect(app.cfg.db_path, isolation_level=None)
+    try:
+        lock.execute("BEGIN IMMEDIATE")       # another program holds the write lock
+        _ended(app)
+        p = app.state.protocol
+        assert not app.state.grasping and "1 of 1 repetitions done" in p.words, p.words
+        wait_until(lambda: any("exercise protocol could not be saved" in a.message
+                               for a in app.state.alarms), timeout_s=10,
+                   what=f"the not-saved alarm ({[a.message for a in app.state.alarms]})")
+        assert app.store.protocol_run(run_id).status == "running"   # not written yet
+    finally:
+        lock.execute("ROLLBACK")
+        lock.close()
+    wait_until(lambda: app.store.protocol_run(run_id).status == "completed", timeout_s=10,
+               what="the end stored once the lock went")
 
 
 def test_a_repetition_whose_record_fails_never_moves_the_glove(app, monkeypatch):
@@ -192,7 +206,7 @@ def test_a_repetition_whose_record_fails_never_moves_the_glove(app, monkeypatch)
     p = app.state.protocol
     assert len(ran) == 1 and app.state.trial.phase == "idle", (ran, app.state.trial)
     assert "Ended before repetition 2" in p.words and "already running" not in p.words, p.words
-    run = app.store.protocol_run(p.run_id)
+    run = _stored_run(app, p.run_id)
     assert run.status == "stopped" and [r.repetition for r in run.repetitions] == [1], run
     unrun = list(app.store.db.query(
         "SELECT t.id, t.status, t.stop_reason, (SELECT COUNT(*) FROM samples s"
@@ -217,7 +231,7 @@ def test_stop_as_a_repetition_completes_counts_it_as_the_store_does(app):
     handle(app, _protocol(repetitions=3))
     _ended(app, timeout_s=60)
     p = app.state.protocol
-    run = app.store.protocol_run(p.run_id)
+    run = _stored_run(app, p.run_id)
     assert [(r.repetition, r.status) for r in run.repetitions] == [(1, "completed"),
                                                                    (2, "completed")], run
     assert p.done == run.completed == 2 and "2 of 3 repetitions done" in p.words, p.words
@@ -232,7 +246,7 @@ def test_a_browser_leaving_during_a_rest_is_the_reason_given(app):
     app.core.set(controller=99)
     handle(app, rq.ClientLeft(client_id=99))
     _ended(app, timeout_s=5)
-    run = app.store.protocol_run(app.state.protocol.run_id)
+    run = _stored_run(app, app.state.protocol.run_id)
     assert run.status == "stopped", run
     assert "because the controlling browser disconnected" in (run.end_reason or ""), run
     assert "operator" not in (run.end_reason or ""), run.end_reason

@@ -90,6 +90,7 @@ def test_three_repetitions_with_a_stop_in_the_second(app):
     assert "1 of 3 repetitions done" in p.words and "repetition 2" in p.words, p.words
     assert_plain_words(p.words)
 
+    app.core.recorder.flush()   # the end goes through the recorder
     run = app.store.protocol_run(p.run_id)
     assert run.status == "stopped" and run.started_by == "dr-protocol"
     assert [(r.repetition, r.status) for r in run.repetitions] == [(1, "completed"),

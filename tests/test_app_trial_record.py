@@ -140,3 +140,32 @@ def test_a_refusal_while_the_database_is_locked_is_kept_not_raised(app):
     app.core.recorder.flush()
     (ev,) = app.store.security_events("code_failed")
     assert (ev.source, ev.detail) == ("192.0.2.7", "browser 3: wrong access code")
+
+
+def test_while_the_database_refuses_writes_events_go_to_the_recorder_without_waiting(
+        app, monkeypatch):
+    """Each direct write waits the database's busy timeout on the app's loop (10 s): once
+    one is refused, the app's next events and refusals go straight to the recorder for a
+    while, instead of holding the loop again for each (a locked database during a
+    protocol's end held it about 50 s)."""
+    tried: list[str] = []
+    direct = app.store.log_security_event
+
+    def counted(kind: str, source: str, detail: str = ""):
+        tried.append(kind)
+        return direct(kind, source, detail)
+
+    monkeypatch.setattr(app.store, "log_security_event", counted)
+    other = sqlite3.connect(app.store.path, isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")
+    try:
+        app.core.log_security("code_failed", "192.0.2.8", "browser 4: wrong access code")
+        app.core.log_security("code_failed", "192.0.2.8", "browser 4: wrong access code")
+        assert app.core.log_event("operator_action", "a note while locked") is None
+    finally:
+        other.execute("ROLLBACK")
+        other.close()
+    assert tried == ["code_failed"]          # only the first was tried directly
+    app.core.recorder.flush()
+    assert len(app.store.security_events("code_failed")) == 2
+    assert [e.detail for e in app.store.station_events()] == ["a note while locked"]

@@ -22,7 +22,8 @@ import logging
 import math
 import sqlite3
 import time
-from dataclasses import replace
+from concurrent.futures import Future
+from dataclasses import dataclass, replace
 
 from app import requests as rq
 from app.core import AppCore
@@ -33,16 +34,15 @@ from app.state import ProtocolStatus, Source
 from app.words import object_words, result_stop_words
 from policy.runner import TrialResult
 from sessions.errors import SessionStoreError
-from sessions.recorder import RETRY_FOR_S
 from sessions.store_protocols import ExerciseProtocol
 
 log = logging.getLogger(__name__)
 
 STORE_ERRORS = (SessionStoreError, sqlite3.Error)
 """What a store write raises when it does not take the write."""
-END_RETRY_S = 5.0
-"""How often an end the database refused is tried again (each try may wait its busy
-timeout on the loop), for up to the recorder's `RETRY_FOR_S`."""
+END_WAIT_S = 10.0
+"""A protocol's end the database has not taken this long after it raises an alarm (the
+recorder keeps it and tries again; the loop never waits on it)."""
 BY_SHUTDOWN = "because the station was shut down"
 
 FIELD_WORDS = {"repetitions": "Repetitions", "sets": "Sets", "hold_s": "Hold (s)",
@@ -56,8 +56,6 @@ NOT_RECORDED_ALARM = ("The exercise protocol ended: the database did not take th
                       "the engineer.")
 UNREADABLE_WORDS = ("The database could not be read (busy or full), so the glove did not "
                     "move.")
-END_UNSAVED_WORDS = ("The database has not taken this end yet (busy or full); the station "
-                     "keeps trying.")
 END_UNSAVED_ALARM = ("The end of the exercise protocol could not be saved to the database yet "
                      "(busy or full); the station keeps trying. Tell the engineer.")
 END_LOST_ALARM = ("The end of the exercise protocol could not be saved to the database; "
@@ -94,10 +92,7 @@ class Protocols:
         self._asked_at = 0.0                    # when the running protocol was asked for
         self.halt = Halt()                      # set by every stop, from any thread
         self.started = 0                        # repetitions started since the app began
-        # An end the database refused: (run id, status, reason), when it was first refused
-        # and when it is tried next (monotonic s).
-        self._unsaved: tuple[int, str, str] | None = None
-        self._unsaved_since = self._retry_at = 0.0
+        self._ends: list[_PendingEnd] = []     # ends queued to the recorder, not yet taken
         trials.ended_listeners.append(self.on_trial_ended)
 
     @property
@@ -200,7 +195,7 @@ class Protocols:
     def on_tick(self) -> None:
         """Start the next repetition once the rest is over, if the glove is still ready; end
         a halted protocol, or one whose grasp is gone; try an unsaved end again."""
-        self._retry_end()
+        self._watch_ends()
         st, spec = self.status, self._spec
         if not st.active or spec is None or self._end_if_halted():
             return
@@ -249,57 +244,47 @@ class Protocols:
     def on_shutdown(self) -> None:
         """The app is stopping (its runners closed, their last results handled): a protocol
         still under way ends as stopped by the shutdown, rather than left `running` (read
-        later as a crash); an unsaved end has its last try."""
+        later as a crash); the recorder's last commit writes it."""
         self.halt.set(BY_SHUTDOWN)
         self._end_if_halted()
         if self.status.active:                   # a grasp whose result never came
             self._end("stopped", f"Stopped {self.halt.why} {_where(self.status)}.",
                       self.status.done)
-        self._retry_end(final=True)
 
     def _end(self, status: str, why: str, done: int) -> None:
-        """End the protocol: at once in the app (the station takes grasps again), in the
-        store now or, if the database refuses the write, once it takes it."""
+        """End the protocol: at once in the app (the station takes grasps again), and in the
+        store through the recorder, after its last repetition's end (never waiting on a
+        database another program holds: `_watch_ends` tells what it does not take)."""
         core, st, spec = self._core, self.status, self._spec
         assert st.run_id is not None and spec is not None
         self._spec, self._trial_id = None, None
-        saved = self._save_end(st.run_id, status, why)
+        self._ends.append(_PendingEnd(st.run_id, core.recorder.end_protocol_run(
+            st.run_id, status, why), time.monotonic()))
         words = (f"Protocol ({spec.grasp_type} grasp of the {object_words(spec.object_name)}): "
                  f"{done} of {spec.total} repetitions done. {why}")
         core.log_event("operator_action", f"protocol {st.run_id} {status}: {why}")
-        core.set(protocol=replace(st, phase="ended", done=done,
-                                  words=words if saved else f"{words} {END_UNSAVED_WORDS}"))
-        if not saved:
-            core.raise_alarm(END_UNSAVED_ALARM, detail=f"protocol {st.run_id}")
+        core.set(protocol=replace(st, phase="ended", done=done, words=words))
 
-    def _save_end(self, run_id: int, status: str, why: str) -> bool:
-        """Store a run's end; False if the database refused it (kept to try again)."""
-        try:
-            self._core.store.end_protocol_run(run_id, status, why)
-        except STORE_ERRORS:
-            log.exception("protocol %s: its end is not stored yet", run_id)
-            now = time.monotonic()
-            self._unsaved, self._unsaved_since = (run_id, status, why), now
-            self._retry_at = now + END_RETRY_S
-            return False
-        return True
-
-    def _retry_end(self, final: bool = False) -> None:
-        """Try an end the database refused again (every END_RETRY_S, for RETRY_FOR_S);
-        `final`: the app is stopping, this is the last try."""
+    def _watch_ends(self) -> None:
+        """An alarm for a protocol's end the database has not taken in END_WAIT_S (the
+        recorder keeps trying), and one for an end it lost."""
         now = time.monotonic()
-        if self._unsaved is None or (now < self._retry_at and not final):
-            return
-        run_id, status, why = self._unsaved
-        try:
-            self._core.store.end_protocol_run(run_id, status, why)
-        except STORE_ERRORS as exc:
-            if final or now - self._unsaved_since >= RETRY_FOR_S:
-                log.error("protocol %s: its end could not be stored: %r", run_id, exc)
-                self._unsaved = None
-                self._core.raise_alarm(END_LOST_ALARM, detail=f"protocol {run_id}: {exc!r}")
-            else:
-                self._retry_at = now + END_RETRY_S
-            return
-        log.info("protocol %s: its end is stored now", run_id)
-        self._unsaved = None
+        for end in list(self._ends):
+            if end.future.done():
+                self._ends.remove(end)
+                exc = end.future.exception()
+                if exc is not None:
+                    log.error("protocol %s: its end could not be stored: %r", end.run_id, exc)
+                    self._core.raise_alarm(END_LOST_ALARM,
+                                           detail=f"protocol {end.run_id}: {exc!r}")
+            elif not end.told and now - end.since >= END_WAIT_S:
+                end.told = True
+                self._core.raise_alarm(END_UNSAVED_ALARM, detail=f"protocol {end.run_id}")
+
+
+@dataclass
+class _PendingEnd:
+    run_id: int
+    future: Future[None]
+    since: float            # monotonic s when it was queued
+    told: bool = False      # the END_UNSAVED alarm was raised
