@@ -125,3 +125,14 @@ def wait_trial_ended(app: ExoGloveApp, timeout_s: float = 15.0) -> None:
     wait_until(lambda: app.state.trial.phase == "idle" and app.state.result is not None,
                timeout_s=timeout_s, what="trial ended")
     assert app.wait_idle()
+
+
+def protocol_request(repetitions: int, hold_s: float, rest_s: float, **kw: object
+                     ) -> rq.StartProtocol:
+    """An internal, confirmed StartProtocol of the cylinder grasp of the glue jar."""
+    base: dict[str, object] = {"client_id": -1, "grasp": "cylinder", "object_name": "glue_jar",
+                               "repetitions": repetitions, "sets": 1, "hold_s": hold_s,
+                               "rest_s": rest_s, "rest_between_sets_s": 30.0,
+                               "confirmed": True}
+    base.update(kw)
+    return rq.StartProtocol(**base)  # type: ignore[arg-type]

@@ -27,7 +27,13 @@ from sessions import db as sessions_db
 from sessions.store import SessionStore
 from sessions.store_protocols import ProtocolRun
 from tests.browser_util import assert_plain_words, wait_until
-from tests.drill_util import connect_glove, handle, make_app, prepare_patient_and_calibration
+from tests.drill_util import (
+    connect_glove,
+    handle,
+    make_app,
+    prepare_patient_and_calibration,
+    protocol_request,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -37,12 +43,7 @@ LOCKED = "database is locked"
 
 
 def _protocol(**kw: object) -> rq.StartProtocol:
-    base: dict[str, object] = {"client_id": -1, "grasp": "cylinder", "object_name": "glue_jar",
-                               "repetitions": 2, "sets": 1, "hold_s": HOLD_S,
-                               "rest_s": REST_S, "rest_between_sets_s": 30.0,
-                               "confirmed": True}
-    base.update(kw)
-    return rq.StartProtocol(**base)  # type: ignore[arg-type]
+    return protocol_request(**{"repetitions": 2, "hold_s": HOLD_S, "rest_s": REST_S, **kw})
 
 
 def _ready(tmp: Path) -> ExoGloveApp:

@@ -15,7 +15,13 @@ from sessions.errors import SessionStoreError
 from sessions.store import SessionStore
 from sessions.store_protocols import ExerciseProtocol
 from tests.browser_util import assert_plain_words, wait_until
-from tests.drill_util import connect_glove, handle, make_app, prepare_patient_and_calibration
+from tests.drill_util import (
+    connect_glove,
+    handle,
+    make_app,
+    prepare_patient_and_calibration,
+    protocol_request,
+)
 
 HOLD_S, REST_S = 4.0, 1.5
 
@@ -28,12 +34,7 @@ def app(tmp_path):
 
 
 def _protocol(**kw: object) -> rq.StartProtocol:
-    base: dict[str, object] = {"client_id": -1, "grasp": "cylinder", "object_name": "glue_jar",
-                               "repetitions": 3, "sets": 1, "hold_s": HOLD_S,
-                               "rest_s": REST_S, "rest_between_sets_s": 30.0,
-                               "confirmed": True}
-    base.update(kw)
-    return rq.StartProtocol(**base)  # type: ignore[arg-type]
+    return protocol_request(**{"repetitions": 3, "hold_s": HOLD_S, "rest_s": REST_S, **kw})
 
 
 def test_bad_protocols_are_refused_by_name(tmp_path):

@@ -157,15 +157,21 @@ TEST(force_setpoints_are_clamped_to_the_limit) {
   CHECK(rig.fw.axis(kIndex).setpoint == params::kLinearForceMaxN);
 }
 
-TEST(measured_over_force_latches_and_releases) {
-  Rig rig;
-  rig.open_and_arm();
-  // A motor twice as strong as the nominal model, held by a rigid object in FORCE mode: the
-  // duty cap (the nominal stall duty of the limit) lets twice the current through.
+// A motor twice as strong as the nominal model, held by a rigid object, commanded FORCE at
+// the limit: the duty cap (the nominal stall duty of the limit) lets twice the current
+// through. Returns the command, to keep sending.
+static Command press_a_strong_motor_on_a_rigid_object(Rig& rig) {
   rig.hal.plant.axis(kIndex).i_stall = 2 * kMotorStallCurrentA;
   rig.hal.plant.axis(kIndex).contact_k = 40000.0;
   auto c = Rig::command(Mode::FORCE, params::kLinearForceMaxN, kIndex);
   rig.send(c);
+  return c;
+}
+
+TEST(measured_over_force_latches_and_releases) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = press_a_strong_motor_on_a_rigid_object(rig);
   rig.run(4.0, &c);
   CHECK(has(rig.hal.events, "over_force"));
   CHECK(rig.fw.faults() & fault::OVER_FORCE);
@@ -299,6 +305,13 @@ TEST(stop_releases_and_disarms) {
   CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
 }
 
+// The index released all the way: OFF, at its open end, pressing nothing.
+static void check_opened(Rig& rig) {
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(rig.fw.axis(kIndex).position < 0.0005f);
+  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
+}
+
 // The gear does not back-drive: an axis left OFF where it pressed keeps pressing, so STOP
 // (and the watchdog) must open it too. It used to release only the axes still driven.
 TEST(stop_opens_a_digit_left_off_while_it_pressed) {
@@ -316,9 +329,7 @@ TEST(stop_opens_a_digit_left_off_while_it_pressed) {
   rig.run(0.05);
   CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
   rig.run(4.0);
-  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
-  CHECK(rig.fw.axis(kIndex).position < 0.0005f);
-  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
+  check_opened(rig);
 }
 
 // A faulted axis only opens: an OFF command in the middle of its release (a host holding
@@ -326,10 +337,7 @@ TEST(stop_opens_a_digit_left_off_while_it_pressed) {
 TEST(an_off_command_does_not_cut_a_faulted_axis_release_short) {
   Rig rig;
   rig.open_and_arm();
-  rig.hal.plant.axis(kIndex).i_stall = 2 * kMotorStallCurrentA;
-  rig.hal.plant.axis(kIndex).contact_k = 40000.0;
-  auto c = Rig::command(Mode::FORCE, params::kLinearForceMaxN, kIndex);
-  rig.send(c);
+  auto c = press_a_strong_motor_on_a_rigid_object(rig);
   for (int k = 0; k < 400 && !(rig.fw.faults() & fault::OVER_FORCE); ++k) rig.run(0.01, &c);
   CHECK(rig.fw.faults() & fault::OVER_FORCE);
   CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
@@ -338,9 +346,7 @@ TEST(an_off_command_does_not_cut_a_faulted_axis_release_short) {
   rig.run(0.01);
   CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
   rig.run(3.0, &off);
-  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
-  CHECK(rig.fw.axis(kIndex).position < 0.0005f);
-  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
+  check_opened(rig);
 }
 
 // ... but a release that stalled (a seized screw) is not driven again by every command.
