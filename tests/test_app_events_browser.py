@@ -1,6 +1,7 @@
 """A session's events and alarms in the Review tab, in real Chromium: a preview stopped with
-the Stop bar, the emulated glove connected, its cable pulled (an alarm the therapist
-acknowledges in the browser); the Review tab lists them in plain words with who acknowledged
+the Stop bar, then the emulated glove connected, a grasp on it stopped with the Stop bar and
+its cable pulled (an alarm the therapist acknowledges in the browser, filed with the glove's
+session, not the preview's); the Review tab lists them in plain words with who acknowledged
 the alarm and when, and the stored technical lines one click away. Screenshots in
 test-artifacts/."""
 
@@ -21,6 +22,7 @@ from tests.browser_util import (
     wait_until,
     with_operators,
 )
+from tests.drill_util import store_nominal_calibration
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -46,20 +48,31 @@ def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifa
     page.get_by_role("button", name="Stop (Esc key)").click()
     wait_until(lambda: app.state.result is not None and app.state.trial.phase == "idle",
                timeout_s=60, what="the stopped preview's result")
-    session_id = app.state.session_id
-    assert session_id is not None
+    preview_session = app.state.session_id
+    assert preview_session is not None
 
-    # The emulated glove connected, then its cable pulled: an alarm, acknowledged here.
+    # The emulated glove connected and a grasp on it stopped with the Stop bar; then its
+    # cable pulled: an alarm of the glove's session (not the preview's), acknowledged here.
+    store_nominal_calibration(app.store)
     page.get_by_role("tab", name="Glove").click()
     choose(page, "Glove port", "emulator")
     page.get_by_role("button", name="Connect glove", exact=True).click()
-    wait_until(lambda: app.state.glove.connected, timeout_s=60,
-               what=f"glove connected ({app.state.message})")
+    wait_until(lambda: app.state.glove.connected and app.state.calibration.valid,
+               timeout_s=60, what=f"glove connected and calibrated ({app.state.message})")
+    app.submit(rq.RunOnGlove(client_id=-1, grasp="cylinder", object_name="glue_jar",
+                             confirmed=True))
+    wait_until(lambda: app.state.trial.phase == "running" and app.state.trial.source == "glove",
+               timeout_s=30, what=f"the glove grasp runs ({app.state.message})")
+    page.get_by_role("button", name="Stop (Esc key)").click()
+    wait_until(lambda: app.state.trial.phase == "idle", timeout_s=60, what="the glove stopped")
+    session_id = app.state.session_id
+    assert session_id is not None and session_id != preview_session
     assert app.hub.emulator is not None
     app.hub.emulator.unplug()
     page.get_by_role("button", name="Acknowledge alarm").click(timeout=30_000)
     wait_until(lambda: not app.state.alarms, timeout_s=15, what="the alarm acknowledged")
     assert app.wait_idle()
+    assert "link_lost" not in [i.event.kind for i in session_events(app.store, preview_session)]
 
     items = session_events(app.store, session_id)
     kinds = [i.event.kind for i in items]
@@ -69,6 +82,9 @@ def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifa
     lost_words = event_words(lost)
 
     page.get_by_role("tab", name="Review").click()
+    view = next(iter(app.views.values()))
+    label = next(k for k, v in view._session_ids.items() if v == session_id)
+    choose(page, "Session", label)            # the glove's session, newer than the preview's
     page.get_by_role("button", name="Show its events and alarms").click()
     # The tab already lists this session's events as they were when the preview ended (Stop
     # alone): wait for the list the button asked for, which has the pulled cable too.
