@@ -9,7 +9,7 @@ brackets (`AppCore.raise_alarm`); that sentence is reused when it holds no code 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from app.words import (
     RAW_IDENTIFIERS,
@@ -146,12 +146,16 @@ def event_words(item: SessionEvent) -> EventWords:
                       _sentence(e.kind, e.detail, e.faults), ack, technical, e.operator or "")
 
 
-def events_table(items: list[SessionEvent]) -> tuple[str, str]:
+def events_table(items: list[SessionEvent], *, dated: bool = False) -> tuple[str, str]:
     """A session's events as two markdown blocks: the plain list, and its technical lines
-    (for the folder one click away)."""
+    (for the folder one click away). `dated`: each row gives its day too (events of no
+    one session, whose title has no date)."""
     if not items:
         return "Nothing was recorded in this session: no stops, faults or alarms.", ""
     words = [event_words(i) for i in items]
+    if dated:
+        words = [replace(w, when=f"{local_time_words(i.event.created_at, with_time=False)}, "
+                                 f"{w.when}") for w, i in zip(words, items, strict=True)]
     plain = ["| when | what happened | in control | alarm |", "|---|---|---|---|"]
     plain += [f"| {w.when} | **{w.heading}**: {_cell(w.sentence)} | {_cell(w.who) or '—'} | "
               f"{_cell(w.acknowledged) or '—'} |" for w in words]

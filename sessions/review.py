@@ -242,6 +242,23 @@ class SessionEvent:
     object_name: str | None
 
 
+STATION_EVENTS_SHOWN = 200
+"""How many of the station's own events (the newest) the Review tab lists."""
+
+
+def station_events(store: SessionStore, limit: int = STATION_EVENTS_SHOWN
+                   ) -> list[SessionEvent]:
+    """The station's own events, outside any session (an alarm before a patient's first
+    grasp, the glove's link or calibration while no session was on it): the newest `limit`,
+    in the order they happened."""
+    with store.reading() as db:
+        rows = list(db.query(
+            "SELECT * FROM (SELECT * FROM events WHERE session_id IS NULL"
+            " ORDER BY created_at DESC, id DESC LIMIT ?) ORDER BY created_at, id",
+            (v.integer("limit", limit, lo=1),)))
+    return [SessionEvent(Event.from_row(r), None, None) for r in rows]
+
+
 def session_events(store: SessionStore, session_id: int) -> list[SessionEvent]:
     """A session's events in the order they happened, each with its trial's grasp and
     object; who acknowledged an alarm, and when, is on the event."""

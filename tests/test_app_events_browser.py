@@ -12,8 +12,10 @@ import pytest
 from app import requests as rq
 from app.config import AppConfig
 from app.event_words import event_words
+from app.handlers.review import STATION_EVENTS_LABEL
 from app.wiring import build_app
-from sessions.review import session_events
+from app.words import local_time_words
+from sessions.review import session_events, station_events
 from tests.browser_util import (
     OPERATORS,
     assert_page_plain,
@@ -107,4 +109,18 @@ def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifa
     detail.click()
     technical.first.wait_for(timeout=15_000)
     page.screenshot(path=str(artifacts_dir / "events_2_technical.png"))
+
+    # The glove was connected while the preview's session was open: that is no preview
+    # event, it is the station's own, listed with its day under its own entry.
+    station = [i for i in station_events(app.store) if "glove connected" in i.event.detail]
+    assert len(station) == 1, [i.event.detail for i in station_events(app.store)]
+    choose(page, "Session", STATION_EVENTS_LABEL)
+    page.get_by_text(f"Events and alarms: {STATION_EVENTS_LABEL}").first.wait_for(
+        timeout=15_000)
+    rows = page.get_by_role("table").filter(has_text="what happened")
+    day = local_time_words(station[0].event.created_at, with_time=False)
+    assert day in rows.inner_text() and event_words(station[0]).heading in rows.inner_text()
+    rows.scroll_into_view_if_needed()
+    page.screenshot(path=str(artifacts_dir / "events_3_station.png"))
+    assert_page_plain(page)
     page.close()

@@ -97,6 +97,12 @@ def export_zip(store: SessionStore, patient: str, folder: str, *, exported_by: s
     return buffer.getvalue()
 
 
+STATION_EVENTS_ID = -1
+STATION_EVENTS_LABEL = "the station's own (outside any session)"
+"""The Review tab's entry for the events filed outside any session: alarms before a
+patient's first grasp, the glove's link and calibrations while no session was on it."""
+
+
 def session_label(session: Session) -> str:
     """A session as the Review tab names it, with who opened it: "session 3, emulated glove,
     17 Dec 2026, 09:15, T. Therapist"."""
@@ -167,6 +173,7 @@ class Review:
                        f"{device_kind_words(s.session.device_kind)} · "
                        f"{trial_status_words(tr.status, tr.stop_reason)} · {mark}{by}"] = tr.id
         by_label = {session_label(s.session): s.session.id for s in reversed(sessions)}
+        by_label[STATION_EVENTS_LABEL] = STATION_EVENTS_ID
         trends = "\n\n".join(x for x in (
             trend_rows(patient_trends(core.store, patient)),
             divergence_trend_words(core.store.divergence_trend(patient))) if x)
@@ -181,8 +188,12 @@ class Review:
             self._show_events(view, req.session_id)
 
     def _show_events(self, view: ClientView, session_id: int) -> None:
-        from sessions.review import session_events
+        from sessions.review import session_events, station_events
 
+        if session_id == STATION_EVENTS_ID:
+            plain, technical = events_table(station_events(self._core.store), dated=True)
+            view.show_events(f"Events and alarms: {STATION_EVENTS_LABEL}", plain, technical)
+            return
         if session_id <= 0:
             view.show_events("Events and alarms", "No session yet.", "")
             return
