@@ -172,7 +172,8 @@ class Review:
                 trials[f"#{tr.id} {tr.grasp_type} grasp, {object_words(tr.object_name)} · "
                        f"{device_kind_words(s.session.device_kind)} · "
                        f"{trial_status_words(tr.status, tr.stop_reason)} · {mark}{by}"] = tr.id
-        by_label = {session_label(s.session): s.session.id for s in reversed(sessions)}
+        by_label = {session_label(s.session): s.session.id for s in reversed(sessions)} or {
+            "—": 0}                                   # first: the patient's, or "No session yet"
         by_label[STATION_EVENTS_LABEL] = STATION_EVENTS_ID
         trends = "\n\n".join(x for x in (
             trend_rows(patient_trends(core.store, patient)),
