@@ -248,15 +248,10 @@ STATION_EVENTS_SHOWN = 200
 
 def station_events(store: SessionStore, limit: int = STATION_EVENTS_SHOWN
                    ) -> list[SessionEvent]:
-    """The station's own events, outside any session (an alarm before a patient's first
-    grasp, the glove's link or calibration while no session was on it): the newest `limit`,
-    in the order they happened."""
-    with store.reading() as db:
-        rows = list(db.query(
-            "SELECT * FROM (SELECT * FROM events WHERE session_id IS NULL"
-            " ORDER BY created_at DESC, id DESC LIMIT ?) ORDER BY created_at, id",
-            (v.integer("limit", limit, lo=1),)))
-    return [SessionEvent(Event.from_row(r), None, None) for r in rows]
+    """The station's own events (`SessionStore.station_events`: outside any session), the
+    newest `limit` of them, in the order they happened."""
+    limit = v.integer("limit", limit, lo=1)
+    return [SessionEvent(e, None, None) for e in store.station_events()[-limit:]]
 
 
 def session_events(store: SessionStore, session_id: int) -> list[SessionEvent]:
