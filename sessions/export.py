@@ -38,6 +38,7 @@ REDACTED = "(redacted)"
 
 # Column-name suffix to unit, longest suffix first.
 _UNITS: tuple[tuple[str, str], ...] = (
+    ("_nms_per_rad", "N·m·s/rad"), ("_nm_per_rad", "N·m/rad"),
     ("_torque_max_nm", "N·m"), ("_force_max_n", "N"), ("_rad_s", "rad/s"), ("_m_s", "m/s"),
     ("_nm", "N·m"), ("_n", "N"), ("_rad", "rad"), ("_frac", "fraction (0-1)"),
     ("_pct", "%"), ("_us", "µs"), ("_s", "s"), ("_m", "m"), ("_at", "ISO 8601 UTC"),

@@ -214,3 +214,20 @@ def test_pandas_reads_nan_only_where_the_database_has_null(tmp_path) -> None:
 def rows_of(path) -> list[dict[str, str]]:
     with path.open(newline="", encoding="utf-8") as f:
         return list(csv.DictReader(f))
+
+
+
+def test_hand_stiffness_and_damping_carry_their_own_units(db_path, tmp_path) -> None:
+    """A hand identification's stiffness is N·m/rad and its damping N·m·s/rad; the "_rad"
+    suffix alone made columns.csv (and the Parquet metadata) call them radians."""
+    with SessionStore(db_path, readonly=True) as store:
+        files = export(store, tmp_path, patient_code="P-0001", exported_by="t1")
+    units = {r["column"]: r["unit"] for r in csv.DictReader(files["columns"].open(
+        encoding="utf-8")) if r["table"] == "hand_identifications"}
+    for joint in ("mcp", "pip", "dip"):
+        for bound in ("", "_lo", "_hi"):
+            assert units[f"{joint}_stiffness{bound}_nm_per_rad"] == "N·m/rad"
+    for bound in ("", "_lo", "_hi"):
+        assert units[f"joint_damping{bound}_nms_per_rad"] == "N·m·s/rad"
+    assert column_unit("thumb_cmc_position_rad") == "rad"
+    assert column_unit("thumb_cmc_speed_rad_s") == "rad/s"
