@@ -205,7 +205,15 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
         raise v.fail("format", "parquet export needs pyarrow: pip install 'exoglove[parquet]'")
     scope = (session_scope(store, session_id) if session_id is not None
              else patient_scope(store, patient_code))  # type: ignore[arg-type]
-    out = private_dir(Path(out_dir).expanduser())   # 0700; every file in it 0600
+    out = Path(out_dir).expanduser()
+    other = "parquet" if fmt == "csv" else "csv"
+    if stale := sorted(t for t in TABLES if (out / f"{t}.{other}").exists()):
+        # This export rewrites its own format's files; the other format's would stay
+        # beside them, another patient's maybe, under this export's manifest.
+        raise v.fail("export folder", f"{out} holds an earlier {other} export "
+                                      f"({stale[0]}.{other}, ...): choose another folder, "
+                                      "or remove those files first")
+    out = private_dir(out)   # 0700; every file in it 0600
     files: dict[str, Path] = {}
     counts: dict[str, int] = {}
     units: list[tuple[str, str, str]] = []

@@ -231,3 +231,22 @@ def test_hand_stiffness_and_damping_carry_their_own_units(db_path, tmp_path) -> 
         assert units[f"joint_damping{bound}_nms_per_rad"] == "N·m·s/rad"
     assert column_unit("thumb_cmc_position_rad") == "rad"
     assert column_unit("thumb_cmc_speed_rad_s") == "rad/s"
+
+
+def test_a_folder_with_an_export_in_the_other_format_is_refused(db_path, tmp_path) -> None:
+    """Patient P-0002 exported as Parquet, then P-0001 as CSV without notes into the same
+    folder: P-0002's Parquet files (notes included) stayed beside the new files, under a
+    manifest that names P-0001 and says no notes. Now the second export is refused and
+    leaves the folder as it was."""
+    pytest.importorskip("pyarrow")
+    out = tmp_path / "out"
+    with SessionStore(db_path, readonly=True) as store:
+        export(store, out, patient_code="P-0002", fmt="parquet", exported_by="t1")
+        before = sorted(p.name for p in out.iterdir())
+        with pytest.raises(ValueError, match="earlier parquet export"):
+            export(store, out, patient_code="P-0001", include_notes=False, exported_by="t1")
+        assert sorted(p.name for p in out.iterdir()) == before
+        assert json.loads((out / "export.json").read_text())["scope"] == "patient P-0002"
+        export(store, out, patient_code="P-0001", fmt="parquet", exported_by="t1")  # same format: rewritten
+    assert json.loads((out / "export.json").read_text())["scope"] == "patient P-0001"
+    assert main(["export", "--db", str(db_path), "--patient", "P-0001", "--out", str(out)]) == 2
