@@ -45,7 +45,8 @@ _UNITS: tuple[tuple[str, str], ...] = (
     ("_mode", "glove.device.Mode (0 off, 1 force, 2 position, 3 release)"),
 )
 _SPECIAL_UNITS = {"faults": "glove.device.Fault bit flags", "max_error": "see error_unit",
-                  "fault_names": "glove.device.Fault names, '|'-separated"}
+                  "fault_names": "glove.device.Fault names, '|'-separated (UNKNOWN_0x...: bits"
+                                 " it does not name)"}
 
 
 def column_unit(column: str) -> str:
@@ -55,9 +56,13 @@ def column_unit(column: str) -> str:
 
 
 def fault_names(bits: int | None) -> str:
+    """The names of the fault flags set in `bits`, '|'-separated; bits no `Fault` names (a
+    newer firmware's) end it as UNKNOWN_0x..., never silently dropped."""
     if not bits:
         return ""
-    return "|".join(f.name or "" for f in Fault if f and f & bits)
+    names = [f.name or "" for f in Fault if f and f & bits]
+    unknown = int(bits) & ~sum(int(f) for f in Fault)
+    return "|".join([*names, *([f"UNKNOWN_{unknown:#x}"] if unknown else [])])
 
 
 def have_parquet() -> bool:

@@ -250,3 +250,24 @@ def test_a_folder_with_an_export_in_the_other_format_is_refused(db_path, tmp_pat
         export(store, out, patient_code="P-0001", fmt="parquet", exported_by="t1")  # same format: rewritten
     assert json.loads((out / "export.json").read_text())["scope"] == "patient P-0001"
     assert main(["export", "--db", str(db_path), "--patient", "P-0001", "--out", str(out)]) == 2
+
+
+def test_fault_bits_glove_device_does_not_name_are_not_dropped(tmp_path) -> None:
+    """A sample whose faults held only a bit `Fault` does not name (a newer firmware's)
+    was exported with empty fault_names, which reads as "no fault"."""
+    import dataclasses
+
+    from sessions.synthetic import write_samples
+
+    with SessionStore(tmp_path / "s.db") as store:
+        store.create_patient("P-0009", "left")
+        store.register_glove("g", "1.0.0")
+        session = store.start_session("P-0009", "g", operator="t", device_kind="emulator")
+        trial = store.start_trial(session.id, "tip", "pen", policy_name="p", policy_version="1")
+        bits = [Fault(512), Fault.OVER_FORCE | Fault(1024), Fault(0)]
+        write_samples(store, trial.id, (dataclasses.replace(observation(i / 10), faults=b)
+                                        for i, b in enumerate(bits)))
+        files = export(store, tmp_path / "out", session_id=session.id, exported_by="t1")
+    rows = list(csv.DictReader(files["samples"].open(encoding="utf-8")))
+    assert [(r["faults"], r["fault_names"]) for r in rows] == [
+        ("512", "UNKNOWN_0x200"), ("1026", "OVER_FORCE|UNKNOWN_0x400"), ("0", "")]
