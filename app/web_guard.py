@@ -12,7 +12,9 @@ same through the Host header. So, before viser sees a request:
   a websocket handshake must carry one (browsers always send it).
 
 Anything else gets 403 before the handshake completes, so no app message is ever sent; the
-refusal goes to the log and, through `WebGuard.sink`, to the session store's security log.
+refusal goes to the log and, through `WebGuard.sink`, to the session store's security log
+(at most MAX_REPORTS_PER_MINUTE of a kind a minute: the rest are counted, and the count is
+stored with the next one of that kind, or on its own once the minute is over).
 
 Then every frame a connection sends is screened before viser decodes it (`screen_frame`):
 binary msgpack only, at most MAX_FRAME_BYTES, one of the message types a viser browser sends
@@ -136,7 +138,8 @@ class GuardPolicy:
 class WebGuard:
     """The policy plus where refusals go: `sink` (set by the app) gets at most
     MAX_REPORTS_PER_MINUTE of each kind a minute (a flood of one kind hides no other); the
-    rest are counted into the next one of that kind."""
+    rest are counted into the next one of that kind, or, if none comes by the time the
+    window has room again, stored then as one summary (a flood that stops is still told)."""
 
     policy: GuardPolicy
     sink: Callable[[Refusal], None] | None = None
@@ -178,6 +181,9 @@ class WebGuard:
     _unreported: dict[str, int] = field(default_factory=dict, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
     _peers: dict[int, str] = field(default_factory=dict, repr=False)
+    _last_unreported: dict[str, Refusal] = field(default_factory=dict, repr=False)
+    _flush_timers: dict[str, threading.Timer] = field(default_factory=dict, repr=False)
+    report_window_s: float = 60.0   # the minute of MAX_REPORTS_PER_MINUTE
 
     def attach(self, server: Any) -> None:
         """Learn each viser client's peer address as it connects (`peer_of`). The callbacks
@@ -220,16 +226,42 @@ class WebGuard:
             self.refused += 1
             kind = refusal.kind
             window = self._windows[kind] = [t for t in self._windows.get(kind, [])
-                                            if now - t < 60.0]
+                                            if now - t < self.report_window_s]
             if len(window) >= MAX_REPORTS_PER_MINUTE:
                 self._unreported[kind] = self._unreported.get(kind, 0) + 1
+                self._last_unreported[kind] = refusal
+                if kind not in self._flush_timers:
+                    # NOTE: without this, a flood that stopped left its count in memory for
+                    # good: the security log showed 30 refusals of a thousand.
+                    timer = threading.Timer(window[0] + self.report_window_s - now,
+                                            self._flush_unreported, (kind,))
+                    timer.daemon = True
+                    self._flush_timers[kind] = timer
+                    timer.start()
                 return
             window.append(now)
             extra = self._unreported.pop(kind, 0)
-            sink = self.sink
+            self._last_unreported.pop(kind, None)
         if extra:
             refusal = Refusal(refusal.kind, refusal.source,
                               f"{refusal.detail} (+{extra} more refused, not stored)")
+        self._send(refusal)
+
+    def _flush_unreported(self, kind: str) -> None:
+        """The window has room again: store what is still counted of `kind` as one refusal
+        (the last one counted, with the count of the others), unless a new refusal took it."""
+        with self._lock:
+            self._flush_timers.pop(kind, None)
+            extra = self._unreported.pop(kind, 0)
+            last = self._last_unreported.pop(kind, None)
+            if not extra or last is None:
+                return
+            self._windows.setdefault(kind, []).append(time.monotonic())
+        more = f" (+{extra - 1} more refused, not stored)" if extra > 1 else ""
+        self._send(Refusal(last.kind, last.source, f"{last.detail}{more}"))
+
+    def _send(self, refusal: Refusal) -> None:
+        sink = self.sink
         if sink is not None:
             sink(refusal)        # the app logs and stores it
         else:
