@@ -101,10 +101,17 @@ def test_firmware_reset_mid_grasp_stops_and_nothing_moves_until_rearmed(app, emu
     trial = start_glove_trial(app, emulator.port)
     _past_the_silence_window(app)
     old_boot = app.hub.glove._boot_id  # type: ignore[union-attr]
+    mark = len(emulator.events)
     reset = emulator.reset_firmware()
     assert reset["detail_us"] != old_boot
     _assert_stopped_with_alarm(trial, "safety_stop")
-    # The restarted core is disarmed: it never drives an actuator again on its own.
+    # The restarted core counts its encoders from where the reset left the fingers (closed
+    # on the jar): the app's STOP homes every digit open to its end stop, and then the core
+    # is disarmed and never drives an actuator again on its own.
+    def homed() -> set[int]:
+        return {e["axis"] for e in emulator.events_named("homed", after=mark)}
+
+    wait_until(lambda: homed() == set(range(6)), timeout_s=10, what="every axis homed")
     after = len(emulator.events)
     app.submit(rq.AcknowledgeAlarm(client_id=-1, alarm_id=app.state.alarms[0].id))
     for a in app.state.alarms[1:]:

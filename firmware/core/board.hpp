@@ -42,6 +42,11 @@ class Hal {
   virtual ~Hal() = default;
   virtual uint64_t now_us() = 0;
   virtual int32_t encoder_counts(int axis) = 0;   // + is closing
+  // Whether count 0 is each axis' open end from power-up on. A board's quadrature encoders
+  // count from wherever power-up found the digit (a reset mid-grasp: a closed digit reads
+  // 0), so the core homes each axis open to its end stop before it runs it. The
+  // simulation's rig, which boots every episode with the hand at rest, open, says true.
+  virtual bool encoders_absolute() { return false; }
   virtual uint16_t current_adc(int axis) = 0;     // magnitude (DRV8801 VPROPI)
   virtual uint16_t fsr_adc(int sensor) = 0;
   virtual void drive(int axis, float duty, bool enable) = 0;  // duty in [-1, 1], + closes

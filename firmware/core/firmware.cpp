@@ -63,6 +63,7 @@ Firmware::Firmware(Hal& hal, const char* device_id, uint32_t boot_id)
     current_pid_[i] = Pid(kCurrentGains);
     position_pid_[i] = Pid(is_linear(i) ? kLinearPositionGains : kRotaryPositionGains);
     tables_[i] = PiecewiseLinear::line(is_linear(i) ? kNominalNPerA : kNominalNmPerA);
+    axes_[i].homed = hal_.encoders_absolute();
   }
   // FSR-402 force-conductance guide: about 1 N per 80 uS below 1000 uS (until calibrated).
   for (int j = 0; j < kNFsr; ++j) tables_[kNAxes + j] = PiecewiseLinear::line(1.0f / 80.0f);
@@ -155,7 +156,7 @@ struct Firmware::Handler {
     if (!fw.armed_) return fw.ack(MsgType::COMMAND, seq, AckStatus::NOT_ARMED);
     for (int i = 0; i < kNAxes; ++i)
       if (m.mode[i] > uint8_t(Mode::RELEASE)) return fw.ack(MsgType::COMMAND, seq, AckStatus::BAD_VALUE);
-    bool clamped = false;
+    bool clamped = false, unhomed = false;
     for (int i = 0; i < kNAxes; ++i) {
       AxisState& a = fw.axes_[i];
       Mode mode = Mode(m.mode[i]);
@@ -171,7 +172,9 @@ struct Firmware::Handler {
         v = 0;
       }
       // A faulted axis only opens, OFF asked for included: OFF alone would leave it closed.
-      if (a.faults != 0) mode = Mode::RELEASE;
+      // So does one not yet homed (its position is unknown): FORCE or POSITION is refused.
+      if (!a.homed) unhomed = unhomed || mode == Mode::FORCE || mode == Mode::POSITION;
+      if (a.faults != 0 || !a.homed) mode = Mode::RELEASE;
       if (mode == Mode::RELEASE) {
         // Open at the safe speed from wherever the axis is, then OFF.
         if (fw.needs_release(i)) fw.start_release(i);
@@ -183,7 +186,8 @@ struct Firmware::Handler {
     }
     fw.last_valid_us_ = fw.hal_.now_us();
     fw.last_cmd_seq_ = seq;
-    if (clamped) fw.ack(MsgType::COMMAND, seq, AckStatus::CLAMPED);
+    if (unhomed) fw.ack(MsgType::COMMAND, seq, AckStatus::BAD_STATE);
+    else if (clamped) fw.ack(MsgType::COMMAND, seq, AckStatus::CLAMPED);
   }
   void operator()(const proto::Heartbeat&) {
     if (fw.armed_) fw.last_valid_us_ = fw.hal_.now_us();
@@ -210,7 +214,10 @@ struct Firmware::Handler {
     for (int k = 0; k < t.n; ++k) { t.x[k] = m.x[k]; t.y[k] = m.y[k]; }
     if (!t.valid() || (m.target < kNAxes && !fw.table_fits_motor(m.target, t)))
       return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_VALUE);
-    if (m.target < kNAxes && fw.axes_[m.target].mode != Mode::OFF)
+    // Not under a running controller; a release (homing included) drives by position and
+    // only opens, so a table may arrive then (a host connecting after a STOP or a reset).
+    Mode mode = m.target < kNAxes ? fw.axes_[m.target].mode : Mode::OFF;
+    if (mode == Mode::FORCE || mode == Mode::POSITION)
       return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_STATE);
     fw.tables_[m.target] = t;
     fw.ack(MsgType::CAL_TABLE, seq, AckStatus::OK);
@@ -297,10 +304,12 @@ void Firmware::release_all(uint32_t fault) {
 
 // The gear does not back-drive: an OFF axis stays where it stopped, so it is released too
 // unless it is open, or its release already stalled (a seized drive is not driven again).
+// One not yet homed may be anywhere: it is released (homed) unless that stalled.
 bool Firmware::needs_release(int i) const {
   const AxisState& a = axes_[i];
   if (a.mode == Mode::RELEASE) return false;
   if (a.mode != Mode::OFF) return true;
+  if (!a.homed) return !(a.faults & proto::fault::STALL);
   float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
   bool open = a.position <= params::kPositionMin[i] + done;
   return !open && !(a.faults & proto::fault::STALL);
@@ -323,13 +332,47 @@ void Firmware::start_release(int i) {
   a.mode = Mode::RELEASE;
   a.release_target = a.position;
   a.stall_s = 0;
+  a.homing_s = 0;
   position_pid_[i].reset();
+}
+
+// One control tick of a homing release: opening at most home_duty; blocked at least
+// stall_duty for home_stall_s is the open end stop, where the stroke starts.
+float Firmware::home(int i, float duty, float dt_s) {
+  AxisState& a = axes_[i];
+  duty = clampf(duty, -safety.home_duty, 0.0f);
+  float slow = is_linear(i) ? safety.stall_speed_mps : safety.stall_speed_radps;
+  bool blocked = -duty >= safety.stall_duty && std::fabs(a.speed) < slow;
+  a.stall_s = blocked ? a.stall_s + dt_s : 0;
+  a.homing_s += dt_s;
+  if (a.stall_s >= safety.home_stall_s) {
+    float scale = is_linear(i) ? kCountsPerM : kCountsPerRad;
+    a.zero_counts = hal_.encoder_counts(i) - int32_t(std::lround(params::kPositionMin[i] * scale));
+    a.homed = true;
+    a.have_position = false;
+    a.position = params::kPositionMin[i];
+    a.speed = 0;
+    a.stall_s = 0;
+    a.mode = Mode::OFF;
+    hal_.event("homed", i, hal_.now_us(), 0);
+    return 0;
+  }
+  float speed = is_linear(i) ? params::kLinearReleaseSpeedMps : params::kRotaryReleaseSpeedRadps;
+  float stroke_s = (params::kPositionMax[i] - params::kPositionMin[i]) / speed;
+  if (a.homing_s > stroke_s + safety.home_timeout_s) {  // moved on past a whole stroke
+    a.faults |= proto::fault::STALL;
+    a.stall_s = 0;
+    a.mode = Mode::OFF;
+    hal_.event("home_failed", i, hal_.now_us(), 0);
+    return 0;
+  }
+  return duty;
 }
 
 void Firmware::sense(int i, float dt_s) {
   AxisState& a = axes_[i];
   float scale = is_linear(i) ? kCountsPerM : kCountsPerRad;
-  float pos = float(hal_.encoder_counts(i)) / scale;
+  float pos = float(hal_.encoder_counts(i) - a.zero_counts) / scale;
   if (a.have_position) {
     float v = (pos - a.position) / dt_s;
     a.speed += kSpeedSmoothing * (v - a.speed);
@@ -372,8 +415,11 @@ float Firmware::control(int i, float dt_s) {
       return position_pid_[i].update(a.setpoint, a.position, dt_s, 0, -1, position_duty_limit(i));
     case Mode::RELEASE: {
       float speed = is_linear(i) ? params::kLinearReleaseSpeedMps : params::kRotaryReleaseSpeedRadps;
-      float lo = params::kPositionMin[i];
       a.release_target = a.release_target - speed * dt_s;
+      // Not homed: the open end is where the drive stops moving (home), not a position.
+      if (!a.homed) return position_pid_[i].update(a.release_target, a.position, dt_s, 0,
+                                                    -safety.home_duty, 0);
+      float lo = params::kPositionMin[i];
       if (a.release_target < lo) a.release_target = lo;
       float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
       if (a.release_target <= lo && a.position <= lo + done) {
@@ -402,6 +448,7 @@ float Firmware::supervise(int i, float duty, float dt_s) {
     hal_.event("over_force", i, hal_.now_us(), 0);
     start_release(i);
   }
+  if (!a.homed) return a.mode == Mode::RELEASE ? home(i, duty, dt_s) : 0.0f;
   float margin = is_linear(i) ? safety.position_margin_m : safety.position_margin_rad;
   if ((a.position > params::kPositionMax[i] + margin || a.position < params::kPositionMin[i] - margin) &&
       !(a.faults & proto::fault::OVER_POSITION)) {

@@ -28,6 +28,13 @@ struct SafetyConfig {
   float stall_time_s = 1.0f;             // ... for this long: STALL
   float release_done_m = 0.0003f;        // release ends within this of the open end
   float release_done_rad = 0.02f;
+  // Homing (an axis whose open end is not known since power-up): its release opens at the
+  // release speed with at most home_duty, and ends where the drive, at least stall_duty,
+  // stops moving for home_stall_s: the open end stop, taken as the stroke's start. Longer
+  // than the stroke at the release speed plus home_timeout_s without that: STALL.
+  float home_duty = 0.4f;
+  float home_stall_s = 0.3f;
+  float home_timeout_s = 2.0f;
   // An actuator's table sets its duty cap and over-force trip, so one that under-reads the
   // motor (a current in mA, an FSR table sent to an actuator) would switch both off. Every
   // segment's slope lies within [low, high] x the nominal motor's, its reading at 0 A within
@@ -52,8 +59,11 @@ struct AxisState {
   float duty = 0;
   float release_target = 0;
   float stall_s = 0;
+  float homing_s = 0;        // time in the current homing release
   uint32_t faults = 0;       // latched per axis
   bool have_position = false;
+  bool homed = false;        // position is from the open end stop (else from power-up)
+  int32_t zero_counts = 0;   // the encoder's count at the open end
 };
 
 class Firmware {
@@ -86,6 +96,7 @@ class Firmware {
   bool needs_release(int i) const;
   bool table_fits_motor(int i, const PiecewiseLinear& t) const;
   void start_release(int i);
+  float home(int i, float duty, float dt_s);
   void send_telemetry();
   void ack(proto::MsgType type, uint16_t seq, proto::AckStatus status);
   template <class Msg> void send(const Msg& m);

@@ -72,7 +72,12 @@ class EmuHal : public exo::Hal {
  public:
   EmuHal(exo::emu::Plant& plant, Pty& pty) : plant_(plant), pty_(pty) {}
   uint64_t now_us() override { return mono_us(); }
-  int32_t encoder_counts(int axis) override { return plant_.encoder(axis); }
+  // As the board's quadrature encoders: counts since power-up (power_up()), not from the
+  // open end, so the core homes after every boot.
+  int32_t encoder_counts(int axis) override { return plant_.encoder(axis) - counts_at_power_up_[axis]; }
+  void power_up() {
+    for (int i = 0; i < exo::kNAxes; ++i) counts_at_power_up_[i] = plant_.encoder(i);
+  }
   uint16_t current_adc(int axis) override { return plant_.current_adc(axis); }
   uint16_t fsr_adc(int sensor) override { return plant_.fsr_adc(sensor); }
   void drive(int axis, float duty, bool enable) override { plant_.drive(axis, duty, enable); }
@@ -134,6 +139,7 @@ class EmuHal : public exo::Hal {
  private:
   exo::emu::Plant& plant_;
   Pty& pty_;
+  int32_t counts_at_power_up_[exo::kNAxes] = {};
 };
 
 void print_ready(const Pty& pty, const std::string& link, const char* id) {
@@ -262,6 +268,7 @@ int main(int argc, char** argv) {
   exo::emu::Plant plant(cfg);
   if (reveal_truth) print_truth(plant);
   EmuHal hal(plant, pty);
+  hal.power_up();
   auto fw = std::make_unique<exo::Firmware>(hal, device_id.c_str(), new_boot_id());
   apply_telemetry_rate(*fw, telemetry_hz);
   if (control.enabled) fcntl(0, F_SETFL, fcntl(0, F_GETFL) | O_NONBLOCK);
@@ -279,6 +286,7 @@ int main(int argc, char** argv) {
       // back-drive). A native-USB board also drops off the bus for a while.
       hal.reset_pending = false;
       for (int i = 0; i < exo::kNAxes; ++i) plant.drive(i, 0.0f, false);
+      hal.power_up();  // the encoders count from where the fingers are now
       uint32_t boot_id = new_boot_id();
       fw = std::make_unique<exo::Firmware>(hal, device_id.c_str(), boot_id);
       apply_telemetry_rate(*fw, telemetry_hz);

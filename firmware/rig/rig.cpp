@@ -37,6 +37,8 @@ class RigHal : public exo::Hal {
   explicit RigHal(exo::emu::Plant& plant) : plant_(plant) {}
   uint64_t now_us() override { return now_us_; }
   int32_t encoder_counts(int axis) override { return plant_.encoder(axis); }
+  // Every boot finds the model at rest, open (exo_rig_boot), as a homing would leave it.
+  bool encoders_absolute() override { return true; }
   uint16_t current_adc(int axis) override { return plant_.current_adc(axis); }
   // On the hand the FSR reads MuJoCo's fingertip contact force; on the bench, its weights.
   uint16_t fsr_adc(int sensor) override {

@@ -10,12 +10,19 @@
 namespace exo::test {
 
 struct RigHal : Hal {
+  explicit RigHal(bool relative_encoders = false) : absolute(!relative_encoders) {}
   emu::Plant plant{emu::PlantConfig{}};
   uint64_t t_us = 1000000;
   std::vector<uint8_t> out;
   std::vector<std::string> events;
   uint64_t now_us() override { return t_us; }
-  int32_t encoder_counts(int a) override { return plant.encoder(a); }
+  // Absolute (count 0 at the open end) unless a test asks for the board's relative counts,
+  // which count from where power_up() found the digits.
+  bool absolute;
+  int32_t counts_at_power_up[kNAxes] = {};
+  void power_up() { for (int i = 0; i < kNAxes; ++i) counts_at_power_up[i] = plant.encoder(i); }
+  int32_t encoder_counts(int a) override { return plant.encoder(a) - (absolute ? 0 : counts_at_power_up[a]); }
+  bool encoders_absolute() override { return absolute; }
   uint16_t current_adc(int a) override { return plant.current_adc(a); }
   uint16_t fsr_adc(int s) override { return plant.fsr_adc(s); }
   void drive(int a, float d, bool en) override { plant.drive(a, d, en); }
@@ -24,6 +31,8 @@ struct RigHal : Hal {
 };
 
 struct Rig {
+  // relative_encoders: the board's counts from power-up (set the plant, then power_up()).
+  explicit Rig(bool relative_encoders = false) : hal(relative_encoders) {}
   RigHal hal;
   Firmware fw{hal, "TEST-RIG", 7};
   uint16_t seq = 0;

@@ -573,3 +573,99 @@ TEST(force_setpoints_clamp_at_both_ends) {
 }
 
 RUN_TESTS()
+
+// The board's encoders count from power-up: after a reset with the index closed on a finger,
+// the core reads it as open. Until it has homed (opened to the end stop) it refuses to press
+// and only opens; the host's release homes it. Before homing, the finger stayed held (a
+// review's probe: 6.6 N, OVER_POSITION latched, ARM refused).
+static void close_the_index_on_a_finger_before_power_up(Rig& rig) {
+  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+  ax.contact_at = 0.005;
+  ax.x = 0.008;  // 3 mm into a 4 N/mm finger: 12 N, held by the gear
+  rig.hal.power_up();
+}
+
+TEST(after_a_reset_with_a_digit_closed_the_release_homes_it_open) {
+  Rig rig(true);
+  close_the_index_on_a_finger_before_power_up(rig);
+  rig.open_and_arm();
+  CHECK(rig.fw.armed());
+  CHECK_NEAR(rig.fw.axis(kIndex).position, 0.0, 1e-6);  // reads as open: it is not
+  auto press = Rig::command(Mode::FORCE, 3.0f, kIndex);
+  rig.send(press);
+  rig.run(0.05, &press);
+  CHECK(!rig.acks.empty() && rig.acks.back().status == uint8_t(AckStatus::BAD_STATE));
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
+  auto release = Rig::command(Mode::RELEASE, 0.0f);
+  rig.send(release);
+  rig.run(4.0, &release);
+  CHECK(has(rig.hal.events, "homed"));
+  for (int i = 0; i < kNAxes; ++i) CHECK(rig.fw.axis(i).mode == Mode::OFF);
+  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
+  CHECK(rig.hal.plant.axis(kIndex).x < 0.0005);
+  CHECK_NEAR(rig.fw.axis(kIndex).position, rig.hal.plant.axis(kIndex).x, 0.0005);
+  CHECK(rig.fw.faults() == 0);
+  // Homed, it runs: a position move lands where the plant is.
+  auto move = Rig::command(Mode::POSITION, 0.004f, kIndex);
+  rig.send(move);
+  rig.run(2.0, &move);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::BAD_STATE));  // only the refused one
+  CHECK_NEAR(rig.hal.plant.axis(kIndex).x, 0.004, 0.0005);
+}
+
+TEST(a_stop_after_a_reset_opens_a_closed_digit_without_arming) {
+  Rig rig(true);
+  close_the_index_on_a_finger_before_power_up(rig);
+  rig.send(Hello{kProtocolVersion});
+  rig.send(Stop{});
+  rig.run(4.0);
+  CHECK(!rig.fw.armed());
+  CHECK(has(rig.hal.events, "homed"));
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
+}
+
+TEST(a_homing_that_finds_no_end_stop_faults_stall_and_stays_unhomed) {
+  Rig rig(true);
+  rig.hal.plant.axis(kIndex).stop_k = 0;  // nothing stops it opening (a broken end stop)
+  rig.hal.power_up();
+  rig.open_and_arm();
+  auto release = Rig::command(Mode::RELEASE, 0.0f);
+  rig.send(release);
+  rig.run(6.0, &release);
+  CHECK(has(rig.hal.events, "home_failed"));
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(rig.fw.faults() & fault::STALL);
+  auto press = Rig::command(Mode::FORCE, 3.0f, kIndex);
+  rig.send(press);
+  rig.run(0.05, &press);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::BAD_STATE));
+  CHECK(rig.fw.axis(kIndex).mode != Mode::FORCE);
+}
+
+// A table is refused under a running controller, taken while an actuator releases (homing
+// after a reset included): a host reconnecting then sends its calibration at once.
+TEST(an_actuator_table_waits_for_no_controller_but_not_for_a_release) {
+  Rig rig(true);
+  close_the_index_on_a_finger_before_power_up(rig);
+  rig.send(Hello{kProtocolVersion});
+  rig.send(Stop{});
+  rig.run(0.1);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::RELEASE);
+  CalTable t;
+  t.target = kIndex; t.n_points = 2;
+  t.x[0] = 0; t.x[1] = 0.5f; t.y[0] = 0; t.y[1] = 0.5f * kNominalNPerA * 1.1f;
+  rig.send(t);
+  rig.run(0.05);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::OK));
+  rig.run(4.0);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  rig.send(Arm{});
+  auto press = Rig::command(Mode::FORCE, 3.0f, kIndex);
+  rig.send(press);
+  rig.run(0.2, &press);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::FORCE);
+  rig.send(t);
+  rig.run(0.05, &press);
+  CHECK(rig.acks.back().status == uint8_t(AckStatus::BAD_STATE));
+}
