@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import getpass
 import math
 import os
 from dataclasses import dataclass, field
@@ -38,8 +39,13 @@ def cli(flag: str, help: str) -> dict[str, Any]:
 
 
 def login_name() -> str:
-    """Who runs this process, for records made outside the app (CLI calibration, export)."""
-    return os.environ.get("USER") or "therapist"
+    """Who runs this process, for records made outside the app (CLI calibration, export):
+    the login name, else its user id's account, else the user id; never a made-up name (a
+    service or cron job has no USER, and "therapist" was recorded as who exported)."""
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no login name and no account for the user id
+        return f"uid {os.getuid()}"
 
 
 @dataclass(frozen=True)

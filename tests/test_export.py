@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import pwd
 from fractions import Fraction
 
 import pytest
@@ -271,3 +273,14 @@ def test_fault_bits_glove_device_does_not_name_are_not_dropped(tmp_path) -> None
     rows = list(csv.DictReader(files["samples"].open(encoding="utf-8")))
     assert [(r["faults"], r["fault_names"]) for r in rows] == [
         ("512", "UNKNOWN_0x200"), ("1026", "OVER_FORCE|UNKNOWN_0x400"), ("0", "")]
+
+
+def test_a_cli_export_without_user_names_the_account_not_a_made_up_name(
+        db_path, tmp_path, monkeypatch) -> None:
+    """A service or cron job has no USER: the export recorded "therapist" as who made it."""
+    for var in ("USER", "LOGNAME", "LNAME", "USERNAME"):
+        monkeypatch.delenv(var, raising=False)
+    assert main(["export", "--db", str(db_path), "--session", "1", "--out",
+                 str(tmp_path / "out")]) == 0
+    meta = json.loads((tmp_path / "out" / "export.json").read_text())
+    assert meta["exported_by"] == pwd.getpwuid(os.getuid()).pw_name
