@@ -4,10 +4,22 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
 
 # The accounts `with_operators` adds to a test app's database (app/sign_in.py).
 OPERATORS: dict[str, tuple[str, str]] = {"engineer": ("Test Engineer", "engineer secret 1"),
                                          "therapist": ("Test Therapist", "therapist secret 1")}
+
+
+def in_own_thread(fn: Callable[[], T]) -> T:
+    """Run fn on a thread of its own: asyncio.run needs a thread without a running event loop,
+    and the browser tests' Playwright (sync API) keeps one on the main thread of a test
+    worker that ran one before."""
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(fn).result()
 
 
 def with_operators(app):

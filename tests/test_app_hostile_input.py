@@ -7,10 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
-from typing import TypeVar
 
 import msgspec
 import pytest
@@ -28,16 +25,7 @@ from bench.fuzz_ws import (
     legit_browser,
     run,
 )
-from tests.browser_util import with_operators
-
-T = TypeVar("T")
-
-
-def _in_thread(fn: Callable[[], T]) -> T:
-    """Run fn on a thread of its own: asyncio.run needs a thread without a running event loop,
-    and the browser tests' Playwright (sync API) keeps one on the main thread."""
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        return pool.submit(fn).result()
+from tests.browser_util import in_own_thread, with_operators
 
 
 @pytest.fixture()
@@ -121,7 +109,7 @@ def test_forged_clicks_are_ignored_and_logged(app):
             for ws, reader in ((a, reader_a), (b, reader_b)):
                 await ws.close()
                 reader.cancel()
-    _in_thread(lambda: asyncio.run(scenario()))
+    in_own_thread(lambda: asyncio.run(scenario()))
 
 
 def test_malformed_frames_are_dropped_and_the_app_goes_on(app):
@@ -148,11 +136,11 @@ def test_malformed_frames_are_dropped_and_the_app_goes_on(app):
         finally:
             await a.close()
             reader.cancel()
-    _in_thread(lambda: asyncio.run(scenario()))
+    in_own_thread(lambda: asyncio.run(scenario()))
 
 
 def test_short_fuzz_campaign_crashes_nothing_and_changes_nothing(app):
-    result = _in_thread(lambda: run(app, messages=3000, clients=2, seed=3))
+    result = in_own_thread(lambda: run(app, messages=3000, clients=2, seed=3))
     assert result.crashes == 0
     assert result.changed == {}
     # The campaign runs until the app has read 3000 frames; each connection's camera message

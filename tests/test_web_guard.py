@@ -12,6 +12,7 @@ import websockets.asyncio.server as ws_server
 
 from app.web_guard import MAX_REPORTS_PER_MINUTE, GuardPolicy, Refusal, WebGuard, guarded_serve
 from sessions import SessionStore
+from tests.browser_util import in_own_thread
 
 FLOOD = 100
 
@@ -58,7 +59,7 @@ def test_a_flood_that_stops_is_still_counted_in_the_security_log(tmp_path) -> No
 
         guard = WebGuard(GuardPolicy("127.0.0.1"), sink=sink)
         guard.report_window_s = 1.0     # the minute, shortened
-        lines = asyncio.run(_serve_and_flood(guard, wait_s=0.0))
+        lines = in_own_thread(lambda: asyncio.run(_serve_and_flood(guard, wait_s=0.0)))
         assert all(line.startswith(b"HTTP/1.1 403") for line in lines)
         assert guard.refused == FLOOD
         assert len(store.security_events("host_refused")) == MAX_REPORTS_PER_MINUTE
