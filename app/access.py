@@ -41,11 +41,13 @@ class AccessConfigError(ValueError):
 @dataclass(frozen=True)
 class Verdict:
     """The answer to one try: `ok`, or refused; `wait_s` > 0 when tries are paused (then
-    the code was not compared), `failures` the address's wrong codes so far."""
+    the code was not compared), `failures` the address's wrong codes so far, `next_wait_s`
+    the pause a wrong answer has just started (0: the next try is read at once)."""
 
     ok: bool
     wait_s: float = 0.0
     failures: int = 0
+    next_wait_s: float = 0.0
 
     @property
     def locked_out(self) -> bool:
@@ -113,7 +115,7 @@ class AccessGate:
         s.failures += 1
         s.blocked_until_s = now + backoff_s(s.failures)
         self._global.append(now)
-        return Verdict(False, failures=s.failures)
+        return Verdict(False, failures=s.failures, next_wait_s=backoff_s(s.failures))
 
     def _source(self, source: str, now: float) -> _Source:
         s = self._sources.get(source)

@@ -85,19 +85,26 @@ class ClientView(PatientPanel, GraspPanel, GlovePanel, ReviewPanel):
         self._on_click(btn, unlock)
         self._prompt = [md, code, name, secret, btn, self._prompt_msg]
 
-    def refuse_code(self, wait: str | None = None) -> None:
-        """Say the code was refused; `wait`: how long before the next try is taken."""
-        self._prompt_msg.content = ("That code is not right." if wait is None else
-                                    f"Too many wrong codes from this address: try again "
-                                    f"in {wait}.")
+    def refuse_code(self, wait: str | None = None, next_wait: str | None = None) -> None:
+        """Say the code was refused; `wait`: how long before the next try is taken (this
+        one was not read); `next_wait`: the pause this wrong code started."""
+        self._prompt_msg.content = (
+            f"Too many wrong codes from this address: try again in {wait}." if wait else
+            "That code is not right." + (f" Too many wrong codes from this address: the "
+                                         f"next try is read in {next_wait}."
+                                         if next_wait else ""))
 
-    def refuse_sign_in(self, wait: str | None = None, no_accounts: bool = False) -> None:
-        """Say the sign-in was refused (never which of name and password was wrong)."""
+    def refuse_sign_in(self, wait: str | None = None, no_accounts: bool = False,
+                       next_wait: str | None = None) -> None:
+        """Say the sign-in was refused (never which of name and password was wrong);
+        `wait` and `next_wait` as for refuse_code."""
         self._prompt_msg.content = (
             "This station has no accounts yet: an engineer adds one with "
             "`exoglove operator add`." if no_accounts else
-            "That name and password do not match an account." if wait is None else
-            f"Too many failed sign-ins from this address: try again in {wait}.")
+            f"Too many failed sign-ins from this address: try again in {wait}." if wait else
+            "That name and password do not match an account." + (
+                f" Too many failed sign-ins from this address: the next try is read in "
+                f"{next_wait}." if next_wait else ""))
 
     def sign_out(self, why: str) -> None:
         """Take the UI and the scene away and show the sign-in prompt again, saying `why`."""

@@ -57,7 +57,10 @@ class Clock:
 def test_gate_limits_attempts_per_address_with_growing_backoff():
     clock = Clock()
     gate = AccessGate(CODE, clock=clock)
-    assert not any(gate.check("10.0.0.7", f"wrong-code-{i}").ok for i in range(FREE_FAILURES))
+    tries = [gate.check("10.0.0.7", f"wrong-code-{i}") for i in range(FREE_FAILURES)]
+    assert not any(t.ok for t in tries)
+    # The wrong code that starts the wait says so (the prompt tells when the next is read).
+    assert [t.next_wait_s for t in tries] == [0.0] * (FREE_FAILURES - 1) + [BACKOFF_BASE_S]
     locked = gate.check("10.0.0.7", CODE)          # right, but this address must wait
     assert not locked.ok and locked.wait_s == BACKOFF_BASE_S
     assert gate.check("10.0.0.8", CODE).ok         # another address is not blocked
@@ -144,8 +147,10 @@ def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog):
             page.get_by_text(answer).wait_for(timeout=30_000)
             page.close()
 
-        for i in range(FREE_FAILURES):
+        for i in range(FREE_FAILURES - 1):
             try_code(f"wrong-code-{i}", "not right")
+        # The wrong code that starts the wait says when the next try is read.
+        try_code(f"wrong-code-{FREE_FAILURES - 1}", "the next try is read in 30 s")
         try_code(CODE, "Too many wrong codes")
         assert app.wait_idle()
         assert not any(v.unlocked for v in app.views.values())

@@ -102,7 +102,8 @@ class Clients:
                                   f"{verdict.failures} wrong codes from this address, "
                                   f"wait {wait_words(verdict.wait_s)}")
         else:
-            view.refuse_code()
+            view.refuse_code(next_wait=wait_words(verdict.next_wait_s)
+                             if verdict.next_wait_s > 0 else None)
             core.log_security("code_failed", source,
                               f"browser {req.client_id}: wrong access code "
                               f"({verdict.failures} from this address)")
@@ -128,7 +129,9 @@ class Clients:
         if not verdict.locked_out and not core.store.operators():
             view.refuse_sign_in(no_accounts=True)
         else:
-            view.refuse_sign_in(wait_words(verdict.wait_s) if verdict.locked_out else None)
+            view.refuse_sign_in(wait_words(verdict.wait_s) if verdict.locked_out else None,
+                                next_wait=wait_words(verdict.next_wait_s)
+                                if verdict.next_wait_s > 0 else None)
         # The name only if it is an account's: a password typed into the name field
         # must not reach the log.
         known = any(o.name.casefold() == req.name.strip().casefold()
