@@ -143,7 +143,9 @@ struct Firmware::Handler {
           (a.position > params::kPositionMax[i] + margin || a.position < params::kPositionMin[i] - margin))
         keep |= proto::fault::OVER_POSITION;
       a.faults = keep;
-      a.stall_s = 0;
+      // A homing's blocked time goes on: ARMs closer than home_stall_s must not keep it
+      // from ever finding the end stop.
+      if (a.homed || a.mode != Mode::RELEASE) a.stall_s = 0;
       blocked = blocked || keep != 0;
     }
     if (blocked) return fw.ack(MsgType::ARM, seq, AckStatus::BAD_STATE);
@@ -337,12 +339,17 @@ void Firmware::start_release(int i) {
 }
 
 // One control tick of a homing release: opening at most home_duty; blocked at least
-// stall_duty for home_stall_s is the open end stop, where the stroke starts.
+// stall_duty for home_stall_s is the open end stop, where the stroke starts. Blocked means
+// not moving while the winding draws at least home_current_share of the stall current of
+// that duty: a drive without power (the motor supply off or still coming back after a
+// brown-out, a driver in shutdown) does not move either, and must not be taken for the stop.
 float Firmware::home(int i, float duty, float dt_s) {
   AxisState& a = axes_[i];
   duty = clampf(duty, -safety.home_duty, 0.0f);
   float slow = is_linear(i) ? safety.stall_speed_mps : safety.stall_speed_radps;
-  bool blocked = -duty >= safety.stall_duty && std::fabs(a.speed) < slow;
+  float stalled_a = -duty * params::kSupplyV / kMotorResistanceOhm;
+  bool pushing = -a.current_fast_a >= safety.home_current_share * stalled_a;
+  bool blocked = -duty >= safety.stall_duty && std::fabs(a.speed) < slow && pushing;
   a.stall_s = blocked ? a.stall_s + dt_s : 0;
   a.homing_s += dt_s;
   if (a.stall_s >= safety.home_stall_s) {

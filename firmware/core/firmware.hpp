@@ -30,10 +30,12 @@ struct SafetyConfig {
   float release_done_rad = 0.02f;
   // Homing (an axis whose open end is not known since power-up): its release opens at the
   // release speed with at most home_duty, and ends where the drive, at least stall_duty,
-  // stops moving for home_stall_s: the open end stop, taken as the stroke's start. Longer
+  // stops moving for home_stall_s, drawing current: the open end stop, taken as the
+  // stroke's start. Longer
   // than the stroke at the release speed plus home_timeout_s without that: STALL.
   float home_duty = 0.4f;
   float home_stall_s = 0.3f;
+  float home_current_share = 0.5f;  // ... and drawing this share of that duty's stall current
   float home_timeout_s = 2.0f;
   // An actuator's table sets its duty cap and over-force trip, so one that under-reads the
   // motor (a current in mA, an FSR table sent to an actuator) would switch both off. Every

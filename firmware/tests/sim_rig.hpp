@@ -25,7 +25,8 @@ struct RigHal : Hal {
   bool encoders_absolute() override { return absolute; }
   uint16_t current_adc(int a) override { return plant.current_adc(a); }
   uint16_t fsr_adc(int s) override { return plant.fsr_adc(s); }
-  void drive(int a, float d, bool en) override { plant.drive(a, d, en); }
+  bool motor_supply = true;  // false: the 12 V rail is off, the drivers move nothing
+  void drive(int a, float d, bool en) override { plant.drive(a, d, en && motor_supply); }
   void write(const uint8_t* p, size_t n) override { out.insert(out.end(), p, p + n); }
   void event(const char* name, int, uint64_t, uint64_t) override { events.push_back(name); }
 };

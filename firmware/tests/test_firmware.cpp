@@ -669,3 +669,44 @@ TEST(an_actuator_table_waits_for_no_controller_but_not_for_a_release) {
   rig.run(0.05, &press);
   CHECK(rig.acks.back().status == uint8_t(AckStatus::BAD_STATE));
 }
+
+// A drive without power does not move either: with the motor supply off (a brown-out's
+// rail still coming back), the closed index was declared homed where it was, and the gear
+// held the finger as before homing existed (a review's probe: 12 N held, then OVER_POSITION
+// and ARM refused). A homing needs the winding's current, so it fails instead; with the
+// supply back, the next release homes the digit open.
+TEST(a_homing_without_motor_power_fails_and_the_next_one_opens_the_digit) {
+  Rig rig(true);
+  close_the_index_on_a_finger_before_power_up(rig);
+  rig.hal.motor_supply = false;
+  rig.send(Hello{kProtocolVersion});
+  rig.send(Stop{});
+  rig.run(7.0);
+  CHECK(!has(rig.hal.events, "homed"));
+  CHECK(has(rig.hal.events, "home_failed"));
+  CHECK(rig.fw.faults() & fault::STALL);
+  rig.hal.motor_supply = true;
+  rig.send(Arm{});
+  auto release = Rig::command(Mode::RELEASE, 0.0f);
+  rig.send(release);
+  rig.run(4.0, &release);
+  CHECK(has(rig.hal.events, "homed"));
+  check_opened(rig);
+}
+
+// ARM cleared every axis' stall timer, so ARMs closer than the homing's 0.3 s kept it
+// pressing the end stop until it timed out (a review's probe).
+TEST(repeated_arms_do_not_keep_a_homing_from_ending) {
+  Rig rig(true);
+  rig.hal.power_up();
+  rig.open_and_arm();
+  auto release = Rig::command(Mode::RELEASE, 0.0f);
+  rig.send(release);
+  for (int k = 0; k < 20; ++k) {
+    rig.send(Arm{});
+    rig.run(0.1, &release);
+  }
+  for (int i = 0; i < kNAxes; ++i) CHECK(rig.fw.axis(i).mode == Mode::OFF);
+  CHECK(!has(rig.hal.events, "home_failed"));
+  CHECK(rig.fw.faults() == 0);
+}
