@@ -127,7 +127,7 @@ def test_locked_browser_sees_only_the_prompt(gated_app, chromium, artifacts_dir,
     assert CODE not in caplog.text and "not-the-code" not in caplog.text
 
 
-def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog):
+def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog, artifacts_dir):
     """Each try on a new page (a new websocket, a new viser client): after FREE_FAILURES
     wrong codes from this address even the right code is refused, every failure is stored
     in the security log, and the code is in no log or row."""
@@ -137,7 +137,7 @@ def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog):
                                   access_code=CODE, policy_path="scripted"))
     app = with_operators(ExoGloveApp(replace(parts, gate=AccessGate(CODE, clock=clock)))).start()
     try:
-        def try_code(code: str, answer: str) -> None:
+        def try_code(code: str, answer: str, shot: str | None = None) -> None:
             page = chromium.new_page(viewport={"width": 900, "height": 700})
             page.goto(f"http://127.0.0.2:{app.port}/")
             page.get_by_text("needs its access code").wait_for(timeout=60_000)
@@ -145,12 +145,15 @@ def test_reconnecting_gives_no_fresh_tries(tmp_path, chromium, caplog):
             settle(page)
             sign_in(page, *OPERATORS["therapist"])
             page.get_by_text(answer).wait_for(timeout=30_000)
+            if shot is not None:
+                page.screenshot(path=str(artifacts_dir / shot))
             page.close()
 
         for i in range(FREE_FAILURES - 1):
             try_code(f"wrong-code-{i}", "not right")
         # The wrong code that starts the wait says when the next try is read.
-        try_code(f"wrong-code-{FREE_FAILURES - 1}", "the next try is read in 30 s")
+        try_code(f"wrong-code-{FREE_FAILURES - 1}", "the next try is read in 30 s",
+                 shot="access_wait_starts.png")
         try_code(CODE, "Too many wrong codes")
         assert app.wait_idle()
         assert not any(v.unlocked for v in app.views.values())
