@@ -338,14 +338,14 @@ void Firmware::start_release(int i) {
   position_pid_[i].reset();
 }
 
-// One control tick of a homing release: opening at most home_duty; blocked at least
+// One control tick of a homing release: opening at most release_duty; blocked at least
 // stall_duty for home_stall_s is the open end stop, where the stroke starts. Blocked means
 // not moving while the winding draws at least home_current_share of the stall current of
 // that duty: a drive without power (the motor supply off or still coming back after a
 // brown-out, a driver in shutdown) does not move either, and must not be taken for the stop.
 float Firmware::home(int i, float duty, float dt_s) {
   AxisState& a = axes_[i];
-  duty = clampf(duty, -safety.home_duty, 0.0f);
+  duty = clampf(duty, -safety.release_duty, 0.0f);
   float slow = is_linear(i) ? safety.stall_speed_mps : safety.stall_speed_radps;
   float stalled_a = -duty * params::kSupplyV / kMotorResistanceOhm;
   bool pushing = -a.current_fast_a >= safety.home_current_share * stalled_a;
@@ -425,7 +425,7 @@ float Firmware::control(int i, float dt_s) {
       a.release_target = a.release_target - speed * dt_s;
       // Not homed: the open end is where the drive stops moving (home), not a position.
       if (!a.homed) return position_pid_[i].update(a.release_target, a.position, dt_s, 0,
-                                                    -safety.home_duty, 0);
+                                                    -safety.release_duty, 0);
       float lo = params::kPositionMin[i];
       if (a.release_target < lo) a.release_target = lo;
       float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
@@ -434,7 +434,8 @@ float Firmware::control(int i, float dt_s) {
         hal_.event("released", i, hal_.now_us(), 0);
         return 0;
       }
-      return position_pid_[i].update(a.release_target, a.position, dt_s, 0, -1, 0);
+      return position_pid_[i].update(a.release_target, a.position, dt_s, 0,
+                                     -safety.release_duty, 0);
     }
   }
   return 0;
@@ -463,7 +464,7 @@ float Firmware::supervise(int i, float duty, float dt_s) {
     hal_.event("over_position", i, hal_.now_us(), 0);
     if (a.mode != Mode::RELEASE) start_release(i);
   }
-  if (a.mode == Mode::RELEASE) duty = clampf(duty, -1.0f, 0.0f);
+  if (a.mode == Mode::RELEASE) duty = clampf(duty, -safety.release_duty, 0.0f);
   duty = clampf(duty, -1.0f, duty_cap(i));
   if (a.position >= params::kPositionMax[i] && duty > 0) duty = 0;
   if (a.position <= params::kPositionMin[i] && duty < 0) duty = 0;

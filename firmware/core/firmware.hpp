@@ -28,12 +28,15 @@ struct SafetyConfig {
   float stall_time_s = 1.0f;             // ... for this long: STALL
   float release_done_m = 0.0003f;        // release ends within this of the open end
   float release_done_rad = 0.02f;
+  // A release opens with at most this duty (the winding's stall force at it: 10 N on a
+  // digit's nut): a finger that will not extend (a contracture) is not pushed open with the
+  // motor's whole 25 N.
+  float release_duty = 0.4f;
   // Homing (an axis whose open end is not known since power-up): its release opens at the
-  // release speed with at most home_duty, and ends where the drive, at least stall_duty,
+  // release speed, and ends where the drive, at least stall_duty,
   // stops moving for home_stall_s, drawing current: the open end stop, taken as the
   // stroke's start. Longer
   // than the stroke at the release speed plus home_timeout_s without that: STALL.
-  float home_duty = 0.4f;
   float home_stall_s = 0.3f;
   float home_current_share = 0.5f;  // ... and drawing this share of that duty's stall current
   float home_timeout_s = 2.0f;

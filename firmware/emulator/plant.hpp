@@ -25,11 +25,14 @@ struct AxisPlant {
   double contact_k = 0;        // stiffness after contact
   double contact_c = 0;        // damping after contact
   double pos_max = 0;          // mechanical end stop (closing)
+  double open_at = 0;          // where opening stops: the end stop, or a finger that will not
+                               // extend (a test sets it above 0, with its stiffness in stop_k)
   double stop_k = 0;
   bool sense_stuck_high = false;  // fault injection: VPROPI shorted to the rail
   bool jammed = false;            // fault injection: the lead screw seized where it is
   // State.
   double x = 0, v = 0, amps = 0, load = 0;
+  double open_push = 0;        // what presses against opening's stop (>= 0)
 
   double true_force(double i) const {
     double a = std::fabs(i);
@@ -70,7 +73,8 @@ struct AxisPlant {
     if (x > contact_at) load = std::fmax(0.0, contact_k * (x - contact_at) + contact_c * v);
     double stop = 0;
     if (x > pos_max) stop = stop_k * (x - pos_max) + 50.0 * contact_c * v;
-    if (x < 0) stop = stop_k * x + 50.0 * contact_c * v;
+    if (x < open_at) stop = stop_k * (x - open_at) + 50.0 * contact_c * v;
+    open_push = x < open_at ? std::fmax(0.0, -stop) : 0.0;
     // Unpowered, the 1000:1 gear and lead screw do not back-drive.
     double a = (drive - load - stop) / mass;
     if (!enable) { v = 0; return; }

@@ -710,3 +710,33 @@ TEST(repeated_arms_do_not_keep_a_homing_from_ending) {
   CHECK(!has(rig.hal.events, "home_failed"));
   CHECK(rig.fw.faults() == 0);
 }
+
+// A finger that will not extend (a contracture, here stiff: 20 N/mm from 3 mm of stroke):
+// a release pushed it open with the motor's whole stall force (peak 27 N on the nut). It
+// opens with at most release_duty now, and the blocked release ends on STALL.
+TEST(a_release_pushes_a_finger_that_will_not_extend_with_at_most_its_duty) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::POSITION, 0.008f, kIndex);
+  rig.send(c);
+  rig.run(2.5, &c);
+  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+  ax.open_at = 0.003;
+  ax.stop_k = 20000.0;
+  rig.send(Stop{});
+  double peak = 0;
+  for (int k = 0; k < 400; ++k) {
+    rig.run(0.01);
+    peak = std::max(peak, ax.open_push);
+  }
+  double stall_force =
+      ax.true_force(rig.fw.safety.release_duty * params::kSupplyV / kMotorResistanceOhm);
+  std::printf("  finger that will not extend: peak push %.2f N (stall force at the release duty"
+              " %.2f N)\n", peak, stall_force);
+  double whole = ax.true_force(params::kSupplyV / kMotorResistanceOhm);  // the motor's stall
+  CHECK(peak > 0.5 * stall_force);  // it did push
+  CHECK(peak < 1.1 * stall_force);
+  CHECK(peak < 0.5 * whole);
+  CHECK(rig.fw.faults() & fault::STALL);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+}
