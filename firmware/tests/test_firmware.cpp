@@ -120,12 +120,19 @@ TEST(force_loop_yields_when_the_object_pushes_the_digit_open) {
   CHECK(rig.fw.faults() == 0);
 }
 
-TEST(watchdog_releases_within_300_ms_at_the_safe_speed) {
-  Rig rig;
+// Armed, the index moved to 8 mm in POSITION and held there; returns the command to keep
+// sending.
+static Command close_the_index_to_8_mm(Rig& rig) {
   rig.open_and_arm();
   auto c = Rig::command(Mode::POSITION, 0.008f, kIndex);
   rig.send(c);
   rig.run(2.5, &c);
+  return c;
+}
+
+TEST(watchdog_releases_within_300_ms_at_the_safe_speed) {
+  Rig rig;
+  auto c = close_the_index_to_8_mm(rig);
   float closed = rig.fw.axis(kIndex).position;
   uint64_t last = rig.hal.t_us;
   rig.send(Heartbeat{});
@@ -712,14 +719,11 @@ TEST(repeated_arms_do_not_keep_a_homing_from_ending) {
 }
 
 // A finger that will not extend (a contracture, here stiff: 20 N/mm from 3 mm of stroke):
-// a release pushed it open with the motor's whole stall force (peak 27 N on the nut). It
+// a release pushed it open with the motor's whole stall force (peak 28.9 N on the nut). It
 // opens with at most release_duty now, and the blocked release ends on STALL.
 TEST(a_release_pushes_a_finger_that_will_not_extend_with_at_most_its_duty) {
   Rig rig;
-  rig.open_and_arm();
-  auto c = Rig::command(Mode::POSITION, 0.008f, kIndex);
-  rig.send(c);
-  rig.run(2.5, &c);
+  close_the_index_to_8_mm(rig);
   emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
   ax.open_at = 0.003;
   ax.stop_k = 20000.0;
