@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -14,12 +14,27 @@ OPERATORS: dict[str, tuple[str, str]] = {"engineer": ("Test Engineer", "engineer
                                          "therapist": ("Test Therapist", "therapist secret 1")}
 
 
-def in_own_thread(fn: Callable[[], T]) -> T:
+def in_own_thread(fn: Callable[[], T], timeout_s: float = 300.0) -> T:
     """Run fn on a thread of its own: asyncio.run needs a thread without a running event loop,
     and the browser tests' Playwright (sync API) keeps one on the main thread of a test
-    worker that ran one before."""
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        return pool.submit(fn).result()
+    worker that ran one before. Its error is raised here; one that has not finished within
+    timeout_s fails the test."""
+    out: list[T] = []
+    errors: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            out.append(fn())
+        except BaseException as exc:  # noqa: BLE001 - raised again on the caller's thread
+            errors.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if errors:
+        raise errors[0]
+    assert out, f"did not finish within {timeout_s} s"
+    return out[0]
 
 
 def with_operators(app):

@@ -20,7 +20,7 @@ from websockets.exceptions import InvalidStatus
 from app.config import AppConfig
 from app.web_guard import GuardPolicy
 from app.wiring import build_app
-from tests.browser_util import open_app, wait_until, with_operators
+from tests.browser_util import in_own_thread, open_app, wait_until, with_operators
 from tests.conftest import CHROMIUM, CHROMIUM_ARGS
 
 pytestmark = pytest.mark.browser
@@ -74,17 +74,7 @@ def _try_websocket(port: int, uri_host: str, origin: str | None) -> str:
                 return f"open {len(first)}"
         except InvalidStatus as exc:
             return f"refused {exc.response.status_code}"
-    return _in_thread(attempt)
-
-
-def _in_thread(make_coro) -> str:
-    """asyncio.run in a thread of its own (Playwright's sync API holds this thread's loop)."""
-    out: list[str] = []
-    thread = threading.Thread(target=lambda: out.append(asyncio.run(make_coro())))
-    thread.start()
-    thread.join(60)
-    assert out, "the websocket attempt did not finish"
-    return out[0]
+    return in_own_thread(lambda: asyncio.run(attempt()), timeout_s=60)
 
 
 def _get(port: int, host: str) -> int:
