@@ -32,13 +32,12 @@ struct SafetyConfig {
   // digit's nut): a finger that will not extend (a contracture) is not pushed open with the
   // motor's whole 25 N.
   float release_duty = 0.4f;
-  // Homing (an axis whose open end is not known since power-up): its release opens at the
-  // release speed, and ends where the drive, at least stall_duty,
-  // stops moving for home_stall_s, drawing current: the open end stop, taken as the
-  // stroke's start. Longer
-  // than the stroke at the release speed plus home_timeout_s without that: STALL.
+  // Homing (an axis whose open end is not known since power-up) is its release, ended
+  // where the drive, at least stall_duty and drawing home_current_share of that duty's
+  // stall current, stops moving for home_stall_s: the open end stop, the stroke's start.
+  // Longer than the stroke at the release speed plus home_timeout_s without that: STALL.
   float home_stall_s = 0.3f;
-  float home_current_share = 0.5f;  // ... and drawing this share of that duty's stall current
+  float home_current_share = 0.5f;
   float home_timeout_s = 2.0f;
   // An actuator's table sets its duty cap and over-force trip, so one that under-reads the
   // motor (a current in mA, an FSR table sent to an actuator) would switch both off. Every
