@@ -99,13 +99,16 @@ def settle(page) -> None:
 
 
 def wait_until(predicate: Callable[[], bool], timeout_s: float = 10.0,
-               what: str = "condition") -> None:
+               what: str | Callable[[], str] = "condition") -> None:
+    """Poll `predicate` until true; `what` names the wait (a callable: read at the timeout,
+    so the message shows the state that never came right)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         if predicate():
             return
         time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+    words = what() if callable(what) else what
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {words}")
 
 
 def field(page, label: str):

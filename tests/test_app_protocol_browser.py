@@ -25,7 +25,7 @@ from tests.browser_util import (
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
-HOLD_S, REST_S = 5.0, 3.0
+HOLD_S, REST_S = 8.0, 3.0
 
 
 @pytest.fixture()
@@ -65,18 +65,27 @@ def test_a_three_repetition_protocol_stopped_in_the_second(glove_app, chromium, 
     page.get_by_text("repetition 1 of 3: the glove holds the grasp").wait_for(timeout=20_000)
 
     page.get_by_text("1 of 3 repetitions done.").wait_for(timeout=(HOLD_S + 20) * 1000)
+    # Counted at rest (still resting once read), where the runner is idle: the second
+    # repetition's periods are those beyond it, however late a busy browser shows it.
+    runner = app.glove_runner
+    assert runner is not None
+    start = runner.counters.periods
     assert app.state.protocol.phase == "resting", app.state.protocol
     page.screenshot(path=str(artifacts_dir / "protocol_1_resting.png"))
     assert_page_plain(page)
 
     page.get_by_text("repetition 2 of 3: the glove holds the grasp").wait_for(
         timeout=(REST_S + 15) * 1000)
-    runner = app.glove_runner
-    assert runner is not None
-    start = runner.counters.periods
     wait_until(lambda: runner.counters.periods >= start + 10, timeout_s=20,
                what="the second repetition closing")
     _press_stop(page)
+    wait_until(lambda: runner.stop_requested_period is not None
+               and runner.stop_requested_period > start, what="the Stop reaching the runner")
+    into, steps = runner.stop_requested_period - start, round(HOLD_S / runner.cfg.period_s)
+    assert into < steps, f"the Stop reached the runner {into} periods into a repetition " \
+        f"of {steps}: after it ended, not in it"
+    wait_until(lambda: app.state.protocol.phase == "ended", timeout_s=15,
+               what=lambda: f"the protocol ending ({app.state.protocol})")
     page.get_by_text("1 of 3 repetitions done. Ended in repetition 2").wait_for(timeout=15_000)
     time.sleep(REST_S + 1.0)             # the rest would have ended: no third repetition
     assert app.wait_idle()
