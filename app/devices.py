@@ -127,7 +127,7 @@ class DeviceHub:
         return [p.device for p in list_ports()]
 
     def connect_glove(self, port: str) -> tuple[GloveDevice, GloveStatus]:
-        """Open a glove ("emulator" starts one). The app polls `lost_reason` for the link."""
+        """Open a glove ("emulator" starts one). The app polls `link_loss` for the link."""
         from glove.serial_device import SerialConfig, SerialDevice
 
         emulator = None

@@ -48,6 +48,7 @@ RAW_IDENTIFIERS: tuple[str, ...] = (
     *(kind for kind in VIOLATION_KINDS if "_" in kind),
     *(f.name for f in FAULT_WORDS if f.name is not None),
     "safety_stopped", "current_force", "Errno", "MAPE", "Eq. ", "Traceback",
+    "readiness to read", "SerialException",
 )
 """What a clinician must never read: the code's and the store's names, and the machine's
 own words for an error."""

@@ -114,8 +114,9 @@ class ControlPath:
             self._trial = None
             self.stats.trials += 1
             k += 1
-            if self.device.lost_reason is not None:   # a real fault: counted, then reconnect
-                self.link_losses.append(self.device.lost_reason)
+            loss = self.device.link_loss
+            if loss is not None:   # a real fault: counted, then reconnect
+                self.link_losses.append(loss.detail)
                 while not self._stop.is_set():
                     try:
                         self.device.reconnect()

@@ -155,6 +155,15 @@ class LinkLostError(DeviceError):
     """The serial link closed or went silent."""
 
 
+@dataclass(frozen=True)
+class LinkLoss:
+    """Why a link dropped: `words` for the operator (what they can check), `detail` for the
+    log (the port's own error, which names no cause a clinician can act on)."""
+
+    words: str
+    detail: str
+
+
 class DeviceRefusedError(DeviceError):
     """The device answered a request with a refusal (`status`: the protocol's AckStatus
     name, e.g. BAD_VALUE)."""
@@ -225,7 +234,7 @@ class ReportsLinkLoss(Protocol):
     """A device behind a link that can drop (serial): the app polls it to raise an alarm."""
 
     @property
-    def lost_reason(self) -> str | None:
+    def link_loss(self) -> LinkLoss | None:
         """Why the link was lost; None while it is up."""
         ...
 

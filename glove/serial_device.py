@@ -54,6 +54,7 @@ from glove.device import (
     DeviceRefusedError,
     Fault,
     GraspTask,
+    LinkLoss,
     LinkLostError,
     Mode,
     Observation,
@@ -73,6 +74,9 @@ _MSG_COMMAND = p.MsgType["COMMAND"]
 _MSG_CAL_REQUEST = p.MsgType["CAL_REQUEST"]
 _MSG_HELLO = p.MsgType["HELLO"]
 _MSG_STOP = p.MsgType["STOP"]
+UNPLUGGED_WORDS = "the cable was unplugged or the glove lost power"
+"""A port that fails to read or write: what the operator can check (the port's own words say
+only that it closed)."""
 COMMAND_RESEND_FRAMES = 2
 """Telemetry frames that may come after a COMMAND without reflecting it before it is sent
 once more: one frame lost on the wire is no lost link."""
@@ -113,7 +117,7 @@ class SerialDevice:
         self.telemetry_rx_time_s = 0.0  # host monotonic time the latest telemetry arrived
         self._stop = threading.Event()
         self._threads: list[threading.Thread] = []
-        self._lost: str | None = None
+        self._lost: LinkLoss | None = None
         self._telemetry: Any = None
         self._telemetry_count = 0
         self._last_rx_s = 0.0
@@ -269,16 +273,21 @@ class SerialDevice:
                 pass
         self._ser = None
 
-    def _link_lost(self, why: str) -> None:
+    def _link_lost(self, words: str, detail: str) -> None:
+        """The link is down: `words` as the operator reads them, `detail` as the port said."""
         with self._cond:
             if self._lost is None:
-                self._lost = why
+                self._lost = LinkLoss(words, detail)
                 self._armed = False
             self._cond.notify_all()
 
+    def _silent_for(self, silent_s: float) -> None:
+        self._link_lost(f"the glove sent nothing for {silent_s:.1f} s",
+                        f"no telemetry for {silent_s:.2f} s")
+
     def _check_link(self) -> None:
         if self._lost is not None:
-            raise LinkLostError(f"serial link to {self.config.port} lost: {self._lost}")
+            raise LinkLostError(f"serial link to {self.config.port} lost: {self._lost.detail}")
 
     def _read_loop(self) -> None:
         ser = self._ser
@@ -288,14 +297,14 @@ class SerialDevice:
             try:
                 data = ser.read(max(1, ser.in_waiting))
             except (serial.SerialException, OSError, TypeError) as exc:
-                self._link_lost(f"read failed ({exc})")
+                self._link_lost(UNPLUGGED_WORDS, f"read failed ({exc})")
                 return
             now = time.monotonic()
             if not data:
                 # Bytes that came in while this read timed out mean this process was late
                 # (a collection, a busy core), not that the glove fell silent: read them.
                 if now - self._last_rx_s > self._silence_s and not self._unread_bytes():
-                    self._link_lost(f"no telemetry for {now - self._last_rx_s:.2f} s")
+                    self._silent_for(now - self._last_rx_s)
                     return
                 continue
             frames = self._rx.feed(data)
@@ -353,11 +362,12 @@ class SerialDevice:
         try:
             ser.write(data)
         except serial.SerialTimeoutException as exc:
-            self._link_lost(f"write timed out after {self.config.write_timeout_s} s")
+            self._link_lost(f"the glove took no command for {self.config.write_timeout_s:g} s",
+                            f"write timed out after {self.config.write_timeout_s} s")
             raise LinkLostError(f"serial link to {self.config.port} lost: write timed "
                                 "out") from exc
         except (serial.SerialException, OSError) as exc:
-            self._link_lost(f"write failed ({exc})")
+            self._link_lost(UNPLUGGED_WORDS, f"write failed ({exc})")
             raise LinkLostError(f"serial link to {self.config.port} lost: {exc}") from exc
 
     def _mark(self) -> float:
@@ -419,7 +429,7 @@ class SerialDevice:
             # The reader was held up, not the glove: give it one more period.
             return deadline + self.config.silence_timeout_s, True
         if left <= 0:
-            self._link_lost(f"no telemetry for {self.config.silence_timeout_s} s")
+            self._silent_for(self.config.silence_timeout_s)
             self._check_link()
         self._cond.wait(left)
         return deadline, extended
@@ -431,7 +441,7 @@ class SerialDevice:
         return self._info
 
     @property
-    def lost_reason(self) -> str | None:
+    def link_loss(self) -> LinkLoss | None:
         """Why the link was lost (None while it is up): for a UI that polls the link."""
         return self._lost
 

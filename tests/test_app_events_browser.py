@@ -15,6 +15,7 @@ from app.event_words import event_words
 from app.handlers.review import STATION_EVENTS_LABEL
 from app.wiring import build_app
 from app.words import local_time_words
+from glove.serial_device import UNPLUGGED_WORDS
 from sessions.review import session_events, station_events
 from tests.browser_util import (
     OPERATORS,
@@ -71,6 +72,11 @@ def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifa
     assert session_id is not None and session_id != preview_session
     assert app.hub.emulator is not None
     app.hub.emulator.unplug()
+    # The alarm says what to check, in plain words; the port's own error is kept for the log.
+    page.get_by_text(f"The glove link was lost: {UNPLUGGED_WORDS}.").first.wait_for(
+        timeout=30_000)
+    page.screenshot(path=str(artifacts_dir / "events_0_alarm.png"))
+    assert_page_plain(page)
     page.get_by_role("button", name="Acknowledge alarm").click(timeout=30_000)
     wait_until(lambda: not app.state.alarms, timeout_s=15, what="the alarm acknowledged")
     assert app.wait_idle()
@@ -81,7 +87,9 @@ def test_the_review_tab_lists_a_sessions_events_and_alarms(app, chromium, artifa
     assert "link_lost" in kinds and "operator_action" in kinds, kinds
     lost = next(i for i in items if i.event.kind == "link_lost")
     assert lost.event.acknowledged and lost.event.acknowledged_by == OPERATORS["engineer"][0]
+    assert lost.event.detail.endswith(")]") and "read failed (" in lost.event.detail
     lost_words = event_words(lost)
+    assert lost_words.sentence.startswith(f"The glove link was lost: {UNPLUGGED_WORDS}.")
 
     page.get_by_role("tab", name="Review").click()
     view = next(iter(app.views.values()))

@@ -45,6 +45,7 @@ from glove.params import default_params
 from glove.serial_device import SerialConfig
 from policy.safety import SafetyLimits
 from sim.device import SimDevice
+from tests.browser_util import assert_plain_words
 
 ABILITIES: tuple[type, ...] = (Resettable, ReportsLinkLoss, ReportsGraspOutcome, SnapshotsScene)
 PARAMS = default_params()
@@ -331,12 +332,14 @@ def test_a_lost_link_is_reported(rig: Rig) -> None:
     dev = rig.device
     assert isinstance(dev, ReportsLinkLoss)
     dev.reset(TASK)
-    assert dev.lost_reason is None
+    assert dev.link_loss is None
     rig.pull_link()
     with pytest.raises(LinkLostError):
         for _ in range(20):
             dev.step(one(INDEX, Mode.POSITION, 0.004))
-    assert dev.lost_reason
+    loss = dev.link_loss
+    assert loss is not None and loss.words and loss.detail
+    assert_plain_words(loss.words)      # the operator reads them in the alarm
     assert dev.stop().faults & Fault.LINK_LOST   # stop never raises once telemetry was seen
 
 

@@ -90,7 +90,7 @@ def test_telemetry_stall_then_resume_keeps_the_link(rig):
     emu.stall_telemetry(0.3)              # shorter than the host's 0.5 s silence timeout
     emu.stall_telemetry(0.0)              # and ended early
     dev.ping()
-    assert dev.lost_reason is None
+    assert dev.link_loss is None
     assert dev.telemetry_count >= count
 
 
@@ -106,7 +106,7 @@ def test_reset_gives_a_new_boot_id_disarmed_with_the_reset_flag(rig):
     deadline = time.monotonic() + 2.0
     while not dev.step(Command.all(Mode.OFF)).faults & Fault.RESET:
         assert time.monotonic() < deadline, "no RESET within 2 s of the restart"
-    assert dev.lost_reason is None
+    assert dev.link_loss is None
     assert dev.observation().faults & Fault.NOT_ARMED
     dev.reconnect()
     obs = dev.observation()

@@ -18,6 +18,7 @@ from app.messages import Tick
 from app.runners import Runners
 from app.state import CalibrationStatus, GloveStatus
 from glove.device import DeviceError, Fault, ReportsLinkLoss, SnapshotsScene
+from glove.protocol import SPEC
 from glove.serial_device import SerialDevice
 from sessions.errors import SessionStoreError
 
@@ -111,14 +112,15 @@ class GloveLink:
         del msg
         core = self._core
         dev = core.hub.glove
-        why = dev.lost_reason if isinstance(dev, ReportsLinkLoss) else None
-        self._follow_glove(dev, lost=bool(why))
-        if why and core.state.glove.connected:
+        loss = dev.link_loss if isinstance(dev, ReportsLinkLoss) else None
+        self._follow_glove(dev, lost=loss is not None)
+        if loss is not None and core.state.glove.connected:
             g = core.state.glove
             core.set(glove=GloveStatus(g.kind, g.port, False, g.identity, g.firmware,
-                                       f"link lost: {why}"))
+                                       f"link lost: {loss.words}"))
             if self._runners.glove is not None:
                 self._runners.glove.request_stop()
-            core.raise_alarm(f"The glove link was lost ({why}). The glove's own watchdog "
-                             "opens it within 0.3 s. Check the cable, then reconnect.",
-                             kind="link_lost", about="glove")
+            core.raise_alarm(f"The glove link was lost: {loss.words}. The glove's own "
+                             f"watchdog opens it within {SPEC.heartbeat_timeout_s:g} s. Check "
+                             "the cable, then reconnect.", kind="link_lost",
+                             detail=loss.detail, about="glove")
