@@ -216,8 +216,9 @@ struct Firmware::Handler {
     for (int k = 0; k < t.n; ++k) { t.x[k] = m.x[k]; t.y[k] = m.y[k]; }
     if (!t.valid() || (m.target < kNAxes && !fw.table_fits_motor(m.target, t)))
       return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_VALUE);
-    // Not under a running controller; a release (homing included) drives by position and
-    // only opens, so a table may arrive then (a host connecting after a STOP or a reset).
+    // Not under a running controller; a release (homing and a stalled release's ease
+    // included) drives by position, so a table may arrive then (a host connecting after a
+    // STOP or a reset).
     Mode mode = m.target < kNAxes ? fw.axes_[m.target].mode : Mode::OFF;
     if (mode == Mode::FORCE || mode == Mode::POSITION)
       return fw.ack(MsgType::CAL_TABLE, seq, AckStatus::BAD_STATE);
@@ -335,7 +336,30 @@ void Firmware::start_release(int i) {
   a.release_target = a.position;
   a.stall_s = 0;
   a.homing_s = 0;
+  a.easing = false;
   position_pid_[i].reset();
+}
+
+void Firmware::start_ease(int i) {
+  AxisState& a = axes_[i];
+  a.easing = true;
+  a.ease_target = a.position + (is_linear(i) ? safety.ease_m : safety.ease_rad);
+  a.easing_s = 0;
+  position_pid_[i].reset();
+}
+
+// One control tick of an ease: back towards closing until ease_target or ease_s, then OFF.
+float Firmware::ease(int i, float dt_s) {
+  AxisState& a = axes_[i];
+  a.easing_s += dt_s;
+  float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
+  if (a.position >= a.ease_target - done || a.easing_s >= safety.ease_s) {
+    a.mode = Mode::OFF;
+    a.easing = false;
+    hal_.event("eased", i, hal_.now_us(), int32_t(a.easing_s * 1e3f));
+    return 0;
+  }
+  return position_pid_[i].update(a.ease_target, a.position, dt_s, 0, 0, safety.ease_duty);
 }
 
 // One control tick of a homing release: opening at most release_duty; blocked at least
@@ -421,6 +445,7 @@ float Firmware::control(int i, float dt_s) {
     case Mode::POSITION:
       return position_pid_[i].update(a.setpoint, a.position, dt_s, 0, -1, position_duty_limit(i));
     case Mode::RELEASE: {
+      if (a.easing) return ease(i, dt_s);
       float speed = is_linear(i) ? params::kLinearReleaseSpeedMps : params::kRotaryReleaseSpeedRadps;
       a.release_target = a.release_target - speed * dt_s;
       // Not homed: the open end is where the drive stops moving (home), not a position.
@@ -464,7 +489,8 @@ float Firmware::supervise(int i, float duty, float dt_s) {
     hal_.event("over_position", i, hal_.now_us(), 0);
     if (a.mode != Mode::RELEASE) start_release(i);
   }
-  if (a.mode == Mode::RELEASE) duty = clampf(duty, -safety.release_duty, 0.0f);
+  if (a.mode == Mode::RELEASE)
+    duty = a.easing ? clampf(duty, 0.0f, safety.ease_duty) : clampf(duty, -safety.release_duty, 0.0f);
   duty = clampf(duty, -1.0f, duty_cap(i));
   if (a.position >= params::kPositionMax[i] && duty > 0) duty = 0;
   if (a.position <= params::kPositionMin[i] && duty < 0) duty = 0;
@@ -481,7 +507,7 @@ float Firmware::supervise(int i, float duty, float dt_s) {
     a.faults |= proto::fault::STALL;
     hal_.event("stall", i, hal_.now_us(), 0);
     a.stall_s = 0;
-    if (a.mode == Mode::RELEASE) { a.mode = Mode::OFF; return 0; }
+    if (a.mode == Mode::RELEASE) { start_ease(i); return 0; }
     start_release(i);
     return 0;
   }

@@ -32,6 +32,14 @@ struct SafetyConfig {
   // digit's nut): a finger that will not extend (a contracture) is not pushed open with the
   // motor's whole 25 N.
   float release_duty = 0.4f;
+  // A homed release that stalls short of the open end (a finger that will not extend, a
+  // seized screw) eases back ease_m (rotary: ease_rad) towards closing, with at most
+  // ease_duty, for at most ease_s: the gear does not back-drive, so OFF where it stalled
+  // would keep on the finger the push it reached (up to release_duty's 10 N).
+  float ease_m = 0.001f;
+  float ease_rad = 0.05f;
+  float ease_duty = 0.2f;
+  float ease_s = 0.5f;
   // Homing (an axis whose open end is not known since power-up) is its release, ended
   // where the drive, at least stall_duty and drawing home_current_share of that duty's
   // stall current, stops moving for home_stall_s: the open end stop, the stroke's start.
@@ -64,6 +72,9 @@ struct AxisState {
   float release_target = 0;
   float stall_s = 0;
   float homing_s = 0;        // time in the current homing release
+  bool easing = false;       // a stalled release backing off its push (mode stays RELEASE)
+  float ease_target = 0;     // where the ease ends (m or rad)
+  float easing_s = 0;        // time in the ease
   uint32_t faults = 0;       // latched per axis
   bool have_position = false;
   bool homed = false;        // position is from the open end stop (else from power-up)
@@ -101,6 +112,8 @@ class Firmware {
   bool table_fits_motor(int i, const PiecewiseLinear& t) const;
   void start_release(int i);
   float home(int i, float duty, float dt_s);
+  void start_ease(int i);
+  float ease(int i, float dt_s);
   void send_telemetry();
   void ack(proto::MsgType type, uint16_t seq, proto::AckStatus status);
   template <class Msg> void send(const Msg& m);

@@ -720,27 +720,37 @@ TEST(repeated_arms_do_not_keep_a_homing_from_ending) {
 
 // A finger that will not extend (a contracture, here stiff: 20 N/mm from 3 mm of stroke):
 // a release pushed it open with the motor's whole stall force (peak 28.9 N on the nut). It
-// opens with at most release_duty now, and the blocked release ends on STALL.
-TEST(a_release_pushes_a_finger_that_will_not_extend_with_at_most_its_duty) {
+// opens with at most release_duty now, and the blocked release ends on STALL; then it eases
+// back off the finger, which the gear (it does not back-drive) had kept pushed at 11.1 N.
+TEST(a_release_pushes_a_finger_that_will_not_extend_with_at_most_its_duty_then_eases_off) {
   Rig rig;
   close_the_index_to_8_mm(rig);
   emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
   ax.open_at = 0.003;
   ax.stop_k = 20000.0;
   rig.send(Stop{});
-  double peak = 0;
+  double peak = 0, stalled_at = 0;
   for (int k = 0; k < 400; ++k) {
     rig.run(0.01);
     peak = std::max(peak, ax.open_push);
+    if (stalled_at == 0 && rig.fw.axis(kIndex).easing) stalled_at = ax.x;
   }
   double stall_force =
       ax.true_force(rig.fw.safety.release_duty * params::kSupplyV / kMotorResistanceOhm);
   std::printf("  finger that will not extend: peak push %.2f N (stall force at the release duty"
-              " %.2f N)\n", peak, stall_force);
+              " %.2f N), %.2f N once eased %.2f mm back\n", peak, stall_force, ax.open_push,
+              (ax.x - stalled_at) * 1e3);
   double whole = ax.true_force(params::kSupplyV / kMotorResistanceOhm);  // the motor's stall
   CHECK(peak > 0.5 * stall_force);  // it did push
   CHECK(peak < 1.1 * stall_force);
   CHECK(peak < 0.5 * whole);
   CHECK(rig.fw.faults() & fault::STALL);
+  CHECK(has(rig.hal.events, "eased"));
   CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(ax.open_push < 0.1 * peak);              // the finger is no longer pushed
+  CHECK(stalled_at > 0 && ax.x > stalled_at);    // by backing off, towards closing ...
+  CHECK(ax.x - stalled_at <= rig.fw.safety.ease_m + 0.0002);   // ... by no more than the ease
+  double held = ax.x;
+  rig.run(2.0);
+  CHECK(ax.x == held);                           // and nothing drives it after that
 }
