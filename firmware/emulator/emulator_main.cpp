@@ -72,12 +72,10 @@ class EmuHal : public exo::Hal {
  public:
   EmuHal(exo::emu::Plant& plant, Pty& pty) : plant_(plant), pty_(pty) {}
   uint64_t now_us() override { return mono_us(); }
-  // As the board's quadrature encoders: counts since power-up (power_up()), not from the
-  // open end, so the core homes after every boot.
-  int32_t encoder_counts(int axis) override { return plant_.encoder(axis) - counts_at_power_up_[axis]; }
-  void power_up() {
-    for (int i = 0; i < exo::kNAxes; ++i) counts_at_power_up_[i] = plant_.encoder(i);
-  }
+  // As the board's quadrature encoders: counts since power-up, not from the open end, so
+  // the core homes after every boot.
+  int32_t encoder_counts(int axis) override { return plant_.encoder_since_power_up(axis); }
+  void power_up() { plant_.power_up(); }
   uint16_t current_adc(int axis) override { return plant_.current_adc(axis); }
   uint16_t fsr_adc(int sensor) override { return plant_.fsr_adc(sensor); }
   void drive(int axis, float duty, bool enable) override { plant_.drive(axis, duty, enable); }
@@ -139,7 +137,6 @@ class EmuHal : public exo::Hal {
  private:
   exo::emu::Plant& plant_;
   Pty& pty_;
-  int32_t counts_at_power_up_[exo::kNAxes] = {};
 };
 
 void print_ready(const Pty& pty, const std::string& link, const char* id) {

@@ -120,10 +120,14 @@ class Plant {
   void drive(int i, float duty, bool enable) { duty_[i] = duty; enable_[i] = enable; }
   float duty(int i) const { return duty_[i]; }
   bool enabled(int i) const { return enable_[i]; }
+  // The count at the nut's true position (0 at the open end): what a board homes towards.
   int32_t encoder(int i) const {
     double scale = is_linear(i) ? kCountsPerM : kCountsPerRad;
     return int32_t(std::floor(axes_[i].x * scale));
   }
+  // As the board's quadrature encoders count: from where power_up() found the nut.
+  void power_up() { for (int i = 0; i < kNAxes; ++i) counts_at_power_up_[i] = encoder(i); }
+  int32_t encoder_since_power_up(int i) const { return encoder(i) - counts_at_power_up_[i]; }
   uint16_t current_adc(int i) {
     if (axes_[i].sense_stuck_high) return kAdcFullScale;
     std::normal_distribution<double> n(0.0, cfg_.current_noise_a);
@@ -195,6 +199,7 @@ class Plant {
   PlantConfig cfg_;
   std::mt19937 rng_;
   AxisPlant axes_[kNAxes];
+  int32_t counts_at_power_up_[kNAxes] = {};
   float duty_[kNAxes] = {};
   bool enable_[kNAxes] = {};
   double weight_g_[kNFsr] = {};

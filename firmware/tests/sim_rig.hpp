@@ -19,9 +19,10 @@ struct RigHal : Hal {
   // Absolute (count 0 at the open end) unless a test asks for the board's relative counts,
   // which count from where power_up() found the digits.
   bool absolute;
-  int32_t counts_at_power_up[kNAxes] = {};
-  void power_up() { for (int i = 0; i < kNAxes; ++i) counts_at_power_up[i] = plant.encoder(i); }
-  int32_t encoder_counts(int a) override { return plant.encoder(a) - (absolute ? 0 : counts_at_power_up[a]); }
+  void power_up() { plant.power_up(); }
+  int32_t encoder_counts(int a) override {
+    return absolute ? plant.encoder(a) : plant.encoder_since_power_up(a);
+  }
   bool encoders_absolute() override { return absolute; }
   uint16_t current_adc(int a) override { return plant.current_adc(a); }
   uint16_t fsr_adc(int s) override { return plant.fsr_adc(s); }
