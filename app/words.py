@@ -16,7 +16,7 @@ import numpy as np
 
 from glove.calibration_hand_fit import HandIdentification
 from glove.calibration_results import CalibrationResult, max_error_in_store_units, max_error_unit
-from glove.device import ACTUATORS, ROTARY
+from glove.device import ACTUATORS, ROTARY, Fault
 from glove.fault_words import FAULT_WORDS, fault_words
 from glove.params import GloveParams
 from policy.holding_table import GraspNeed, Shortfall
@@ -152,6 +152,10 @@ def stop_words(v: Violation) -> str:
                     "refused it, stopped and opened.")
         return "The grasp controller failed; the glove stopped and opened."
     if v.kind == "device_fault":
+        if v.faults & Fault.STALL and digit is not None:   # a release that could not open it
+            return (f"The {digit} could not open: {FAULT_WORDS[Fault.STALL]}. The glove "
+                    "stopped pushing it open. Check the patient's hand: the "
+                    f"{digit} may still be partly closed.")
         return f"The glove stopped: {fault_words(v.faults)}."
     if v.kind == "plant_fault":
         # A simulation preview, or the emulated glove's simulated hand: never the glove's.

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from glove.device import (
+    ACTUATORS,
     ROTARY,
     STOP_FAULTS,
     Command,
@@ -128,6 +129,16 @@ Listener = Callable[[object], None]
 
 _OPEN_MARGIN_M = 0.0005     # an actuator this near its open end counts as open
 _OPEN_MARGIN_RAD = 0.03
+
+
+def _stalled_opening(obs: Observation, low: tuple[float, ...],
+                     margin: tuple[float, ...]) -> int | None:
+    """The actuator whose release stalled: of those not yet open, the one moving least
+    towards open for its release speed (the others still open at it); None if all are open."""
+    release = default_limits().release_speed
+    shut = [i for i, (x, lo, m) in enumerate(zip(obs.position, low, margin, strict=True))
+            if x > lo + m]
+    return max(shut, key=lambda i: obs.speed[i] / release[i], default=None)
 
 
 class GraspRunner:
@@ -267,9 +278,11 @@ class GraspRunner:
             if new:
                 # STALL: an actuator that cannot open; HEARTBEAT_TIMEOUT: this host fell
                 # silent for the watchdog's time and the firmware released by itself.
-                cause = ": an actuator could not open" if new & Fault.STALL else ""
+                stuck = _stalled_opening(latest, low, margin) if new & Fault.STALL else None
+                cause = "" if not new & Fault.STALL else \
+                    f": {'an actuator' if stuck is None else ACTUATORS[stuck]} could not open"
                 v = Violation("device_fault", f"while opening, the glove reports {new.name}"
-                              f"{cause}", faults=int(new))
+                              f"{cause}", actuator=stuck, faults=int(new))
                 self._emit(RunnerEvent(trial, t, "safety_stop", f"{v.kind}: {v.detail}", v))
                 return v
             if all(x <= lo + m for x, lo, m in zip(latest.position, low, margin,

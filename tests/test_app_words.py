@@ -92,6 +92,15 @@ def test_a_stall_while_opening_says_what_happened():
     assert int(Fault.STALL) & int(STOP_FAULTS)
 
 
+def test_a_digit_that_could_not_open_is_named_with_what_to_check():
+    v = Violation("device_fault", "while opening, the glove reports STALL: middle could not "
+                  "open", actuator=ACTUATORS.index("middle"), faults=int(Fault.STALL))
+    words = stop_words(v)
+    assert words.startswith("The middle finger could not open: a motor was driven but did not "
+                            "move")
+    assert "Check the patient's hand" in words
+
+
 def test_result_words_by_status():
     task = GraspTask("cylinder", "glue_jar", seed=0)
 

@@ -188,7 +188,10 @@ def test_jammed_actuator_is_a_stall_fault_and_a_safety_stop(app, emulator):
     assert "STALL" in app.state.result.stop_reason  # type: ignore[union-attr]
     stop = [e for e in trial.events() if e.kind == "safety_stop"]
     assert stop and "STALL" in stop[-1].detail
-    assert any("did not move" in a.message for a in app.state.alarms), app.state.alarms
+    # The therapist reads which digit could not open, and to check the hand.
+    assert any(a.message.startswith("The middle finger could not open: a motor was driven but "
+                                    "did not move") and "Check the patient's hand" in a.message
+               for a in app.state.alarms), app.state.alarms
 
 
 # --- 5. a sensor reads out of range ----------------------------------------------------------
