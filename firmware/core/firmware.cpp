@@ -47,6 +47,10 @@ static_assert(position_hold_duty(params::kRotaryTorqueMaxNm, kNominalNmPerA,
                                  SafetyConfig{}.stall_speed_radps,
                                  params::kRotarySpeedMaxRadps) < SafetyConfig{}.stall_duty,
               "the thumb CMC held blocked in POSITION would fault STALL");
+// An ease neither stalls (below the stall duty, shorter than the stall time) nor so eases again.
+static_assert(SafetyConfig{}.ease_duty < SafetyConfig{}.stall_duty &&
+              SafetyConfig{}.ease_s < SafetyConfig{}.stall_time_s,
+              "an ease could fault STALL and ease again");
 
 }  // namespace
 
@@ -184,6 +188,7 @@ struct Firmware::Handler {
       }
       if (mode != a.mode) { fw.current_pid_[i].reset(); fw.position_pid_[i].reset(); }
       a.mode = mode;
+      a.easing = false;
       a.setpoint = v;
     }
     fw.last_valid_us_ = fw.hal_.now_us();
@@ -345,21 +350,21 @@ void Firmware::start_ease(int i) {
   a.easing = true;
   a.ease_target = a.position + (is_linear(i) ? safety.ease_m : safety.ease_rad);
   a.easing_s = 0;
-  position_pid_[i].reset();
 }
 
-// One control tick of an ease: back towards closing until ease_target or ease_s, then OFF.
+// One control tick of an ease: closing at ease_duty until ease_target or ease_s, then OFF;
+// at once if the current sense is out of range (the drive's current is unknown).
 float Firmware::ease(int i, float dt_s) {
   AxisState& a = axes_[i];
   a.easing_s += dt_s;
-  float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
-  if (a.position >= a.ease_target - done || a.easing_s >= safety.ease_s) {
+  if (a.position >= a.ease_target || a.easing_s >= safety.ease_s ||
+      (a.faults & proto::fault::SENSOR_RANGE)) {
     a.mode = Mode::OFF;
     a.easing = false;
-    hal_.event("eased", i, hal_.now_us(), int32_t(a.easing_s * 1e3f));
+    hal_.event("eased", i, hal_.now_us(), uint64_t(a.easing_s * 1e6f));
     return 0;
   }
-  return position_pid_[i].update(a.ease_target, a.position, dt_s, 0, 0, safety.ease_duty);
+  return safety.ease_duty;
 }
 
 // One control tick of a homing release: opening at most release_duty; blocked at least

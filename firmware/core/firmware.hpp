@@ -33,9 +33,9 @@ struct SafetyConfig {
   // motor's whole 25 N.
   float release_duty = 0.4f;
   // A homed release that stalls short of the open end (a finger that will not extend, a
-  // seized screw) eases back ease_m (rotary: ease_rad) towards closing, with at most
-  // ease_duty, for at most ease_s: the gear does not back-drive, so OFF where it stalled
-  // would keep on the finger the push it reached (up to release_duty's 10 N).
+  // seized screw) eases back ease_m (rotary: ease_rad) towards closing at ease_duty, for at
+  // most ease_s: the gear does not back-drive, so OFF where it stalled would keep on the
+  // finger the push it reached (up to release_duty's 10 N).
   float ease_m = 0.001f;
   float ease_rad = 0.05f;
   float ease_duty = 0.2f;

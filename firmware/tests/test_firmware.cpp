@@ -754,3 +754,33 @@ TEST(a_release_pushes_a_finger_that_will_not_extend_with_at_most_its_duty_then_e
   rig.run(2.0);
   CHECK(ax.x == held);                           // and nothing drives it after that
 }
+
+// The thumb CMC eases too: its release blocked at 0.3 rad (a stiff thumb, 20 N*m/rad),
+// it backs off that push rather than holding it.
+TEST(a_blocked_thumb_rotation_release_eases_off_too) {
+  Rig rig;
+  rig.open_and_arm();
+  auto c = Rig::command(Mode::POSITION, 0.6f, kCmcAxis);
+  rig.send(c);
+  rig.run(5.0, &c);
+  emu::AxisPlant& ax = rig.hal.plant.axis(kCmcAxis);
+  CHECK(ax.x > 0.5);
+  ax.open_at = 0.3;
+  ax.stop_k = 20.0;
+  rig.send(Stop{});
+  double peak = 0, stalled_at = 0;
+  for (int k = 0; k < 600; ++k) {
+    rig.run(0.01);
+    peak = std::max(peak, ax.open_push);
+    if (stalled_at == 0 && rig.fw.axis(kCmcAxis).easing) stalled_at = ax.x;
+  }
+  std::printf("  thumb rotation that will not open: peak push %.3f N*m, %.3f N*m once eased "
+              "%.3f rad back\n", peak, ax.open_push, ax.x - stalled_at);
+  CHECK(peak > 0.05);
+  CHECK(rig.fw.faults() & fault::STALL);
+  CHECK(has(rig.hal.events, "eased"));
+  CHECK(rig.fw.axis(kCmcAxis).mode == Mode::OFF);
+  CHECK(ax.open_push < 0.1 * peak);
+  CHECK(stalled_at > 0 && ax.x > stalled_at);
+  CHECK(ax.x - stalled_at <= rig.fw.safety.ease_rad + 0.01);
+}
