@@ -78,7 +78,8 @@ def is_plain(text: str) -> bool:
 
 def _alarm_sentence(detail: str) -> str | None:
     """The sentence an alarm showed, if the stored line is one (see the module)."""
-    said = detail.rsplit(" [", 1)[0] if detail.endswith("]") else detail
+    # The first " [": the technical part may hold brackets of its own ("[Errno 5] ...").
+    said = detail.split(" [", 1)[0] if detail.endswith("]") else detail
     said = said.strip()
     return said if said and is_plain(said) else None
 

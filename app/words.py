@@ -153,9 +153,12 @@ def stop_words(v: Violation) -> str:
         return "The grasp controller failed; the glove stopped and opened."
     if v.kind == "device_fault":
         if v.faults & Fault.STALL and digit is not None:   # a release that could not open it
+            others = v.faults & ~int(Fault.STALL)
+            also = f" The glove also reported: {fault_words(others)}." if others else ""
+            still = ("the thumb may still be turned in towards the palm" if v.actuator == ROTARY
+                     else f"the {digit} may still be partly closed")
             return (f"The {digit} could not open: {FAULT_WORDS[Fault.STALL]}. The glove "
-                    "stopped pushing it open. Check the patient's hand: the "
-                    f"{digit} may still be partly closed.")
+                    f"stopped pushing it open.{also} Check the patient's hand: {still}.")
         return f"The glove stopped: {fault_words(v.faults)}."
     if v.kind == "plant_fault":
         # A simulation preview, or the emulated glove's simulated hand: never the glove's.

@@ -19,6 +19,7 @@ from typing import Protocol
 
 from glove.device import (
     ACTUATORS,
+    N_ACTUATORS,
     ROTARY,
     STOP_FAULTS,
     Command,
@@ -127,18 +128,18 @@ class RunnerCfg:
 
 Listener = Callable[[object], None]
 
-_OPEN_MARGIN_M = 0.0005     # an actuator this near its open end counts as open
-_OPEN_MARGIN_RAD = 0.03
+_OPEN_MARGIN = tuple(0.03 if i == ROTARY else 0.0005 for i in range(N_ACTUATORS))
+"""An actuator this near its open end (m; the thumb's rotation, rad) counts as open."""
 
 
-def _stalled_opening(obs: Observation, low: tuple[float, ...],
-                     margin: tuple[float, ...]) -> int | None:
-    """The actuator whose release stalled: of those not yet open, the one moving least
-    towards open for its release speed (the others still open at it); None if all are open."""
+def _stalled_opening(obs: Observation, low: tuple[float, ...]) -> int | None:
+    """The actuator whose release stalled: the one not open that is not opening (under half
+    its release speed; the others still open at it). None where that is not one actuator
+    (several stalled at once, or one stalled too near open to tell from a finished one)."""
     release = default_limits().release_speed
-    shut = [i for i, (x, lo, m) in enumerate(zip(obs.position, low, margin, strict=True))
-            if x > lo + m]
-    return max(shut, key=lambda i: obs.speed[i] / release[i], default=None)
+    stuck = [i for i, (x, lo, m) in enumerate(zip(obs.position, low, _OPEN_MARGIN, strict=True))
+             if x > lo + m and obs.speed[i] > -0.5 * release[i]]
+    return stuck[0] if len(stuck) == 1 else None
 
 
 class GraspRunner:
@@ -266,8 +267,6 @@ class GraspRunner:
         if not self.cfg.realtime or not isinstance(self.device, ObservesLatest):
             return None
         low = self.limits.position_min
-        margin = tuple(_OPEN_MARGIN_RAD if i == ROTARY else _OPEN_MARGIN_M
-                       for i in range(len(low)))
         deadline = time.monotonic() + self.cfg.release_timeout_s
         while time.monotonic() < deadline:
             try:
@@ -278,14 +277,14 @@ class GraspRunner:
             if new:
                 # STALL: an actuator that cannot open; HEARTBEAT_TIMEOUT: this host fell
                 # silent for the watchdog's time and the firmware released by itself.
-                stuck = _stalled_opening(latest, low, margin) if new & Fault.STALL else None
+                stuck = _stalled_opening(latest, low) if new & Fault.STALL else None
                 cause = "" if not new & Fault.STALL else \
                     f": {'an actuator' if stuck is None else ACTUATORS[stuck]} could not open"
                 v = Violation("device_fault", f"while opening, the glove reports {new.name}"
                               f"{cause}", actuator=stuck, faults=int(new))
                 self._emit(RunnerEvent(trial, t, "safety_stop", f"{v.kind}: {v.detail}", v))
                 return v
-            if all(x <= lo + m for x, lo, m in zip(latest.position, low, margin,
+            if all(x <= lo + m for x, lo, m in zip(latest.position, low, _OPEN_MARGIN,
                                                   strict=True)):
                 return None
             time.sleep(min(self.cfg.period_s, 0.05))

@@ -98,7 +98,14 @@ def test_a_digit_that_could_not_open_is_named_with_what_to_check():
     words = stop_words(v)
     assert words.startswith("The middle finger could not open: a motor was driven but did not "
                             "move")
-    assert "Check the patient's hand" in words
+    assert "Check the patient's hand: the middle finger may still be partly closed" in words
+    # A fault reported with it is said too; the thumb's rotation is a turn, not a closing.
+    both = Violation("device_fault", "while opening", actuator=ROTARY,
+                     faults=int(Fault.STALL | Fault.HEARTBEAT_TIMEOUT))
+    words = stop_words(both)
+    assert words.startswith("The thumb's rotation could not open")
+    assert "also reported: the glove heard no command" in words
+    assert words.endswith("the thumb may still be turned in towards the palm.")
 
 
 def test_result_words_by_status():

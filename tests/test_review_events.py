@@ -89,6 +89,20 @@ def test_events_read_in_plain_words_with_the_technical_line_apart(store):
     assert plain.count("\n") == len(items) + 1             # header, rule, one row each
 
 
+def test_an_alarms_technical_part_with_brackets_of_its_own_stays_off_the_sentence(store):
+    """pyserial's error on a real port reads "[Errno 5] Input/output error": the sentence ends
+    at the first " [" (the last one cut the technical part in two, onto the screen)."""
+    session = store.start_session("P-0801", "glove-1", operator="dr-a", device_kind="hardware")
+    said = ("The glove link was lost: the cable was unplugged or the glove lost power. Check "
+            "the cable, then reconnect.")
+    store.log_event(session.id, "link_lost",
+                    f"{said} [read failed (read failed: [Errno 5] Input/output error)]")
+    (item,) = session_events(store, session.id)
+    words = event_words(item)
+    assert words.sentence == said
+    assert "Errno 5" in words.technical
+
+
 def test_a_session_with_no_events_says_so(store):
     session = store.start_session("P-0801", "glove-1", operator="dr-a", device_kind="sim")
     plain, technical = events_table(session_events(store, session.id))

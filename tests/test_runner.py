@@ -11,7 +11,16 @@ import numpy as np
 import pytest
 
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
-from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, GraspTask, Mode
+from glove.device import (
+    N_ACTUATORS,
+    ROTARY,
+    ActuatorSetpoint,
+    Command,
+    GraspTask,
+    Mode,
+    Observation,
+)
+from glove.params import default_params
 from glove.serial_device import SerialConfig, SerialDevice
 from policy.learned import LearnedController
 from policy.runner import (
@@ -23,6 +32,7 @@ from policy.runner import (
     RunnerSample,
     TrialRequest,
     TrialResult,
+    _stalled_opening,
 )
 from policy.safety import SafetyLimits, finger_over_limit
 from sessions.review import VOID_STOP_PREFIX
@@ -328,3 +338,26 @@ def test_an_uncaught_error_stops_the_glove_and_the_runner_serves_on(params):
     finally:
         runner.close()
         dev.close()
+
+
+INDEX, MIDDLE = 1, 2
+
+
+def _opening(position_mm: dict[int, float], speed_mm_s: dict[int, float]) -> Observation:
+    """The glove mid-release: digits at `position_mm`, moving at `speed_mm_s` (others open,
+    still); the thumb's rotation open."""
+    pos = tuple(position_mm.get(i, 0.2) * 1e-3 for i in range(ROTARY)) + (0.0,)
+    spd = tuple(speed_mm_s.get(i, 0.0) * 1e-3 for i in range(ROTARY)) + (0.0,)
+    return Observation(1.0, pos, (0.0,) * N_ACTUATORS, spd, (0.0, 0.0))
+
+
+@pytest.mark.parametrize(("position_mm", "speed_mm_s", "named"), [
+    ({INDEX: 5.0, MIDDLE: 6.0}, {MIDDLE: -5.0}, INDEX),        # the middle still opening
+    ({INDEX: 5.0, MIDDLE: 6.0}, {}, None),                     # both stalled: name neither
+    ({INDEX: 0.4, MIDDLE: 6.0}, {MIDDLE: -5.0}, None),         # too near open to tell
+    ({INDEX: 5.0}, {INDEX: 1.0}, INDEX),                       # easing back, towards closing
+], ids=["one", "two", "near_open", "easing"])
+def test_the_release_watch_names_the_one_digit_that_could_not_open(position_mm, speed_mm_s,
+                                                                   named):
+    limits = SafetyLimits.for_device(default_params())
+    assert _stalled_opening(_opening(position_mm, speed_mm_s), limits.position_min) == named
