@@ -72,7 +72,7 @@ def device(emulator):
 def test_hello_identifies_the_device(device):
     assert isinstance(device, GloveDevice)
     assert device.info.identity == "EXOGLOVE-EMU-001"
-    assert device.info.firmware_version == "1.0.0"
+    assert device.info.firmware_version == "1.1.0"     # firmware.hpp's kFirmwareVersion
     assert device.control_period_s == pytest.approx(0.1)
 
 

@@ -122,7 +122,7 @@ struct Firmware::Handler {
     if (!fw.session_) fw.ack(MsgType::HELLO, seq, AckStatus::BAD_VERSION);
     proto::HelloReply r;
     r.protocol_version = proto::kProtocolVersion;
-    r.firmware_version[0] = 1; r.firmware_version[1] = 0; r.firmware_version[2] = 0;
+    for (int k = 0; k < 3; ++k) r.firmware_version[k] = kFirmwareVersion[k];
     std::memcpy(r.device_id, fw.device_id_, sizeof(r.device_id));
     r.boot_id = fw.boot_id_;
     r.n_actuators = kNAxes;

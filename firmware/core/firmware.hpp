@@ -13,6 +13,12 @@ namespace exo {
 
 using proto::Mode;
 
+// HELLO_REPLY's firmware version, stored with each calibration and session: raised for each
+// change a host or a clinic's records must tell apart. 1.1.0: homes each actuator before it
+// trusts a position (FORCE and POSITION refused until then), opens with at most release_duty
+// and eases off a blocked release.
+constexpr uint8_t kFirmwareVersion[3] = {1, 1, 0};
+
 // Supervisor thresholds. Force and position limits come from glove_params (generated).
 struct SafetyConfig {
   float over_force_factor = 1.2f;        // measured force above limit x this: OVER_FORCE
