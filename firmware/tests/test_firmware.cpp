@@ -718,6 +718,24 @@ TEST(repeated_arms_do_not_keep_a_homing_from_ending) {
   CHECK(rig.fw.faults() == 0);
 }
 
+// A STOP whose release meets a stop at `open_at` (stiffness `stop_k`) on `axis`, run for
+// `seconds`: the peak push on that stop, and where the axis was when its ease began.
+struct BlockedRelease { double peak = 0, stalled_at = 0; };
+static BlockedRelease release_against(Rig& rig, int axis, double open_at, double stop_k,
+                                      double seconds) {
+  emu::AxisPlant& ax = rig.hal.plant.axis(axis);
+  ax.open_at = open_at;
+  ax.stop_k = stop_k;
+  rig.send(Stop{});
+  BlockedRelease r;
+  for (int k = 0; k < int(seconds / 0.01); ++k) {
+    rig.run(0.01);
+    r.peak = std::max(r.peak, ax.open_push);
+    if (r.stalled_at == 0 && rig.fw.axis(axis).easing) r.stalled_at = ax.x;
+  }
+  return r;
+}
+
 // A finger that will not extend (a contracture, here stiff: 20 N/mm from 3 mm of stroke):
 // a release pushed it open with the motor's whole stall force (peak 28.9 N on the nut). It
 // opens with at most release_duty now, and the blocked release ends on STALL; then it eases
@@ -726,15 +744,7 @@ TEST(a_release_pushes_a_finger_that_will_not_extend_with_at_most_its_duty_then_e
   Rig rig;
   close_the_index_to_8_mm(rig);
   emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
-  ax.open_at = 0.003;
-  ax.stop_k = 20000.0;
-  rig.send(Stop{});
-  double peak = 0, stalled_at = 0;
-  for (int k = 0; k < 400; ++k) {
-    rig.run(0.01);
-    peak = std::max(peak, ax.open_push);
-    if (stalled_at == 0 && rig.fw.axis(kIndex).easing) stalled_at = ax.x;
-  }
+  auto [peak, stalled_at] = release_against(rig, kIndex, 0.003, 20000.0, 4.0);
   double stall_force =
       ax.true_force(rig.fw.safety.release_duty * params::kSupplyV / kMotorResistanceOhm);
   std::printf("  finger that will not extend: peak push %.2f N (stall force at the release duty"
@@ -765,15 +775,7 @@ TEST(a_blocked_thumb_rotation_release_eases_off_too) {
   rig.run(5.0, &c);
   emu::AxisPlant& ax = rig.hal.plant.axis(kCmcAxis);
   CHECK(ax.x > 0.5);
-  ax.open_at = 0.3;
-  ax.stop_k = 20.0;
-  rig.send(Stop{});
-  double peak = 0, stalled_at = 0;
-  for (int k = 0; k < 600; ++k) {
-    rig.run(0.01);
-    peak = std::max(peak, ax.open_push);
-    if (stalled_at == 0 && rig.fw.axis(kCmcAxis).easing) stalled_at = ax.x;
-  }
+  auto [peak, stalled_at] = release_against(rig, kCmcAxis, 0.3, 20.0, 6.0);
   std::printf("  thumb rotation that will not open: peak push %.3f N*m, %.3f N*m once eased "
               "%.3f rad back\n", peak, ax.open_push, ax.x - stalled_at);
   CHECK(peak > 0.05);
