@@ -107,11 +107,13 @@ def test_firmware_reset_mid_grasp_stops_and_nothing_moves_until_rearmed(app, emu
     _assert_stopped_with_alarm(trial, "safety_stop")
     # The restarted core counts its encoders from where the reset left the fingers (closed
     # on the jar): the app's STOP homes every digit open to its end stop, and then the core
-    # is disarmed and never drives an actuator again on its own.
-    def homed() -> set[int]:
-        return {e["axis"] for e in emulator.events_named("homed", after=mark)}
+    # is disarmed and never drives an actuator again on its own. Each homing eases off the
+    # end stop (it cannot tell it from a finger that will not extend) and then opens.
+    def axes(name: str) -> set[int]:
+        return {e["axis"] for e in emulator.events_named(name, after=mark)}
 
-    wait_until(lambda: homed() == set(range(6)), timeout_s=10, what="every axis homed")
+    wait_until(lambda: axes("homed") == axes("eased") == axes("released") == set(range(6)),
+               timeout_s=10, what="every axis homed, eased off its end stop and opened")
     after = len(emulator.events)
     app.submit(rq.AcknowledgeAlarm(client_id=-1, alarm_id=app.state.alarms[0].id))
     for a in app.state.alarms[1:]:

@@ -29,6 +29,7 @@ from glove.kinematics import force_ratio
 from glove.params import default_params
 from glove.serial_config import list_ports
 from glove.serial_device import STOP_SENDS, SerialConfig, SerialDevice
+from tests.browser_util import wait_until
 
 TASK = GraspTask("cylinder", "glue_jar")
 INDEX, MIDDLE = 1, 2
@@ -72,11 +73,15 @@ def device(emulator):
 def test_hello_identifies_the_device(device):
     assert isinstance(device, GloveDevice)
     assert device.info.identity == "EXOGLOVE-EMU-001"
-    assert device.info.firmware_version == "1.1.0"     # firmware.hpp's kFirmwareVersion
+    assert device.info.firmware_version == "1.2.0"     # firmware.hpp's kFirmwareVersion
     assert device.control_period_s == pytest.approx(0.1)
 
 
 def test_no_motion_until_reset_arms(device):
+    # The last test's close released the glove (a homing, then its ease and opening, the
+    # first time): a HELLO lets that release run on, so wait for it to end.
+    wait_until(lambda: all(m == Mode.OFF for m in device.telemetry.mode), timeout_s=5,
+               what="the release before this connection ended")
     obs = device.step(one(INDEX, Mode.POSITION, 0.008))
     for _ in range(5):
         obs = device.step(one(INDEX, Mode.POSITION, 0.008))

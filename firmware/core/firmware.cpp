@@ -189,6 +189,7 @@ struct Firmware::Handler {
       if (mode != a.mode) { fw.current_pid_[i].reset(); fw.position_pid_[i].reset(); }
       a.mode = mode;
       a.easing = false;
+      if (mode != Mode::OFF) a.rests_open = false;  // it moves off where its homing eased
       a.setpoint = v;
     }
     fw.last_valid_us_ = fw.hal_.now_us();
@@ -318,6 +319,7 @@ bool Firmware::needs_release(int i) const {
   if (a.mode == Mode::RELEASE) return false;
   if (a.mode != Mode::OFF) return true;
   if (!a.homed) return !(a.faults & proto::fault::STALL);
+  if (a.rests_open) return false;
   float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
   bool open = a.position <= params::kPositionMin[i] + done;
   return !open && !(a.faults & proto::fault::STALL);
@@ -342,6 +344,7 @@ void Firmware::start_release(int i) {
   a.stall_s = 0;
   a.homing_s = 0;
   a.easing = false;
+  a.rests_open = false;
   position_pid_[i].reset();
 }
 
@@ -362,13 +365,15 @@ float Firmware::ease(int i, float dt_s) {
     a.mode = Mode::OFF;
     a.easing = false;
     hal_.event("eased", i, hal_.now_us(), uint64_t(a.easing_s * 1e6f));
+    if (a.reopen_after_ease && !(a.faults & proto::fault::SENSOR_RANGE)) start_release(i);
+    a.reopen_after_ease = false;
     return 0;
   }
   return safety.ease_duty;
 }
 
 // One control tick of a homing release: opening at most release_duty; blocked at least
-// stall_duty for home_stall_s is the open end stop, where the stroke starts. Blocked means
+// stall_duty for home_stall_s is the open end stop, where the stroke starts, then an ease. Blocked means
 // not moving while the winding draws at least home_current_share of the stall current of
 // that duty: a drive without power (the motor supply off or still coming back after a
 // brown-out, a driver in shutdown) does not move either, and must not be taken for the stop.
@@ -389,8 +394,12 @@ float Firmware::home(int i, float duty, float dt_s) {
     a.position = params::kPositionMin[i];
     a.speed = 0;
     a.stall_s = 0;
-    a.mode = Mode::OFF;
     hal_.event("homed", i, hal_.now_us(), 0);
+    // Homing cannot tell the end stop from a finger that will not extend: it eases off
+    // whichever stopped it, then opens as a homed release, which ends free of the end stop
+    // (or, pressing the finger, eases again: control()).
+    start_ease(i);
+    a.reopen_after_ease = true;
     return 0;
   }
   float speed = is_linear(i) ? params::kLinearReleaseSpeedMps : params::kRotaryReleaseSpeedRadps;
@@ -460,8 +469,16 @@ float Firmware::control(int i, float dt_s) {
       if (a.release_target < lo) a.release_target = lo;
       float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
       if (a.release_target <= lo && a.position <= lo + done) {
-        a.mode = Mode::OFF;
         hal_.event("released", i, hal_.now_us(), 0);
+        // Still pushing open (the winding's current through the table): something short of
+        // the open end holds it, a finger its homing zeroed in or one that stiffened since.
+        // The gear would keep that push: ease off it, and rest there as open.
+        if (-a.force_fast > safety.release_push_share * force_limit(i)) {
+          start_ease(i);
+          a.rests_open = true;
+          return 0;
+        }
+        a.mode = Mode::OFF;
         return 0;
       }
       return position_pid_[i].update(a.release_target, a.position, dt_s, 0,

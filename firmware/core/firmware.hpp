@@ -16,8 +16,9 @@ using proto::Mode;
 // HELLO_REPLY's firmware version, stored with each calibration and session: raised for each
 // change a host or a clinic's records must tell apart. 1.1.0: homes each actuator before it
 // trusts a position (FORCE and POSITION refused until then), opens with at most release_duty
-// and eases off a blocked release.
-constexpr uint8_t kFirmwareVersion[3] = {1, 1, 0};
+// and eases off a blocked release. 1.2.0: a homing eases off what stopped it, then opens;
+// a release that ends still pushing open eases off and rests there.
+constexpr uint8_t kFirmwareVersion[3] = {1, 2, 0};
 
 // Supervisor thresholds. Force and position limits come from glove_params (generated).
 struct SafetyConfig {
@@ -46,10 +47,15 @@ struct SafetyConfig {
   float ease_rad = 0.05f;
   float ease_duty = 0.2f;
   float ease_s = 0.5f;
+  // A homed release that reaches its open end still pushing open above this share of the
+  // force limit (a finger stops it within release_done of where it homed) eases too.
+  float release_push_share = 0.15f;
   // Homing (an axis whose open end is not known since power-up) is its release, ended
   // where the drive, at least stall_duty and drawing home_current_share of that duty's
   // stall current, stops moving for home_stall_s: the open end stop, the stroke's start.
-  // Longer than the stroke at the release speed plus home_timeout_s without that: STALL.
+  // It then eases as a stalled release does (what stopped it may be a finger, not the end
+  // stop) and opens as a homed release. Longer than the stroke at the release speed plus
+  // home_timeout_s without a stop: STALL.
   float home_stall_s = 0.3f;
   float home_current_share = 0.5f;
   float home_timeout_s = 2.0f;
@@ -84,6 +90,8 @@ struct AxisState {
   uint32_t faults = 0;       // latched per axis
   bool have_position = false;
   bool homed = false;        // position is from the open end stop (else from power-up)
+  bool rests_open = false;   // OFF where a release that ended pushing eased: counts as open
+  bool reopen_after_ease = false;  // a homing's ease: a homed release follows it
   int32_t zero_counts = 0;   // the encoder's count at the open end
 };
 

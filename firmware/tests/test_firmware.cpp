@@ -592,6 +592,19 @@ static void close_the_index_on_a_finger_before_power_up(Rig& rig) {
   rig.hal.power_up();
 }
 
+// Homed: eased off the end stop, then opened free of it: OFF, open, pressing nothing.
+static void check_homed_open(Rig& rig) {
+  const emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(has(rig.hal.events, "homed") && has(rig.hal.events, "eased"));
+  CHECK(rig.fw.axis(kIndex).position >= 0.0f);
+  CHECK(rig.fw.axis(kIndex).position <= rig.fw.safety.release_done_m);  // open
+  CHECK(!rig.fw.axis(kIndex).rests_open);
+  CHECK(ax.x < 0.0005);
+  CHECK(ax.load < 0.01);
+  CHECK(ax.open_push < 0.01);  // nor its end stop
+}
+
 TEST(after_a_reset_with_a_digit_closed_the_release_homes_it_open) {
   Rig rig(true);
   close_the_index_on_a_finger_before_power_up(rig);
@@ -608,8 +621,7 @@ TEST(after_a_reset_with_a_digit_closed_the_release_homes_it_open) {
   rig.run(4.0, &release);
   CHECK(has(rig.hal.events, "homed"));
   for (int i = 0; i < kNAxes; ++i) CHECK(rig.fw.axis(i).mode == Mode::OFF);
-  CHECK(rig.hal.plant.axis(kIndex).load < 0.01);
-  CHECK(rig.hal.plant.axis(kIndex).x < 0.0005);
+  check_homed_open(rig);
   CHECK_NEAR(rig.fw.axis(kIndex).position, rig.hal.plant.axis(kIndex).x, 0.0005);
   CHECK(rig.fw.faults() == 0);
   // Homed, it runs: a position move lands where the plant is.
@@ -698,7 +710,7 @@ TEST(a_homing_without_motor_power_fails_and_the_next_one_opens_the_digit) {
   rig.send(release);
   rig.run(4.0, &release);
   CHECK(has(rig.hal.events, "homed"));
-  check_opened(rig);
+  check_homed_open(rig);
 }
 
 // ARM cleared every axis' stall timer, so ARMs closer than the homing's 0.3 s kept it
@@ -785,4 +797,61 @@ TEST(a_blocked_thumb_rotation_release_eases_off_too) {
   CHECK(ax.open_push < 0.1 * peak);
   CHECK(stalled_at > 0 && ax.x > stalled_at);
   CHECK(ax.x - stalled_at <= rig.fw.safety.ease_rad + 0.01);
+}
+
+// Homing cannot tell the end stop from a finger that will not extend (here 20 N/mm from
+// 3 mm of stroke, the digit booted at 8 mm): it zeroes where the finger stops it, and used to
+// stay OFF there, the gear keeping the homing's push on the finger (10.8 N). It eases off
+// now; the homed release after that ends pushing the finger again, so it eases once more and
+// rests there as open: the releases a host asks for later (reset(), STOP) leave it be, and
+// the release after a grasp eases off the finger in the same way.
+TEST(a_homing_stopped_by_a_finger_that_will_not_extend_eases_off_it) {
+  Rig rig(true);
+  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+  ax.x = 0.008;
+  ax.open_at = 0.003;
+  ax.stop_k = 20000.0;
+  rig.hal.power_up();
+  rig.send(Hello{kProtocolVersion});
+  rig.send(Stop{});
+  double peak = 0;
+  for (int k = 0; k < 400; ++k) {
+    rig.run(0.01);
+    peak = std::max(peak, ax.open_push);
+  }
+  double zero_at = ax.x - rig.fw.axis(kIndex).position;  // where it homed: in the finger
+  std::printf("  homing stopped by a finger: peak push %.2f N, %.2f N at rest; homed %.2f mm"
+              " into the finger, resting %.2f mm clear of it\n", peak, ax.open_push,
+              (0.003 - zero_at) * 1e3, (ax.x - 0.003) * 1e3);
+  CHECK(has(rig.hal.events, "homed") && has(rig.hal.events, "eased"));
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF && rig.fw.axis(kIndex).rests_open);
+  CHECK(zero_at > 0.002 && zero_at < 0.003);  // 3 mm short of the end stop
+  CHECK(peak > 5.0);                 // it did push the finger ...
+  CHECK(ax.open_push < 0.1 * peak);  // ... and no longer does
+  CHECK(!(rig.fw.faults() & fault::STALL));
+  rig.open_and_arm();                 // a host's reset(): ARM, then RELEASE until OFF
+  auto release = Rig::command(Mode::RELEASE, 0.0f);
+  rig.send(release);
+  rig.run(2.0, &release);
+  rig.send(Stop{});
+  rig.run(2.0);
+  CHECK(ax.open_push < 0.1 * peak);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  // A grasp moves it off that rest; the release after it eases off the finger again.
+  rig.send(Arm{});
+  auto close = Rig::command(Mode::POSITION, 0.006f, kIndex);
+  rig.send(close);
+  rig.run(2.0, &close);
+  CHECK(!rig.fw.axis(kIndex).rests_open);
+  rig.send(Stop{});
+  double after = 0;
+  for (int k = 0; k < 400; ++k) {
+    rig.run(0.01);
+    after = std::max(after, ax.open_push);
+  }
+  std::printf("  the release after a grasp: peak push %.2f N, %.2f N at rest\n", after,
+              ax.open_push);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF && rig.fw.axis(kIndex).rests_open);
+  CHECK(ax.open_push < 0.1 * peak);
+  CHECK(!(rig.fw.faults() & fault::STALL));
 }
