@@ -14,6 +14,9 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import os
+import shutil
+import tempfile
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -218,7 +221,27 @@ def export(store: SessionStore, out_dir: str | Path, *, session_id: int | None =
         raise v.fail("export folder", f"{out} holds an earlier {other} export "
                                       f"({stale[0]}.{other}, ...): choose another folder, "
                                       "or remove those files first")
+    names = [f"{t}.{fmt}" for t in TABLES] + ["columns.csv", "export.json"]
+    if odd := [n for n in names if (out / n).exists() and not (out / n).is_file()]:
+        raise v.fail("export folder", f"{out / odd[0]} is not a file: choose another folder")
     out = private_dir(out)   # 0700; every file in it 0600
+    # Written whole beside the folder's files first, then moved in: a failed export (a read
+    # error, a full disk) leaves an earlier export there as it was, never a mix of the two.
+    staging = Path(tempfile.mkdtemp(prefix=".export-", dir=out))
+    try:
+        staged = _write_all(store, staging, scope, fmt, include_notes, exported_by)
+        (out / "export.json").unlink(missing_ok=True)   # no manifest over a part-moved folder
+        files = {key: out / path.name for key, path in staged.items()}
+        for key, path in staged.items():   # the manifest last
+            os.replace(path, files[key])
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return files
+
+
+def _write_all(store: SessionStore, out: Path, scope: Scope, fmt: ExportFormat,
+               include_notes: bool, exported_by: str) -> dict[str, Path]:
+    """Every table's file, then columns.csv and the manifest, into `out`."""
     files: dict[str, Path] = {}
     counts: dict[str, int] = {}
     units: list[tuple[str, str, str]] = []

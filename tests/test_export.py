@@ -284,3 +284,38 @@ def test_a_cli_export_without_user_names_the_account_not_a_made_up_name(
                  str(tmp_path / "out")]) == 0
     meta = json.loads((tmp_path / "out" / "export.json").read_text())
     assert meta["exported_by"] == pwd.getpwuid(os.getuid()).pw_name
+
+
+def test_a_failed_export_leaves_the_earlier_one_as_it_was(db_path, tmp_path,
+                                                          monkeypatch) -> None:
+    """P-0001's export over P-0002's in the same folder failed reading samples (a damaged
+    database page): the tables written before it had replaced P-0002's, under P-0002's
+    manifest, a mix that named one patient and held another's trials. Every file is now
+    written apart and moved in only once all are: the earlier export stays whole."""
+    import importlib
+    import sqlite3
+
+    ex = importlib.import_module("sessions.export")  # the package's `export` is the function
+
+    out = tmp_path / "out"
+    with SessionStore(db_path, readonly=True) as store:
+        export(store, out, patient_code="P-0002", exported_by="t1")
+        before = {p.name: p.read_bytes() for p in out.iterdir()}
+        real_rows = ex._rows
+
+        def damaged(db, table, scope, **kw):
+            if table == "samples":
+                raise sqlite3.DatabaseError("database disk image is malformed")
+            return real_rows(db, table, scope, **kw)
+
+        monkeypatch.setattr(ex, "_rows", damaged)
+        with pytest.raises(sqlite3.DatabaseError):
+            export(store, out, patient_code="P-0001", exported_by="t1")
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nor a staging folder
+        monkeypatch.setattr(ex, "_rows", real_rows)
+        files = export(store, out, patient_code="P-0001", exported_by="t1")
+    assert sorted(p.name for p in out.iterdir()) == sorted(before)
+    assert all(p.parent == out and p.is_file() for p in files.values())
+    assert json.loads(files["manifest"].read_text())["scope"] == "patient P-0001"
+    assert oct(out.stat().st_mode & 0o777) == "0o700"
+    assert {oct(p.stat().st_mode & 0o777) for p in out.iterdir()} == {"0o600"}
