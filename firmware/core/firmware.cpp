@@ -179,8 +179,10 @@ struct Firmware::Handler {
       }
       // A faulted axis only opens, OFF asked for included: OFF alone would leave it closed.
       // So does one not yet homed (its position is unknown): FORCE or POSITION is refused.
+      // An ease is not cut short by OFF either: OFF would keep the push it backs off.
       if (!a.homed) unhomed = unhomed || mode == Mode::FORCE || mode == Mode::POSITION;
       if (a.faults != 0 || !a.homed) mode = Mode::RELEASE;
+      if (mode == Mode::OFF && a.mode == Mode::RELEASE && a.easing) continue;
       if (mode == Mode::RELEASE) {
         // Open at the safe speed from wherever the axis is, then OFF.
         if (fw.needs_release(i)) fw.start_release(i);
@@ -189,7 +191,8 @@ struct Firmware::Handler {
       if (mode != a.mode) { fw.current_pid_[i].reset(); fw.position_pid_[i].reset(); }
       a.mode = mode;
       a.easing = false;
-      if (mode != Mode::OFF) a.rests_open = false;  // it moves off where its homing eased
+      a.ease_then = EaseThen::OFF;
+      if (mode != Mode::OFF) a.rests_open = false;  // it moves off where it rested open
       a.setpoint = v;
     }
     fw.last_valid_us_ = fw.hal_.now_us();
@@ -344,29 +347,34 @@ void Firmware::start_release(int i) {
   a.stall_s = 0;
   a.homing_s = 0;
   a.easing = false;
+  a.ease_then = EaseThen::OFF;
   a.rests_open = false;
   position_pid_[i].reset();
 }
 
-void Firmware::start_ease(int i) {
+void Firmware::start_ease(int i, EaseThen then) {
   AxisState& a = axes_[i];
   a.easing = true;
+  a.ease_then = then;
   a.ease_target = a.position + (is_linear(i) ? safety.ease_m : safety.ease_rad);
   a.easing_s = 0;
 }
 
-// One control tick of an ease: closing at ease_duty until ease_target or ease_s, then OFF;
-// at once if the current sense is out of range (the drive's current is unknown).
+// One control tick of an ease: closing at ease_duty until ease_target or ease_s, then OFF
+// (or what ease_then says); at once, and OFF, if the current sense is out of range (the
+// drive's current is unknown).
 float Firmware::ease(int i, float dt_s) {
   AxisState& a = axes_[i];
   a.easing_s += dt_s;
   if (a.position >= a.ease_target || a.easing_s >= safety.ease_s ||
       (a.faults & proto::fault::SENSOR_RANGE)) {
+    EaseThen then = (a.faults & proto::fault::SENSOR_RANGE) ? EaseThen::OFF : a.ease_then;
     a.mode = Mode::OFF;
     a.easing = false;
+    a.ease_then = EaseThen::OFF;
     hal_.event("eased", i, hal_.now_us(), uint64_t(a.easing_s * 1e6f));
-    if (a.reopen_after_ease && !(a.faults & proto::fault::SENSOR_RANGE)) start_release(i);
-    a.reopen_after_ease = false;
+    if (then == EaseThen::OPEN) start_release(i);
+    if (then == EaseThen::REST_OPEN) a.rests_open = true;
     return 0;
   }
   return safety.ease_duty;
@@ -398,8 +406,7 @@ float Firmware::home(int i, float duty, float dt_s) {
     // Homing cannot tell the end stop from a finger that will not extend: it eases off
     // whichever stopped it, then opens as a homed release, which ends free of the end stop
     // (or, pressing the finger, eases again: control()).
-    start_ease(i);
-    a.reopen_after_ease = true;
+    start_ease(i, EaseThen::OPEN);
     return 0;
   }
   float speed = is_linear(i) ? params::kLinearReleaseSpeedMps : params::kRotaryReleaseSpeedRadps;
@@ -470,12 +477,13 @@ float Firmware::control(int i, float dt_s) {
       float done = is_linear(i) ? safety.release_done_m : safety.release_done_rad;
       if (a.release_target <= lo && a.position <= lo + done) {
         hal_.event("released", i, hal_.now_us(), 0);
-        // Still pushing open (the winding's current through the table): something short of
-        // the open end holds it, a finger its homing zeroed in or one that stiffened since.
+        // Still pushing open (the winding's current through the table; the last sample
+        // too, which the filter lags): something short of the open end holds it, a finger
+        // its homing zeroed in or one that stiffened since, or the glove's own end stop.
         // The gear would keep that push: ease off it, and rest there as open.
-        if (-a.force_fast > safety.release_push_share * force_limit(i)) {
-          start_ease(i);
-          a.rests_open = true;
+        float push = -std::fmin(a.force_fast, a.force_now);
+        if (push > safety.release_push_share * force_limit(i)) {
+          start_ease(i, EaseThen::REST_OPEN);
           return 0;
         }
         a.mode = Mode::OFF;

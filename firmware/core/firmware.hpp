@@ -70,6 +70,10 @@ struct SafetyConfig {
   float table_offset_share = 0.15f;
 };
 
+// What an ease ends in: OFF (a stalled release), a homed release (a homing's ease) or OFF
+// resting open (a release that ended still pushing).
+enum class EaseThen : uint8_t { OFF, OPEN, REST_OPEN };
+
 struct AxisState {
   Mode mode = Mode::OFF;
   float setpoint = 0;        // clamped, SI
@@ -91,7 +95,7 @@ struct AxisState {
   bool have_position = false;
   bool homed = false;        // position is from the open end stop (else from power-up)
   bool rests_open = false;   // OFF where a release that ended pushing eased: counts as open
-  bool reopen_after_ease = false;  // a homing's ease: a homed release follows it
+  EaseThen ease_then = EaseThen::OFF;  // what follows the ease
   int32_t zero_counts = 0;   // the encoder's count at the open end
 };
 
@@ -126,7 +130,7 @@ class Firmware {
   bool table_fits_motor(int i, const PiecewiseLinear& t) const;
   void start_release(int i);
   float home(int i, float duty, float dt_s);
-  void start_ease(int i);
+  void start_ease(int i, EaseThen then = EaseThen::OFF);
   float ease(int i, float dt_s);
   void send_telemetry();
   void ack(proto::MsgType type, uint16_t seq, proto::AckStatus status);

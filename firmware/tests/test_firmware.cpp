@@ -855,3 +855,110 @@ TEST(a_homing_stopped_by_a_finger_that_will_not_extend_eases_off_it) {
   CHECK(ax.open_push < 0.1 * peak);
   CHECK(!(rig.fw.faults() & fault::STALL));
 }
+
+// A homed digit whose finger meets the nut just past where a release ends (0.3 mm from open;
+// a finger that stiffened since homing, 20-100 N/mm): the release reaches its end pushing it
+// and eases off rather than leaving that push. The filtered current alone lagged a stiff
+// finger's push (2.41 N left at 100 N/mm, a review's probe); its last sample counts too.
+TEST(a_release_that_ends_pushing_a_finger_eases_off_it) {
+  double worst = 0, limit = 0;
+  for (double k : {20000.0, 50000.0, 100000.0}) {
+    for (double past_mm = 0.30; past_mm < 0.501; past_mm += 0.025) {
+      Rig rig(true);
+      emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+      rig.hal.power_up();
+      rig.send(Hello{kProtocolVersion});
+      rig.send(Stop{});
+      rig.run(3.0);
+      rig.send(Arm{});
+      auto close = Rig::command(Mode::POSITION, 0.006f, kIndex);
+      rig.send(close);
+      rig.run(2.0, &close);
+      double zero = ax.x - rig.fw.axis(kIndex).position;
+      ax.open_at = zero + past_mm * 1e-3;
+      ax.stop_k = k;
+      rig.send(Stop{});
+      rig.run(3.0);
+      CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);  // (stopped further out: STALL, eased)
+      worst = std::max(worst, ax.open_push);
+      limit = rig.fw.safety.release_push_share * params::kLinearForceMaxN;
+    }
+  }
+  std::printf("  a finger 0.30-0.50 mm past a release's end, 20-100 N/mm: at most %.2f N left"
+              " on it (the push that eases: %.2f N)\n", worst, limit);
+  CHECK(worst < limit);
+}
+
+// An OFF asked for during an ease (a host driving other digits, this one OFF) used to end
+// it where it was, the push it was backing off kept by the gear (a review's probe: 10.48 N
+// after a homing stopped by a finger, 4.66 N after a release that ended pushing). It eases
+// on; OFF then holds.
+TEST(an_off_command_does_not_cut_an_ease_short) {
+  Rig rig(true);
+  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+  ax.x = 0.008;
+  ax.open_at = 0.003;
+  ax.stop_k = 20000.0;
+  rig.hal.power_up();
+  rig.open_and_arm();
+  auto release = Rig::command(Mode::RELEASE, 0.0f);
+  rig.send(release);
+  for (int k = 0; k < 5000 && !rig.fw.axis(kIndex).easing; ++k) rig.run(0.001, &release);
+  CHECK(rig.fw.axis(kIndex).homed && rig.fw.axis(kIndex).easing);
+  auto others = Rig::command(Mode::POSITION, 0.0f, 0);  // the thumb held, the index OFF
+  rig.send(others);
+  rig.run(3.0, &others);
+  rig.send(Stop{});
+  rig.run(3.0);
+  std::printf("  OFF during a homing's ease, then STOP: %.2f N left on the finger\n",
+              ax.open_push);
+  CHECK(ax.open_push < 1.0);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF && rig.fw.axis(kIndex).rests_open);
+  // The same during the ease of a release that ended pushing the finger.
+  rig.send(Arm{});
+  auto close = Rig::command(Mode::POSITION, 0.006f, kIndex);
+  rig.send(close);
+  rig.run(2.0, &close);
+  auto open = Rig::command(Mode::RELEASE, 0.0f, kIndex);
+  rig.send(open);
+  for (int k = 0; k < 5000 && !rig.fw.axis(kIndex).easing; ++k) rig.run(0.001, &open);
+  CHECK(rig.fw.axis(kIndex).easing);
+  CHECK(!rig.fw.axis(kIndex).rests_open);  // not until the ease has eased
+  rig.send(others);
+  rig.run(1.0, &others);
+  rig.send(Stop{});
+  rig.run(3.0);
+  std::printf("  OFF during a release's ease, then STOP: %.2f N left on the finger\n",
+              ax.open_push);
+  CHECK(ax.open_push < 1.0);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+}
+
+// A homing's ease hands on to a release; a POSITION taken during that ease used to leave the
+// hand-on armed, so a later STOP whose release stalled on a finger (STALL, then its ease) was
+// released once more: two stalls, the 11.1 N push twice (a review's probe). A seized or
+// blocked release is driven once.
+TEST(a_command_during_a_homing_ease_leaves_no_release_behind) {
+  Rig rig(true);
+  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+  ax.x = 0.008;
+  rig.hal.power_up();
+  rig.open_and_arm();
+  auto release = Rig::command(Mode::RELEASE, 0.0f);
+  rig.send(release);
+  for (int k = 0; k < 5000 && !rig.fw.axis(kIndex).easing; ++k) rig.run(0.001, &release);
+  CHECK(rig.fw.axis(kIndex).homed && rig.fw.axis(kIndex).easing);
+  auto move = Rig::command(Mode::POSITION, 0.008f, kIndex);
+  rig.send(move);
+  rig.run(2.0, &move);
+  ax.open_at = ax.x - 0.004;  // a finger that will not extend, 4 mm short of open
+  ax.stop_k = 20000.0;
+  rig.hal.events.clear();
+  rig.send(Stop{});
+  rig.run(6.0);
+  int stalls = 0;
+  for (const auto& e : rig.hal.events) stalls += e == "stall";
+  CHECK(stalls == 1);
+  CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
+  CHECK(ax.open_push < 1.0);
+}
