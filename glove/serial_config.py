@@ -53,7 +53,11 @@ class SerialConfig:
     keepalive_s: float = 0.1        # heartbeat after this long without COMMAND/HEARTBEAT ...
     keepalive_hold_s: float = 0.5   # ... but only this long after the last step(): a hung
     #                                 runner still lets the firmware watchdog release
-    release_timeout_s: float = 6.0  # reset(): wait this long for the fingers to open
+    # reset(): wait this long for the fingers to open. A homing of the closed thumb rotation
+    # may take the firmware its whole stroke at the release speed plus 2 s (4 + 2 s) before
+    # it gives up, then its ease (0.5 s) and opening (0.2 s); a closed thumb homed and opened
+    # in 5.2 s on the core's rig.
+    release_timeout_s: float = 8.0
     # Boot id each device identity reported at its last connection (kept by whoever opens
     # the port again): a different one now means the firmware restarted in between.
     known_boot_ids: Mapping[str, int] = field(default_factory=dict)
