@@ -799,6 +799,21 @@ TEST(a_blocked_thumb_rotation_release_eases_off_too) {
   CHECK(ax.x - stalled_at <= rig.fw.safety.ease_rad + 0.01);
 }
 
+// The index booted at 8 mm into a finger that will not extend past 3 mm of stroke (20 N/mm).
+static emu::AxisPlant& boot_the_index_in_a_finger_that_will_not_extend(Rig& rig) {
+  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
+  ax.x = 0.008;
+  ax.open_at = 0.003;
+  ax.stop_k = 20000.0;
+  rig.hal.power_up();
+  return ax;
+}
+
+// Runs, sending `keep_alive`, until the index's release has begun an ease (at most 5 s).
+static void run_until_the_index_eases(Rig& rig, const Command& keep_alive) {
+  for (int k = 0; k < 5000 && !rig.fw.axis(kIndex).easing; ++k) rig.run(0.001, &keep_alive);
+}
+
 // Homing cannot tell the end stop from a finger that will not extend (here 20 N/mm from
 // 3 mm of stroke, the digit booted at 8 mm): it zeroes where the finger stops it, and used to
 // stay OFF there, the gear keeping the homing's push on the finger (10.8 N). It eases off
@@ -807,11 +822,7 @@ TEST(a_blocked_thumb_rotation_release_eases_off_too) {
 // the release after a grasp eases off the finger in the same way.
 TEST(a_homing_stopped_by_a_finger_that_will_not_extend_eases_off_it) {
   Rig rig(true);
-  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
-  ax.x = 0.008;
-  ax.open_at = 0.003;
-  ax.stop_k = 20000.0;
-  rig.hal.power_up();
+  emu::AxisPlant& ax = boot_the_index_in_a_finger_that_will_not_extend(rig);
   rig.send(Hello{kProtocolVersion});
   rig.send(Stop{});
   double peak = 0;
@@ -895,24 +906,24 @@ TEST(a_release_that_ends_pushing_a_finger_eases_off_it) {
 // on; OFF then holds.
 TEST(an_off_command_does_not_cut_an_ease_short) {
   Rig rig(true);
-  emu::AxisPlant& ax = rig.hal.plant.axis(kIndex);
-  ax.x = 0.008;
-  ax.open_at = 0.003;
-  ax.stop_k = 20000.0;
-  rig.hal.power_up();
+  emu::AxisPlant& ax = boot_the_index_in_a_finger_that_will_not_extend(rig);
   rig.open_and_arm();
   auto release = Rig::command(Mode::RELEASE, 0.0f);
   rig.send(release);
-  for (int k = 0; k < 5000 && !rig.fw.axis(kIndex).easing; ++k) rig.run(0.001, &release);
+  run_until_the_index_eases(rig, release);
   CHECK(rig.fw.axis(kIndex).homed && rig.fw.axis(kIndex).easing);
-  auto others = Rig::command(Mode::POSITION, 0.0f, 0);  // the thumb held, the index OFF
-  rig.send(others);
-  rig.run(3.0, &others);
-  rig.send(Stop{});
-  rig.run(3.0);
-  std::printf("  OFF during a homing's ease, then STOP: %.2f N left on the finger\n",
-              ax.open_push);
-  CHECK(ax.open_push < 1.0);
+  // The thumb held, the index OFF for `seconds`, then STOP: the push left on the finger.
+  auto off_then_stop = [&](const char* during, double seconds) {
+    auto others = Rig::command(Mode::POSITION, 0.0f, 0);
+    rig.send(others);
+    rig.run(seconds, &others);
+    rig.send(Stop{});
+    rig.run(3.0);
+    std::printf("  OFF during %s, then STOP: %.2f N left on the finger\n", during,
+                ax.open_push);
+    return ax.open_push;
+  };
+  CHECK(off_then_stop("a homing's ease", 3.0) < 1.0);
   CHECK(rig.fw.axis(kIndex).mode == Mode::OFF && rig.fw.axis(kIndex).rests_open);
   // The same during the ease of a release that ended pushing the finger.
   rig.send(Arm{});
@@ -921,16 +932,10 @@ TEST(an_off_command_does_not_cut_an_ease_short) {
   rig.run(2.0, &close);
   auto open = Rig::command(Mode::RELEASE, 0.0f, kIndex);
   rig.send(open);
-  for (int k = 0; k < 5000 && !rig.fw.axis(kIndex).easing; ++k) rig.run(0.001, &open);
+  run_until_the_index_eases(rig, open);
   CHECK(rig.fw.axis(kIndex).easing);
   CHECK(!rig.fw.axis(kIndex).rests_open);  // not until the ease has eased
-  rig.send(others);
-  rig.run(1.0, &others);
-  rig.send(Stop{});
-  rig.run(3.0);
-  std::printf("  OFF during a release's ease, then STOP: %.2f N left on the finger\n",
-              ax.open_push);
-  CHECK(ax.open_push < 1.0);
+  CHECK(off_then_stop("a release's ease", 1.0) < 1.0);
   CHECK(rig.fw.axis(kIndex).mode == Mode::OFF);
 }
 
@@ -946,7 +951,7 @@ TEST(a_command_during_a_homing_ease_leaves_no_release_behind) {
   rig.open_and_arm();
   auto release = Rig::command(Mode::RELEASE, 0.0f);
   rig.send(release);
-  for (int k = 0; k < 5000 && !rig.fw.axis(kIndex).easing; ++k) rig.run(0.001, &release);
+  run_until_the_index_eases(rig, release);
   CHECK(rig.fw.axis(kIndex).homed && rig.fw.axis(kIndex).easing);
   auto move = Rig::command(Mode::POSITION, 0.008f, kIndex);
   rig.send(move);
