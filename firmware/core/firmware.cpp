@@ -381,10 +381,11 @@ float Firmware::ease(int i, float dt_s) {
 }
 
 // One control tick of a homing release: opening at most release_duty; blocked at least
-// stall_duty for home_stall_s is the open end stop, where the stroke starts, then an ease. Blocked means
-// not moving while the winding draws at least home_current_share of the stall current of
-// that duty: a drive without power (the motor supply off or still coming back after a
-// brown-out, a driver in shutdown) does not move either, and must not be taken for the stop.
+// stall_duty for home_stall_s is the open end stop, where the stroke starts (then an ease).
+// Blocked means not moving while the winding draws at least home_current_share of the stall
+// current of that duty: a drive without power (the motor supply off or still coming back
+// after a brown-out, a driver in shutdown) does not move either, and must not be taken for
+// the stop.
 float Firmware::home(int i, float duty, float dt_s) {
   AxisState& a = axes_[i];
   duty = clampf(duty, -safety.release_duty, 0.0f);
