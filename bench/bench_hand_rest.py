@@ -14,14 +14,15 @@ holding force probe of `policy.holding` (the scripted closing, then every force-
 digit held at the device's maximum), once with the model's springs (rest 0 rad) and once with
 the four fingers' springs at rest at `--mcp-rest-deg` (default 51°, the study's stroke
 subjects' mean) and their PIP and DIP at `--ip-rest-deg` (default 30°: a guess, the study
-measured the MCP only). The thumb's springs are left at 0 rad. Both columns run in this run
+measured the MCP only). The thumb's springs are left at 0 rad. Every column runs in this run
 on the same episodes.
 
 It changes only this bench's compiled models (`mjModel.qpos_spring`): the product's hand
-model, and so every other figure, stays as it is. It is a what-if, not a model: with the
-rest flexed, a stiff hand's springs drive the fingers' motors, which the simulated drive lets
-them do (the real 1000:1 gear is not back-drivable), and the firmware stops on over-force;
-modelling such a hand needs that drive too.
+model, and so every other figure, stays as it is. It is a what-if, not a model. With the rest
+flexed, a stiff hand's springs drive the fingers' motors, which the simulated drive lets them
+do, and the firmware stops on over-force; so each rest is run with both of
+`sim.model.DRIVE_MODELS`: the back-drivable drive the product's figures use, and the
+self-locking one the real 1000:1 gear is (`SimCfg.drive`).
 
 Outcomes per episode: held (the strict success rule, `sim.outcome`); a firmware stop (the
 episode ended on a fault the grasp runner stops the glove on: over-force, a stall, a sensor
@@ -43,6 +44,7 @@ from glove.device import Fault
 from policy.evaluate import episode_seed
 from policy.holding import ConstantForceController, probe_env
 from sim.env import GraspEnv, GraspEnvCfg
+from sim.model import DRIVE_MODELS, SimCfg
 from sim.objects import OBJECT_NAMES
 from sim.scene import GraspScene
 from sim.suite import suite_named
@@ -107,35 +109,39 @@ def probe_at_max(env: GraspEnv, seed: int, obj: str) -> tuple[str, float]:
 
 
 def run(episodes: int, seed: int, rest: RestAngles) -> dict[str, list[tuple[str, float]]]:
-    """Per column, each episode's (outcome, MCP stiffness), objects in OBJECT_NAMES order."""
-    cfg = GraspEnvCfg(suite=suite_named("robust"))
-    model = probe_env(cfg)
-    envs = {"springs rest at 0 rad (the model)": model,
-            f"flexed rest (MCP {math.degrees(rest.mcp_rad):.0f}°, PIP/DIP "
-            f"{math.degrees(rest.ip_rad):.0f}°)": RestEnv(model.cfg, rest)}
-    out: dict[str, list[tuple[str, float]]] = {name: [] for name in envs}
-    for name, env in envs.items():
-        for obj in OBJECT_NAMES:
-            for i in range(episodes):
-                out[name].append(probe_at_max(env, episode_seed(seed, obj, i), obj))
-        env.close()
+    """Per column (spring rest × drive), each episode's (outcome, MCP stiffness), objects in
+    OBJECT_NAMES order."""
+    flexed = (f"flexed rest (MCP {math.degrees(rest.mcp_rad):.0f}°, PIP/DIP "
+              f"{math.degrees(rest.ip_rad):.0f}°)")
+    out: dict[str, list[tuple[str, float]]] = {}
+    for drive in DRIVE_MODELS:
+        model = probe_env(GraspEnvCfg(sim=SimCfg(drive=drive), suite=suite_named("robust")))
+        tag = " (the model)" if drive == SimCfg().drive else ""
+        envs = {f"rest at 0 rad, {drive}{tag}": model,
+                f"{flexed}, {drive}": RestEnv(model.cfg, rest)}
+        for name, env in envs.items():
+            out[name] = [probe_at_max(env, episode_seed(seed, obj, i), obj)
+                         for obj in OBJECT_NAMES for i in range(episodes)]
+            env.close()
     return out
 
 
 def table(results: dict[str, list[tuple[str, float]]]) -> str:
-    """Per stiffness band and column: held of all, then every outcome's count."""
+    """Per stiffness band (rows) and column: held of all, then every other outcome's count;
+    the columns' names above the table, numbered."""
     names = list(results)
     rows = [(f"MCP {lo:g}-{hi:g} N·m/rad", lo, hi) for lo, hi in STIFFNESS_BANDS]
     rows.append(("all", -math.inf, math.inf))
-    w, c = 30, 46
-    lines = [f"{'':{w}}" + "".join(f"{n:>{c}}" for n in names), "-" * (w + c * len(names))]
+    w, c = 24, 26
+    lines = [f"({k}) {n}" for k, n in enumerate(names, 1)]
+    lines += [f"{'':{w}}" + "".join(f"{f'({k})':>{c}}" for k in range(1, len(names) + 1)),
+              "-" * (w + c * len(names))]
     for label, lo, hi in rows:
         cells = []
         for n in names:
             count = Counter(o for o, k in results[n] if lo <= k < hi)
-            held = f"held {count['held']} of {sum(count.values())}"
-            rest = " / ".join(str(count[o]) for o in OUTCOMES[1:])
-            cells.append(f"{held} ({rest})")
+            rest = "/".join(str(count[o]) for o in OUTCOMES[1:])
+            cells.append(f"held {count['held']} of {sum(count.values())} ({rest})")
         lines.append(f"{label:{w}}" + "".join(f"{x:>{c}}" for x in cells))
     return "\n".join(lines)
 

@@ -21,7 +21,7 @@ from glove.device import N_ACTUATORS
 from glove.protocol import AckStatus
 
 N_FSR = 2
-ABI = 2
+ABI = 3
 
 _Axes = ctypes.c_double * N_ACTUATORS
 
@@ -104,6 +104,7 @@ def _lib() -> ctypes.CDLL:
         "exo_rig_poison": ([p], None),
         "exo_rig_set_identity": ([p, ctypes.c_char_p, ctypes.c_uint32], None),
         "exo_rig_place": ([p, ctypes.c_uint32], None),
+        "exo_rig_set_self_locking": ([p, ctypes.c_int], None),
         "exo_rig_sim_set": ([p, ctypes.c_uint8, ctypes.c_uint8, ctypes.c_float], ctypes.c_int),
         "exo_rig_next_event": ([p, ctypes.c_char_p, ctypes.c_size_t, i32p,
                                 ctypes.POINTER(ctypes.c_uint64),
@@ -188,6 +189,11 @@ class FirmwareRig:
         model restarts at rest on the hand (off the bench; a blown-up world thawed) and the
         firmware goes on (its session, arming and clock)."""
         self._lib.exo_rig_place(self._h, noise_seed % 2**32)
+
+    def set_self_locking(self, on: bool) -> None:
+        """The drive's model: self-locking (as the real gear and lead screw: the load never
+        drives the motor) or, the default, a motor its load may drive back while powered."""
+        self._lib.exo_rig_set_self_locking(self._h, int(on))
 
     def sim_set(self, kind: int, target: int, value: float) -> bool:
         """A SimKind setting as the firmware's HAL takes SIM_SET, out of band; False when

@@ -52,6 +52,7 @@ class PatientProfile:
 
 
 ACTUATOR_MODELS = ("firmware", "ideal")
+DRIVE_MODELS = ("back-drivable", "self-locking")
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,13 @@ class SimCfg:
     estimate, motor and lead screw) and MuJoCo is its load; what is measured is what the
     firmware estimates. "ideal": MuJoCo motors apply every commanded force exactly and report
     it as measured (the paper's simulation; kept for comparison)."""
+    drive: str = "back-drivable"
+    """How the firmware actuators' gear and lead screw take a load. "back-drivable": powered,
+    a load the motor cannot hold drives the nut back (the model every figure and the shipped
+    tables are made with). "self-locking": the nut moves only the way its motor drives it, as
+    the real 1000:1 gear does, and a load the motor cannot move stalls it where it stands
+    (`firmware/rig/rig.cpp`, drive_self_locking); `bench.bench_hand_rest` measures it. Unpowered,
+    both hold the nut."""
     glove_seed: int = 1
     """Which glove unit the firmware actuators are: the seed of the actuator model's hidden
     constants (motor gain, nonlinearity), as the emulator's --seed."""
@@ -114,6 +122,9 @@ class SimCfg:
         if self.actuators not in ACTUATOR_MODELS:
             raise ValueError(f"actuators must be one of {', '.join(ACTUATOR_MODELS)}, got "
                              f"{self.actuators!r}")
+        if self.drive not in DRIVE_MODELS:
+            raise ValueError(f"drive must be one of {', '.join(DRIVE_MODELS)}, got "
+                             f"{self.drive!r}")
         if not 0 <= self.glove_seed < 2**32:
             raise ValueError(f"glove_seed must be in 0..{2**32 - 1}, got {self.glove_seed}")
         if not 0 < self.timestep_s <= 0.002:

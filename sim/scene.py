@@ -214,6 +214,7 @@ class GraspScene:
             else:
                 rig.bind(m, self.data, jn, self._rig_fsrs)
             self.rig = rig
+            rig.set_self_locking(self.cfg.drive == "self-locking")
             # The actuator model's reflected inertia is the joint's; its back-EMF replaces the
             # paper's actuator damping (1300 N/(m/s) there, about 1250 in the model).
             inertia, _ = self.rig.axis_constants()

@@ -3,6 +3,8 @@ control core driving the glove's actuator model, with the MuJoCo hand and object
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -82,6 +84,75 @@ def test_ideal_actuators_report_what_they_apply() -> None:
     sc.command([Mode.FORCE] * 6, [13.0] * 5 + [0.35])
     sc.step()
     assert sc.forces()[:5] == pytest.approx([13.0] * 5)
+
+
+def _index_in_a_stiff_hand(drive: str, rest_deg: tuple[float, float, float] = (0, 0, 0)
+                           ) -> GraspScene:
+    """The glue jar's scene with the index finger's springs 20 times the default (MCP about
+    0.6 N·m/rad, Modified Ashworth 2-3), at rest at `rest_deg` (MCP, PIP, DIP)."""
+    sc = _scene(drive=drive)
+    m = sc.model
+    for joint, deg in zip(("mcp", "pip", "dip"), rest_deg, strict=True):
+        j = m.joint(f"index_{joint}").id
+        m.jnt_stiffness[j] *= 20
+        m.qpos_spring[m.jnt_qposadr[j]] = math.radians(deg)
+    return sc
+
+
+def _press_index(sc: GraspScene, force_n: float, seconds: float) -> list:
+    """The index in FORCE at `force_n` (the other digits OFF), the command resent at 10 Hz;
+    the firmware's state after each control tick."""
+    steps = int(round(0.01 / sc.model.opt.timestep))
+    modes = [Mode.OFF, Mode.FORCE] + [Mode.OFF] * 4
+    states = []
+    for k in range(int(round(seconds * 100))):
+        if k % 10 == 0:
+            sc.command(modes, [0.0, force_n] + [0.0] * 4)
+        sc.rig.step(steps)  # type: ignore[union-attr]
+        states.append(sc.firmware_state())
+    return states
+
+
+def test_a_self_locking_drive_holds_a_load_its_motor_cannot_and_its_current_does_not_see_it(
+) -> None:
+    """A finger pressed at 6 N, whose spring then doubles (as a load coming on): the
+    back-drivable model yields to a new balance at the setpoint; the self-locking one (the real
+    gear) holds the stroke, and the load it carries is beyond what the current tells."""
+    for drive in ("back-drivable", "self-locking"):
+        sc = _index_in_a_stiff_hand(drive)
+        before = _press_index(sc, 6.0, 2.0)[-1]
+        m = sc.model
+        for joint in ("mcp", "pip", "dip"):
+            m.jnt_stiffness[m.joint(f"index_{joint}").id] *= 2
+        after = _press_index(sc, 6.0, 2.0)[-1]
+        assert not (before.faults or after.faults), drive
+        moved_mm = (before.position[1] - after.position[1]) * 1e3
+        assert after.force[1] == pytest.approx(6.0, rel=0.1), drive   # the firmware's estimate
+        if drive == "back-drivable":
+            assert moved_mm > 0.5 and after.motor_force[1] < 1.3 * 6.0
+        else:
+            assert abs(moved_mm) < 0.1 and after.motor_force[1] > 1.8 * 6.0
+
+
+def test_a_flexed_hands_springs_do_not_drive_a_self_locking_glove() -> None:
+    """Springs at rest flexed (MCP 51°, PIP and DIP 30°) pull a stiff finger closed as the glove
+    presses at 2 N. Back-drivable, they drive the motor, whose current trips OVER_FORCE; a
+    self-locking drive closes no faster than its motor turns free, with no fault."""
+    for drive in ("back-drivable", "self-locking"):
+        states = _press_index(_index_in_a_stiff_hand(drive, (51, 30, 30)), 2.0, 1.0)
+        faults = Fault(np.bitwise_or.reduce([s.faults for s in states]))
+        if drive == "back-drivable":
+            assert faults & Fault.OVER_FORCE
+        else:
+            assert not faults
+            top_speed = P.actuators.linear_speed_max_mm_s * 1e-3
+            assert max(s.speed[1] for s in states) <= top_speed
+            assert states[-1].position[1] > 0.005   # it closed
+
+
+def test_a_drive_the_model_does_not_know_is_refused() -> None:
+    with pytest.raises(ValueError, match="drive must be one of"):
+        SimCfg(drive="worm").validate()
 
 
 def test_a_setpoint_outside_the_range_is_clamped_by_the_firmware() -> None:

@@ -54,6 +54,12 @@ struct AxisPlant {
     double fric = force_per_amp * i_friction * std::tanh(v_nut / (0.02 * speed_noload));
     return true_force(amps) - fric;
   }
+  // The speed the motor turns free at `duty` (its back-EMF equal to the drive).
+  double free_speed(double duty) const { return duty * speed_noload; }
+  // What a locked rotor at `duty` pushes the nut with.
+  double stall_force(double duty) const { return true_force(duty * i_stall); }
+  // A locked rotor's winding current at `duty` (sets `amps`, as motor_force does).
+  void stall(double duty) { amps = duty * i_stall; }
   // Back-EMF as a damping on the nut (N per m/s, or N*m per rad/s): d(motor_force)/dv.
   double emf_damping() const {
     double kv = params::kSupplyV / speed_noload;

@@ -114,6 +114,7 @@ struct ExoRig {
   int32_t qpos[kNAxes] = {};
   int32_t dof[kNAxes] = {};
   int32_t fsr_adr[kNFsr] = {};
+  bool self_locking = false;  // the drive's model (actuate)
   bool holding[kNAxes] = {};
   double hold_at[kNAxes] = {};
   double motor_force[kNAxes] = {};
@@ -160,23 +161,72 @@ struct ExoRig {
     for (int j = 0; j < kNFsr; ++j) hal.fingertip_n[j] = d->sensordata[fsr_adr[j]];
   }
 
-  // The force of each actuator on its nut for the next physics step.
+  // The force of each actuator on its nut for the next physics step. Unpowered (or seized)
+  // the gear holds the nut where it stands, as a stiff spring. Powered, the motor's force
+  // drives the nut, and the load on it may drive the motor back (the model the simulation's
+  // figures are made with), or not (`self_locking`, drive_self_locking).
   void actuate() {
     for (int i = 0; i < kNAxes; ++i) {
       exo::emu::AxisPlant& a = plant.axis(i);
-      bool on = plant.enabled(i);
-      double f = a.motor_force(plant.duty(i), on, a.v);
-      if (on && !a.jammed) {
+      double f = a.motor_force(plant.duty(i), plant.enabled(i), a.v);
+      if (self_locking) {
+        f = drive_self_locking(i, f);
+      } else if (plant.enabled(i) && !a.jammed) {
         holding[i] = false;
       } else {
-        // The 1000:1 gear is not back-driven: unpowered (or seized) the nut stays put.
         if (!holding[i]) { holding[i] = true; hold_at[i] = a.x; }
-        f = -a.mass * kHoldOmega * (kHoldOmega * (a.x - hold_at[i]) + 2.0 * a.v);
+        f = hold_force(i);
       }
       a.load = f;
       motor_force[i] = f;
       d->qfrc_applied[dof[i]] = f;
     }
+  }
+
+  // The real 1000:1 gear and lead screw do not back-drive: the nut moves only the way its
+  // motor drives it, no faster than the motor turns free at that duty, and a load the motor
+  // cannot move stalls the motor where it stands (its current is a locked rotor's, whatever
+  // the load the screw then carries). `f`: the motor's force at the nut's speed.
+  double drive_self_locking(int i, double f) {
+    exo::emu::AxisPlant& a = plant.axis(i);
+    const double duty = plant.duty(i);
+    const bool drives = plant.enabled(i) && !a.jammed && duty != 0.0;
+    const double dir = duty > 0 ? 1.0 : -1.0;
+    if (!drives) {
+      if (!holding[i]) hold(i);
+    } else if (holding[i]) {
+      // Held while the load asks more of the hold than the stalled motor pushes with.
+      if (dir * a.stall_force(duty) >= dir * hold_force(i)) holding[i] = false;
+    } else if (dir * a.v < 0) {
+      hold(i);  // pushed back against the drive: the screw locks here
+    }
+    if (holding[i]) {
+      if (drives) a.stall(duty);
+      return hold_force(i);
+    }
+    if (dir * a.v > dir * a.free_speed(duty)) {
+      // The load pulls the nut along; the screw keeps it to the motor's free speed, and the
+      // motor turns free (its Coulomb friction's current).
+      a.amps = dir * a.i_friction;
+      return -a.mass * 2.0 * kHoldOmega * (a.v - a.free_speed(duty));
+    }
+    return f;
+  }
+
+  // Holds the nut where it stands, carrying from the first step the force the drive last put
+  // on it (the hold takes the load over without a jump; without it a hold that starts slack
+  // lets go at once, and a loaded nut stutters back).
+  void hold(int i) {
+    const exo::emu::AxisPlant& a = plant.axis(i);
+    holding[i] = true;
+    hold_at[i] = a.x + motor_force[i] / (a.mass * kHoldOmega * kHoldOmega);
+  }
+
+  // The stiff spring-damper of a nut held at hold_at (0 when not held).
+  double hold_force(int i) const {
+    if (!holding[i]) return 0.0;
+    const exo::emu::AxisPlant& a = const_cast<ExoRig*>(this)->plant.axis(i);
+    return -a.mass * kHoldOmega * (kHoldOmega * (a.x - hold_at[i]) + 2.0 * a.v);
   }
 
   void save() {
@@ -326,6 +376,11 @@ void exo_rig_boot(ExoRig* rig, uint32_t noise_seed) {
 void exo_rig_set_identity(ExoRig* rig, const char* device_id, uint32_t boot_id) {
   rig->device_id = device_id ? device_id : "";
   rig->boot_id = boot_id;
+}
+
+void exo_rig_set_self_locking(ExoRig* rig, int on) {
+  rig->self_locking = on != 0;
+  for (int i = 0; i < kNAxes; ++i) rig->holding[i] = false;
 }
 
 int exo_rig_sim_set(ExoRig* rig, uint8_t kind, uint8_t target, float value) {
