@@ -1,7 +1,7 @@
 """Benchmark: the shipped DDPG policy against the scripted baseline on the robust suite.
 
 Run: `python -m bench.bench_policy [--episodes N] [--seed S] [--suite robust|nominal]
-[--train-steps N] [--sb3-steps N]`.
+[--drive back-drivable|self-locking] [--train-steps N] [--sb3-steps N]`.
 
 Every row is measured in this run on the same episodes for both columns: the robust suite
 (`sim.suite`: placement, friction, mass, the patient's finger stiffness and force limits
@@ -26,6 +26,10 @@ used (`bench_seeds`, checked against `policy.train.TrainCfg`). Rows:
   force above limit x 1.25) and success per object;
 - training wall time to the goal (the shipped run record, or `--train-steps` retrains here)
   and inference latency per 10 Hz control step (p50, p99).
+
+`--drive self-locking` runs every row on the self-locking drive (`sim.model.SimCfg.drive`) in
+place of the back-drivable one the figures, the shipped policy's training and the shipped
+holding table are made with: a what-if (README, the known gap in how the hand is modelled).
 
 The machine's load average is printed: other processes share these cores.
 """
@@ -62,7 +66,7 @@ from policy.scripted import ScriptedController
 from policy.train import DEFAULT_POLICY_PATH, TrainCfg, run_train
 from sim.device import SimDevice
 from sim.env import GraspEnvCfg
-from sim.model import PatientProfile
+from sim.model import DRIVE_MODELS, PatientProfile, SimCfg
 from sim.objects import OBJECT_NAMES, object_spec
 from sim.suite import ROBUST, SUITES, EpisodeDraw, SuiteCfg, draw_episode, suite_named
 
@@ -185,13 +189,13 @@ class LimitedRun:
 
 
 def run_at_limits(controller: Any, fraction: float, episodes: int, seed: int,
-                  suite: SuiteCfg = ROBUST) -> LimitedRun:
+                  suite: SuiteCfg = ROBUST, sim: SimCfg | None = None) -> LimitedRun:
     """`controller` (a runner Controller) on a `SimDevice` of `suite` through the grasp
     runner, as fast as it computes, with the patient's limits at `fraction` of the device's."""
     params = default_params()
     limits = SafetyLimits.for_device(params, tuple(fraction * f for f in
                                                    limits_of(params).force_max))
-    dev = SimDevice(params, suite=suite)
+    dev = SimDevice(params, cfg=sim, suite=suite)
     runner = GraspRunner(dev, controller, limits, RunnerCfg(realtime=False))
     success: dict[str, float] = {}
     stops: dict[str, int] = {}
@@ -316,7 +320,9 @@ def hold_over_min(result: EvaluationResult, mins: dict[str, list[MinHold]]) -> f
 
 
 def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | None = None,
-              train_steps: int = 0, sb3_steps: int = 0, suite: SuiteCfg = ROBUST) -> str:
+              train_steps: int = 0, sb3_steps: int = 0, suite: SuiteCfg = ROBUST,
+              sim: SimCfg | None = None) -> str:
+    sim = sim or SimCfg()
     torch.set_num_threads(1)
     policy_path = Path(policy_path or DEFAULT_POLICY_PATH)
     load0 = os.getloadavg()
@@ -326,7 +332,9 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
     seeds_note = check_disjoint(seed, episodes, rec)
     if train_steps > 0:
         out = Path("runs/bench_policy.pt")
-        res = run_train(replace(TrainCfg(), steps=train_steps, out=out, stop_at_goal=True,
+        train_cfg = TrainCfg() if sim == SimCfg() else replace(
+            TrainCfg(), env_kwargs={"cfg": GraspEnvCfg(sim=sim, suite=suite)})
+        res = run_train(replace(train_cfg, steps=train_steps, out=out, stop_at_goal=True,
                                 progress=False))
         train_s = res.goal_reached_s
         train_note = (f"fresh run here, {res.steps} steps, {res.wall_s:.0f} s"
@@ -341,7 +349,7 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
     policy = LearnedPolicy.from_path(policy_path)
     p50, p99 = inference_latency(LearnedController(policy))
     s50, s99 = inference_latency(_scripted_runner_controller())
-    env_cfg = GraspEnvCfg(suite=suite)
+    env_cfg = GraspEnvCfg(sim=sim, suite=suite)
     t0 = time.perf_counter()
     mins = minimum_holding_forces(episodes, seed, cfg=env_cfg)
     t_min = time.perf_counter() - t0
@@ -358,14 +366,16 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
             peer = evaluate(peer_ctrl, episodes=episodes, seed=seed, cfg=env_cfg,
                             name="sb3-td3", min_hold=mins)
     t0 = time.perf_counter()
-    lim_ours = run_at_limits(LearnedController(policy), 0.4, episodes, seed, suite)
-    lim_base = run_at_limits(_scripted_runner_controller(), 0.4, episodes, seed, suite)
+    lim_ours = run_at_limits(LearnedController(policy), 0.4, episodes, seed, suite, sim)
+    lim_base = run_at_limits(_scripted_runner_controller(), 0.4, episodes, seed, suite, sim)
     t_lim = time.perf_counter() - t0
 
     cols = ["shipped DDPG", "scripted"] + (["SB3 TD3"] if peer else [])
     w = 14
     head = f"{'':<40}" + "".join(f"{c:>{w}}" for c in cols)
-    lines = [f"policy benchmark, {suite.name} suite: {episodes} episodes per object ({seeds_note}); "
+    drive = "" if sim.drive == SimCfg().drive else f", {sim.drive} drive (a what-if)"
+    lines = [f"policy benchmark, {suite.name} suite{drive}: {episodes} episodes per object "
+             f"({seeds_note}); "
              f"one torch thread; load avg {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f} "
              f"on {os.cpu_count()} CPUs", head, "-" * len(head)]
 
@@ -495,9 +505,12 @@ def main() -> None:
     p.add_argument("--sb3-steps", type=int, default=0, help="train SB3 TD3 as a peer")
     p.add_argument("--suite", choices=SUITES, default="robust",
                    help="the evaluation suite (default robust; nominal for comparison)")
+    p.add_argument("--drive", choices=DRIVE_MODELS, default=SimCfg().drive,
+                   help=f"the simulated drive (default {SimCfg().drive}; self-locking: a "
+                        "what-if)")
     a = p.parse_args()
     print(run_bench(a.episodes, a.seed, a.policy, a.train_steps, a.sb3_steps,
-                    suite_named(a.suite)))
+                    suite_named(a.suite), SimCfg(drive=a.drive)))
 
 
 if __name__ == "__main__":
