@@ -46,7 +46,8 @@ class EmulatorConfig:
     name for the physics emulator (None: the spring plant, with object_at, telemetry_hz and
     reveal_truth, which only it has); grasp: its grasp type (None: the object's). hand: a
     hand file (`sim.hand_profile`, PatientProfile fields) for the physics emulator's hand, its
-    hidden truth (None: the simulation's default hand)."""
+    hidden truth (None: the simulation's default hand). drive: the physics emulator's drive
+    (`sim.model.SimCfg.drive`; None: the simulation's default)."""
 
     seed: int = 1
     object_at: float = 0.6          # spring plant: finger contact at this fraction of stroke
@@ -57,6 +58,7 @@ class EmulatorConfig:
     object: str | None = None
     grasp: str | None = None
     hand: Path | None = None
+    drive: str | None = None
 
     def __post_init__(self) -> None:
         hz_max = SPEC.telemetry_hz_max
@@ -71,6 +73,9 @@ class EmulatorConfig:
         if self.object is None and self.hand is not None:
             raise ValueError("hand needs an object (the physics emulator: the spring plant "
                              "has no hand)")
+        if self.object is None and self.drive is not None:
+            raise ValueError("drive needs an object (the physics emulator: the spring plant "
+                             "has its own drive)")
         if self.object is not None and (self.telemetry_hz is not None or self.reveal_truth):
             raise ValueError("telemetry_hz and reveal_truth are the spring plant's; with an "
                              "object (the physics emulator) leave them unset")
@@ -94,6 +99,8 @@ class EmulatorConfig:
                 args += ["--grasp", self.grasp]
             if self.hand is not None:
                 args += ["--hand", str(self.hand)]
+            if self.drive is not None:
+                args += ["--drive", self.drive]
             if self.link is not None:
                 args += ["--link", str(self.link)]
             return args

@@ -69,7 +69,7 @@ from glove.protocol import SimKind
 from sim.device import episode_draw, scene_snapshot_of
 from sim.env import GraspEnvCfg, scene_reward_terms
 from sim.hand_profile import load_hand_profile
-from sim.model import PatientProfile, SimCfg
+from sim.model import DRIVE_MODELS, PatientProfile, SimCfg
 from sim.objects import OBJECT_NAMES, check_grasp, object_spec
 from sim.outcome import OutcomeTracker
 from sim.scene import GraspScene
@@ -95,10 +95,13 @@ class EmulatorCfg:
     control_stdin: bool = False
     hand: PatientProfile = PatientProfile()
     """The patient's hand (hidden truth): joint stiffness and damping of the simulated hand."""
+    drive: str = SimCfg().drive
+    """The glove's drive (`SimCfg.drive`): back-drivable, or self-locking as the real gear."""
 
     def __post_init__(self) -> None:
         check_grasp(object_spec(self.object_name).name, self.grasp_name)
         self.hand.validate()
+        SimCfg(drive=self.drive).validate()
         if not 0 <= self.seed < 2**32:
             raise ValueError(f"seed must be in 0..{2**32 - 1}, got {self.seed}")
         if not 0 < len(self.device_id.encode("ascii", "replace")) <= 16:
@@ -228,7 +231,7 @@ class PhysicsEmulator:
         self.cfg = cfg
         self.params = params or default_params()
         self.out = out
-        self.sim_cfg = SimCfg(glove_seed=cfg.seed)
+        self.sim_cfg = SimCfg(glove_seed=cfg.seed, drive=cfg.drive)
         self.env_cfg = GraspEnvCfg(sim=self.sim_cfg)
         self._scenes: dict[str, GraspScene] = {}
         self.scene = self._scene_for(cfg.object_name)
@@ -521,6 +524,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hand", default=None, metavar="FILE.toml",
                    help="the patient's hand (PatientProfile fields, sim.hand_profile; default: "
                         "the simulation's default hand)")
+    p.add_argument("--drive", choices=DRIVE_MODELS, default=SimCfg().drive,
+                   help=f"the glove's drive (default {SimCfg().drive}; self-locking: a load "
+                        "never drives the motor, as the real gear)")
     p.add_argument("--control-stdin", action="store_true",
                    help="take task/sim/nan lines on stdin; exit when it closes")
     return p
@@ -534,7 +540,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = EmulatorCfg(object_name=args.object, grasp=args.grasp, seed=args.seed,
                           link=Path(args.link) if args.link else None,
                           device_id=args.device_id, control_stdin=args.control_stdin,
-                          hand=hand)
+                          hand=hand, drive=args.drive)
     except ValueError as exc:
         parser.error(str(exc))
     if args.control_stdin:

@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from glove.device import Fault
 from glove.serial_device import SerialConfig, SerialDevice
 
@@ -47,3 +49,16 @@ def test_the_serve_command_the_help_suggests_parses():
     for line in lines:
         args = build_parser().parse_args(shlex.split(line))  # exits 2 on an unknown option
         assert args.command == "serve" and args.glove == "/tmp/exoglove-emulator"
+
+
+def test_the_physics_emulator_takes_a_drive_and_the_spring_plant_does_not():
+    from firmware.emulator_process import EmulatorConfig
+    from sim.emulator import EmulatorCfg
+
+    cfg = EmulatorConfig(object="glue_jar", drive="self-locking")
+    assert cfg.argv()[-2:] == ["--drive", "self-locking"]
+    assert "--drive" not in EmulatorConfig(object="glue_jar").argv()
+    with pytest.raises(ValueError, match="drive needs an object"):
+        EmulatorConfig(drive="self-locking")
+    with pytest.raises(ValueError, match="drive must be one of"):
+        EmulatorCfg(drive="worm")

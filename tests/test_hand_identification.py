@@ -17,6 +17,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -290,3 +291,29 @@ def test_the_abort_level_follows_the_patients_limit_at_any_limit(limit_n, cap_n,
         assert proc.abort_n > proc.cap_n
     finally:
         dev.close()
+
+
+SELF_LOCKING_GAP = (
+    "known gap (README, the known gap in how the hand is modelled): the fit takes the motor's "
+    "current for the load while closing; on a self-locking drive the screw can carry part of "
+    "it (a closing that stalls reads a locked rotor's current). Measured: stiff hand, "
+    "proportional model, MCP 0.39 of 0.5 N·m/rad (-22 %); the flaccid hand -4 %.")
+
+
+@pytest.mark.parametrize("name", ["flaccid", pytest.param(
+    "stiff", marks=pytest.mark.xfail(strict=True, reason=SELF_LOCKING_GAP))])
+def test_identification_on_a_self_locking_glove(tmp_path, name):
+    """The real gear does not back-drive (`SimCfg.drive`): the same sweeps and fit on a
+    physics emulator whose drive is self-locking recover the hand's MCP within the tolerance."""
+    truth = HANDS[name]
+    hand = write_hand_profile(tmp_path / f"{name}.toml", truth)
+    cfg = EmulatorConfig(object="glue_jar", hand=hand, drive="self-locking")
+    with EmulatorProcess(cfg) as emu, SerialDevice(SerialConfig(emu.port, kind="emulator")) as dev:
+        proc = HandProcedure(dev, CallbackHandRig(emu.clear))
+        _run_in_thread(proc).join(timeout=180.0)
+        res = proc.result()
+        assert proc.state.phase is Phase.DONE and res.status == "identified", res.reason
+        lines = _lines(name, truth, {k: asdict(e) for k, e in res.hand.items()})
+        print(f"self-locking drive, {res.model} model:", "; ".join(lines))
+        mcp = res.hand["mcp"].value
+        assert abs(mcp / truth.mcp_stiffness_nm_per_rad - 1) <= TOLERANCE, "; ".join(lines)
