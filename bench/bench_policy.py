@@ -332,8 +332,9 @@ def run_bench(episodes: int = 10, seed: int = BENCH_SEED, policy_path: Path | No
     seeds_note = check_disjoint(seed, episodes, rec)
     if train_steps > 0:
         out = Path("runs/bench_policy.pt")
+        # The drive alone changes: the training's own suite stays (TrainCfg's environment).
         train_cfg = TrainCfg() if sim == SimCfg() else replace(
-            TrainCfg(), env_kwargs={"cfg": GraspEnvCfg(sim=sim, suite=suite)})
+            TrainCfg(), env_kwargs={"cfg": GraspEnvCfg(sim=sim)})
         res = run_train(replace(train_cfg, steps=train_steps, out=out, stop_at_goal=True,
                                 progress=False))
         train_s = res.goal_reached_s

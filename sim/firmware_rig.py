@@ -54,7 +54,7 @@ class RigState:
     current_a: np.ndarray     # filtered current sense
     force: np.ndarray         # N, N*m: estimated from the filtered current (Eq. 18 table)
     duty: np.ndarray
-    motor_force: np.ndarray   # truth: what the motor puts on the nut
+    motor_force: np.ndarray   # truth: what the drive puts on the nut (a locked screw's share too)
     winding_a: np.ndarray     # truth: winding current
     fsr_n: np.ndarray         # the firmware's FSR estimate (thumb, index)
     mode: np.ndarray

@@ -125,6 +125,9 @@ class SimCfg:
         if self.drive not in DRIVE_MODELS:
             raise ValueError(f"drive must be one of {', '.join(DRIVE_MODELS)}, got "
                              f"{self.drive!r}")
+        if self.drive != "back-drivable" and self.actuators != "firmware":
+            raise ValueError(f"drive {self.drive!r} is the firmware actuators' model; with "
+                             f"actuators {self.actuators!r} leave drive 'back-drivable'")
         if not 0 <= self.glove_seed < 2**32:
             raise ValueError(f"glove_seed must be in 0..{2**32 - 1}, got {self.glove_seed}")
         if not 0 < self.timestep_s <= 0.002:

@@ -341,6 +341,7 @@ class GraspScene:
             mujoco.mj_forward(m, d)
             if keep_firmware:
                 self.rig.bind(m, d, self._rig_joints, self._rig_fsrs)
+                self.rig.set_self_locking(self.cfg.drive == "self-locking")
                 self.rig.place(noise_seed)
             else:
                 self.rig.boot(noise_seed)

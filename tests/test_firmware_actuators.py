@@ -13,6 +13,7 @@ from glove.device import ActuatorSetpoint, Command, Fault, GraspTask, Mode, Plan
 from glove.grasps import grasp_type
 from glove.params import default_params
 from sim.device import SimDevice
+from sim.firmware_rig import RigState
 from sim.model import SimCfg
 from sim.objects import object_spec
 from sim.scene import GraspScene
@@ -99,18 +100,19 @@ def _index_in_a_stiff_hand(drive: str, rest_deg: tuple[float, float, float] = (0
     return sc
 
 
-def _press_index(sc: GraspScene, force_n: float, seconds: float) -> list:
+def _press_index(sc: GraspScene, force_n: float, seconds: float
+                 ) -> list[tuple[RigState, float]]:
     """The index in FORCE at `force_n` (the other digits OFF), the command resent at 10 Hz;
-    the firmware's state after each control tick."""
+    after each control tick, the firmware's state and the nut's true speed (m/s)."""
     steps = int(round(0.01 / sc.model.opt.timestep))
     modes = [Mode.OFF, Mode.FORCE] + [Mode.OFF] * 4
-    states = []
+    out = []
     for k in range(int(round(seconds * 100))):
         if k % 10 == 0:
             sc.command(modes, [0.0, force_n] + [0.0] * 4)
         sc.rig.step(steps)  # type: ignore[union-attr]
-        states.append(sc.firmware_state())
-    return states
+        out.append((sc.rig.state(), float(sc.data.qvel[sc._vadr[1]])))  # type: ignore[union-attr]
+    return out
 
 
 def test_a_self_locking_drive_holds_a_load_its_motor_cannot_and_its_current_does_not_see_it(
@@ -120,11 +122,11 @@ def test_a_self_locking_drive_holds_a_load_its_motor_cannot_and_its_current_does
     gear) holds the stroke, and the load it carries is beyond what the current tells."""
     for drive in ("back-drivable", "self-locking"):
         sc = _index_in_a_stiff_hand(drive)
-        before = _press_index(sc, 6.0, 2.0)[-1]
+        before = _press_index(sc, 6.0, 2.0)[-1][0]
         m = sc.model
         for joint in ("mcp", "pip", "dip"):
             m.jnt_stiffness[m.joint(f"index_{joint}").id] *= 2
-        after = _press_index(sc, 6.0, 2.0)[-1]
+        after = _press_index(sc, 6.0, 2.0)[-1][0]
         assert not (before.faults or after.faults), drive
         moved_mm = (before.position[1] - after.position[1]) * 1e3
         assert after.force[1] == pytest.approx(6.0, rel=0.1), drive   # the firmware's estimate
@@ -137,17 +139,22 @@ def test_a_self_locking_drive_holds_a_load_its_motor_cannot_and_its_current_does
 def test_a_flexed_hands_springs_do_not_drive_a_self_locking_glove() -> None:
     """Springs at rest flexed (MCP 51°, PIP and DIP 30°) pull a stiff finger closed as the glove
     presses at 2 N. Back-drivable, they drive the motor, whose current trips OVER_FORCE; a
-    self-locking drive closes no faster than its motor turns free, with no fault."""
+    self-locking drive closes no faster than its motor turns free at its duty, with no fault,
+    its current showing nothing of the pull."""
+    noload_m_s = P.actuators.linear_speed_max_mm_s * 1e-3
     for drive in ("back-drivable", "self-locking"):
-        states = _press_index(_index_in_a_stiff_hand(drive, (51, 30, 30)), 2.0, 1.0)
-        faults = Fault(np.bitwise_or.reduce([s.faults for s in states]))
+        run = _press_index(_index_in_a_stiff_hand(drive, (51, 30, 30)), 2.0, 1.0)
+        faults = Fault(np.bitwise_or.reduce([st.faults for st, _ in run]))
         if drive == "back-drivable":
             assert faults & Fault.OVER_FORCE
-        else:
-            assert not faults
-            top_speed = P.actuators.linear_speed_max_mm_s * 1e-3
-            assert max(s.speed[1] for s in states) <= top_speed
-            assert states[-1].position[1] > 0.005   # it closed
+            continue
+        assert not faults
+        # After the first command's tick (the boot's hold gives a little under the pull).
+        excess_m_s = max(v - st.duty[1] * noload_m_s for st, v in run[10:])
+        assert excess_m_s < 0.5e-3
+        last = run[-1][0]
+        assert last.position[1] > 0.002                       # it closed
+        assert abs(last.force[1]) < 0.5 and last.motor_force[1] < -10.0   # the screw holds back
 
 
 def test_a_drive_the_model_does_not_know_is_refused() -> None:

@@ -116,6 +116,7 @@ class Plant {
     }
   }
   AxisPlant& axis(int i) { return axes_[i]; }
+  const AxisPlant& axis(int i) const { return axes_[i]; }
   // Whether the object lies in this digit's way (at --object-at) or it closes freely.
   void set_object_in_way(int i, bool in_way) {
     axes_[i].contact_at = in_way ? cfg_.object_at * params::kPositionMax[i] : HUGE_VAL;

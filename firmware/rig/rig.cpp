@@ -116,7 +116,9 @@ struct ExoRig {
   int32_t fsr_adr[kNFsr] = {};
   bool self_locking = false;  // the drive's model (actuate)
   bool holding[kNAxes] = {};
+  bool carried[kNAxes] = {};      // self-locking: held to an anchor moving at the free speed
   double hold_at[kNAxes] = {};
+  double hold_speed[kNAxes] = {};
   double motor_force[kNAxes] = {};
   bool link_mode = false;
   bool frozen = false;        // the physics went non-finite: the world stands still
@@ -193,40 +195,53 @@ struct ExoRig {
     const bool drives = plant.enabled(i) && !a.jammed && duty != 0.0;
     const double dir = duty > 0 ? 1.0 : -1.0;
     if (!drives) {
-      if (!holding[i]) hold(i);
+      if (!holding[i] || carried[i]) hold(i, 0.0);
+    } else if (carried[i]) {
+      // Carried at the motor's free speed while the load still pulls the nut along.
+      hold_speed[i] = a.free_speed(duty);
+      if (dir * a.v < 0 || dir * hold_force(i) >= 0) holding[i] = carried[i] = false;
     } else if (holding[i]) {
       // Held while the load asks more of the hold than the stalled motor pushes with.
       if (dir * a.stall_force(duty) >= dir * hold_force(i)) holding[i] = false;
-    } else if (dir * a.v < 0) {
-      hold(i);  // pushed back against the drive: the screw locks here
     }
-    if (holding[i]) {
-      if (drives) a.stall(duty);
-      return hold_force(i);
+    if (drives && !holding[i]) {
+      if (dir * a.v < 0) {
+        hold(i, 0.0);  // pushed back against the drive: the screw locks here
+      } else if (dir * a.v > dir * a.free_speed(duty)) {
+        hold(i, a.free_speed(duty));  // pulled along: the screw keeps it to the motor's speed
+      }
     }
-    if (dir * a.v > dir * a.free_speed(duty)) {
-      // The load pulls the nut along; the screw keeps it to the motor's free speed, and the
-      // motor turns free (its Coulomb friction's current).
-      a.amps = dir * a.i_friction;
-      return -a.mass * 2.0 * kHoldOmega * (a.v - a.free_speed(duty));
+    if (!holding[i]) return f;
+    if (drives) {
+      if (carried[i]) a.amps = 0.0;  // the motor turns free: its back-EMF meets the drive
+      else a.stall(duty);
     }
-    return f;
+    return hold_force(i);
   }
 
-  // Holds the nut where it stands, carrying from the first step the force the drive last put
-  // on it (the hold takes the load over without a jump; without it a hold that starts slack
-  // lets go at once, and a loaded nut stutters back).
-  void hold(int i) {
+  // Holds the nut, from where it stands, to an anchor moving at `speed` (0: held still; the
+  // motor's free speed: carried at it), carrying from the first step the force the drive last
+  // put on it (the hold takes the load over without a jump; without it a hold that starts
+  // slack lets go at once, and a loaded nut stutters back).
+  void hold(int i, double speed) {
     const exo::emu::AxisPlant& a = plant.axis(i);
     holding[i] = true;
+    carried[i] = speed != 0.0;
+    hold_speed[i] = speed;
     hold_at[i] = a.x + motor_force[i] / (a.mass * kHoldOmega * kHoldOmega);
   }
 
-  // The stiff spring-damper of a nut held at hold_at (0 when not held).
+  // The stiff spring-damper of a held nut (0 when not held).
   double hold_force(int i) const {
     if (!holding[i]) return 0.0;
-    const exo::emu::AxisPlant& a = const_cast<ExoRig*>(this)->plant.axis(i);
-    return -a.mass * kHoldOmega * (kHoldOmega * (a.x - hold_at[i]) + 2.0 * a.v);
+    const exo::emu::AxisPlant& a = plant.axis(i);
+    return -a.mass * kHoldOmega * (kHoldOmega * (a.x - hold_at[i]) + 2.0 * (a.v - hold_speed[i]));
+  }
+
+  // Moves the anchors of the carried nuts on by one physics step.
+  void advance_holds(double dt) {
+    for (int i = 0; i < kNAxes; ++i)
+      if (holding[i]) hold_at[i] += hold_speed[i] * dt;
   }
 
   void save() {
@@ -273,6 +288,7 @@ struct ExoRig {
         save();
         if (poison) { d->qvel[dof[0]] = NAN; poison = false; }
         mj_step(m, d);
+        advance_holds(m->opt.timestep);
         int w = warnings();
         if (w != bad_warnings || !finite()) {
           bad_warnings = w;
@@ -343,7 +359,8 @@ void exo_rig_place(ExoRig* rig, uint32_t noise_seed) {
     if (rig->frozen) a.sense_stuck_high = false;  // the blown-up world's pins, not injected ones
     rig->plant.set_load_cell_angle(i, 0.0);
     rig->plant.set_object_in_way(i, true);
-    rig->holding[i] = false;
+    rig->holding[i] = rig->carried[i] = false;
+    rig->hold_speed[i] = 0;
     rig->motor_force[i] = 0;
   }
   for (int j = 0; j < kNFsr; ++j) rig->plant.set_weight_g(j, 0.0);
@@ -380,7 +397,10 @@ void exo_rig_set_identity(ExoRig* rig, const char* device_id, uint32_t boot_id) 
 
 void exo_rig_set_self_locking(ExoRig* rig, int on) {
   rig->self_locking = on != 0;
-  for (int i = 0; i < kNAxes; ++i) rig->holding[i] = false;
+  for (int i = 0; i < kNAxes; ++i) {
+    rig->holding[i] = rig->carried[i] = false;
+    rig->hold_speed[i] = 0;
+  }
 }
 
 int exo_rig_sim_set(ExoRig* rig, uint8_t kind, uint8_t target, float value) {

@@ -81,9 +81,10 @@ void exo_rig_place(ExoRig* rig, uint32_t noise_seed);
  * fixture's wiring). Returns the SimResult (0 OK). */
 int exo_rig_sim_set(ExoRig* rig, uint8_t kind, uint8_t target, float value);
 
-/* The drive's model: 0 (the default), the motor may be driven back by its load while
- * powered; 1, self-locking, as the real gear and lead screw are (rig.cpp,
- * drive_self_locking). Holds nothing over from the other model. */
+/* The drive's model on the MuJoCo hand: 0 (the default), the motor may be driven back by its
+ * load while powered; 1, self-locking, as the real gear and lead screw are (rig.cpp,
+ * drive_self_locking). Holds nothing over from the other model. The calibration bench's
+ * spring plant (plant.hpp step) keeps its own drive, which back-drives while powered. */
 void exo_rig_set_self_locking(ExoRig* rig, int on);
 /* The oldest firmware event not yet read (armed, watchdog, released, stall, ...): copies its
  * name (NUL-terminated, at most cap bytes) and returns 1, or returns 0 when there is none.
