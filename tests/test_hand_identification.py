@@ -297,7 +297,7 @@ SELF_LOCKING_GAP = (
     "known gap (README, the known gap in how the hand is modelled): the fit takes the motor's "
     "current for the load while closing; on a self-locking drive the screw can carry part of "
     "it (a closing that stalls reads a locked rotor's current). Measured: stiff hand, "
-    "proportional model, MCP 0.39 of 0.5 N·m/rad (-22 %); the flaccid hand -4 %.")
+    "proportional model, MCP 0.40 of 0.5 N·m/rad (-21 %); the flaccid hand -4 %.")
 
 
 @pytest.mark.parametrize("name", ["flaccid", pytest.param(
