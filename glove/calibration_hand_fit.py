@@ -20,7 +20,9 @@ Only closing strokes are fitted. While opening, the nut moves back against the m
 back-EMF and the drive's duty is negative while its current still holds the finger, and the
 firmware gives its force estimate the duty's sign: opening samples are recorded (and
 plotted) but carry no trustworthy force sign. Closing at two speeds separates the damping
-(which scales with v) from the glove's friction (which does not, once moving).
+(which scales with v) from the glove's friction (which does not, once moving). A closing
+stroke is fitted from where its nut breaks away (`BREAKAWAY_MM`): on a self-locking drive
+(the real gear's) the screw, not the motor, holds the hand until then.
 
 Two models: "proportional" (one scale per digit on a reference profile, PIP and DIP in the
 proportion `REFERENCE_STIFFNESS` has them), and "separate" (MCP, PIP and DIP stiffness
@@ -89,8 +91,16 @@ HAC_LAG_S = 1.5
 """Newey-West lag: the filter's memory and the position loop's wander (samples further apart
 than this are treated as independent)."""
 SETTLE_S = 0.3
-"""Samples this soon after a ramp starts are left out: the position loop's start-up (the
-nut's reflected inertia, the 1000:1 gear, is in the model as a fitted term)."""
+"""Samples this soon after a closing stroke starts are left out: the position loop's start-up
+(the nut's reflected inertia, the 1000:1 gear, is in the model as a fitted term)."""
+BREAKAWAY_MM = 0.01
+"""A closing stroke starts where its nut has moved this far forward (three encoder counts of
+the glove's): a self-locking drive's screw holds a loaded nut until the motor pushes more
+than the hand does, and until then the motor's current is a locked rotor's, rising from the
+near 0 N it read while the screw carried the hand open, not the hand's force. NOTE: on the
+emulator's stiff hand with the self-locking drive the nut stood still for the first 0.35 s
+of each slow closing ramp; fitted as the hand's force, that left 0.18 N rms on the middle
+finger (a misfit warning)."""
 STATUSES = ("identified", "failed", "cancelled")
 
 
@@ -375,11 +385,15 @@ def _digit_sweep(params: GloveParams, rec: HandSweepRecord, digit: str) -> _Digi
     use = np.zeros(len(t), dtype=bool)
     groups = np.full(len(t), -1)
     for k, seg in enumerate(rec.segments):
-        if seg.digit != digit or seg.kind != "close":
+        if seg.digit != digit or seg.kind != "close" or seg.stop <= seg.start:
             continue
-        closing[seg.start:seg.stop] = True
-        keep = np.arange(seg.start, seg.stop)
-        keep = keep[t[keep] >= t[seg.start] + SETTLE_S]
+        moved = np.flatnonzero(x[seg.start:seg.stop] > x[seg.start] + BREAKAWAY_MM * 1e-3)
+        if not len(moved):
+            continue                        # the nut never broke away: nothing to fit
+        start = seg.start + max(0, int(moved[0]) - 1)
+        closing[start:seg.stop] = True
+        keep = np.arange(start, seg.stop)
+        keep = keep[t[keep] >= t[start] + SETTLE_S]
         use[keep] = True
         groups[keep] = k
     return _DigitSweep(digit, t, f, x, use, groups, _grid(params, digit, t, x, closing))

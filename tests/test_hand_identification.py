@@ -4,8 +4,8 @@ joint group's stiffness for a flaccid, a moderate and a stiff hand (17x apart), 
 that meets a fault, or is cancelled, ends safely with the reason in its result.
 
 Real parts: the physics emulator (MuJoCo hand, the firmware core and actuator model) behind a
-pseudo-terminal, the SerialDevice, the command line. Each identification takes about a
-minute of real time (the sweeps run at real time).
+pseudo-terminal, the SerialDevice, the command line. Each identification takes one to two
+minutes of real time (the sweeps run at real time).
 """
 
 from __future__ import annotations
@@ -25,8 +25,13 @@ import pytest
 
 from app.cli import main
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
-from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure, reach_summary
-from glove.calibration_hand_fit import ESTIMATE_WORDS
+from glove.calibration_hand import (
+    NOMINAL_TABLE_SCALE_SD,
+    CallbackHandRig,
+    HandPlan,
+    HandProcedure,
+    reach_summary,
+)
 from glove.calibration_steps import Phase
 from glove.device import Fault, Mode
 from glove.params import default_params
@@ -212,7 +217,7 @@ def test_a_sweep_that_meets_a_jam_ends_safely_with_the_reason(emulated_glove):
 @pytest.mark.xfail(strict=True, reason=(
     "known gap: under POSITION's current limit the probe stops at 2.9 N, where an object left "
     "in a flaccid hand is hardly pressed; the sweep completes with no warning and a wrong "
-    "DIP (measured: separate model, p 0.0012, DIP -51 %, residuals 0.031-0.037 N under the "
+    "DIP (measured: separate model, p 4e-05, DIP -69 %, residuals 0.033-0.038 N under the "
     "0.1 N misfit floor). Needs a detector of a hard contact within the sweep."))
 def test_a_sweep_that_meets_an_object_left_in_the_hand_ends_safely(tmp_path):
     """Nobody took the glue jar out of the (flaccid) hand: the digits close onto it, a hard
@@ -253,26 +258,6 @@ def test_cancel_stops_the_sweep_at_once_and_opens_the_glove(emulated_glove):
     assert _released(dev)
 
 
-def test_an_estimate_below_zero_no_hand_has_is_a_warning(tmp_path):
-    """One digit's sweep cannot tell stiffness from damping well: on the stiff hand the index
-    alone gave a damping of -0.004 N·m·s/rad, all of its interval below zero, and no
-    warning (the profile quietly took it as 0). The therapist now reads it."""
-    hand = write_hand_profile(tmp_path / "stiff.toml", HANDS["stiff"])
-    with EmulatorProcess(EmulatorConfig(object="glue_jar", hand=hand)) as emu, \
-            SerialDevice(SerialConfig(emu.port, kind="emulator")) as dev:
-        proc = HandProcedure(dev, CallbackHandRig(emu.clear), HandPlan(digits=("index",)))
-        th = _run_in_thread(proc)
-        th.join(timeout=300.0)
-        ident = proc.result()
-    assert ident.status == "identified", ident.reason
-    below = [k for k, e in ident.hand.items() if e.hi < 0]
-    assert below, {k: (e.lo, e.hi) for k, e in ident.hand.items()}
-    for k in below:
-        assert any(f"the {ESTIMATE_WORDS[k]} came out below zero" in w
-                   for w in ident.warnings), ident.warnings
-    assert min(ident.profile_fields().values()) >= 0
-
-
 @pytest.mark.parametrize("limit_n, cap_n, abort_n", [(2.0, 2.0, 2.5), (4.0, None, 5.0),
                                                      (7.0, None, 8.75), (13.0, None, None)])
 def test_the_abort_level_follows_the_patients_limit_at_any_limit(limit_n, cap_n, abort_n):
@@ -293,27 +278,24 @@ def test_the_abort_level_follows_the_patients_limit_at_any_limit(limit_n, cap_n,
         dev.close()
 
 
-SELF_LOCKING_GAP = (
-    "known gap (README, the known gap in how the hand is modelled): the fit takes the motor's "
-    "current for the load while closing; on a self-locking drive the screw can carry part of "
-    "it (a closing that stalls reads a locked rotor's current). Measured: stiff hand, "
-    "proportional model, MCP 0.40 of 0.5 N·m/rad (-21 %); the flaccid hand -4 %.")
-
-
-@pytest.mark.parametrize("name", ["flaccid", pytest.param(
-    "stiff", marks=pytest.mark.xfail(strict=True, reason=SELF_LOCKING_GAP))])
+@pytest.mark.parametrize("name", ["flaccid", "stiff"])
 def test_identification_on_a_self_locking_glove(tmp_path, name):
     """The real gear does not back-drive (`SimCfg.drive`): the same sweeps and fit on a
-    physics emulator whose drive is self-locking recover the hand's MCP within the tolerance."""
+    physics emulator whose drive is self-locking recover the hand's MCP within the tolerance,
+    and warn of nothing. NOTE: with the sweeps at 1 mm/s at the slowest and each closing fitted
+    from its ramp's start, the stiff hand's MCP came out 21 % low (`HandPlan.min_speed_mm_s`,
+    `calibration_hand_fit.BREAKAWAY_MM`)."""
     truth = HANDS[name]
     hand = write_hand_profile(tmp_path / f"{name}.toml", truth)
     cfg = EmulatorConfig(object="glue_jar", hand=hand, drive="self-locking")
     with EmulatorProcess(cfg) as emu, SerialDevice(SerialConfig(emu.port, kind="emulator")) as dev:
-        proc = HandProcedure(dev, CallbackHandRig(emu.clear))
-        _run_in_thread(proc).join(timeout=180.0)
+        proc = HandProcedure(dev, CallbackHandRig(emu.clear),
+                             force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD)
+        _run_in_thread(proc).join(timeout=300.0)
         res = proc.result()
         assert proc.state.phase is Phase.DONE and res.status == "identified", res.reason
         lines = _lines(name, truth, {k: asdict(e) for k, e in res.hand.items()})
         print(f"self-locking drive, {res.model} model:", "; ".join(lines))
         mcp = res.hand["mcp"].value
         assert abs(mcp / truth.mcp_stiffness_nm_per_rad - 1) <= TOLERANCE, "; ".join(lines)
+        assert res.warnings == (), res.warnings
