@@ -29,25 +29,19 @@ from pathlib import Path
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove.calibration_hand import NOMINAL_TABLE_SCALE_SD, CallbackHandRig, HandProcedure
 from glove.calibration_hand_fit import HandIdentification
-from glove.calibration_steps import Phase
+from glove.calibration_steps import InputKind
 from glove.serial_device import SerialConfig, SerialDevice
-from sim.hand_profile import write_hand_profile
-from sim.model import DRIVE_MODELS, PatientProfile
+from sim.hand_profile import REFERENCE_HANDS, write_hand_profile
+from sim.model import DRIVE_MODELS
 
-HANDS: dict[str, PatientProfile] = {
-    "flaccid": PatientProfile(0.03, 0.02, 0.01, 0.002),
-    "moderate": PatientProfile(0.1, 0.2 / 3, 0.1 / 3, 0.002),
-    "stiff": PatientProfile(0.5, 1.0 / 3, 0.5 / 3, 0.002),
-    "mcp-heavy": PatientProfile(0.15, 0.03, 0.015, 0.002),
-}
-"""`tests/test_hand_identification.py`'s hands (MCP 0.03 to 0.5 N·m/rad)."""
+HANDS = REFERENCE_HANDS
 
 
 @dataclass(frozen=True)
 class Row:
     hand: str
     drive: str
-    ident: HandIdentification
+    ident: HandIdentification      # failed: its reason is the row
     wall_s: float
 
 
@@ -61,10 +55,8 @@ def identify(hand: str, drive: str, tmp: Path) -> Row:
         proc = HandProcedure(dev, CallbackHandRig(emu.clear),
                              force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD)
         while not proc.state.finished:
-            proc.advance(True if proc.state.expects.kind.value == "confirm" else None)
+            proc.advance(True if proc.state.expects.kind is InputKind.CONFIRM else None)
         res = proc.result()
-    if proc.state.phase is not Phase.DONE or res.status != "identified":
-        raise RuntimeError(f"{hand} hand, {drive} drive: {res.status}: {res.reason}")
     return Row(hand, drive, res, time.monotonic() - t0)
 
 
@@ -73,6 +65,10 @@ def table(rows: list[Row]) -> str:
             "| warnings | wall |")
     lines = [head, "|" + "---|" * 9]
     for r in rows:
+        if r.ident.status != "identified":
+            lines.append(f"| {r.hand} | {r.drive} | {r.ident.status}: {r.ident.reason} "
+                         f"| — | — | — | — | — | {r.wall_s:.0f} s |")
+            continue
         truth, est = HANDS[r.hand], r.ident.hand
         errs = [est[j].value / getattr(truth, f"{j}_stiffness_nm_per_rad") - 1
                 for j in ("mcp", "pip", "dip")]

@@ -46,8 +46,10 @@ class EmulatorConfig:
     name for the physics emulator (None: the spring plant, with object_at, telemetry_hz and
     reveal_truth, which only it has); grasp: its grasp type (None: the object's). hand: a
     hand file (`sim.hand_profile`, PatientProfile fields) for the physics emulator's hand, its
-    hidden truth (None: the simulation's default hand). drive: the physics emulator's drive
-    (`sim.model.SimCfg.drive`; None: the simulation's default)."""
+    hidden truth (None: the simulation's default hand). drive: the plant's drive, whether a
+    load drives the motor back ("back-drivable") or not ("self-locking", the real gear): the
+    physics emulator's `sim.model.SimCfg.drive`, the spring plant's `--drive` (None: each
+    one's default, back-drivable)."""
 
     seed: int = 1
     object_at: float = 0.6          # spring plant: finger contact at this fraction of stroke
@@ -73,9 +75,6 @@ class EmulatorConfig:
         if self.object is None and self.hand is not None:
             raise ValueError("hand needs an object (the physics emulator: the spring plant "
                              "has no hand)")
-        if self.object is None and self.drive is not None:
-            raise ValueError("drive needs an object (the physics emulator: the spring plant "
-                             "has its own drive)")
         if self.object is not None and (self.telemetry_hz is not None or self.reveal_truth):
             raise ValueError("telemetry_hz and reveal_truth are the spring plant's; with an "
                              "object (the physics emulator) leave them unset")
@@ -106,6 +105,8 @@ class EmulatorConfig:
             return args
         args = ["--seed", str(self.seed), "--object-at", str(self.object_at),
                 "--device-id", self.device_id, "--control-stdin"]
+        if self.drive is not None:
+            args += ["--drive", self.drive]
         if self.telemetry_hz is not None:
             args += ["--telemetry-hz", str(self.telemetry_hz)]
         if self.link is not None:

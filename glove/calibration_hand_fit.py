@@ -91,11 +91,12 @@ HAC_LAG_S = 1.5
 """Newey-West lag: the filter's memory and the position loop's wander (samples further apart
 than this are treated as independent)."""
 SETTLE_S = 0.3
-"""Samples this soon after a closing stroke starts are left out: the position loop's start-up
-(the nut's reflected inertia, the 1000:1 gear, is in the model as a fitted term)."""
+"""Samples this soon after a ramp (from its nut's breakaway) or a hold starts are left out:
+the position loop's start-up (the nut's reflected inertia, the 1000:1 gear, is in the model
+as a fitted term)."""
 BREAKAWAY_MM = 0.01
-"""A closing stroke starts where its nut has moved this far forward (three encoder counts of
-the glove's): a self-locking drive's screw holds a loaded nut until the motor pushes more
+"""A closing stroke starts where its nut has moved more than this forward (more than three
+encoder counts, 0.003 mm each on the emulated glove): a self-locking drive's screw holds a loaded nut until the motor pushes more
 than the hand does, and until then the motor's current is a locked rotor's, rising from the
 near 0 N it read while the screw carried the hand open, not the hand's force. NOTE: on the
 emulator's stiff hand with the self-locking drive the nut stood still for the first 0.35 s
@@ -369,6 +370,8 @@ class _DigitSweep:
     use: np.ndarray
     groups: np.ndarray
     grid: _Grid
+    closings: int = 0
+    unmoved: int = 0           # closings whose nut never broke away (left out)
 
     def data(self, params: GloveParams, friction_speed_m_s: float) -> _DigitData:
         design = filtered_design(params, self.grid, self.time_s, friction_speed_m_s)
@@ -384,19 +387,23 @@ def _digit_sweep(params: GloveParams, rec: HandSweepRecord, digit: str) -> _Digi
     closing = np.zeros(len(t), dtype=bool)
     use = np.zeros(len(t), dtype=bool)
     groups = np.full(len(t), -1)
+    closings = unmoved = 0
     for k, seg in enumerate(rec.segments):
         if seg.digit != digit or seg.kind != "close" or seg.stop <= seg.start:
             continue
+        closings += 1
         moved = np.flatnonzero(x[seg.start:seg.stop] > x[seg.start] + BREAKAWAY_MM * 1e-3)
         if not len(moved):
-            continue                        # the nut never broke away: nothing to fit
+            unmoved += 1                    # the nut never broke away: nothing to fit
+            continue
         start = seg.start + max(0, int(moved[0]) - 1)
         closing[start:seg.stop] = True
         keep = np.arange(start, seg.stop)
         keep = keep[t[keep] >= t[start] + SETTLE_S]
         use[keep] = True
         groups[keep] = k
-    return _DigitSweep(digit, t, f, x, use, groups, _grid(params, digit, t, x, closing))
+    return _DigitSweep(digit, t, f, x, use, groups, _grid(params, digit, t, x, closing),
+                       closings, unmoved)
 
 
 def _noise_rms(rec: HandSweepRecord, digit: str) -> float:
@@ -428,7 +435,11 @@ def fit_digit(params: GloveParams, rec: HandSweepRecord, digit: str,
               force_scale_rel_sd: float = 0.0) -> DigitFit:
     """The proportional fit of one digit: F = s Σ_j k_ref,j θ_j J_j + c Σ J² v
     + f tanh(v / v_s) + m a."""
-    d = (sweep or _digit_sweep(params, rec, digit)).data(params, friction_speed_m_s)
+    sw = sweep or _digit_sweep(params, rec, digit)
+    if sw.closings and sw.unmoved == sw.closings:
+        raise ValueError(f"{digit}'s nut did not move in any of its {sw.closings} closing "
+                         "sweeps: a jam, or a digit too stiff for POSITION's current limit")
+    d = sw.data(params, friction_speed_m_s)
     if len(d.force) < 10:
         raise ValueError(f"{digit}: only {len(d.force)} closing samples to fit (at least 10)")
     ref = np.asarray(reference)
@@ -561,6 +572,10 @@ def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
         _, f_coef, f_cov = _pooled(params, rec, fingers, None, force_scale_rel_sd)
         p_value = proportion_p_value(f_coef, f_cov, reference)
     warnings = tuple(
+        f"{sw.digit}'s nut did not move in {sw.unmoved} of its {sw.closings} closing sweeps "
+        "(left out of the fit): a jam, or a digit too stiff for POSITION's current limit?"
+        for sw in sweeps if sw.unmoved)
+    warnings += tuple(
         f"{g.digit}'s force departs from a passive hand's (fit residual {g.rms_residual_n:.3f}"
         f" N rms against {g.noise_rms_n:.3f} N of noise): an object or a hard stop in its "
         "way, or the patient helped or resisted?" for g in digits

@@ -38,6 +38,19 @@ UNITS: dict[str, str] = {
 }
 
 
+REFERENCE_HANDS: dict[str, PatientProfile] = {
+    # MCP 0.03 N·m/rad: flaccid or healthy (the simulation's default hand).
+    "flaccid": PatientProfile(0.03, 0.02, 0.01, 0.002),
+    "moderate": PatientProfile(0.1, 0.2 / 3, 0.1 / 3, 0.002),
+    # MCP 0.5 N·m/rad: Modified Ashworth 2-3 (0.52-0.64, Front. Bioeng. Biotechnol. 2020).
+    "stiff": PatientProfile(0.5, 1.0 / 3, 0.5 / 3, 0.002),
+    # PIP and DIP a fifth and a tenth of MCP: out of the reference proportion.
+    "mcp-heavy": PatientProfile(0.15, 0.03, 0.015, 0.002),
+}
+"""Known hands the hand identification is measured on (its tests and
+`bench.bench_hand_identification`), 17x apart in MCP stiffness."""
+
+
 class HandProfileError(ValueError):
     """A hand file that is not a valid PatientProfile (the message names the field)."""
 

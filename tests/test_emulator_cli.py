@@ -51,14 +51,21 @@ def test_the_serve_command_the_help_suggests_parses():
         assert args.command == "serve" and args.glove == "/tmp/exoglove-emulator"
 
 
-def test_the_physics_emulator_takes_a_drive_and_the_spring_plant_does_not():
-    from firmware.emulator_process import EmulatorConfig
+def test_either_emulator_takes_a_drive_and_refuses_one_it_does_not_know():
+    from firmware.emulator_process import EmulatorConfig, EmulatorProcess
     from sim.emulator import EmulatorCfg
 
     cfg = EmulatorConfig(object="glue_jar", drive="self-locking")
     assert cfg.argv()[-2:] == ["--drive", "self-locking"]
     assert "--drive" not in EmulatorConfig(object="glue_jar").argv()
-    with pytest.raises(ValueError, match="drive needs an object"):
-        EmulatorConfig(drive="self-locking")
+    spring = EmulatorConfig(drive="self-locking").argv()
+    assert spring[spring.index("--drive") + 1] == "self-locking"
+    assert "--drive" not in EmulatorConfig().argv()
     with pytest.raises(ValueError, match="drive must be one of"):
         EmulatorCfg(drive="worm")
+    with EmulatorProcess(EmulatorConfig(drive="self-locking")) as emu:
+        assert emu.port
+    bad = subprocess.run([*EmulatorConfig().command(), "--drive", "worm"],
+                         capture_output=True, text=True, timeout=30)
+    assert bad.returncode == 2
+    assert "--drive must be back-drivable or self-locking, got worm" in bad.stderr

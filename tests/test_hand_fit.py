@@ -9,6 +9,8 @@ breaks away (`BREAKAWAY_MM`).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -90,8 +92,8 @@ def _record(drive: str, seed: int = 1, scale: float = SCALE) -> HandSweepRecord:
 
 
 def _fit(drive: str, seed: int) -> tuple[float, float]:
-    """The MCP's error (one digit cannot tell its joints apart: the proportional fit) and the
-    fit's rms residual (N)."""
+    """The digit's MCP error in the proportional fit (one digit cannot tell its joints apart,
+    so the hand's separate model is not checked here) and the fit's rms residual (N)."""
     ident = fit_hand(default_params(), _record(drive, seed))
     mcp = ident.proportional["mcp"].value / (SCALE * REFERENCE_STIFFNESS[0]) - 1
     return mcp, ident.digits[0].rms_residual_n
@@ -114,11 +116,25 @@ def test_a_closing_fitted_from_its_command_misfits_a_self_locking_glove(monkeypa
     assert abs(mcp) < 0.03 and rms < 1.5 * NOISE_N, (mcp, rms)
     _, rms = _fit("self-locking", 1)
     assert rms > 2.5 * NOISE_N, rms
-def test_a_nut_that_never_moves_leaves_nothing_to_fit():
+def _with_closings_unmoved(rec: HandSweepRecord, n: int) -> HandSweepRecord:
+    """The record with its first n closings' nut held where each started (a jam)."""
+    x = np.array(rec.stroke_m[DIGIT])
+    closes = [seg for seg in rec.segments if seg.kind == "close"][:n]
+    for seg in closes:
+        x[seg.start:seg.stop] = x[seg.start]
+    return dataclasses.replace(rec, stroke_m={DIGIT: tuple(x)})
+
+
+def test_closings_whose_nut_never_moved_are_left_out_and_said():
     rec = _record("back-drivable")
-    still = {DIGIT: tuple(np.full(len(rec.time_s), LO_M))}
-    with pytest.raises(ValueError, match="index: only 0 closing samples to fit"):
-        fit_hand(default_params(), HandSweepRecord(**{**rec.__dict__, "stroke_m": still}))
+    n = sum(seg.kind == "close" for seg in rec.segments)
+    ident = fit_hand(default_params(), _with_closings_unmoved(rec, 3))
+    assert ident.status == "identified"
+    assert any(f"index's nut did not move in 3 of its {n} closing sweeps" in w
+               for w in ident.warnings), ident.warnings
+    assert not fit_hand(default_params(), rec).warnings
+    with pytest.raises(ValueError, match=f"index's nut did not move in any of its {n} closing"):
+        fit_hand(default_params(), _with_closings_unmoved(rec, n))
 
 
 def test_an_estimate_below_zero_no_hand_has_is_a_warning():

@@ -36,19 +36,13 @@ from glove.calibration_steps import Phase
 from glove.device import Fault, Mode
 from glove.params import default_params
 from glove.serial_device import SerialConfig, SerialDevice
-from sim.hand_profile import write_hand_profile
+from sim.hand_profile import REFERENCE_HANDS, write_hand_profile
 from sim.model import PatientProfile
 
 TOLERANCE = 0.15   # issue 19: within 15 % of the truth (goal 10 %)
 
-HANDS = {
-    # MCP 0.03 N·m/rad: flaccid or healthy (the simulation's default hand).
-    "flaccid": PatientProfile(0.03, 0.02, 0.01, 0.002),
-    "moderate": PatientProfile(0.1, 0.2 / 3, 0.1 / 3, 0.002),
-    # MCP 0.5 N·m/rad: Modified Ashworth 2-3 (0.52-0.64, Front. Bioeng. Biotechnol. 2020).
-    "stiff": PatientProfile(0.5, 1.0 / 3, 0.5 / 3, 0.002),
-}
-MCP_HEAVY = PatientProfile(0.15, 0.03, 0.015, 0.002)
+HANDS = {name: REFERENCE_HANDS[name] for name in ("flaccid", "moderate", "stiff")}
+MCP_HEAVY = REFERENCE_HANDS["mcp-heavy"]
 GROUPS = {"mcp": "mcp_stiffness_nm_per_rad", "pip": "pip_stiffness_nm_per_rad",
           "dip": "dip_stiffness_nm_per_rad"}
 

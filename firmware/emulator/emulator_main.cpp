@@ -2,6 +2,8 @@
 // firmware's real rates. Prints one JSON line per event on stdout; the first is
 //   {"event": "ready", "port": "/dev/pts/N", ...}
 // Options: --seed N  --object-at F  --telemetry-hz N  --link PATH (symlink to the port)
+//          --drive back-drivable|self-locking (the plant's drive: whether a load drives the
+//          motor back; default back-drivable)
 //          --device-id ID  --control-stdin  --reveal-truth (tests only: print the hidden
 //          calibration truth as a {"event": "truth", ...} line before "ready"). Signals:
 //          SIGUSR1 unplugs the link (closes the pty), SIGUSR2 plugs a new one in (new port,
@@ -239,6 +241,15 @@ int main(int argc, char** argv) {
     else if (a == "--device-id") device_id = next();
     else if (a == "--control-stdin") control.enabled = true;
     else if (a == "--reveal-truth") reveal_truth = true;
+    else if (a == "--drive") {
+      std::string d = next();
+      if (d != "back-drivable" && d != "self-locking") {
+        std::fprintf(stderr, "exo_emulator: --drive must be back-drivable or self-locking, "
+                             "got %s\n", d.c_str());
+        return 2;
+      }
+      cfg.self_locking = d == "self-locking";
+    }
     else { std::fprintf(stderr, "exo_emulator: unknown option %s\n", a.c_str()); return 2; }
   }
   if (telemetry_hz < 0 || telemetry_hz > int(exo::proto::kTelemetryHzMax)) {

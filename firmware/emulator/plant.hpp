@@ -30,6 +30,7 @@ struct AxisPlant {
   double stop_k = 0;
   bool sense_stuck_high = false;  // fault injection: VPROPI shorted to the rail
   bool jammed = false;            // fault injection: the lead screw seized where it is
+  bool self_locking = false;      // the drive: a load never drives the motor (step)
   // State.
   double x = 0, v = 0, amps = 0, load = 0;
   double open_push = 0;        // what presses against opening's stop (>= 0)
@@ -67,7 +68,11 @@ struct AxisPlant {
     return force_per_amp * kv / r;
   }
   // The calibration rig: the finger is a spring-damper that engages at contact_at, with hard
-  // end stops; integrates the nut for dt.
+  // end stops; integrates the nut for dt. Unpowered the gear holds the nut. Powered, a load
+  // may drive the motor back, or, `self_locking` (the real 1000:1 gear and lead screw), not:
+  // the nut then moves only the way its motor drives it, no faster than the motor turns free,
+  // and a load the motor cannot move locks the screw where it stands, the motor's current a
+  // locked rotor's (as `firmware/rig`'s drive_self_locking on the hand).
   void step(double duty, bool enable, double dt) {
     double drive = motor_force(duty, enable, v);
     if (jammed) {
@@ -84,7 +89,17 @@ struct AxisPlant {
     // Unpowered, the 1000:1 gear and lead screw do not back-drive.
     double a = (drive - load - stop) / mass;
     if (!enable) { v = 0; return; }
-    v += a * dt;
+    double v_next = v + a * dt;
+    if (self_locking) {
+      const double dir = duty > 0 ? 1.0 : (duty < 0 ? -1.0 : 0.0);
+      if (dir * v_next <= 0) {  // no drive, or pushed back against it: the screw locks
+        v = 0;
+        stall(duty);
+        return;
+      }
+      if (dir * v_next > dir * free_speed(duty)) v_next = free_speed(duty);  // pulled along
+    }
+    v = v_next;
     x += v * dt;
   }
 };
@@ -94,6 +109,7 @@ struct PlantConfig {
   uint32_t seed = 1;
   double current_noise_a = 0.004;
   double fsr_noise = 0.01;  // relative
+  bool self_locking = false;  // every axis's drive (AxisPlant::step)
 };
 
 class Plant {
@@ -113,6 +129,7 @@ class Plant {
       p.contact_c = lin ? 50.0 : 0.02;
       p.stop_k = lin ? 50000.0 : 50.0;
       p.mass = lin ? 20.0 : 0.005;
+      p.self_locking = cfg.self_locking;
     }
   }
   AxisPlant& axis(int i) { return axes_[i]; }

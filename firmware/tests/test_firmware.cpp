@@ -120,6 +120,45 @@ TEST(force_loop_yields_when_the_object_pushes_the_digit_open) {
   CHECK(rig.fw.faults() == 0);
 }
 
+// The spring plant's drive (AxisPlant::step, the calibration bench's): 12 N of finger on a nut
+// whose motor pushes a third of that. Back-drivable, the finger drives the nut back; a
+// self-locking screw (the real gear's) holds it where it stands, and the motor's current is a
+// locked rotor's at that duty. Opening, the same finger pushes the nut along: the back-drivable
+// nut runs ahead of its motor, the self-locking one no faster than the motor turns free.
+TEST(a_self_locking_spring_plant_holds_what_its_motor_cannot_and_opens_at_the_motors_speed) {
+  for (bool locking : {false, true}) {
+    emu::AxisPlant ax = emu::Plant(emu::PlantConfig{}).axis(kIndex);
+    ax.self_locking = locking;
+    ax.contact_at = 0.005;
+    ax.x = 0.008;  // 3 mm into a 4 N/mm finger: 12 N
+    double press = 0.0;
+    for (double d = 0.0; ax.stall_force(d) < 4.0; d += 0.001) press = d;
+    for (int k = 0; k < 2000; ++k) ax.step(press, true, 1e-4);  // 0.2 s
+    const double back_mm = (0.008 - ax.x) * 1e3;
+    std::printf("  %s: the nut moved back %.3f mm under 12 N, pressing %.2f N\n",
+                locking ? "self-locking" : "back-drivable", back_mm, ax.stall_force(press));
+    if (locking) {
+      CHECK(std::fabs(back_mm) < 1e-9);
+      CHECK_NEAR(ax.amps, press * ax.i_stall, 1e-9);
+    } else {
+      CHECK(back_mm > 0.5);
+    }
+    ax.x = 0.008;
+    ax.v = 0.0;
+    const double open = -0.02;  // free speed 0.4 mm/s toward open
+    double fastest = 0.0;
+    for (int k = 0; k < 5000; ++k) {
+      ax.step(open, true, 1e-4);
+      fastest = std::fmin(fastest, ax.v);
+    }
+    std::printf("  %s: opening at most %.2f mm/s (the motor's free speed %.2f)\n",
+                locking ? "self-locking" : "back-drivable", -fastest * 1e3,
+                -ax.free_speed(open) * 1e3);
+    if (locking) CHECK(fastest >= ax.free_speed(open) - 1e-12);
+    else CHECK(fastest < 2.0 * ax.free_speed(open));
+  }
+}
+
 // Armed, the index moved to 8 mm in POSITION and held there; returns the command to keep
 // sending.
 static Command close_the_index_to_8_mm(Rig& rig) {
