@@ -116,6 +116,8 @@ def test_a_closing_fitted_from_its_command_misfits_a_self_locking_glove(monkeypa
     assert abs(mcp) < 0.03 and rms < 1.5 * NOISE_N, (mcp, rms)
     _, rms = _fit("self-locking", 1)
     assert rms > 2.5 * NOISE_N, rms
+
+
 def _with_closings_unmoved(rec: HandSweepRecord, n: int) -> HandSweepRecord:
     """The record with its first n closings' nut held where each started (a jam)."""
     x = np.array(rec.stroke_m[DIGIT])
