@@ -34,8 +34,6 @@ from glove.serial_device import SerialConfig, SerialDevice
 from sim.hand_profile import REFERENCE_HANDS, write_hand_profile
 from sim.model import DRIVE_MODELS
 
-HANDS = REFERENCE_HANDS
-
 
 @dataclass(frozen=True)
 class Row:
@@ -48,7 +46,7 @@ class Row:
 def identify(hand: str, drive: str, tmp: Path) -> Row:
     """One identification on a fresh emulator."""
     t0 = time.monotonic()
-    path = write_hand_profile(tmp / f"{hand}-{drive}.toml", HANDS[hand])
+    path = write_hand_profile(tmp / f"{hand}-{drive}.toml", REFERENCE_HANDS[hand])
     cfg = EmulatorConfig(object="glue_jar", hand=path, drive=drive)
     with EmulatorProcess(cfg) as emu, \
             SerialDevice(SerialConfig(emu.port, kind="emulator")) as dev:
@@ -69,7 +67,7 @@ def table(rows: list[Row]) -> str:
             lines.append(f"| {r.hand} | {r.drive} | {r.ident.status}: {r.ident.reason} "
                          f"| — | — | — | — | — | {r.wall_s:.0f} s |")
             continue
-        truth, est = HANDS[r.hand], r.ident.hand
+        truth, est = REFERENCE_HANDS[r.hand], r.ident.hand
         errs = [est[j].value / getattr(truth, f"{j}_stiffness_nm_per_rad") - 1
                 for j in ("mcp", "pip", "dip")]
         lo, hi = est["mcp"].lo, est["mcp"].hi
@@ -93,10 +91,10 @@ def _names(text: str, allowed: tuple[str, ...], what: str) -> tuple[str, ...]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--hands", default=",".join(HANDS))
+    p.add_argument("--hands", default=",".join(REFERENCE_HANDS))
     p.add_argument("--drives", default=",".join(DRIVE_MODELS))
     a = p.parse_args()
-    hands = _names(a.hands, tuple(HANDS), "hands")
+    hands = _names(a.hands, tuple(REFERENCE_HANDS), "hands")
     drives = _names(a.drives, DRIVE_MODELS, "drives")
     load0, t0 = os.getloadavg(), time.monotonic()
     with tempfile.TemporaryDirectory() as tmp, ThreadPoolExecutor(max_workers=2) as pool:

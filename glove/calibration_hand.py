@@ -120,20 +120,21 @@ class HandPlan:
     ramp_s: tuple[float, ...] = (6.0, 2.5)
     """Duration of each closing (and opening) ramp over a digit's reach: two speeds."""
     min_speed_mm_s: float = 0.3
-    """The slowest ramp. A digit whose reach is too short for the ramp durations at this
-    speed ramps faster, its speeds in the ratio of the durations. Above the supervisor's
-    0.2 mm/s stall speed; slow enough that a stiff hand's closings (reaches of 0.3-1 mm, the
-    digits ramping together) last well past the firmware filter's memory (about 0.5 s) once
-    each nut breaks away, and that their speeds span the rise of the glove's friction (fitted, f tanh(v / v_s)). NOTE: at
-    1 mm/s a stiff hand's middle finger closed its 0.24 mm in 0.24 s; on a self-locking drive
-    (the real gear's), whose every closing starts from a locked screw and a near-0 N reading,
-    the fit found the stiff hand's MCP 21 % low. At 0.3 mm/s, fitted from the nut's
-    breakaway (`calibration_hand_fit.BREAKAWAY_MM`), 3 % low on either drive
-    (`python -m bench.bench_hand_identification`). Not enough for such a digit swept on its
-    own (`digits`): the middle finger alone on that hand and drive closed 0.03-0.07 mm per
-    ramp and failed with "only 4 closing samples to fit". An older NOTE, from before the
-    friction's speed was fitted: at 0.4 mm/s the emulated glove's friction, still rising
-    with speed there, read as joint damping ten times the truth on a stiff hand."""
+    """The slowest ramp. A digit whose reach is too short for the ramp durations at this speed
+    ramps faster, its speeds in the ratio of the durations. Above the supervisor's 0.2 mm/s
+    stall speed; slow enough that a stiff hand's closings (reaches of 0.3-1 mm, the digits
+    ramping together) last well past the firmware filter's memory (about 0.5 s) once each
+    nut breaks away, and that their speeds span the rise of the glove's friction (fitted, f
+    tanh(v / v_s)). NOTE: at 1 mm/s a stiff hand's middle finger closed its 0.24 mm in 0.24
+    s; on a self-locking drive (the real gear's), whose every closing starts from a locked
+    screw and a near-0 N reading, the fit found the stiff hand's MCP 21 % low. At 0.3 mm/s,
+    fitted from the nut's breakaway (`calibration_hand_fit.BREAKAWAY_MM`), 3 % low on
+    either drive (`python -m bench.bench_hand_identification`). Not enough for such a digit
+    swept on its own (`digits`): the middle finger alone on that hand and drive closed
+    0.03-0.07 mm per ramp and failed with "only 4 closing samples to fit". An older NOTE,
+    from before the friction's speed was fitted: at 0.4 mm/s the emulated glove's friction,
+    still rising with speed there, read as joint damping ten times the truth on a stiff
+    hand."""
     min_closing_s: float = 5.0
     """Each speed closes for at least this long in all: a short reach (a stiff hand) is
     swept back and forth several times."""

@@ -96,12 +96,12 @@ the position loop's start-up (the nut's reflected inertia, the 1000:1 gear, is i
 as a fitted term)."""
 BREAKAWAY_MM = 0.01
 """A closing stroke starts where its nut has moved more than this forward (more than three
-encoder counts, 0.003 mm each on the emulated glove): a self-locking drive's screw holds a loaded nut until the motor pushes more
-than the hand does, and until then the motor's current is a locked rotor's, rising from the
-near 0 N it read while the screw carried the hand open, not the hand's force. NOTE: on the
-emulator's stiff hand with the self-locking drive the nut stood still for the first 0.35 s
-of each slow closing ramp; fitted as the hand's force, that left 0.18 N rms on the middle
-finger (a misfit warning)."""
+encoder counts, 0.003 mm each on the emulated glove): a self-locking drive's screw holds a
+loaded nut until the motor pushes more than the hand does, and until then the motor's current
+is a locked rotor's, rising from the near 0 N it read while the screw carried the hand open,
+not the hand's force. NOTE: on the emulator's stiff hand with the self-locking drive the nut
+stood still for the first 0.35 s of each slow closing ramp; fitted as the hand's force, that
+left 0.18 N rms on the middle finger (a misfit warning)."""
 STATUSES = ("identified", "failed", "cancelled")
 
 
