@@ -63,6 +63,33 @@ _pauses = 0
 _was_enabled = True
 
 
+def pause_collector(collect: bool = True) -> None:
+    """Hold the cyclic garbage collector off until as many `resume_collector` calls; for a
+    deadline-bound stretch that no `with` block spans (a glove armed by one call and
+    stopped by another). `collect` as in `collector_paused`."""
+    global _pauses, _was_enabled
+    with _pause_lock:
+        if _pauses == 0:
+            _was_enabled = gc.isenabled()
+            if collect:
+                gc.unfreeze()   # lets this collection free cycles among what was frozen
+                gc.collect()
+                gc.freeze()
+            gc.disable()
+        _pauses += 1
+
+
+def resume_collector() -> None:
+    """End one `pause_collector`; collections resume when the last one ends."""
+    global _pauses
+    with _pause_lock:
+        if _pauses == 0:
+            raise RuntimeError("resume_collector without a pause_collector to end")
+        _pauses -= 1
+        if _pauses == 0 and _was_enabled:
+            gc.enable()
+
+
 @contextlib.contextmanager
 def collector_paused(collect: bool = True) -> Iterator[None]:
     """Hold the cyclic garbage collector off while a deadline-bound section runs (a grasp
@@ -75,22 +102,11 @@ def collector_paused(collect: bool = True) -> Iterator[None]:
     The section starts with a full collection and freezes what survives, so collections
     resume on a clean heap; `collect` False skips it, for a section that may begin with the
     glove already armed (a calibration's next step), which that collection would silence.
-    Collections resume when the last paused section ends. Reference counting still frees what is not in a cycle at once; only
-    cycles wait the section's length (a grasp: at most a minute)."""
-    global _pauses, _was_enabled
-    with _pause_lock:
-        if _pauses == 0:
-            _was_enabled = gc.isenabled()
-            if collect:
-                gc.unfreeze()   # lets this collection free cycles among what was frozen
-                gc.collect()
-                gc.freeze()
-            gc.disable()
-        _pauses += 1
+    Collections resume when the last paused section ends (sections nest, across threads).
+    Reference counting still frees what is not in a cycle at once; only cycles wait the
+    section's length (a grasp: at most a minute)."""
+    pause_collector(collect)
     try:
         yield
     finally:
-        with _pause_lock:
-            _pauses -= 1
-            if _pauses == 0 and _was_enabled:
-                gc.enable()
+        resume_collector()

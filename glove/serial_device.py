@@ -3,7 +3,10 @@
 Threads: a reader decodes telemetry and replies as they arrive; a keep-alive sends HEARTBEAT
 while armed and no COMMAND or HEARTBEAT (the frames the firmware's watchdog counts: a
 CAL_REQUEST, PING or SIM_SET does not feed it) went out for `keepalive_s`, for at most
-`keepalive_hold_s` after the last step (it bridges a slow step, not a hung runner). `step()` sends a COMMAND and returns the first
+`keepalive_hold_s` after the last step (it bridges a slow step, not a hung runner). While
+armed, this process's cyclic garbage collector is held off (`glove.realtime.pause_collector`):
+a full collection stops every thread, the keep-alive included, for as long as the firmware's
+watchdog waits on a large heap. `step()` sends a COMMAND and returns the first
 telemetry that reflects it (the device applies commands at its next control tick and reports
 at its telemetry rate, so one telemetry period later); `stop()` returns the first telemetry
 that shows the device took its STOP, sent again while telemetry comes without that. A closed
@@ -59,7 +62,7 @@ from glove.device import (
     Mode,
     Observation,
 )
-from glove.realtime import raise_priority
+from glove.realtime import pause_collector, raise_priority, resume_collector
 from glove.serial_config import SerialConfig
 
 log = logging.getLogger(__name__)
@@ -128,6 +131,8 @@ class SerialDevice:
         self._boot_id: int | None = None
         self._reset_seen = False
         self._armed = False
+        self._holds_collector = False  # this device's pause of the collector, while armed
+        self._collector_lock = threading.Lock()
         self._last_step_s = 0.0
         self._last_command: Command | None = None
         self._info = DeviceInfo(kind=self.config.kind, identity="?", firmware_version="?",
@@ -152,6 +157,7 @@ class SerialDevice:
         self._lost = None
         self._telemetry = None
         self._armed = False
+        self._let_collector_run()
         self._stop.clear()
         self._last_rx_s = time.monotonic()
         # The handshake bounds its own waits (the device may still report at a previous
@@ -272,6 +278,7 @@ class SerialDevice:
             except (serial.SerialException, OSError):
                 pass
         self._ser = None
+        self._let_collector_run()
 
     def _link_lost(self, words: str, detail: str) -> None:
         """The link is down: `words` as the operator reads them, `detail` as the port said."""
@@ -279,7 +286,24 @@ class SerialDevice:
             if self._lost is None:
                 self._lost = LinkLoss(words, detail)
                 self._armed = False
+                self._let_collector_run()  # before anyone waiting hears of the loss
             self._cond.notify_all()
+
+    def _hold_collector(self) -> None:
+        """Before arming: no full collection may silence this host while the glove is armed.
+        One pause per device, however many resets; its opening collection comes now, while
+        the glove is still disarmed."""
+        with self._collector_lock:
+            if not self._holds_collector:
+                pause_collector(collect=True)
+                self._holds_collector = True
+
+    def _let_collector_run(self) -> None:
+        """Once disarmed (stopped, link lost, closed): end this device's pause, if it holds one."""
+        with self._collector_lock:
+            if self._holds_collector:
+                self._holds_collector = False
+                resume_collector()
 
     def _silent_for(self, silent_s: float) -> None:
         self._link_lost(f"the glove sent nothing for {silent_s:.1f} s",
@@ -492,7 +516,14 @@ class SerialDevice:
         The task itself means nothing to a glove (a real one has nothing to set)."""
         del task
         self._check_link()
-        self._request(p.Arm())
+        if not self._armed:
+            self._hold_collector()
+        try:
+            self._request(p.Arm())
+        except DeviceError:
+            if not self._armed:
+                self._let_collector_run()
+            raise
         self._armed = True
         self._reset_seen = False
         self._last_command = None
@@ -562,6 +593,8 @@ class SerialDevice:
             if self._telemetry is None:
                 raise
             t = self._telemetry
+        finally:
+            self._let_collector_run()
         return self._to_observation(t)
 
     def _send_stop(self) -> tuple[Any, str | None]:

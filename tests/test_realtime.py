@@ -10,7 +10,7 @@ import threading
 import pytest
 
 from bench.stall_probe import StallProbe
-from glove.realtime import collector_paused, raise_priority
+from glove.realtime import collector_paused, pause_collector, raise_priority, resume_collector
 
 
 def test_raise_priority_sets_this_threads_niceness_or_says_it_could_not():
@@ -87,3 +87,20 @@ def test_collector_paused_without_its_opening_collection_collects_nothing():
         assert runs == [] and gc.isenabled()
     finally:
         gc.callbacks.pop()
+
+
+def test_a_pause_taken_on_one_thread_ends_on_another():
+    """A glove armed by the runner's thread may be released by the serial reader's (the
+    link lost): the pause is the process's, not the thread's."""
+    pause_collector(collect=False)
+    assert not gc.isenabled()
+    done = threading.Thread(target=resume_collector)
+    done.start()
+    done.join()
+    assert gc.isenabled()
+
+
+def test_a_resume_without_a_pause_is_refused():
+    with pytest.raises(RuntimeError, match="without a pause_collector"):
+        resume_collector()
+    assert gc.isenabled()

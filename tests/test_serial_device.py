@@ -3,6 +3,7 @@ bytes on the wire, the same driver a real glove on /dev/ttyACM0 gets."""
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
@@ -366,6 +367,21 @@ def test_keepalive_is_not_held_off_by_frames_the_watchdog_ignores(device, emulat
     device.stop()
 
 
+def test_the_garbage_collector_waits_while_the_glove_is_armed(device):
+    """A full collection on a large heap stops every thread of this process, the keep-alive
+    included, for longer than the firmware's watchdog waits: none runs while armed."""
+    assert gc.isenabled()
+    device.reset(TASK)
+    assert not gc.isenabled()
+    device.reset(TASK)              # armed again: still one pause, ended by one stop
+    device.step(one(INDEX, Mode.POSITION, 0.003))
+    device.stop()
+    assert gc.isenabled()
+    device.reset(TASK)
+    device.close()
+    assert gc.isenabled()
+
+
 def test_clamped_commands_are_flagged(device):
     device.reset(TASK)
     obs = device.step(one(INDEX, Mode.FORCE, 40.0))  # above the 13 N limit
@@ -432,6 +448,7 @@ def test_host_closing_the_port_makes_the_firmware_release_within_300_ms(emulator
         dev.step(one(INDEX, Mode.POSITION, 0.006))
     n = len(emulator.events)
     dev._shutdown()  # the host dies: no STOP, no more heartbeats
+    assert gc.isenabled()
     ev = emulator.wait_for("watchdog", timeout_s=2.0, after=n)
     assert_watchdog_fired_at_300_ms(ev)
     emulator.wait_for("released", timeout_s=5.0, after=n)
@@ -448,6 +465,7 @@ def test_pulling_the_link_stops_the_firmware_and_the_host_reports_it(emulator):
     with pytest.raises(LinkLostError, match="lost"):
         for _ in range(20):
             dev.step(one(INDEX, Mode.POSITION, 0.006))
+    assert gc.isenabled()  # disarmed by the loss: collections resume
     ev = emulator.wait_for("watchdog", timeout_s=2.0, after=n)
     assert_watchdog_fired_at_300_ms(ev)
     obs = dev.stop()  # never raises once telemetry was seen
