@@ -317,22 +317,24 @@ int main(int argc, char** argv) {
       if (!pty.open_new() || !update_link(link, pty.path)) { std::perror("exo_emulator: replug"); return 1; }
       print_ready(pty, link, device_id.c_str());
     }
-    uint64_t now = mono_us();
-    int timeout_ms = 1;
     if (pty.master >= 0) {
       pollfd p{pty.master, POLLIN, 0};
-      int r = ::poll(&p, 1, timeout_ms);
-      if (r > 0 && (p.revents & POLLIN)) {
-        ssize_t n = ::read(pty.master, rx, sizeof(rx));
-        if (n > 0) fw->on_rx(rx, size_t(n));
-      }
+      ::poll(&p, 1, 1);  // up to 1 ms for the host
     } else {
       usleep(1000);
     }
-    now = mono_us();
+    uint64_t now = mono_us();
     while (plant_t + plant_dt_us <= now) {
       plant.step(plant_dt_us * 1e-6);
       plant_t += plant_dt_us;
+    }
+    // What the host sent is read just before the firmware checks its watchdog, as a
+    // board's USB interrupt would have taken it: this process, descheduled after an empty
+    // wait, would otherwise count frames queued meanwhile as the host's silence.
+    for (int k = 0; k < 8 && pty.master >= 0; ++k) {
+      ssize_t n = ::read(pty.master, rx, sizeof(rx));
+      if (n <= 0) break;
+      fw->on_rx(rx, size_t(n));
     }
     uint64_t poll_at = mono_us();
     fw->poll();
