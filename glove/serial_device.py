@@ -292,18 +292,27 @@ class SerialDevice:
     def _hold_collector(self) -> None:
         """Before arming: no full collection may silence this host while the glove is armed.
         One pause per device, however many resets; its opening collection comes now, while
-        the glove is still disarmed."""
+        the glove is disarmed (not yet armed, or released by the watchdog once this host
+        stopped stepping: the keep-alive then ends the pause)."""
         with self._collector_lock:
             if not self._holds_collector:
                 pause_collector(collect=True)
                 self._holds_collector = True
+            self._last_step_s = time.monotonic()  # arming, not idle: the keep-alive keeps it
 
-    def _let_collector_run(self) -> None:
-        """Once disarmed (stopped, link lost, closed): end this device's pause, if it holds one."""
+    def _let_collector_run(self, idle_for_s: float = 0.0) -> None:
+        """Once disarmed (stopped, link lost, closed, or no step for `idle_for_s`): end this
+        device's pause, if it holds one."""
         with self._collector_lock:
-            if self._holds_collector:
+            if self._holds_collector and time.monotonic() - self._last_step_s >= idle_for_s:
                 self._holds_collector = False
                 resume_collector()
+
+    @property
+    def _released_idle_s(self) -> float:
+        """How long without a step until the firmware's watchdog has released the glove: the
+        keep-alive bridges `keepalive_hold_s`, the watchdog waits its timeout after that."""
+        return self.config.keepalive_hold_s + p.SPEC.heartbeat_timeout_s
 
     def _silent_for(self, silent_s: float) -> None:
         self._link_lost(f"the glove sent nothing for {silent_s:.1f} s",
@@ -361,13 +370,16 @@ class SerialDevice:
         raise_priority()  # a heartbeat late by a CPU hog's time slice can trip the watchdog
         while not self._stop.wait(self.config.keepalive_s / 2):
             now = time.monotonic()
+            idle_s = now - self._last_step_s
             if self._armed and self._lost is None and (
                     now - self._last_feed_s >= self.config.keepalive_s) and (
-                    now - self._last_step_s <= self.config.keepalive_hold_s):
+                    idle_s <= self.config.keepalive_hold_s):
                 try:
                     self._send(p.Heartbeat())
                 except DeviceError:
                     return
+            if idle_s > self._released_idle_s:
+                self._let_collector_run(idle_for_s=self._released_idle_s)
 
     def _send(self, msg: Any) -> int:
         self._check_link()
@@ -516,8 +528,7 @@ class SerialDevice:
         The task itself means nothing to a glove (a real one has nothing to set)."""
         del task
         self._check_link()
-        if not self._armed:
-            self._hold_collector()
+        self._hold_collector()
         try:
             self._request(p.Arm())
         except DeviceError:

@@ -382,6 +382,21 @@ def test_the_garbage_collector_waits_while_the_glove_is_armed(device):
     assert gc.isenabled()
 
 
+def test_the_garbage_collector_runs_again_once_a_hung_runner_lost_the_glove(device, emulator):
+    """No step for keepalive_hold_s: the keep-alive stops and the watchdog releases the
+    glove, so nothing is gained by holding collections off until someone calls stop()."""
+    device.reset(TASK)
+    device.step(one(INDEX, Mode.POSITION, 0.003))
+    n = len(emulator.events)
+    assert not gc.isenabled()
+    emulator.wait_for("watchdog", timeout_s=2.0, after=n)
+    wait_until(gc.isenabled, timeout_s=1.0, what="the collector running again")
+    device.reset(TASK)              # armed anew: held off anew
+    assert not gc.isenabled()
+    device.stop()
+    assert gc.isenabled()
+
+
 def test_clamped_commands_are_flagged(device):
     device.reset(TASK)
     obs = device.step(one(INDEX, Mode.FORCE, 40.0))  # above the 13 N limit
