@@ -6,7 +6,9 @@ CAL_REQUEST, PING or SIM_SET does not feed it) went out for `keepalive_s`, for a
 `keepalive_hold_s` after the last step (it bridges a slow step, not a hung runner). While
 armed, this process's cyclic garbage collector is held off (`glove.realtime.pause_collector`):
 a full collection stops every thread, the keep-alive included, for as long as the firmware's
-watchdog waits on a large heap. `step()` sends a COMMAND and returns the first
+watchdog waits on a large heap. The pause ends at stop, close, reconnect or a lost link, and
+once the watchdog has released a glove whose runner stopped stepping (taken again, without a
+collection, if it steps on). `step()` sends a COMMAND and returns the first
 telemetry that reflects it (the device applies commands at its next control tick and reports
 at its telemetry rate, so one telemetry period later); `stop()` returns the first telemetry
 that shows the device took its STOP, sent again while telemetry comes without that. A closed
@@ -278,6 +280,7 @@ class SerialDevice:
             except (serial.SerialException, OSError):
                 pass
         self._ser = None
+        self._armed = False
         self._let_collector_run()
 
     def _link_lost(self, words: str, detail: str) -> None:
@@ -299,6 +302,15 @@ class SerialDevice:
                 pause_collector(collect=True)
                 self._holds_collector = True
             self._last_step_s = time.monotonic()  # arming, not idle: the keep-alive keeps it
+
+    def _keep_collector_held(self) -> None:
+        """A step on a glove this host armed: take the pause again if the keep-alive ended it
+        (a runner that stalled past the watchdog and steps on), without a collection."""
+        with self._collector_lock:
+            self._last_step_s = time.monotonic()
+            if self._armed and not self._holds_collector:
+                pause_collector(collect=False)
+                self._holds_collector = True
 
     def _let_collector_run(self, idle_for_s: float = 0.0) -> None:
         """Once disarmed (stopped, link lost, closed, or no step for `idle_for_s`): end this
@@ -378,7 +390,8 @@ class SerialDevice:
                     self._send(p.Heartbeat())
                 except DeviceError:
                     return
-            if idle_s > self._released_idle_s:
+            if self._armed and idle_s > self._released_idle_s and (
+                    now - self._last_feed_s > p.SPEC.heartbeat_timeout_s):
                 self._let_collector_run(idle_for_s=self._released_idle_s)
 
     def _send(self, msg: Any) -> int:
@@ -556,9 +569,9 @@ class SerialDevice:
                            setpoint=tuple(float(s.value) for s in command.setpoints))
         count = self._telemetry_count
         mark = self._mark()
+        self._keep_collector_held()     # before the frame goes out: not idle from here on
         seq = self._send(msg)
         self._last_command = command
-        self._last_step_s = time.monotonic()
         t = self._wait_telemetry(count, seq, resend_after=COMMAND_RESEND_FRAMES)
         if t is None:
             # Telemetry comes, but not for this COMMAND: its frame was lost on the wire (a

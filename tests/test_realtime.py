@@ -93,14 +93,20 @@ def test_a_pause_taken_on_one_thread_ends_on_another():
     """A glove armed by the runner's thread may be released by the serial reader's (the
     link lost): the pause is the process's, not the thread's."""
     pause_collector(collect=False)
-    assert not gc.isenabled()
-    done = threading.Thread(target=resume_collector)
-    done.start()
-    done.join()
-    assert gc.isenabled()
+    ended: list[bool] = []
+    try:
+        assert not gc.isenabled()
+        done = threading.Thread(target=lambda: (resume_collector(), ended.append(True)))
+        done.start()
+        done.join()
+        assert ended and gc.isenabled()
+    finally:
+        if not ended:   # never leave the rest of the session without its collector
+            resume_collector()
 
 
 def test_a_resume_without_a_pause_is_refused():
+    assert gc.isenabled()           # no pause left over from elsewhere, which this would end
     with pytest.raises(RuntimeError, match="without a pause_collector"):
         resume_collector()
     assert gc.isenabled()

@@ -388,13 +388,32 @@ def test_the_garbage_collector_runs_again_once_a_hung_runner_lost_the_glove(devi
     device.reset(TASK)
     device.step(one(INDEX, Mode.POSITION, 0.003))
     n = len(emulator.events)
+    time.sleep(0.2)                 # the keep-alive still feeds the glove: still held off
     assert not gc.isenabled()
     emulator.wait_for("watchdog", timeout_s=2.0, after=n)
     wait_until(gc.isenabled, timeout_s=1.0, what="the collector running again")
+    device.step(one(INDEX, Mode.POSITION, 0.003))   # the runner steps on: held off again
+    assert not gc.isenabled()
+    device.stop()
+    assert gc.isenabled()
     device.reset(TASK)              # armed anew: held off anew
     assert not gc.isenabled()
     device.stop()
     assert gc.isenabled()
+
+
+def test_the_garbage_collector_runs_again_when_a_reconnect_finds_no_port(device, emulator):
+    """A reconnect while armed whose port will not open leaves no link and no keep-alive
+    to end the pause later: the reconnect ends it, and a reset then fails before it arms."""
+    device.reset(TASK)
+    assert not gc.isenabled()
+    with pytest.raises(LinkLostError):
+        device.reconnect(port="/dev/exoglove-no-such-port")
+    assert gc.isenabled()
+    with pytest.raises(DeviceError):
+        device.reset(TASK)
+    assert gc.isenabled()
+    device.reconnect(port=emulator.port)
 
 
 def test_clamped_commands_are_flagged(device):
