@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import shutil
 import sqlite3
@@ -87,20 +89,49 @@ def copy_db(src: Path, dst: Path) -> None:
         b.close()
 
 
-@pytest.fixture(scope="session")
-def _calibrated_stores(tmp_path_factory: pytest.TempPathFactory,
-                       firmware_built: Path) -> dict[str, Path]:
-    """A technician calibrated the emulated glove beforehand, with the real procedures, once
-    for the whole run (each takes a minute or two): the thumb's current->torque ("torque"),
-    then the middle finger's current->force too, shared by the five identical linear
-    actuators as in the paper ("both"). Tests get copies, never these."""
-    del firmware_built
-    folder = tmp_path_factory.mktemp("calibrated")
+@contextlib.contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    """An exclusive lock on `path` across the run's processes (the xdist workers)."""
+    with path.open("a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _calibrate_stores(folder: Path) -> dict[str, Path]:
     torque, both = folder / "torque.db", folder / "both.db"
+    for db in (torque, both):
+        db.unlink(missing_ok=True)      # a half-made store of a worker whose calibration failed
     _calibrate(torque, "--procedure", "current-torque")
     copy_db(torque, both)
     _calibrate(both, "--procedure", "current-force", "--digit", "middle")
     return {"torque": torque, "both": both}
+
+
+@pytest.fixture(scope="session")
+def _calibrated_stores(tmp_path_factory: pytest.TempPathFactory, firmware_built: Path,
+                       worker_id: str) -> dict[str, Path]:
+    """A technician calibrated the emulated glove beforehand, with the real procedures, once
+    for the whole run (each takes a minute or two, in real time): the thumb's
+    current->torque ("torque"), then the middle finger's current->force too, shared by the
+    five identical linear actuators as in the paper ("both"). Tests get copies, never these.
+
+    Under xdist the workers share one calibration: the first to need it makes it in the
+    run's own temporary folder (the parent of every worker's, new for each run) while the
+    others wait on its lock, rather than each calibrating beside the others' tests."""
+    del firmware_built
+    if worker_id == "master":
+        return _calibrate_stores(tmp_path_factory.mktemp("calibrated"))
+    folder = tmp_path_factory.getbasetemp().parent / "calibrated"
+    folder.mkdir(exist_ok=True)
+    done = folder / "done"
+    with _locked(folder / "lock"):
+        if not done.exists():
+            _calibrate_stores(folder)
+            done.touch()
+    return {"torque": folder / "torque.db", "both": folder / "both.db"}
 
 
 @pytest.fixture()
