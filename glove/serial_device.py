@@ -292,25 +292,17 @@ class SerialDevice:
                 self._let_collector_run()  # before anyone waiting hears of the loss
             self._cond.notify_all()
 
-    def _hold_collector(self) -> None:
-        """Before arming: no full collection may silence this host while the glove is armed.
-        One pause per device, however many resets; its opening collection comes now, while
-        the glove is disarmed (not yet armed, or released by the watchdog once this host
-        stopped stepping: the keep-alive then ends the pause)."""
+    def _hold_collector(self, collect: bool) -> None:
+        """No full collection may silence this host while the glove is armed: one pause per
+        device, however many resets, and the step or arming that takes it is not idle.
+        `collect` (at arming, while disarmed) opens it with a full collection; a step on an
+        armed glove takes it again without one, if the keep-alive ended it (a runner that
+        stalled past the watchdog and steps on)."""
         with self._collector_lock:
             if not self._holds_collector:
-                pause_collector(collect=True)
+                pause_collector(collect=collect)
                 self._holds_collector = True
-            self._last_step_s = time.monotonic()  # arming, not idle: the keep-alive keeps it
-
-    def _keep_collector_held(self) -> None:
-        """A step on a glove this host armed: take the pause again if the keep-alive ended it
-        (a runner that stalled past the watchdog and steps on), without a collection."""
-        with self._collector_lock:
-            self._last_step_s = time.monotonic()
-            if self._armed and not self._holds_collector:
-                pause_collector(collect=False)
-                self._holds_collector = True
+            self._last_step_s = time.monotonic()  # after the opening collection's time
 
     def _let_collector_run(self, idle_for_s: float = 0.0) -> None:
         """Once disarmed (stopped, link lost, closed, or no step for `idle_for_s`): end this
@@ -541,7 +533,7 @@ class SerialDevice:
         The task itself means nothing to a glove (a real one has nothing to set)."""
         del task
         self._check_link()
-        self._hold_collector()
+        self._hold_collector(collect=True)
         try:
             self._request(p.Arm())
         except DeviceError:
@@ -569,7 +561,10 @@ class SerialDevice:
                            setpoint=tuple(float(s.value) for s in command.setpoints))
         count = self._telemetry_count
         mark = self._mark()
-        self._keep_collector_held()     # before the frame goes out: not idle from here on
+        if self._armed:                 # before the frame goes out: not idle from here on
+            self._hold_collector(collect=False)
+        else:
+            self._last_step_s = time.monotonic()
         seq = self._send(msg)
         self._last_command = command
         t = self._wait_telemetry(count, seq, resend_after=COMMAND_RESEND_FRAMES)

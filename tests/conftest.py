@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import fcntl
 import os
 import shutil
@@ -89,17 +88,6 @@ def copy_db(src: Path, dst: Path) -> None:
         b.close()
 
 
-@contextlib.contextmanager
-def _locked(path: Path) -> Iterator[None]:
-    """An exclusive lock on `path` across the run's processes (the xdist workers)."""
-    with path.open("a") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def _calibrate_stores(folder: Path) -> dict[str, Path]:
     torque, both = folder / "torque.db", folder / "both.db"
     for db in (torque, both):
@@ -127,7 +115,8 @@ def _calibrated_stores(tmp_path_factory: pytest.TempPathFactory, firmware_built:
     folder = tmp_path_factory.getbasetemp().parent / "calibrated"
     folder.mkdir(exist_ok=True)
     done = folder / "done"
-    with _locked(folder / "lock"):
+    with open(folder / "lock", "w") as lock:      # closed, it is released
+        fcntl.flock(lock, fcntl.LOCK_EX)
         if not done.exists():
             _calibrate_stores(folder)
             done.touch()
