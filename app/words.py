@@ -394,7 +394,17 @@ def hand_summary_words(hand: HandRecord | None) -> str:
     mcp = hand.profile["mcp_stiffness_nm_per_rad"]
     return (f"Hand: {stiffness_words(mcp)}, identified {day_words(hand.created_at)} on glove "
             f"{hand.glove_identity} by {hand.operator} (version {hand.version}). Stiffness in "
-            f"N·m/rad (95 % range): {', '.join(parts)}. Previews use this hand.")
+            f"N·m/rad (95 % range): {', '.join(parts)}"
+            f"{rest_words(hand.identification.finger_rest_rad)}. Previews use this hand.")
+
+
+def rest_words(finger_rest_rad: tuple[float, float]) -> str:
+    """", about the fingers' rest at MCP 20°, PIP and DIP 10°" where the fit took the springs
+    about a flexed rest; "" about full extension (0°, the default)."""
+    mcp, ip = (round(math.degrees(a)) for a in finger_rest_rad)
+    if not any(finger_rest_rad):
+        return ""
+    return f", about the fingers' rest at MCP {mcp}°, PIP and DIP {ip}°"
 
 
 def hand_result_words(ident: HandIdentification) -> str:

@@ -17,8 +17,8 @@ subjects' mean) and their PIP and DIP at `--ip-rest-deg` (default 30°: a guess,
 measured the MCP only). The thumb's springs are left at 0 rad. Every column runs in this run
 on the same episodes.
 
-It changes only this bench's compiled models (`mjModel.qpos_spring`): the product's hand
-model, and so every other figure, stays as it is. It is a what-if, not a model. With the rest
+The flexed columns set `PatientProfile`'s finger rest angles on this bench's patient; the
+suite's default patient rests at 0 rad, so every other figure stays as it is. With the rest
 flexed, a stiff hand's springs drive the fingers' motors, which the simulated drive lets them
 do, and the firmware stops on over-force; so each rest is run with both of
 `sim.model.DRIVE_MODELS`: the back-drivable drive the product's figures use, and the
@@ -37,56 +37,18 @@ import math
 import os
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import replace
 
 from bench.bench_policy import BENCH_SEED, STIFFNESS_BANDS
 from glove.device import Fault
 from policy.evaluate import episode_seed
 from policy.holding import ConstantForceController, probe_env
 from sim.env import GraspEnv, GraspEnvCfg
-from sim.model import DRIVE_MODELS, SimCfg
+from sim.model import DRIVE_MODELS, PatientProfile, SimCfg
 from sim.objects import OBJECT_NAMES
-from sim.scene import GraspScene
 from sim.suite import suite_named
 
-FINGERS = ("index", "middle", "ring", "little")
 OUTCOMES = ("held", "firmware stop", "no lift", "lost")
-
-
-@dataclass(frozen=True)
-class RestAngles:
-    """Where the four fingers' passive springs pull (rad): the MCP, and the PIP and DIP."""
-
-    mcp_rad: float
-    ip_rad: float
-
-    def __post_init__(self) -> None:
-        for name, v in (("mcp_rad", self.mcp_rad), ("ip_rad", self.ip_rad)):
-            if not (math.isfinite(v) and 0 <= v <= math.pi / 2):
-                raise ValueError(f"{name} must be in [0, pi/2] rad, got {v}")
-
-
-def set_spring_rest(scene: GraspScene, rest: RestAngles) -> None:
-    """Move the fingers' spring rest angles in this scene's compiled model."""
-    m = scene.model
-    for d in FINGERS:
-        for joint, angle in (("mcp", rest.mcp_rad), ("pip", rest.ip_rad), ("dip", rest.ip_rad)):
-            m.qpos_spring[m.jnt_qposadr[m.joint(f"{d}_{joint}").id]] = angle
-
-
-class RestEnv(GraspEnv):
-    """The probe environment with every scene's finger springs at rest at `rest`."""
-
-    def __init__(self, cfg: GraspEnvCfg, rest: RestAngles) -> None:
-        super().__init__(cfg)
-        self.rest = rest
-
-    def _scene(self, name: str) -> GraspScene:
-        new = name not in self._scenes
-        scene = super()._scene(name)
-        if new:
-            set_spring_rest(scene, self.rest)
-        return scene
 
 
 def probe_at_max(env: GraspEnv, seed: int, obj: str) -> tuple[str, float]:
@@ -108,19 +70,27 @@ def probe_at_max(env: GraspEnv, seed: int, obj: str) -> tuple[str, float]:
     return ("lost" if env.scene.lifted else "no lift"), mcp
 
 
-def run(episodes: int, seed: int, rest: RestAngles) -> dict[str, list[tuple[str, float]]]:
+def flexed_patient(mcp_rest_rad: float, ip_rest_rad: float) -> PatientProfile:
+    """The suite's default patient with the four fingers' springs at rest flexed."""
+    patient = replace(PatientProfile(), finger_mcp_rest_rad=mcp_rest_rad,
+                      finger_ip_rest_rad=ip_rest_rad)
+    patient.validate()
+    return patient
+
+
+def run(episodes: int, seed: int, flexed: PatientProfile) -> dict[str, list[tuple[str, float]]]:
     """Per column (spring rest × drive), each episode's (outcome, MCP stiffness), objects in
     OBJECT_NAMES order."""
-    flexed = (f"flexed rest (MCP {math.degrees(rest.mcp_rad):.0f}°, PIP/DIP "
-              f"{math.degrees(rest.ip_rad):.0f}°)")
+    name = (f"flexed rest (MCP {math.degrees(flexed.finger_mcp_rest_rad):.0f}°, PIP/DIP "
+            f"{math.degrees(flexed.finger_ip_rest_rad):.0f}°)")
     out: dict[str, list[tuple[str, float]]] = {}
     for drive in DRIVE_MODELS:
-        model = probe_env(GraspEnvCfg(sim=SimCfg(drive=drive), suite=suite_named("robust")))
+        cfg = GraspEnvCfg(sim=SimCfg(drive=drive), suite=suite_named("robust"))
         tag = " (the model)" if drive == SimCfg().drive else ""
-        envs = {f"rest at 0 rad, {drive}{tag}": model,
-                f"{flexed}, {drive}": RestEnv(model.cfg, rest)}
-        for name, env in envs.items():
-            out[name] = [probe_at_max(env, episode_seed(seed, obj, i), obj)
+        envs = {f"rest at 0 rad, {drive}{tag}": probe_env(cfg),
+                f"{name}, {drive}": probe_env(replace(cfg, patient=flexed))}
+        for column, env in envs.items():
+            out[column] = [probe_at_max(env, episode_seed(seed, obj, i), obj)
                          for obj in OBJECT_NAMES for i in range(episodes)]
             env.close()
     return out
@@ -154,9 +124,9 @@ def main() -> None:
     p.add_argument("--mcp-rest-deg", type=float, default=51.0)
     p.add_argument("--ip-rest-deg", type=float, default=30.0)
     a = p.parse_args()
-    rest = RestAngles(math.radians(a.mcp_rest_deg), math.radians(a.ip_rest_deg))
+    flexed = flexed_patient(math.radians(a.mcp_rest_deg), math.radians(a.ip_rest_deg))
     load0, t0 = os.getloadavg(), time.monotonic()
-    results = run(a.episodes, a.seed, rest)
+    results = run(a.episodes, a.seed, flexed)
     print(f"hand-rest what-if, robust suite: {a.episodes} episodes per object from seed "
           f"{a.seed}, every force-controlled digit at the device maximum; load avg "
           f"{load0[0]:.2f} on {os.cpu_count()} CPUs")

@@ -46,6 +46,7 @@ from glove.calibration_hand_fit import (
     HandIdentification,
     HandSweepRecord,
     SweepSegment,
+    check_finger_rest,
     fit_hand,
 )
 from glove.calibration_steps import (
@@ -293,12 +294,15 @@ class HandProcedure(SteppedProcedure):
                  params: GloveParams | None = None,
                  patient_force_max: tuple[float, ...] | None = None,
                  force_table: str = "", force_scale_rel_sd: float = 0.0,
-                 reference: tuple[float, float, float] = REFERENCE_STIFFNESS) -> None:
+                 reference: tuple[float, float, float] = REFERENCE_STIFFNESS,
+                 finger_rest_rad: tuple[float, float] = (0.0, 0.0)) -> None:
         """patient_force_max: the patient's force limits (ACTUATORS order, N / N·m, as
         `SafetyLimits.for_device` takes them): the cap is the lowest of the swept digits' if
         that is below the plan's. force_table: which current-force table the glove's
         estimate rests on (stored); force_scale_rel_sd: how far (relative, 1 sd) that table
-        may be off in scale, which widens the intervals (`fit_hand`)."""
+        may be off in scale, which widens the intervals (`fit_hand`). finger_rest_rad: where
+        the relaxed hand's fingers rest, MCP and PIP/DIP (rad, the therapist's goniometer),
+        which the springs are fitted about (`fit_hand`)."""
         self._device = device
         self._rig = rig
         self.plan = plan or HandPlan()
@@ -326,6 +330,7 @@ class HandProcedure(SteppedProcedure):
             raise ValueError(f"force_scale_rel_sd must be in [0, 1), got {force_scale_rel_sd}")
         self._force_scale_rel_sd = force_scale_rel_sd
         self._reference = reference
+        self._finger_rest_rad = check_finger_rest(finger_rest_rad)
         super().__init__()
         self._rec = _Recorder(self.plan.digits)
         self._result: HandIdentification | None = None
@@ -412,7 +417,7 @@ class HandProcedure(SteppedProcedure):
             self._cycle(dur, plan.ramp_s[0])
         self._release()
         ident = fit_hand(self._params, self._rec.record(), self._force_table,
-                         self._reference, self._force_scale_rel_sd)
+                         self._reference, self._force_scale_rel_sd, self._finger_rest_rad)
         self._result = ident
         yield (Phase.REVIEW, "Check the identification",
                ident.summary() + ". Confirm to accept it, or cancel to discard it.", CONFIRM)

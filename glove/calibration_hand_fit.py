@@ -4,10 +4,11 @@ from slow position sweeps of the relaxed hand in the glove (issue 19).
 The model, per digit, from virtual work through the RCHM linkage (`glove.kinematics`: the
 coupled MCP/PIP/DIP angles θ_j(x) of stroke x and their Jacobian J_j = dθ_j/dx): the nut
 force F times the stroke speed v equals the sum of joint torque times joint speed, so with
-passive joints τ_j = k_j θ_j + c θ̇_j (k_j the stiffness of joint group j, pulling toward
-extension at θ = 0, c the joint damping, as `sim.model.PatientProfile` has them)
+passive joints τ_j = k_j (θ_j - r_j) + c θ̇_j (k_j the stiffness of joint group j, pulling
+toward its rest r_j, c the joint damping, as `sim.model.PatientProfile` has them; the rest is
+given, `finger_rest_rad`, 0 by default)
 
-    F(x, v) = Σ_j k_j θ_j(x) J_j(x) + c Σ_j J_j(x)² v + f_glove
+    F(x, v) = Σ_j k_j (θ_j(x) - r_j) J_j(x) + c Σ_j J_j(x)² v + f_glove
 
 where f_glove is the glove's own force while closing (lead-screw and gear friction, the
 current sense's offset: a constant per actuator, fitted, never assumed). What the host sees
@@ -75,6 +76,11 @@ REFERENCE_STIFFNESS: tuple[float, float, float] = (0.03, 0.02, 0.01)
 PROFILE_FIELDS: dict[str, str] = {
     "mcp": "mcp_stiffness_nm_per_rad", "pip": "pip_stiffness_nm_per_rad",
     "dip": "dip_stiffness_nm_per_rad", "damping": "joint_damping_nms_per_rad"}
+REST_FIELDS: tuple[str, str] = ("finger_mcp_rest_rad", "finger_ip_rest_rad")
+"""PatientProfile's rest angles, in `finger_rest_rad`'s order: given to the fit, not fitted."""
+REST_MAX_RAD = math.pi / 2
+"""The most a finger joint's rest may be flexed (rad), as `sim.model.REST_MAX_RAD` (a test
+keeps the two equal: glove imports nothing of sim)."""
 CONFIDENCE = 0.95
 MISFIT_RATIO = 3.0
 MISFIT_FLOOR_N = 0.1
@@ -188,6 +194,7 @@ class HandIdentification:
     force_scale_rel_sd: float = 0.0                 # its scale uncertainty, in the intervals
     glove_friction_speed_mm_s: float = 0.0          # v_s of the glove's friction f tanh(v/v_s)
     proportion_p_value: float = 1.0                 # Wald test of the reference proportion
+    finger_rest_rad: tuple[float, float] = (0.0, 0.0)   # given: MCP; PIP and DIP (rad)
     warnings: tuple[str, ...] = ()                  # for the therapist: digits that misfit
     confidence: float = CONFIDENCE
     version: int = 1
@@ -201,11 +208,13 @@ class HandIdentification:
         """The estimate as PatientProfile's fields (for `sim.model.PatientProfile(**...)`)."""
         if self.status != "identified":
             raise ValueError(f"no estimate: the identification {self.status} ({self.reason})")
-        return {PROFILE_FIELDS[k]: max(0.0, e.value) for k, e in self.hand.items()}
+        out = {PROFILE_FIELDS[k]: max(0.0, e.value) for k, e in self.hand.items()}
+        return out | dict(zip(REST_FIELDS, self.finger_rest_rad, strict=True))
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["reference_stiffness"] = list(self.reference_stiffness)
+        d["finger_rest_rad"] = list(self.finger_rest_rad)
         return _finite(d)
 
     @staticmethod
@@ -232,6 +241,8 @@ class HandIdentification:
             force_scale_rel_sd=float(d.get("force_scale_rel_sd", 0.0)),
             glove_friction_speed_mm_s=float(d.get("glove_friction_speed_mm_s", 0.0)),
             proportion_p_value=float(d.get("proportion_p_value", 1.0)),
+            # One stored before the rest angle was given fitted about 0 rad.
+            finger_rest_rad=check_finger_rest(d.get("finger_rest_rad", (0.0, 0.0))),
             warnings=tuple(d.get("warnings", ())),
             confidence=float(d["confidence"]),
             version=int(d["version"]))
@@ -243,6 +254,23 @@ class HandIdentification:
                  for k, e in self.hand.items()]
         return f"hand ({self.model} model): " + "; ".join(parts) + "".join(
             f". Note: {w}" for w in self.warnings)
+
+
+def check_finger_rest(rest_rad: Any) -> tuple[float, float]:
+    """The fingers' rest angles (MCP; PIP and DIP) as two floats in [0, REST_MAX_RAD];
+    ValueError naming the angle otherwise."""
+    try:
+        pair = tuple(float(v) for v in rest_rad)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"finger_rest_rad must be two angles in rad, got {rest_rad!r}"
+                         ) from exc
+    if len(pair) != 2:
+        raise ValueError(f"finger_rest_rad must be two angles (MCP; PIP and DIP), got "
+                         f"{len(pair)}")
+    for name, v in zip(REST_FIELDS, pair, strict=True):
+        if not (math.isfinite(v) and 0 <= v <= REST_MAX_RAD):
+            raise ValueError(f"{name} must be in [0, {REST_MAX_RAD:.4g}] rad, got {v}")
+    return pair[0], pair[1]
 
 
 def _finite(x: Any) -> Any:
@@ -258,15 +286,27 @@ def _finite(x: Any) -> Any:
 
 # --- regressors ---------------------------------------------------------------------------
 
-def joint_regressors(params: GloveParams, digit: str, stroke_m: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 3) θ_j J_j (N of nut force per N·m/rad of joint j's stiffness) and (N,) Σ_j J_j²
-    (N per m/s of stroke speed, per N·m·s/rad of joint damping) at strokes in m."""
+def joint_rest(digit: str, finger_rest_rad: tuple[float, float]) -> np.ndarray:
+    """(3,) where the digit's MCP, PIP and DIP springs rest (rad): the fingers' at the
+    patient's rest angles (MCP; PIP and DIP), the thumb's at 0 (`sim.model.PatientProfile`)."""
+    if digit == "thumb":
+        return np.zeros(3)
+    mcp, ip = finger_rest_rad
+    return np.array([mcp, ip, ip])
+
+
+def joint_regressors(params: GloveParams, digit: str, stroke_m: np.ndarray,
+                     rest_rad: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) (θ_j - rest_j) J_j (N of nut force per N·m/rad of joint j's stiffness) and (N,)
+    Σ_j J_j² (N per m/s of stroke speed, per N·m·s/rad of joint damping) at strokes in m;
+    rest_rad (MCP, PIP, DIP) as `joint_rest` gives it, None for 0."""
     link = params.digit(digit)
     x_mm = np.clip(np.asarray(stroke_m, dtype=float) * 1e3, 0.0, None)
     pose = forward(link, params.joint_limits, x_mm, strict=False)
     j = joint_rates(link, pose) * 1e3                   # rad/m
     theta = np.stack([pose.mcp_rad, pose.pip_rad, pose.dip_rad], axis=-1)
+    if rest_rad is not None:
+        theta = theta - rest_rad
     return theta * j, np.sum(j * j, axis=-1)
 
 
@@ -295,14 +335,14 @@ class _Grid:
 
 
 def _grid(params: GloveParams, digit: str, time_s: np.ndarray, stroke_m: np.ndarray,
-          closing: np.ndarray) -> _Grid:
+          closing: np.ndarray, rest_rad: np.ndarray) -> _Grid:
     rate = params.sensors.current_loop_hz
     t0, t1 = float(time_s[0]), float(time_s[-1])
     grid = t0 + np.arange(int(math.floor((t1 - t0) * rate)) + 1) / rate
     x = np.interp(grid, time_s, stroke_m)
     v = np.gradient(x, 1.0 / rate) if len(x) > 1 else np.zeros_like(x)
     acc = np.gradient(v, 1.0 / rate) if len(x) > 1 else np.zeros_like(x)
-    phi, psi = joint_regressors(params, digit, x)
+    phi, psi = joint_regressors(params, digit, x, rest_rad)
     ind = np.interp(grid, time_s, closing.astype(float)) > 0.5
     return _Grid(grid, np.column_stack([phi, psi * v]), v, acc, ind.astype(float))
 
@@ -380,7 +420,8 @@ class _DigitSweep:
                           self.stroke_m[u])
 
 
-def _digit_sweep(params: GloveParams, rec: HandSweepRecord, digit: str) -> _DigitSweep:
+def _digit_sweep(params: GloveParams, rec: HandSweepRecord, digit: str,
+                 finger_rest_rad: tuple[float, float] = (0.0, 0.0)) -> _DigitSweep:
     t = np.asarray(rec.time_s)
     x = np.asarray(rec.stroke_m[digit])
     f = np.asarray(rec.force_n[digit])
@@ -402,8 +443,8 @@ def _digit_sweep(params: GloveParams, rec: HandSweepRecord, digit: str) -> _Digi
         keep = keep[t[keep] >= t[start] + SETTLE_S]
         use[keep] = True
         groups[keep] = k
-    return _DigitSweep(digit, t, f, x, use, groups, _grid(params, digit, t, x, closing),
-                       closings, unmoved)
+    grid = _grid(params, digit, t, x, closing, joint_rest(digit, finger_rest_rad))
+    return _DigitSweep(digit, t, f, x, use, groups, grid, closings, unmoved)
 
 
 def _noise_rms(rec: HandSweepRecord, digit: str) -> float:
@@ -545,7 +586,8 @@ ESTIMATE_WORDS = {"mcp": "MCP stiffness", "pip": "PIP stiffness", "dip": "DIP st
 
 def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
              reference: tuple[float, float, float] = REFERENCE_STIFFNESS,
-             force_scale_rel_sd: float = 0.0) -> HandIdentification:
+             force_scale_rel_sd: float = 0.0,
+             finger_rest_rad: tuple[float, float] = (0.0, 0.0)) -> HandIdentification:
     """Every digit's fit and the hand's estimate (see the module docstring). The glove's
     friction speed v_s is one for the glove (its lead screws are alike): the candidate
     leaving the least residual over every digit.
@@ -553,10 +595,15 @@ def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
     force_scale_rel_sd: how far (relative, 1 sd) each actuator's force estimate may be off in
     scale (its current-force table: a calibration's error, or the spread of glove units for
     an uncalibrated one); it widens every interval, per digit and pooled, as it would move
-    the estimate. 0: the intervals cover the measurement's scatter only."""
+    the estimate. 0: the intervals cover the measurement's scatter only.
+
+    finger_rest_rad: where the four fingers' MCP and their PIP and DIP rest (rad, the
+    therapist's goniometer on the relaxed hand; the thumb's rest at 0): the springs are
+    fitted about it, k (θ - θ_rest). It is given, not fitted."""
     if not (math.isfinite(force_scale_rel_sd) and 0 <= force_scale_rel_sd < 1):
         raise ValueError(f"force_scale_rel_sd must be in [0, 1), got {force_scale_rel_sd}")
-    sweeps = [_digit_sweep(params, rec, dg) for dg in rec.digits]
+    rest = check_finger_rest(finger_rest_rad)
+    sweeps = [_digit_sweep(params, rec, dg, rest) for dg in rec.digits]
     v_s = min((v * 1e-3 for v in FRICTION_SPEEDS_MM_S),
               key=lambda v: _pooled_residual(params, sweeps, v, reference))
     digits = tuple(fit_digit(params, rec, sw.digit, reference, v_s, sw, force_scale_rel_sd)
@@ -594,7 +641,7 @@ def fit_hand(params: GloveParams, rec: HandSweepRecord, force_table: str = "",
                               digits=digits, reference_stiffness=reference,
                               force_table=force_table, force_scale_rel_sd=force_scale_rel_sd,
                               glove_friction_speed_mm_s=v_s * 1e3, proportion_p_value=p_value,
-                              warnings=warnings)
+                              finger_rest_rad=rest, warnings=warnings)
 
 
 __all__ = ["DIGITS", "Estimate", "DigitFit", "HandIdentification", "HandSweepRecord",

@@ -14,6 +14,7 @@ from glove.calibration_hand_fit import HandIdentification
 from glove.device import ACTUATORS
 from sessions.schema import (
     HAND_PROFILE_FIELDS,
+    HAND_REST_FIELDS,
     force_rms_col,
     interval_cols,
     limit_col,
@@ -295,12 +296,13 @@ class HandRecord:
     def from_row(row: dict[str, Any]) -> HandRecord:
         identified = row["status"] == "identified"
         fields = HAND_PROFILE_FIELDS if identified else ()
+        rest = HAND_REST_FIELDS if identified else ()
         return HandRecord(
             id=row["id"], patient_id=row["patient_id"], patient_code=row["patient_code"],
             glove_id=row["glove_id"], glove_identity=row["glove_identity"],
             firmware_version=row["firmware_version"], version=row["version"],
             status=row["status"], model=row["model"],
-            profile={f: float(row[f]) for f in fields},
+            profile={f: float(row[f]) for f in fields + rest},
             intervals={f: (float(row[interval_cols(f)[0]]), float(row[interval_cols(f)[1]]))
                        for f in fields},
             confidence=row["confidence"], reason=row["reason"], faults=row["faults"],

@@ -436,8 +436,13 @@ HAND_STATUSES = ("identified", "failed", "cancelled")
 HAND_MODELS = ("proportional", "separate")
 HAND_PROFILE_FIELDS: tuple[str, ...] = ("mcp_stiffness_nm_per_rad", "pip_stiffness_nm_per_rad",
                                         "dip_stiffness_nm_per_rad", "joint_damping_nms_per_rad")
-"""The estimate's columns: `sim.model.PatientProfile`'s fields, by name (a test keeps them
-equal; `sessions` cannot import `sim`)."""
+"""The estimate's columns: `sim.model.PatientProfile`'s fitted fields, by name (a test keeps
+them equal; `sessions` cannot import `sim`)."""
+HAND_REST_FIELDS: tuple[str, ...] = ("finger_mcp_rest_rad", "finger_ip_rest_rad")
+"""PatientProfile's rest angles of the fingers' springs: given to the fit (measured by the
+therapist), not fitted, so without an interval."""
+HAND_REST_MAX_RAD = 1.5707963267948966
+"""90°: the most a finger's rest may be flexed (`sim.model.REST_MAX_RAD`)."""
 
 
 def interval_cols(field: str) -> tuple[str, str]:
@@ -555,12 +560,22 @@ def _v12_station_events(db: sqlite_utils.Database) -> None:
                             "session_id INTEGER REFERENCES sessions(id)"})
 
 
+def _v13_hand_rest_angles(db: sqlite_utils.Database) -> None:
+    """Where the identified hand's fingers rest (rad: the MCP, and the PIP and DIP), which the
+    fit took their springs' stiffness about (`HandIdentification.finger_rest_rad`). Every
+    identification stored before was fitted about full extension, 0 rad, which the default
+    keeps exact."""
+    db.executescript("".join(
+        f"ALTER TABLE hand_identifications ADD COLUMN {f} REAL NOT NULL DEFAULT 0"
+        f" CHECK ({f} >= 0 AND {f} <= {HAND_REST_MAX_RAD!r});\n" for f in HAND_REST_FIELDS))
+
+
 MIGRATIONS: tuple[Migration, ...] = (_v1_base, _v2_review, _v3_patient_audit,
                                      _v4_exact_time_nulls_lookups, _v5_security_events,
                                      _v6_trial_verdicts, _v7_exercise_protocols,
                                      _v8_hand_identifications, _v9_patient_archive,
                                      _v10_replay_divergence, _v11_named_operators,
-                                     _v12_station_events)
+                                     _v12_station_events, _v13_hand_rest_angles)
 SCHEMA_VERSION = len(MIGRATIONS)
 
 

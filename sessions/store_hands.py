@@ -18,7 +18,14 @@ from glove.calibration_hand_fit import PROFILE_FIELDS, HandIdentification
 from sessions import validate as v
 from sessions.db import insert_row, one_row, utc_now, write_txn
 from sessions.records import HandRecord
-from sessions.schema import HAND_MODELS, HAND_PROFILE_FIELDS, HAND_STATUSES, interval_cols
+from sessions.schema import (
+    HAND_MODELS,
+    HAND_PROFILE_FIELDS,
+    HAND_REST_FIELDS,
+    HAND_REST_MAX_RAD,
+    HAND_STATUSES,
+    interval_cols,
+)
 from sessions.store_base import StoreBase, locked
 
 _SELECT = ("SELECT h.*, g.identity AS glove_identity, p.code AS patient_code"
@@ -32,6 +39,8 @@ def hand_columns(ident: HandIdentification) -> dict[str, Any]:
     inside its interval; each error names the field."""
     status = v.choice("identification status", ident.status, HAND_STATUSES)
     cols: dict[str, Any] = {"status": status, "model": None}
+    for f, rest in zip(HAND_REST_FIELDS, ident.finger_rest_rad, strict=True):
+        cols[f] = v.number(f"hand {f}", rest, lo=0.0, hi=HAND_REST_MAX_RAD)
     for f in HAND_PROFILE_FIELDS:
         cols[f] = None
         cols.update(dict.fromkeys(interval_cols(f)))

@@ -1,14 +1,16 @@
-"""A patient's hand as a file: `sim.model.PatientProfile` (passive joint stiffness and damping)
-read from and written to TOML.
+"""A patient's hand as a file: `sim.model.PatientProfile` (passive joint stiffness and damping,
+and where the fingers' springs rest) read from and written to TOML.
 
     # truth.toml: a stiff hand (Modified Ashworth 2-3)
     mcp_stiffness_nm_per_rad = 0.5
     pip_stiffness_nm_per_rad = 0.333
     dip_stiffness_nm_per_rad = 0.167
     joint_damping_nms_per_rad = 0.002
+    finger_mcp_rest_rad = 0.89   # the fingers' MCP rest flexed 51°, where their springs pull
+    finger_ip_rest_rad = 0.52    # PIP and DIP at 30°
 
 The fields are PatientProfile's, by name; every one must be there (a hand file says what
-hand it is, it does not lean on defaults that may change), finite and >= 0. A missing,
+hand it is, it does not lean on defaults that may change), finite and >= 0 (a rest angle at most 90°). A missing,
 unknown, non-numeric, negative or non-finite field is refused with a `HandProfileError`
 naming the field, the file and the value expected. The physics emulator takes one as its
 true hand (`exoglove emulator --hand FILE.toml`), and hand identification reports its
@@ -35,6 +37,8 @@ UNITS: dict[str, str] = {
     "pip_stiffness_nm_per_rad": "N·m/rad",
     "dip_stiffness_nm_per_rad": "N·m/rad",
     "joint_damping_nms_per_rad": "N·m·s/rad",
+    "finger_mcp_rest_rad": "rad",
+    "finger_ip_rest_rad": "rad",
 }
 
 
@@ -77,7 +81,10 @@ def parse_hand_profile(raw: dict[str, Any], source: str = "hand profile") -> Pat
                                    f"({UNITS[name]}), got {v!r}")
         values[name] = x
     profile = PatientProfile(**values)
-    profile.validate()
+    try:
+        profile.validate()
+    except ValueError as exc:  # a rest angle flexed beyond 90°
+        raise HandProfileError(f"{source}: {exc}") from exc
     return profile
 
 

@@ -35,20 +35,34 @@ from sim.objects import ObjectSpec
 class PatientProfile:
     """Passive properties of the patient's fingers (a therapist may change them).
 
-    Stiffness pulls each joint toward extension (0 rad): with no actuator force the hand
-    opens slowly. Defaults are of the order measured for relaxed finger joints
-    (Kamper et al. 2002, J. Biomech. 35: MCP about 0.02-0.1 N·m/rad at small angles).
+    Each joint's spring pulls it toward its rest angle. The four fingers' rest where a
+    relaxed hand rests, with its MCP and its PIP and DIP flexed by `finger_mcp_rest_rad` and
+    `finger_ip_rest_rad` (0 rad: full extension, so with no actuator force the hand opens
+    slowly); the thumb's rest at 0 rad. Stiffness defaults are of the order measured for
+    relaxed finger joints (Kamper et al. 2002, J. Biomech. 35: MCP about 0.02-0.1 N·m/rad at
+    small angles); a stiffness measured about a flexed resting angle (MCP 35-64° in stroke
+    subjects, Front. Bioeng. Biotechnol. 2020, Table 2) belongs with that angle as its rest.
     """
 
     mcp_stiffness_nm_per_rad: float = 0.03
     pip_stiffness_nm_per_rad: float = 0.02
     dip_stiffness_nm_per_rad: float = 0.01
     joint_damping_nms_per_rad: float = 0.002
+    finger_mcp_rest_rad: float = 0.0
+    finger_ip_rest_rad: float = 0.0
 
     def validate(self) -> None:
         for k, v in vars(self).items():
             if not math.isfinite(v) or v < 0:
                 raise ValueError(f"patient profile {k} must be finite and >= 0, got {v}")
+        for k in ("finger_mcp_rest_rad", "finger_ip_rest_rad"):
+            if getattr(self, k) > REST_MAX_RAD:
+                raise ValueError(f"patient profile {k} must be at most {REST_MAX_RAD:.4g} rad "
+                                 f"(90°, a finger flexed at right angles), got {getattr(self, k)}")
+
+
+REST_MAX_RAD = math.pi / 2
+"""The most a finger joint's rest angle may be flexed (rad)."""
 
 
 ACTUATOR_MODELS = ("firmware", "ideal")
@@ -193,8 +207,16 @@ class _Xml:
         self.lines.append(s)
 
 
-def _phalanges(x: _Xml, digit: str, c: DigitCoupling, params: GloveParams, frame_quat: str
-               ) -> None:
+def _springref(digit: str, joint: str, patient: PatientProfile) -> str:
+    """The joint's spring rest as an MJCF attribute (none where it rests at 0 rad)."""
+    if digit == "thumb":
+        return ""
+    rest = patient.finger_mcp_rest_rad if joint == "mcp" else patient.finger_ip_rest_rad
+    return f' springref="{rest!r}"' if rest else ""
+
+
+def _phalanges(x: _Xml, digit: str, c: DigitCoupling, params: GloveParams, frame_quat: str,
+               patient: PatientProfile) -> None:
     link = params.digit(digit)
     r = layout.FINGER_RADIUS_M[digit]
     plate = r + layout.LINK_PLATE_HALF_T_M + 0.001
@@ -211,7 +233,7 @@ def _phalanges(x: _Xml, digit: str, c: DigitCoupling, params: GloveParams, frame
         x.add(f'<body name="{digit}_{name}" pos="{pos}"{q}>')
         axis = ' axis="0 0 1"' if digit == "thumb" else ""
         x.add(f'<joint name="{digit}_{jn}" class="{cls}"{axis} '
-              f'range="-0.03 {amax + 0.03:.6g}"/>')
+              f'range="-0.03 {amax + 0.03:.6g}"{_springref(digit, jn, patient)}/>')
         last = i == len(names) - 1
         if last:
             x.add(f'<geom name="{digit}_{name}_collision" class="fingertip" type="capsule" '
@@ -354,7 +376,7 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
               f'fromto="0 0 0 {lm:.6g} 0 0" size="{1.2 * r:.6g}"/>')
             _nut(x, d, cfg, params, pos=f"{lm * 0.4:.6g} 0 {r + 0.006:.6g}")
             x.add(f'<body name="thumb_mcp_frame" pos="{lm:.6g} 0 0">')
-            _phalanges(x, d, c, params, "")
+            _phalanges(x, d, c, params, "", patient)
             x.add("</body>")
             a("</body>")
         else:
@@ -363,7 +385,7 @@ def build_mjcf(params: GloveParams, obj: ObjectSpec, patient: PatientProfile | N
             a(f'<geom class="visual" type="box" pos="{-hx - 0.004:.6g} 0 {r + hzz + 0.004:.6g}" '
               f'size="{_f(hx, hy, hzz)}" material="glove"/>')
             _nut(x, d, cfg, params, pos=f"{-0.008:.6g} 0 {r + 2 * hzz + 0.006:.6g}")
-            _phalanges(x, d, c, params, "")
+            _phalanges(x, d, c, params, "", patient)
         a("</body>")
     a("</body>")
     a("</worldbody>")

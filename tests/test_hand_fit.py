@@ -24,6 +24,7 @@ from glove.calibration_hand_fit import (
     firmware_filter,
     fit_hand,
     joint_regressors,
+    joint_rest,
 )
 from glove.params import default_params
 
@@ -59,15 +60,17 @@ def _sweep(rate_hz: float, drive: str) -> tuple[np.ndarray, np.ndarray, list]:
     return np.asarray(x), np.asarray(carried), segs
 
 
-def _record(drive: str, seed: int = 1, scale: float = SCALE) -> HandSweepRecord:
+def _record(drive: str, seed: int = 1, scale: float = SCALE,
+            finger_rest_rad: tuple[float, float] = (0.0, 0.0)) -> HandSweepRecord:
     """The sweep's force as the firmware reports it: filtered at 100 Hz, sampled at 10 Hz;
-    the hand's stiffness `scale` times the reference."""
+    the hand's stiffness `scale` times the reference, its springs at rest at
+    finger_rest_rad (MCP; PIP and DIP)."""
     params = default_params()
     rate = params.sensors.current_loop_hz
     x, carried, segs = _sweep(rate, drive)
     t = np.arange(len(x)) / rate
     v = np.gradient(x, 1.0 / rate)
-    phi, psi = joint_regressors(params, DIGIT, x)
+    phi, psi = joint_regressors(params, DIGIT, x, joint_rest(DIGIT, finger_rest_rad))
     raw = (scale * phi @ np.asarray(REFERENCE_STIFFNESS) + DAMPING * psi * v
            + GLOVE_FORCE_N * np.tanh(v / FRICTION_SPEED_M_S))
     if drive == "self-locking":
@@ -152,3 +155,29 @@ def test_an_estimate_below_zero_no_hand_has_is_a_warning():
         assert any(f"the {ESTIMATE_WORDS[k]} came out below zero" in w
                    for w in ident.warnings), ident.warnings
     assert min(ident.profile_fields().values()) >= 0
+
+
+def test_a_hand_resting_flexed_is_fitted_about_its_rest_angle():
+    """Springs that rest flexed pull the closing digit along: fitted about full extension,
+    a rest of 11° at the MCP and 6° at PIP and DIP reads the hand's stiffness 40 % low (0.2
+    and 0.1 rad measured: -43 % moderate, -39 % stiff); about its given rest, within 2 %."""
+    rest = (0.2, 0.1)
+    for scale in (0.1 / REFERENCE_STIFFNESS[0], SCALE):
+        rec = _record("back-drivable", 1, scale, rest)
+        truth = scale * REFERENCE_STIFFNESS[0]
+        given = fit_hand(default_params(), rec, finger_rest_rad=rest)
+        assert given.proportional["mcp"].value == pytest.approx(truth, rel=0.02)
+        assert given.profile_fields()["finger_mcp_rest_rad"] == 0.2
+        assert given.profile_fields()["finger_ip_rest_rad"] == 0.1
+        about_zero = fit_hand(default_params(), rec)
+        assert about_zero.proportional["mcp"].value < 0.7 * truth
+
+
+def test_a_rest_angle_out_of_range_is_refused_naming_it():
+    rec = _record("back-drivable", 1)
+    with pytest.raises(ValueError, match="finger_ip_rest_rad must be in"):
+        fit_hand(default_params(), rec, finger_rest_rad=(0.2, -0.1))
+    with pytest.raises(ValueError, match="finger_mcp_rest_rad must be in"):
+        fit_hand(default_params(), rec, finger_rest_rad=(float("nan"), 0.1))
+    with pytest.raises(ValueError, match="two angles"):
+        fit_hand(default_params(), rec, finger_rest_rad=(0.2,))  # type: ignore[arg-type]

@@ -3,15 +3,19 @@ identification's reference proportion is PatientProfile's; the result round-trip
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import fields
 
 import pytest
 
+import glove.calibration_hand_fit as fit
+import sim.model as model
 from app.cli import main
 from glove.calibration_hand_fit import (
     PROFILE_FIELDS,
     REFERENCE_STIFFNESS,
+    REST_FIELDS,
     DigitFit,
     Estimate,
     HandIdentification,
@@ -94,8 +98,21 @@ def test_the_proportional_model_uses_patient_profiles_proportion():
     d = PatientProfile()
     assert REFERENCE_STIFFNESS == (d.mcp_stiffness_nm_per_rad, d.pip_stiffness_nm_per_rad,
                                    d.dip_stiffness_nm_per_rad)
-    assert set(PROFILE_FIELDS.values()) == set(FIELDS)
+    assert set(PROFILE_FIELDS.values()) | set(REST_FIELDS) == set(FIELDS)
     assert hand_profile_toml(d).count("=") == len(FIELDS)
+
+
+def test_the_fit_and_the_model_bound_the_rest_angle_alike():
+    assert fit.REST_MAX_RAD == model.REST_MAX_RAD
+
+
+def test_a_flexed_rest_round_trips_through_a_hand_file(tmp_path):
+    hand = dataclasses.replace(STIFF, finger_mcp_rest_rad=0.89, finger_ip_rest_rad=0.52)
+    assert load_hand_profile(write_hand_profile(tmp_path / "h.toml", hand)) == hand
+    p = tmp_path / "bent.toml"
+    p.write_text(_text(finger_ip_rest_rad=1.7))
+    with pytest.raises(HandProfileError, match="finger_ip_rest_rad must be at most"):
+        load_hand_profile(p)
 
 
 def test_an_identification_round_trips_through_json_and_gives_a_profile():

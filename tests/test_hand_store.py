@@ -5,16 +5,25 @@ the hand it ran on, and bad input refused by field. Real SQLite in tmp_path."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import sqlite3
 
 import pytest
 
-from glove.calibration_hand_fit import PROFILE_FIELDS, Estimate, HandIdentification
+from glove.calibration_hand_fit import (
+    PROFILE_FIELDS,
+    REST_FIELDS,
+    REST_MAX_RAD,
+    Estimate,
+    HandIdentification,
+)
 from glove.device import Fault
 from sessions import SessionStore, SessionStoreError
 from sessions.schema import (
     HAND_PROFILE_FIELDS,
+    HAND_REST_FIELDS,
+    HAND_REST_MAX_RAD,
     SCHEMA_VERSION,
     interval_cols,
     migrate,
@@ -49,7 +58,21 @@ def store(tmp_path):
 
 def test_the_profile_columns_are_patient_profiles_fields():
     names = tuple(f.name for f in dataclasses.fields(PatientProfile))
-    assert HAND_PROFILE_FIELDS == names == tuple(PROFILE_FIELDS.values())
+    assert HAND_PROFILE_FIELDS + HAND_REST_FIELDS == names
+    assert HAND_PROFILE_FIELDS == tuple(PROFILE_FIELDS.values())
+    assert HAND_REST_FIELDS == REST_FIELDS and HAND_REST_MAX_RAD == REST_MAX_RAD
+
+
+def test_a_hand_keeps_the_rest_angles_it_was_fitted_about(store):
+    ident = dataclasses.replace(identified(0.1), finger_rest_rad=(0.89, 0.52))
+    hand = store.add_hand_identification("P-0001", GLOVE, ident, operator="dr-a")
+    again = store.get_hand_identification(hand.id)
+    assert again.profile["finger_mcp_rest_rad"] == 0.89
+    assert again.profile["finger_ip_rest_rad"] == 0.52
+    assert again.identification.finger_rest_rad == (0.89, 0.52)
+    assert PatientProfile(**again.profile).finger_mcp_rest_rad == 0.89
+    with pytest.raises(ValueError, match="finger_mcp_rest_rad must be in"):
+        HandIdentification.from_dict({**ident.to_dict(), "finger_rest_rad": [2.0, 0.5]})
 
 
 def test_versions_active_hand_and_roll_back(store):
@@ -60,7 +83,9 @@ def test_versions_active_hand_and_roll_back(store):
     assert first.profile == pytest.approx({"mcp_stiffness_nm_per_rad": 0.03,
                                            "pip_stiffness_nm_per_rad": 0.02,
                                            "dip_stiffness_nm_per_rad": 0.01,
-                                           "joint_damping_nms_per_rad": 0.002})
+                                           "joint_damping_nms_per_rad": 0.002,
+                                           "finger_mcp_rest_rad": 0.0,
+                                           "finger_ip_rest_rad": 0.0})
     assert first.intervals["mcp_stiffness_nm_per_rad"] == pytest.approx((0.0285, 0.0315))
     assert (first.glove_identity, first.firmware_version, first.operator) == (
         GLOVE, "1.2.0", "dr-a")
@@ -193,3 +218,45 @@ def test_an_older_database_gains_the_table(tmp_path):
         s.register_glove(GLOVE, None)
         rec = s.add_hand_identification("P-0007", GLOVE, identified(0.3), operator="dr-a")
         assert rec.firmware_version is None and s.active_hand("P-0007") == rec
+
+
+def test_a_hand_stored_before_the_rest_angles_keeps_its_full_extension_rest(tmp_path):
+    path = tmp_path / "v12.db"
+    with SessionStore(path) as s:
+        s.create_patient("P-0007", "right")
+        s.register_glove(GLOVE, None)
+        s.add_hand_identification("P-0007", GLOVE, identified(0.3), operator="dr-a")
+    import sqlite_utils
+
+    # Back to schema 12 as it was: the hand's row without the rest columns or their JSON key.
+    db = sqlite_utils.Database(sqlite3.connect(path, isolation_level=None))
+    row = next(db.query("SELECT identification_json FROM hand_identifications"))
+    old_json = json.loads(row["identification_json"])
+    del old_json["finger_rest_rad"]
+    db.execute("UPDATE hand_identifications SET identification_json = ?",
+               (json.dumps(old_json),))
+    for f in HAND_REST_FIELDS:
+        db.execute(f"ALTER TABLE hand_identifications DROP COLUMN {f}")
+    db.execute("PRAGMA user_version = 12")
+    db.conn.close()
+    with SessionStore(path) as s:
+        assert schema_version(s.db) == SCHEMA_VERSION
+        hand = s.active_hand("P-0007")
+        assert hand is not None and hand.identification.finger_rest_rad == (0.0, 0.0)
+        profile = PatientProfile(**hand.profile)
+        assert profile.mcp_stiffness_nm_per_rad == 0.3
+        assert (profile.finger_mcp_rest_rad, profile.finger_ip_rest_rad) == (0.0, 0.0)
+        with pytest.raises(sqlite3.IntegrityError):
+            s.db.execute("UPDATE hand_identifications SET finger_ip_rest_rad = 1.6")
+
+
+def test_the_patient_view_says_the_rest_a_hand_was_fitted_about(store):
+    from app.words import hand_summary_words
+
+    flexed = dataclasses.replace(identified(0.1), finger_rest_rad=(math.radians(20),
+                                                                   math.radians(10)))
+    rec = store.add_hand_identification("P-0001", GLOVE, flexed, operator="dr-a")
+    assert ("about the fingers' rest at MCP 20°, PIP and DIP 10°. Previews use this hand."
+            in hand_summary_words(rec))
+    plain = store.add_hand_identification("P-0002", GLOVE, identified(0.1), operator="dr-a")
+    assert "rest" not in hand_summary_words(plain)

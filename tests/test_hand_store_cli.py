@@ -68,4 +68,19 @@ def test_patient_is_only_for_the_hand_procedure(tmp_path, capsys):
     code = main(["calibrate", "--glove", "emulator", "--procedure", "fsr", "--patient",
                  "P-0042", "--db", str(tmp_path / "s.db")])
     assert code == 2
-    assert "--hand and --patient are for --procedure hand" in capsys.readouterr().err
+    assert "--hand, --patient and --finger-rest-deg are for --procedure hand" in (
+        capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("rest, said", [
+    ("20", "--finger-rest-deg must be two angles in degrees, MCP,IP"),
+    ("20,x", "--finger-rest-deg must be two angles in degrees, MCP,IP"),
+    ("95,10", "the MCP rest must be in [0, 90] degrees, got 95"),
+    ("20,-1", "the IP rest must be in [0, 90] degrees, got -1"),
+])
+def test_a_rest_angle_that_is_not_one_is_refused_before_any_sweep(tmp_path, capsys, rest, said):
+    code = main(["calibrate", "--glove", "emulator", "--procedure", "hand",
+                 "--finger-rest-deg", rest, "--db", str(tmp_path / "s.db")])
+    assert code == 2
+    assert said in capsys.readouterr().err
+    assert not (tmp_path / "s.db").exists()

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import getpass
 import json
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -71,6 +72,7 @@ class CalibrateConfig:
     apply: bool = True
     hand: Path | None = None   # procedure "hand" on the emulator: the true hand's file
     patient: str | None = None  # procedure "hand": store the result for this patient
+    finger_rest_deg: tuple[float, float] = (0.0, 0.0)  # procedure "hand": MCP; PIP and DIP
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -100,8 +102,30 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ps.add_argument("--patient", default=None, metavar="CODE",
                     help="procedure hand: sweep within this patient's force limits and store "
                          "the result as the patient's hand in --db")
+    ps.add_argument("--finger-rest-deg", default="0,0", metavar="MCP,IP",
+                    help="procedure hand: where the relaxed hand's fingers rest, the MCP and "
+                         "the PIP and DIP in degrees of flexion (a goniometer), which the "
+                         "fit takes the springs' stiffness about (default 0,0: full "
+                         "extension). NOTE: a hand resting flexed pulls the glove closed "
+                         "early in each sweep, where the glove's force reading is least "
+                         "true; on the emulator such sweeps misfit, and the result says so")
     ps.add_argument("--json", action="store_true", help="print the result as one JSON object")
     ps.set_defaults(func=_main)
+
+
+def parse_rest_deg(text: str) -> tuple[float, float]:
+    """"20,10" -> (20.0, 10.0); ValueError naming --finger-rest-deg otherwise."""
+    parts = text.split(",")
+    try:
+        mcp, ip = (float(v) for v in parts)
+    except ValueError:
+        raise ValueError(f"--finger-rest-deg must be two angles in degrees, MCP,IP (e.g. "
+                         f"20,10), got {text!r}") from None
+    for name, v in (("MCP", mcp), ("IP", ip)):
+        if not (math.isfinite(v) and 0 <= v <= 90):
+            raise ValueError(f"--finger-rest-deg: the {name} rest must be in [0, 90] "
+                             f"degrees, got {v:g}")
+    return mcp, ip
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -109,7 +133,8 @@ def _main(args: argparse.Namespace) -> int:
                           db=args.db, operator=args.operator or _login(), json=args.json,
                           seed=args.seed, auto=args.auto, apply=args.apply,
                           hand=Path(args.hand) if args.hand else None,
-                          patient=args.patient)
+                          patient=args.patient,
+                          finger_rest_deg=parse_rest_deg(args.finger_rest_deg))
     if cfg.procedure == HAND_PROCEDURE:
         return run_hand_identification(cfg)
     return run_calibrate(cfg)
@@ -189,8 +214,8 @@ def drive(proc: SteppedProcedure, answer: Callable[[ProcedureState], Any],
 
 
 def run_calibrate(cfg: CalibrateConfig) -> int:
-    if cfg.hand is not None or cfg.patient is not None:
-        raise ValueError("--hand and --patient are for --procedure hand")
+    if cfg.hand is not None or cfg.patient is not None or any(cfg.finger_rest_deg):
+        raise ValueError("--hand, --patient and --finger-rest-deg are for --procedure hand")
     target = resolve_target(cfg.procedure, cfg.digit)
     emu = None
     kind: Literal["emulator", "hardware"]
@@ -280,7 +305,9 @@ def run_hand_identification(cfg: CalibrateConfig) -> int:
                      is not None else "the glove's active current-force table")
             proc = HandProcedure(device, rig, force_table=table,
                                  force_scale_rel_sd=NOMINAL_TABLE_SCALE_SD,
-                                 patient_force_max=patient_limits)
+                                 patient_force_max=patient_limits,
+                                 finger_rest_rad=(math.radians(cfg.finger_rest_deg[0]),
+                                                  math.radians(cfg.finger_rest_deg[1])))
             auto = (emu is not None) if cfg.auto is None else cfg.auto
             state = drive(proc, _auto if auto else _ask, say)
             ident = proc.result() if state.phase in (Phase.DONE, Phase.FAILED,
