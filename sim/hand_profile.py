@@ -10,9 +10,10 @@ and where the fingers' springs rest) read from and written to TOML.
     finger_ip_rest_rad = 0.52    # PIP and DIP at 30°
 
 The fields are PatientProfile's, by name; every one must be there (a hand file says what
-hand it is, it does not lean on defaults that may change), finite and >= 0 (a rest angle at most 90°). A missing,
-unknown, non-numeric, negative or non-finite field is refused with a `HandProfileError`
-naming the field, the file and the value expected. The physics emulator takes one as its
+hand it is, it does not lean on defaults that may change; a file without the two rest angles
+was written before they were fields, and rests at 0 rad), finite and >= 0 (a rest angle at
+most 90°). A missing, unknown, non-numeric, negative or non-finite field is refused with a
+`HandProfileError` naming the field, the file and the value expected. The physics emulator takes one as its
 true hand (`exoglove emulator --hand FILE.toml`), and hand identification reports its
 estimate in the same fields.
 
@@ -55,6 +56,11 @@ REFERENCE_HANDS: dict[str, PatientProfile] = {
 `bench.bench_hand_identification`), 17x apart in MCP stiffness."""
 
 
+REST_WRITTEN_WITHOUT: dict[str, float] = {"finger_mcp_rest_rad": 0.0, "finger_ip_rest_rad": 0.0}
+"""The rest angles of a hand file written before they were fields: its springs rested at full
+extension (what the model was then, whatever PatientProfile's defaults become)."""
+
+
 class HandProfileError(ValueError):
     """A hand file that is not a valid PatientProfile (the message names the field)."""
 
@@ -67,6 +73,8 @@ def parse_hand_profile(raw: dict[str, Any], source: str = "hand profile") -> Pat
         raise HandProfileError(f"{source}: unknown field {unknown[0]!r}; the fields are "
                                f"{', '.join(FIELDS)}")
     values: dict[str, float] = {}
+    if not set(REST_WRITTEN_WITHOUT) & set(raw):   # written before the rest angles
+        raw = {**raw, **REST_WRITTEN_WITHOUT}
     for name in FIELDS:
         if name not in raw:
             raise HandProfileError(f"{source}: missing field {name!r} (a number >= 0 in "

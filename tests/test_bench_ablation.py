@@ -36,6 +36,10 @@ def test_each_variant_changes_only_its_ingredient():
         assert _changed(asdict(base), asdict(cfg)) == expected[name], name
 
 
+RUN_PREDATES = {"finger_mcp_rest_rad": 0.0, "finger_ip_rest_rad": 0.0}
+"""PatientProfile's fields added since the shipped run, and what the model was without them."""
+
+
 def test_the_recipe_is_the_shipped_runs():
     """The ablation's 'shipped' variant is the configuration the shipped policy's run record
     holds (but for where it writes and the progress bar)."""
@@ -44,4 +48,10 @@ def test_the_recipe_is_the_shipped_runs():
     for k in ("out", "progress"):
         cfg.pop(k)
         rec["cfg"].pop(k)
+    # Fields the configuration gained after the shipped run, at the value that is the model
+    # the run trained on (the hand's springs at rest at 0 rad).
+    patient = rec["cfg"]["env_kwargs"]["cfg"]["patient"]
+    for k, then in RUN_PREDATES.items():
+        assert k not in patient, k
+        patient[k] = then
     assert json.loads(json.dumps(cfg)) == rec["cfg"]

@@ -165,3 +165,14 @@ def test_the_probes_force_cap_sits_below_positions_current_limit():
                       params=weak)
     proc = HandProcedure(None, CallbackHandRig(), params=weak)  # type: ignore[arg-type]
     assert proc.cap_n == pytest.approx((1 - plan.position_headroom) * 0.1 * fmax)
+
+
+def test_a_hand_file_written_before_the_rest_angles_rests_at_full_extension(tmp_path):
+    p = tmp_path / "old.toml"
+    p.write_text(_text(finger_mcp_rest_rad=None, finger_ip_rest_rad=None))
+    assert "rest" not in p.read_text()
+    hand = load_hand_profile(p)
+    assert hand == dataclasses.replace(STIFF, finger_mcp_rest_rad=0.0, finger_ip_rest_rad=0.0)
+    p.write_text(_text(finger_ip_rest_rad=None))    # one rest angle without the other
+    with pytest.raises(HandProfileError, match="missing field 'finger_ip_rest_rad'"):
+        load_hand_profile(p)
