@@ -301,6 +301,8 @@ def grasp_need_words(need: GraspNeed | None, identified: bool) -> str:
                     beyond_limits_words(list(need.shortfalls))) if x)
 
 
+UNIT_WORDS = {"deg": "degrees"}
+"""A calibration step's unit as its number field says it (others as they are: mm, N)."""
 CALIBRATION_WORDS = {"current-force": "force calibration", "current-torque": "torque calibration",
                      "fsr": "fingertip sensor calibration"}
 
@@ -402,7 +404,7 @@ def rest_words(finger_rest_rad: tuple[float, float]) -> str:
     """", about the fingers' rest at MCP 20°, PIP and DIP 10°" where the fit took the springs
     about a flexed rest; "" about full extension (0°, the default)."""
     mcp, ip = (round(math.degrees(a)) for a in finger_rest_rad)
-    if not any(finger_rest_rad):
+    if not (mcp or ip):   # under half a degree: straight, as the goniometer reads it
         return ""
     return f", about the fingers' rest at MCP {mcp}°, PIP and DIP {ip}°"
 
@@ -420,7 +422,7 @@ def hand_result_words(ident: HandIdentification) -> str:
     reach = ", ".join(f"{ACTUATOR_WORDS[g.digit]} {g.reach_mm:.1f} mm" for g in ident.digits)
     notes = "".join(f"  \n**Check:** {w}" for w in ident.warnings)
     return (f"**The hand is {stiffness_words(mcp)}.** Stiffness in N·m/rad (95 % range): "
-            f"{', '.join(parts)}; damping {d.value:.4f} N·m·s/rad. How far each closed "
+            f"{', '.join(parts)}{rest_words(ident.finger_rest_rad)}; damping {d.value:.4f} N·m·s/rad. How far each closed "
             f"under the probe: {reach}.{notes}")
 
 

@@ -39,9 +39,10 @@ from glove.calibration import (
     mape_pct,
     weights_to_force_n,
 )
-from glove.calibration_procedure import CalibrationProcedure, InputKind, Phase
+from glove.calibration_procedure import CalibrationProcedure, Phase
 from glove.calibration_results import ForcePoint
 from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig
+from glove.calibration_steps import unattended_answer
 from glove.calibration_sweeps import ROTARY_PLAN, settling_drift_pct
 from glove.kinematics import force_ratio
 from glove.params import GloveParams, default_params
@@ -69,7 +70,7 @@ class Recorded:
 def _advance(proc: CalibrationProcedure) -> Phase:
     while proc.state.phase is not Phase.REVIEW and not proc.state.finished:
         s = proc.state
-        proc.advance(s.expects.suggested if s.expects.kind is InputKind.NUMBER else None)
+        proc.advance(unattended_answer(s.expects))
     return proc.state.phase
 
 

@@ -43,6 +43,7 @@ from typing import Any, Protocol
 
 from glove.calibration_hand_fit import (
     REFERENCE_STIFFNESS,
+    REST_MAX_RAD,
     HandIdentification,
     HandSweepRecord,
     SweepSegment,
@@ -55,6 +56,7 @@ from glove.calibration_steps import (
     FAULTS_THAT_END,
     NONE,
     ExpectedInput,
+    InputKind,
     Phase,
     ProcedureState,
     StepCancelled,
@@ -302,7 +304,7 @@ class HandProcedure(SteppedProcedure):
         estimate rests on (stored); force_scale_rel_sd: how far (relative, 1 sd) that table
         may be off in scale, which widens the intervals (`fit_hand`). finger_rest_rad: where
         the relaxed hand's fingers rest, MCP and PIP/DIP (rad, the therapist's goniometer),
-        which the springs are fitted about (`fit_hand`)."""
+        which the springs are fitted about (`fit_hand`): the rest steps suggest it."""
         self._device = device
         self._rig = rig
         self.plan = plan or HandPlan()
@@ -335,7 +337,7 @@ class HandProcedure(SteppedProcedure):
         self._rec = _Recorder(self.plan.digits)
         self._result: HandIdentification | None = None
         self._targets = {d: 0.0 for d in self.plan.digits}
-        self._n_steps = 3 + len(self.plan.ramp_s)
+        self._n_steps = 5 + len(self.plan.ramp_s)
         self._state = ProcedureState(HAND_PROCEDURE, "hand", 0, self._n_steps, Phase.SETUP,
                                      "", "", NONE, 0, 0)
         self._body = self._steps()
@@ -377,7 +379,8 @@ class HandProcedure(SteppedProcedure):
         self._safe_stop()
         self._result = HandIdentification(status=status, reason=reason, faults=int(faults),
                                           force_table=self._force_table,
-                                          reference_stiffness=self._reference)
+                                          reference_stiffness=self._reference,
+                                          finger_rest_rad=self._finger_rest_rad)
         text = ("Cancelled. The glove opened; nothing was identified." if status ==
                 "cancelled" else f"{reason} The glove opened; nothing was identified.")
         self._set(phase, "Cancelled" if status == "cancelled" else "Identification failed",
@@ -397,6 +400,20 @@ class HandProcedure(SteppedProcedure):
     def _steps(self) -> Generator[Prompt, Any, None]:
         plan = self.plan
         names = ", ".join(plan.digits)
+        mcp_deg = yield (
+            Phase.SETUP, "How the fingers rest: knuckles",
+            "Before the glove goes on, with the patient's hand relaxed and supported: how far "
+            "are the fingers' knuckles (MCP joints) bent at rest? Measure the index and "
+            "middle fingers with a goniometer, in degrees (0: straight). The fit takes the "
+            "hand's springs about where it rests; a hand that rests bent, fitted as if it "
+            "rested straight, reads far too supple.", self._rest_input(0))
+        ip_deg = yield (
+            Phase.SETUP, "How the fingers rest: middle and end joints",
+            "And the fingers' middle and end joints (PIP and DIP): how far are they bent at "
+            "rest, in degrees (0: straight)? The thumb is taken as resting straight.",
+            self._rest_input(1))
+        self._finger_rest_rad = check_finger_rest((math.radians(mcp_deg),
+                                                   math.radians(ip_deg)))
         yield (Phase.SETUP, "Relaxed hand in the glove",
                f"Put the patient's hand in the glove, relaxed, holding nothing, the wrist "
                f"supported. The glove will close {names} slowly, each until it meets "
@@ -421,6 +438,12 @@ class HandProcedure(SteppedProcedure):
         self._result = ident
         yield (Phase.REVIEW, "Check the identification",
                ident.summary() + ". Confirm to accept it, or cancel to discard it.", CONFIRM)
+
+    def _rest_input(self, k: int) -> ExpectedInput:
+        """A rest angle's answer: degrees, 0 to 90, suggesting the one the procedure was
+        given (`finger_rest_rad`)."""
+        return ExpectedInput(InputKind.NUMBER, "deg", 0.0, math.degrees(REST_MAX_RAD),
+                             round(math.degrees(self._finger_rest_rad[k]), 6))
 
     def _command(self) -> Command:
         sp = [ActuatorSetpoint(Mode.OFF)] * N_ACTUATORS

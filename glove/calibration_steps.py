@@ -215,6 +215,18 @@ class ProcedureContext(Protocol):
         ...
 
 
+def unattended_answer(e: ExpectedInput) -> float | bool | None:
+    """What a run with nobody at it answers (the emulator's, a test's, `--auto`): the step's
+    suggested number, a confirmation, or nothing; ValueError for a number with none
+    suggested."""
+    if e.kind is InputKind.NUMBER:
+        if e.suggested is None:
+            raise ValueError(f"a step that needs a number in {e.unit} suggests none: it needs "
+                             "someone to answer it")
+        return e.suggested
+    return True if e.kind is InputKind.CONFIRM else None
+
+
 def check_input(e: ExpectedInput, value: Any) -> Any:
     """The answer a step takes for `value`; ValueError for one it does not accept."""
     if e.kind is InputKind.NONE:

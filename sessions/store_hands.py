@@ -34,7 +34,8 @@ _SELECT = ("SELECT h.*, g.identity AS glove_identity, p.code AS patient_code"
 
 
 def hand_columns(ident: HandIdentification) -> dict[str, Any]:
-    """The estimate's columns of a result (all NULL unless identified), checked: every
+    """The estimate's columns of a result (all NULL unless identified; the rest angles it
+    was fitted about are always kept), checked: every
     estimate finite, its value >= 0 (a negative stiffness or damping is no passive hand) and
     inside its interval; each error names the field."""
     status = v.choice("identification status", ident.status, HAND_STATUSES)

@@ -12,6 +12,7 @@ import pytest
 from app.calibration_session import CalibrationSession, CalibrationUpdate
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove.calibration_procedure import InputKind, Phase
+from glove.calibration_steps import unattended_answer
 from glove.device import Mode
 from glove.serial_device import SerialConfig, SerialDevice
 from tests.browser_util import wait_until
@@ -35,7 +36,7 @@ def answer_setup(session: CalibrationSession) -> None:
     """Answer as the app's panel does (suggested values) until the first sweep step."""
     while (s := session.proc.state).expects.kind is not InputKind.NONE:
         assert not s.finished, s.message
-        session.answer(s.expects.suggested if s.expects.kind is InputKind.NUMBER else None)
+        session.answer(unattended_answer(s.expects))
         wait_until(lambda s=s: session.proc.state is not s, what=f"step {s.title!r} answered")
 
 

@@ -59,6 +59,17 @@ def test_identify_the_patients_hand_in_the_app(app, chromium, artifacts_dir):
     wait_until(lambda: app.state.glove.connected, timeout_s=90, what="emulator connected")
     choose(page, "Procedure", "Patient's hand stiffness (relaxed hand)")
     _click(page, "Start calibration")
+    # How the fingers rest, first: the emulated hand's rest straight, as suggested (0°).
+    page.get_by_text("How the fingers rest: knuckles").first.wait_for(timeout=20_000)
+    (view,) = app.views.values()
+    wait_until(lambda: view.cal_value.visible and view.cal_value.value == 0.0, timeout_s=10,
+               what="the rest's number, suggested 0")
+    page.screenshot(path=str(artifacts_dir / "hand_identification_0_rest.png"))
+    assert_page_plain(page)
+    _click(page, "Next")
+    page.get_by_text("How the fingers rest: middle and end joints").first.wait_for(
+        timeout=20_000)
+    _click(page, "Next")
     page.get_by_text("Relaxed hand in the glove").first.wait_for(timeout=20_000)
     assert_page_plain(page)
     _click(page, "Done, next")
@@ -73,7 +84,6 @@ def test_identify_the_patients_hand_in_the_app(app, chromium, artifacts_dir):
     # The axis labels, with units: uPlot draws them on its canvas (no text in the page to
     # find), so the plot's configuration as sent to this browser is checked (and the
     # screenshot shows them).
-    (view,) = app.views.values()
     axes = view.hand_plot._impl.props.axes
     assert [a["label"] for a in axes] == ["stroke (mm)", "force (N)"], axes
     assert_page_plain(page)

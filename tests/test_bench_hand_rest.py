@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from bench.bench_hand_rest import OUTCOMES, flexed_patient, probe_at_max, table
+from glove.params import FINGERS
 from policy.holding import probe_env
 from sim.env import GraspEnvCfg
 from sim.model import PatientProfile
@@ -24,9 +25,6 @@ def _spring_torque_at_open_hand(env, joint: str) -> float:
     m, d = sc.model, mujoco.MjData(sc.model)
     mujoco.mj_forward(m, d)
     return float(d.qfrc_spring[m.jnt_dofadr[m.joint(joint).id]])
-
-
-FINGERS = ("index", "middle", "ring", "little")
 
 
 def test_the_fingers_springs_pull_toward_the_flexed_rest_and_the_thumbs_do_not():

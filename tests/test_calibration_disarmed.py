@@ -18,8 +18,9 @@ import pytest
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove import protocol as p
 from glove.calibration_hand import CallbackHandRig, HandPlan, HandProcedure
-from glove.calibration_procedure import CalibrationProcedure, InputKind, Phase, SweepPlan
+from glove.calibration_procedure import CalibrationProcedure, Phase, SweepPlan
 from glove.calibration_rig import EmulatorRig
+from glove.calibration_steps import unattended_answer
 from glove.device import Command, Fault
 from glove.serial_config import SerialConfig
 from glove.serial_device import SerialDevice
@@ -65,7 +66,7 @@ def test_a_sweep_whose_glove_is_disarmed_in_its_last_level_fails_saying_so(
     monkeypatch.setattr(device, "step", step_disarmed_once)
     while proc.state.phase is not Phase.REVIEW and not proc.state.finished:
         s = proc.state
-        proc.advance(s.expects.suggested if s.expects.kind is InputKind.NUMBER else None)
+        proc.advance(unattended_answer(s.expects))
     s = proc.state
     assert disarmed_at, "the sweep never reached its last level"
     assert s.phase is Phase.FAILED, (s.phase, [q.current_a for q in proc.points])
@@ -92,7 +93,7 @@ def test_a_hand_identification_whose_glove_is_disarmed_fails_saying_so():
             def run() -> None:
                 while not proc.state.finished and proc.state.phase is not Phase.REVIEW:
                     s = proc.state
-                    proc.advance(True if s.expects.kind is InputKind.CONFIRM else None)
+                    proc.advance(unattended_answer(s.expects))
 
             th = threading.Thread(target=run, daemon=True)
             th.start()

@@ -25,6 +25,7 @@ from glove.calibration_procedure import (
 )
 from glove.calibration_results import ForcePoint
 from glove.calibration_rig import EMULATOR_CMC_LEVER_M, EmulatorRig, HardwareRig, fsr_target
+from glove.calibration_steps import unattended_answer
 from glove.calibration_sweeps import settling_drift_pct
 from glove.device import N_ACTUATORS, ActuatorSetpoint, Command, Fault, GraspTask, Mode
 from glove.kinematics import force_ratio
@@ -62,7 +63,7 @@ def advance_to_review(proc: CalibrationProcedure) -> ProcedureState:
     up for review or the procedure ended."""
     while proc.state.phase is not Phase.REVIEW and not proc.state.finished:
         s = proc.state
-        proc.advance(s.expects.suggested if s.expects.kind is InputKind.NUMBER else None)
+        proc.advance(unattended_answer(s.expects))
     return proc.state
 
 

@@ -16,6 +16,7 @@ from app.cli import main
 from firmware.emulator_device import BENCH_OBJECT, EmulatorDevice
 from firmware.emulator_process import EmulatorConfig, EmulatorProcess
 from glove import protocol as p
+from glove.calibration_steps import unattended_answer
 from glove.device import (
     N_ACTUATORS,
     STOP_FAULTS,
@@ -220,5 +221,5 @@ def test_a_blow_up_in_a_trial_on_the_emulated_glove_stops_it_as_void(
 
     proc = HandProcedure(device, CallbackHandRig(emulator.clear), HandPlan(digits=("index",)))
     while not proc.state.finished:
-        proc.advance(True if proc.state.expects.kind.value == "confirm" else None)
+        proc.advance(unattended_answer(proc.state.expects))
     assert proc.result().status == "identified", proc.result().reason

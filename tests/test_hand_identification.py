@@ -32,7 +32,7 @@ from glove.calibration_hand import (
     HandProcedure,
     reach_summary,
 )
-from glove.calibration_steps import Phase
+from glove.calibration_steps import Phase, unattended_answer
 from glove.device import Fault, Mode
 from glove.params import default_params
 from glove.serial_device import SerialConfig, SerialDevice
@@ -169,7 +169,7 @@ def _run_in_thread(proc: HandProcedure) -> threading.Thread:
     def run() -> None:
         while not proc.state.finished:
             s = proc.state
-            proc.advance(True if s.expects.kind.value == "confirm" else None)
+            proc.advance(unattended_answer(s.expects))
 
     th = threading.Thread(target=run, daemon=True)
     th.start()
@@ -293,3 +293,31 @@ def test_identification_on_a_self_locking_glove(tmp_path, name):
         mcp = res.hand["mcp"].value
         assert abs(mcp / truth.mcp_stiffness_nm_per_rad - 1) <= TOLERANCE, "; ".join(lines)
         assert res.warnings == (), res.warnings
+
+
+def test_the_procedure_asks_how_the_fingers_rest_before_the_glove_goes_on():
+    """The first two steps take the rest angles (degrees, 0-90, suggesting the one given);
+    the answer is the rest the result keeps, here on a run cancelled at the set-up."""
+    import math
+
+    from sim.device import SimDevice
+
+    dev = SimDevice()
+    proc = HandProcedure(dev, CallbackHandRig(), finger_rest_rad=(math.radians(15), 0.0))
+    s = proc.state
+    assert (s.phase, s.title, s.step_index) == (Phase.SETUP, "How the fingers rest: knuckles", 1)
+    assert (s.expects.unit, s.expects.lo, s.expects.hi, s.expects.suggested) == (
+        "deg", 0.0, 90.0, 15.0)
+    with pytest.raises(ValueError, match=r"within \[0.0, 90.0\] deg, got 95"):
+        proc.advance(95.0)
+    assert proc.state is s                      # refused: the step stands
+    proc.advance(20.0)
+    assert proc.state.title == "How the fingers rest: middle and end joints"
+    assert proc.state.expects.suggested == 0.0
+    proc.advance(10.0)
+    assert proc.state.title == "Relaxed hand in the glove"
+    proc.cancel()
+    res = proc.result()
+    assert res.status == "cancelled"
+    assert res.finger_rest_rad == pytest.approx((math.radians(20), math.radians(10)))
+    dev.close()

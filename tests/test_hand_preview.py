@@ -83,3 +83,35 @@ def test_a_bad_hand_in_the_options_is_refused_naming_the_field():
     with pytest.raises(DeviceError, match="missing field 'pip_stiffness_nm_per_rad'"):
         dev.reset(GraspTask("cylinder", "glue_jar", seed=3, options=part))
     dev.close()
+
+
+def test_a_stored_hand_resting_flexed_is_the_scene_the_preview_compiles(tmp_path):
+    """A hand identified about a flexed rest, stored, and asked for as the app's preview asks
+    (`app/handlers/trials.py`: the active hand's profile as task options): the scene's finger
+    springs rest where the hand does, the thumb's straight."""
+    import dataclasses
+
+    from glove.calibration_hand_fit import Estimate, HandIdentification
+    from sessions import SessionStore
+
+    est = {k: Estimate(v, 0.9 * v, 1.1 * v, "N·m/rad") for k, v in
+           (("mcp", 0.1), ("pip", 0.2 / 3), ("dip", 0.1 / 3), ("damping", 0.002))}
+    ident = HandIdentification(status="identified", model="proportional", hand=est,
+                               finger_rest_rad=(0.35, 0.17))
+    with SessionStore(tmp_path / "s.db") as store:
+        store.create_patient("P-0001", "right")
+        store.register_glove("EXO-TEST-1", "1.2.0")
+        store.add_hand_identification("P-0001", "EXO-TEST-1", ident, operator="dr-a")
+        rec = store.active_hand("P-0001")
+    assert rec is not None
+    hand = PatientProfile(**rec.profile)
+    assert dataclasses.astuple(hand)[-2:] == (0.35, 0.17)
+    dev = SimDevice()
+    dev.reset(GraspTask("cylinder", "glue_jar", seed=3, options=hand_options(hand)))
+    m = dev._active().model
+    for d in ("index", "middle", "ring", "little"):
+        for j, rest in (("mcp", 0.35), ("pip", 0.17), ("dip", 0.17)):
+            assert m.qpos_spring[m.jnt_qposadr[m.joint(f"{d}_{j}").id]] == rest, (d, j)
+    for j in ("thumb_mcp", "thumb_ip"):
+        assert m.qpos_spring[m.jnt_qposadr[m.joint(j).id]] == 0.0
+    dev.close()

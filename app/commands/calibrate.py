@@ -50,7 +50,7 @@ from glove.calibration_procedure import (
     ProcedureState,
 )
 from glove.calibration_rig import EmulatorRig, HardwareRig
-from glove.calibration_steps import SteppedProcedure
+from glove.calibration_steps import SteppedProcedure, unattended_answer
 from glove.device import ACTUATORS, DeviceInfo
 from glove.params import GloveParams
 from glove.serial_device import SerialConfig, SerialDevice
@@ -105,8 +105,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ps.add_argument("--finger-rest-deg", default="0,0", metavar="MCP,IP",
                     help="procedure hand: where the relaxed hand's fingers rest, the MCP and "
                          "the PIP and DIP in degrees of flexion (a goniometer), which the "
-                         "fit takes the springs' stiffness about (default 0,0: full "
-                         "extension). NOTE: a hand resting flexed pulls the glove closed "
+                         "fit takes the springs' stiffness about: the answer to the "
+                         "procedure's two rest steps with --auto, their suggestion when "
+                         "asked (default 0,0: straight). NOTE: a hand resting flexed pulls the glove closed "
                          "early in each sweep, where the glove's force reading is least "
                          "true; on the emulator such sweeps misfit, and the result says so")
     ps.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -180,13 +181,11 @@ def _ask(state: ProcedureState) -> float | bool | None | str:
 
 
 def _auto(state: ProcedureState) -> float | bool | None | str:
-    e = state.expects
-    if e.kind is InputKind.NUMBER:
-        if e.suggested is None:
-            raise ValueError(f"step {state.title!r} has no suggested value: run it with "
-                             "--interactive")
-        return e.suggested
-    return True if e.kind is InputKind.CONFIRM else None
+    try:
+        return unattended_answer(state.expects)
+    except ValueError:
+        raise ValueError(f"step {state.title!r} has no suggested value: run it with "
+                         "--interactive") from None
 
 
 def drive(proc: SteppedProcedure, answer: Callable[[ProcedureState], Any],

@@ -18,7 +18,12 @@ from app import requests as rq
 from app.panels.base import PanelBase
 from app.sign_in import ENGINEER_PROCEDURES
 from app.state import DEMO_CALIBRATION_WORDS, NO_GLOVE_CALIBRATION_WORDS
-from app.words import ACTUATOR_WORDS, calibration_result_words, hand_result_words
+from app.words import (
+    ACTUATOR_WORDS,
+    UNIT_WORDS,
+    calibration_result_words,
+    hand_result_words,
+)
 from glove.calibration_hand_fit import HandIdentification
 from glove.params import DIGITS
 
@@ -145,6 +150,8 @@ class GlovePanel(PanelBase):
         self.cal_step_md.content = "\n".join(lines)
         exp = state.expects
         self.cal_value.visible = exp.kind == InputKind.NUMBER
+        if exp.kind == InputKind.NUMBER:
+            self.cal_value.label = f"Reading ({UNIT_WORDS.get(exp.unit, exp.unit)})"
         if exp.kind == InputKind.NUMBER and exp.suggested is not None:
             self.cal_value.value = float(exp.suggested)  # type: ignore[misc]
         self.cal_next_btn.visible = not state.finished and not busy
