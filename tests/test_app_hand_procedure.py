@@ -55,7 +55,13 @@ def _identification_measuring(tmp_path):
     assert handle(app, rq.CreatePatient(client_id=-1, code=PATIENT)).endswith("created.")
     handle(app, rq.CalibrationAction(client_id=-1, action="start", procedure=HAND_PROCEDURE,
                                      target=TARGET))
-    handle(app, rq.CalibrationAction(client_id=-1, action="next"))   # the set-up confirmed
+    # The fingers rest straight (MCP, then PIP and DIP); then the set-up is confirmed. Each
+    # answer waits for its step: one to a step that has passed is dropped.
+    for value in (0.0, 0.0, None):
+        step = app.calibration.session.proc.state.step_index
+        handle(app, rq.CalibrationAction(client_id=-1, action="next", value=value))
+        wait_until(lambda step=step: app.calibration.session.proc.state.step_index > step,
+                   timeout_s=30, what="the next step")
     wait_until(lambda: app.calibration.session.proc.state.phase is Phase.MEASURING,
                timeout_s=30, what="the sweep measuring")
     return app
