@@ -4,8 +4,13 @@ with the patient's relaxed hand in the glove (no object), then the fit of
 
     proc = HandProcedure(device, rig)            # or with a HandPlan and the patient's limits
     while not proc.state.finished:
-        proc.advance(value_for(proc.state))      # confirm the set-up, then None per sweep
+        proc.advance(value_for(proc.state))      # the rest angles (deg), confirm the set-up,
+                                                 # then None per sweep
     ident = proc.result()                        # HandIdentification (also failed/cancelled)
+
+It first asks how the relaxed hand's fingers rest (the MCP, then the PIP and DIP, in degrees:
+a goniometer, before the glove goes on), which the fit takes the springs about
+(`fit_hand`'s finger_rest_rad).
 
 The sweeps, all digits at once (each its own actuator; the thumb CMC stays off):
 
