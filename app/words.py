@@ -278,16 +278,28 @@ def may_not_hold_words(need: GraspNeed, identified: bool) -> str:
             "N·m/rad).")
 
 
-def objects_beyond_glove_words(objects: Sequence[str]) -> str:
-    """The Patient view's line on which objects the patient's hand is too stiff for; "" when
-    none is."""
+def table_rest_words(finger_rest_rad: tuple[float, float]) -> str:
+    """What the holding table's words leave out for a hand resting bent: the table measured
+    hands resting straight; "" for a hand resting straight."""
+    mcp, ip = (round(math.degrees(a)) for a in finger_rest_rad)
+    if not (mcp or ip):
+        return ""
+    return (f" Those grasps were simulated on hands resting straight; this hand rests bent "
+            f"(MCP {mcp}°, PIP and DIP {ip}°), which they did not cover.")
+
+
+def objects_beyond_glove_words(objects: Sequence[str],
+                               finger_rest_rad: tuple[float, float] = (0.0, 0.0)) -> str:
+    """The Patient view's line on which objects the patient's hand is too stiff for (and
+    that the table did not cover a hand resting bent); "" when none is."""
     if not objects:
         return ""
     names = ("every object" if set(objects) == set(OBJECTS) else
              ", ".join(f"the {object_words(o)}" for o in objects))
     return (f"Beyond the glove for this hand: {names}. In simulation, on a measured hand at "
             "least as stiff in every finger joint (or the stiffest measured), even the "
-            "glove's full force held each in fewer than half of its grasps.")
+            "glove's full force held each in fewer than half of its grasps."
+            + table_rest_words(finger_rest_rad))
 
 
 def grasp_need_words(need: GraspNeed | None, identified: bool) -> str:
@@ -296,9 +308,11 @@ def grasp_need_words(need: GraspNeed | None, identified: bool) -> str:
     (held in every simulated grasp and within the limits, or no table to read)."""
     if need is None:
         return ""
-    return beyond_glove_words(need, identified) or " ".join(
+    said = beyond_glove_words(need, identified) or " ".join(
         x for x in (may_not_hold_words(need, identified),
                     beyond_limits_words(list(need.shortfalls))) if x)
+    rest = (need.patient_hand.finger_mcp_rest_rad, need.patient_hand.finger_ip_rest_rad)
+    return said + table_rest_words(rest) if said else ""
 
 
 UNIT_WORDS = {"deg": "degrees"}

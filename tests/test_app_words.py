@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -278,3 +279,18 @@ def test_each_finger_is_measured_against_its_own_limit():
     assert finger_over_limit((0.0, 0.0, 0.0, 0.0, 0.0, 0.35), limits) == 0.0
     assert finger_over_limit((1.0, 0.0, 0.0, 0.0, 0.0, 0.0),
                              _limits((0.0, 5.0, 5.0, 5.0, 5.0))) == math.inf
+
+
+def test_a_hand_resting_bent_is_told_the_table_simulated_straight_ones():
+    dev = SafetyLimits.for_device(default_params()).force_max
+    bent = dataclasses.replace(table_hand(0.64), finger_mcp_rest_rad=math.radians(20),
+                               finger_ip_rest_rad=math.radians(10))
+    cover = ("Those grasps were simulated on hands resting straight; this hand rests bent "
+             "(MCP 20°, PIP and DIP 10°), which they did not cover.")
+    said = grasp_need_words(assess(load(), "glue_jar", bent, dev, dev), True)
+    assert said.startswith("Beyond the glove for this hand: ") and said.endswith(cover)
+    straight = grasp_need_words(assess(load(), "glue_jar", table_hand(0.64), dev, dev), True)
+    assert straight and "resting straight" not in straight
+    assert objects_beyond_glove_words(["pen"], (math.radians(20), math.radians(10))
+                                      ).endswith(cover)
+    assert_plain_words(said)

@@ -225,8 +225,11 @@ def patient_summary(store: SessionStore, code: str, beyond_glove: BeyondGlove | 
         record = store.active_hand(p.code)
         hand = hand_summary_words(record)
         if beyond_glove is not None:
-            words = objects_beyond_glove_words(beyond_glove(
-                PatientProfile(**record.profile) if record is not None else PatientProfile()))
+            patient_hand = (PatientProfile(**record.profile) if record is not None
+                            else PatientProfile())
+            words = objects_beyond_glove_words(
+                beyond_glove(patient_hand),
+                (patient_hand.finger_mcp_rest_rad, patient_hand.finger_ip_rest_rad))
             hand += f"  \n{words}" if words else ""
     except SessionStoreError:
         log.exception("could not read the hand of %s", p.code)
